@@ -1,0 +1,3 @@
+//! End-to-end tests, one module per crate.
+
+mod autodiff;

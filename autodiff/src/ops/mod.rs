@@ -4,7 +4,7 @@
 //! |---|---|
 //! | [`elementwise`] | add, sub, mul, div (broadcasting), neg, add_scalar, mul_scalar, relu, sigmoid, tanh, exp, log, softplus, square, sqrt |
 //! | [`reduce`] | sum, mean, sum_axis, mean_axis |
-//! | [`shape`] | reshape, concat, slice_last, gather_rows |
+//! | [`shape`] | reshape, concat, slice_last, stack, gather_rows |
 //! | [`matmul`] | matmul, ensemble_matmul (eq. 19) |
 //! | [`linear`] | ensemble_linear: fused product + per-member bias + activation (eq. 18–19) |
 //! | [`conv`] | conv2d |

@@ -1,5 +1,5 @@
-//! Ops that move data without arithmetic: reshape, concat and slice along the last axis, and
-//! row gather (the minibatch index select).
+//! Ops that move data without arithmetic: reshape, concat and slice along the last axis, stack
+//! along a new leading axis, and row gather (the minibatch index select).
 
 use crate::tape::{Backward, BackwardCtx};
 use crate::{Float, Graph, Tensor, Var};
@@ -46,6 +46,28 @@ impl<T: Float> Backward<T> for ConcatBackward {
                 }
             }
             offset += w;
+        }
+    }
+}
+
+struct StackBackward;
+
+impl<T: Float> Backward<T> for StackBackward {
+    fn name(&self) -> &'static str {
+        "stack"
+    }
+
+    fn backward(&self, ctx: &mut BackwardCtx<'_, T>) {
+        // Input i receives block i of the output gradient.
+        let g = ctx.grad_output().data();
+        let len = ctx.input(0).numel();
+        for i in 0..ctx.num_inputs() {
+            if ctx.wants_grad(i) {
+                let acc = ctx.grad_mut(i).data_mut();
+                for (a, &s) in acc.iter_mut().zip(&g[i * len..][..len]) {
+                    *a += s;
+                }
+            }
         }
     }
 }
@@ -146,6 +168,30 @@ impl<T: Float> Graph<T> {
         self.push_op(value, inputs, ConcatBackward { widths })
     }
 
+    /// Stacks equally shaped tensors along a new leading axis: `k` inputs of shape `S` give
+    /// `[k, ..S]` (e.g. per-member features `[N, F]` into `[B, N, F]`). ∂/∂inputᵢ is block i of
+    /// the output gradient.
+    ///
+    /// # Panics
+    /// If `inputs` is empty, the shapes differ, or the result would exceed rank 4.
+    #[track_caller]
+    pub fn stack(&mut self, inputs: &[Var]) -> Var {
+        assert!(!inputs.is_empty(), "stack of no tensors");
+        let first = self.shape(inputs[0]);
+        for &v in inputs {
+            let s = self.shape(v);
+            assert_eq!(s, first, "stack: shapes {first} and {s} differ");
+        }
+        let mut data = Vec::with_capacity(inputs.len() * first.numel());
+        for &v in inputs {
+            data.extend_from_slice(self.value(v).data());
+        }
+        let mut dims = vec![inputs.len()];
+        dims.extend_from_slice(first.dims());
+        let value = Tensor::from_vec(&dims, data);
+        self.push_op(value, inputs, StackBackward)
+    }
+
     /// Columns `start..end` of the last axis. ∂/∂a is the gradient placed in those columns.
     ///
     /// # Panics
@@ -214,6 +260,11 @@ mod tests {
         check(|g, v| g.concat(&[v[0], v[1], v[2]]), &[&a, &b, &c]);
         // The same input twice: gradients of both uses accumulate.
         check(|g, v| g.concat(&[v[0], v[1], v[0]]), &[&c, &b]);
+        check(
+            |g, v| g.stack(&[v[0], v[1], v[0]]),
+            &[&a, &uniform(&[2, 3, 4], -1.0, 1.0, 9)],
+        );
+        check(|g, v| g.stack(&[v[0]]), &[&b]);
         check(|g, v| g.slice_last(v[0], 1, 3), &[&a]);
         check(|g, v| g.slice_last(v[0], 0, 4), &[&a]);
         check(|g, v| g.gather_rows(v[0], &[1, 0, 1, 1]), &[&a]);

@@ -1,3 +1,4 @@
 //! End-to-end tests, one module per crate.
 
 mod autodiff;
+mod penn;

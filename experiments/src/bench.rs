@@ -1,0 +1,153 @@
+//! `experiments bench`: the performance figures the issues ask for, each measured in the same run
+//! as the machine's FMA peak (the roofline), best of several repetitions.
+
+use anyhow::Result;
+use penn::infer::kernel::{PROBE_FMAS_PER_ITER, fma_peak_probe};
+use penn::infer::lanes::{ISA, Vf};
+use penn::{Episode, InferenceEngine, Penn, PennConfig, TrainConfig, TransitionDataset, Uncertainty};
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rayon::prelude::*;
+use serde_json::{Map, Value, json};
+use std::hint::black_box;
+use std::time::Instant;
+
+/// Arguments of `experiments bench`.
+#[derive(clap::Args)]
+pub struct BenchArgs {
+    /// Print one JSON object with stable keys instead of a table.
+    #[arg(long)]
+    pub json: bool,
+    /// Repetitions per figure (the best is reported).
+    #[arg(long, default_value_t = 7)]
+    pub repeats: usize,
+}
+
+/// Best (minimum) wall time of `f` over `repeats` runs, in seconds.
+fn best_of(repeats: usize, mut f: impl FnMut()) -> f64 {
+    (0..repeats.max(1))
+        .map(|_| {
+            let t = Instant::now();
+            f();
+            t.elapsed().as_secs_f64()
+        })
+        .fold(f64::INFINITY, f64::min)
+}
+
+/// f32 FMA peak in GFLOP/s on `threads` threads: every thread runs the register-resident probe.
+fn fma_peak(threads: usize, repeats: usize) -> f64 {
+    const ITERS: u64 = 20_000_000;
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .expect("thread pool");
+    let secs = pool.install(|| {
+        best_of(repeats, || {
+            (0..threads).into_par_iter().for_each(|t| {
+                black_box(fma_peak_probe::<Vf>(black_box(ITERS), t as f32));
+            });
+        })
+    });
+    (threads as f64 * ITERS as f64 * PROBE_FMAS_PER_ITER as f64 * 2.0) / secs / 1e9
+}
+
+pub fn run(args: &BenchArgs) -> Result<()> {
+    let threads = rayon::current_num_threads();
+    let mut out = Map::new();
+    let peak_1t = fma_peak(1, args.repeats);
+    let peak = fma_peak(threads, args.repeats);
+    out.insert("threads".into(), json!(threads));
+    out.insert("isa".into(), json!(ISA));
+    out.insert("fma_peak_gflops_1t".into(), json!(peak_1t));
+    out.insert("fma_peak_gflops".into(), json!(peak));
+
+    // Ensemble forward, B = 5, K = 5000, the paper's MLP, JRD in the epilogue.
+    let model = Penn::new(PennConfig::paper(), 1)?;
+    let engine = InferenceEngine::new(&model);
+    let k = 5000;
+    let mut rng = ChaCha8Rng::seed_from_u64(2);
+    let inputs: Vec<f32> = (0..k * engine.input_dim())
+        .map(|_| rng.random_range(-1.0..1.0))
+        .collect();
+    let mut ws = engine.workspace(k);
+    engine.predict(&inputs, None, Uncertainty::Jrd, &mut ws);
+    let secs = best_of(args.repeats * 3, || {
+        black_box(
+            engine
+                .predict(&inputs, None, Uncertainty::Jrd, &mut ws)
+                .uncertainty[0],
+        );
+    });
+    let flops = 2.0 * engine.members() as f64 * k as f64 * engine.mlp_macs() as f64;
+    let gflops = flops / secs / 1e9;
+    out.insert("ensemble_forward_ms".into(), json!(secs * 1e3));
+    out.insert("ensemble_forward_gflops".into(), json!(gflops));
+    out.insert("ensemble_forward_pct_peak".into(), json!(100.0 * gflops / peak));
+
+    // One training epoch over 100 000 synthetic transitions, 256 per member.
+    let data = synthetic_transitions(100_000, &PennConfig::paper(), 3)?;
+    let mut model = Penn::new(PennConfig::paper(), 4)?;
+    let config = TrainConfig {
+        epochs: 1,
+        // Train on all 100 000 (one held-out transition keeps the split valid).
+        train_fraction: 1.0 - 1.0 / data.len() as f64,
+        ..TrainConfig::default()
+    };
+    let mut epoch_secs = f64::INFINITY;
+    for _ in 0..args.repeats.clamp(1, 3) {
+        let report = penn::train(&mut model, &data, &config, |_| {})?;
+        epoch_secs = epoch_secs.min(report.epochs[0].train_seconds);
+    }
+    out.insert("train_epoch_s".into(), json!(epoch_secs));
+
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&Value::Object(out))?);
+    } else {
+        println!("machine: {threads} threads, kernels: {ISA}");
+        println!(
+            "f32 FMA peak           {:>9.1} GFLOP/s (1 thread {:.1})",
+            peak, peak_1t
+        );
+        println!(
+            "ensemble forward       {:>9.3} ms   B=5 K=5000 20-40-80-120-40-6, {:.1} GFLOP/s = {:.1} % of peak (target ≤ 12.5 ms)",
+            secs * 1e3,
+            gflops,
+            100.0 * gflops / peak
+        );
+        println!(
+            "training epoch         {:>9.3} s    100 000 transitions, 256/member (target ≤ 1.0 s)",
+            epoch_secs
+        );
+    }
+    Ok(())
+}
+
+/// Transitions of a smooth synthetic system with random states and actions.
+fn synthetic_transitions(count: usize, config: &PennConfig, seed: u64) -> Result<TransitionDataset> {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let steps = 1000;
+    let mut episodes = Vec::new();
+    let per_episode = steps - config.history;
+    let mut total = 0;
+    while total < count {
+        let len = (count - total).min(per_episode) + config.history;
+        let mut e = Episode::default();
+        let mut x = [5.0f32, 0.0, 0.0];
+        for _ in 0..len {
+            let u = [rng.random_range(-4.0..4.0f32), rng.random_range(0.0..15.0f32)];
+            e.states.extend_from_slice(&x);
+            e.actions.extend_from_slice(&u);
+            let dx = [
+                0.5 * (u[1] - x[0]),
+                0.1 * u[0] * x[0] - x[1],
+                0.05 * u[0] * x[0] - 0.5 * x[2],
+            ];
+            for d in 0..3 {
+                x[d] += 0.1 * dx[d];
+            }
+        }
+        total += len - config.history;
+        episodes.push(e);
+    }
+    Ok(TransitionDataset::from_episodes(config, &episodes)?)
+}

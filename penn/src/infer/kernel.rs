@@ -1,0 +1,309 @@
+//! Register-blocked kernels over tiles of samples held feature-major in lane vectors: one row per
+//! feature, `NR` vectors of 16 samples per row. A block of `MR` outputs keeps `MR × NR`
+//! accumulators in registers while it streams the input rows once, broadcasting one weight per
+//! output and row: `MR·NR` fused multiply-adds per `NR` loads and `MR` broadcasts.
+//!
+//! Dense layers stream their input rows in order; the map encoder's convolutions are the same
+//! kernel streaming a gathered list of rows (the 3×3 taps of each output pixel).
+
+use super::lanes::{LANES, Lanes};
+
+/// One lane vector of a tile row: 16 samples, aligned to a cache line so vector loads never
+/// straddle two lines.
+#[derive(Clone, Copy, Debug, Default)]
+#[repr(C, align(64))]
+pub struct Row(pub [f32; LANES]);
+
+/// Outputs per register block (8 blocks cover 40, 80 and 120 exactly).
+pub const MR: usize = 8;
+
+/// `MR_ × NR` accumulators = bias + Σ_rows w·x over `rows`, zipped with one weight row each.
+#[inline(always)]
+fn block<'a, V: Lanes, const MR_: usize, const NR: usize>(
+    rows: impl Iterator<Item = &'a [Row; NR]>,
+    weights: &[[f32; MR_]],
+    bias: &[f32],
+) -> [[V; NR]; MR_] {
+    let mut acc = [[V::splat(0.0); NR]; MR_];
+    for (a, &b) in acc.iter_mut().zip(bias) {
+        *a = [V::splat(b); NR];
+    }
+    for (x, w) in rows.zip(weights) {
+        let mut xv = [V::splat(0.0); NR];
+        for (v, r) in xv.iter_mut().zip(x) {
+            *v = V::load(&r.0);
+        }
+        for (a, &wr) in acc.iter_mut().zip(w) {
+            let wv = V::splat(wr);
+            for (ac, &xc) in a.iter_mut().zip(&xv) {
+                *ac = ac.mul_add(wv, xc);
+            }
+        }
+    }
+    acc
+}
+
+/// Stores accumulator row r into `dst[row(r)]`, applying ReLU if asked.
+#[inline(always)]
+fn store<V: Lanes, const MR_: usize, const NR: usize>(
+    acc: [[V; NR]; MR_],
+    relu: bool,
+    dst: &mut [[Row; NR]],
+    row: impl Fn(usize) -> usize,
+) {
+    for (r, a) in acc.into_iter().enumerate() {
+        let out = &mut dst[row(r)];
+        for (o, v) in out.iter_mut().zip(a) {
+            let v = if relu { v.max(V::splat(0.0)) } else { v };
+            v.store(&mut o.0);
+        }
+    }
+}
+
+/// Weights of one layer for all members, packed per member into blocks of [`MR`] outputs (the
+/// last block narrower when the width is not a multiple): block k holds `[in][mr]` contiguously,
+/// the order the kernel streams them.
+#[derive(Clone, Debug)]
+pub struct PackedDense {
+    /// Input width.
+    pub inputs: usize,
+    /// Output width.
+    pub outputs: usize,
+    /// Whether ReLU follows.
+    pub relu: bool,
+    weights: Vec<f32>,
+    bias: Vec<f32>,
+}
+
+impl PackedDense {
+    /// Packs `w` `[B, in, out]` row-major and `b` `[B, out]`.
+    pub fn pack(w: &[f32], b: &[f32], members: usize, inputs: usize, outputs: usize, relu: bool) -> Self {
+        assert_eq!(w.len(), members * inputs * outputs);
+        assert_eq!(b.len(), members * outputs);
+        let mut weights = Vec::with_capacity(w.len());
+        for m in 0..members {
+            let wm = &w[m * inputs * outputs..][..inputs * outputs];
+            for o0 in (0..outputs).step_by(MR) {
+                let mr = MR.min(outputs - o0);
+                for i in 0..inputs {
+                    weights.extend_from_slice(&wm[i * outputs + o0..][..mr]);
+                }
+            }
+        }
+        PackedDense {
+            inputs,
+            outputs,
+            relu,
+            weights,
+            bias: b.to_vec(),
+        }
+    }
+
+    /// `out[o] = act(bias[o] + Σ_i W[i][o] · input[i])` for member `member` over one tile.
+    /// `input` holds `inputs` rows and `out` `outputs` rows, `NR` vectors each.
+    #[inline]
+    pub fn run<V: Lanes, const NR: usize>(&self, member: usize, input: &[[Row; NR]], out: &mut [[Row; NR]]) {
+        let (ni, no) = (self.inputs, self.outputs);
+        let input = &input[..ni];
+        let weights = &self.weights[member * ni * no..][..ni * no];
+        let bias = &self.bias[member * no..][..no];
+        for o0 in (0..no).step_by(MR) {
+            let mr = MR.min(no - o0);
+            let w = &weights[o0 * ni..][..mr * ni];
+            let b = &bias[o0..o0 + mr];
+            let dst = &mut out[o0..o0 + mr];
+            dispatch_dense::<V, NR>(mr, input, w, b, self.relu, dst);
+        }
+    }
+}
+
+macro_rules! by_width {
+    ($mr:expr, $f:ident, $($arg:expr),*) => {
+        match $mr {
+            12 => $f::<V, 12, NR>($($arg),*),
+            11 => $f::<V, 11, NR>($($arg),*),
+            10 => $f::<V, 10, NR>($($arg),*),
+            9 => $f::<V, 9, NR>($($arg),*),
+            8 => $f::<V, 8, NR>($($arg),*),
+            7 => $f::<V, 7, NR>($($arg),*),
+            6 => $f::<V, 6, NR>($($arg),*),
+            5 => $f::<V, 5, NR>($($arg),*),
+            4 => $f::<V, 4, NR>($($arg),*),
+            3 => $f::<V, 3, NR>($($arg),*),
+            2 => $f::<V, 2, NR>($($arg),*),
+            1 => $f::<V, 1, NR>($($arg),*),
+            _ => unreachable!("block widths are 1..=MR"),
+        }
+    };
+}
+
+#[inline(always)]
+fn dispatch_dense<V: Lanes, const NR: usize>(
+    mr: usize,
+    input: &[[Row; NR]],
+    w: &[f32],
+    b: &[f32],
+    relu: bool,
+    dst: &mut [[Row; NR]],
+) {
+    by_width!(mr, dense_block, input, w, b, relu, dst)
+}
+
+#[inline(always)]
+fn dense_block<V: Lanes, const MR_: usize, const NR: usize>(
+    input: &[[Row; NR]],
+    w: &[f32],
+    b: &[f32],
+    relu: bool,
+    dst: &mut [[Row; NR]],
+) {
+    let (w, _) = w.as_chunks::<MR_>();
+    let acc = block::<V, MR_, NR>(input.iter(), w, b);
+    store::<V, MR_, NR>(acc, relu, dst, |r| r);
+}
+
+/// A 3×3 (generally k×k), stride-s, unpadded convolution of all members over a tile, as the
+/// register-blocked kernel streaming each output pixel's gathered input rows.
+#[derive(Clone, Debug)]
+pub struct PackedConv {
+    /// Input channels.
+    pub c_in: usize,
+    /// Output channels.
+    pub c_out: usize,
+    /// Output side (square).
+    pub side_out: usize,
+    taps: usize,
+    /// For each output pixel, the input rows of its taps (channel-major, then kernel row, col).
+    index: Vec<usize>,
+    /// Per member, blocks of [`MR`] output channels: `[taps][mr]`.
+    weights: Vec<f32>,
+    bias: Vec<f32>,
+}
+
+impl PackedConv {
+    /// Packs per-member weights `[c_out, c_in, k, k]` and biases `[c_out]` for an input of side
+    /// `side_in` (rows laid out channel, then y, then x, as NCHW).
+    pub fn pack(
+        w: &[&[f32]],
+        b: &[&[f32]],
+        c_in: usize,
+        c_out: usize,
+        k: usize,
+        stride: usize,
+        side_in: usize,
+    ) -> Self {
+        let side_out = (side_in - k) / stride + 1;
+        let taps = c_in * k * k;
+        let mut index = Vec::with_capacity(side_out * side_out * taps);
+        for i in 0..side_out {
+            for j in 0..side_out {
+                for c in 0..c_in {
+                    for u in 0..k {
+                        for v in 0..k {
+                            index.push((c * side_in + i * stride + u) * side_in + j * stride + v);
+                        }
+                    }
+                }
+            }
+        }
+        let mut weights = Vec::new();
+        for wm in w {
+            assert_eq!(wm.len(), c_out * taps);
+            for o0 in (0..c_out).step_by(MR) {
+                let mr = MR.min(c_out - o0);
+                for t in 0..taps {
+                    for o in o0..o0 + mr {
+                        weights.push(wm[o * taps + t]);
+                    }
+                }
+            }
+        }
+        PackedConv {
+            c_in,
+            c_out,
+            side_out,
+            taps,
+            index,
+            weights,
+            bias: b.iter().flat_map(|b| b.iter().copied()).collect(),
+        }
+    }
+
+    /// Output rows: `c_out · side_out²`, laid out channel, then y, then x.
+    pub fn output_rows(&self) -> usize {
+        self.c_out * self.side_out * self.side_out
+    }
+
+    /// ReLU(conv(input)) for member `member` over one tile.
+    #[inline]
+    pub fn run<V: Lanes, const NR: usize>(&self, member: usize, input: &[[Row; NR]], out: &mut [[Row; NR]]) {
+        let pixels = self.side_out * self.side_out;
+        let weights = &self.weights[member * self.c_out * self.taps..][..self.c_out * self.taps];
+        let bias = &self.bias[member * self.c_out..][..self.c_out];
+        for (p, idx) in self.index.chunks_exact(self.taps).enumerate() {
+            for o0 in (0..self.c_out).step_by(MR) {
+                let mr = MR.min(self.c_out - o0);
+                let w = &weights[o0 * self.taps..][..mr * self.taps];
+                dispatch_conv::<V, NR>(mr, input, idx, w, &bias[o0..o0 + mr], out, o0, pixels, p);
+            }
+        }
+    }
+}
+
+#[inline(always)]
+fn dispatch_conv<V: Lanes, const NR: usize>(
+    mr: usize,
+    input: &[[Row; NR]],
+    idx: &[usize],
+    w: &[f32],
+    b: &[f32],
+    out: &mut [[Row; NR]],
+    o0: usize,
+    pixels: usize,
+    p: usize,
+) {
+    by_width!(mr, conv_block, input, idx, w, b, out, o0, pixels, p)
+}
+
+#[inline(always)]
+fn conv_block<V: Lanes, const MR_: usize, const NR: usize>(
+    input: &[[Row; NR]],
+    idx: &[usize],
+    w: &[f32],
+    b: &[f32],
+    out: &mut [[Row; NR]],
+    o0: usize,
+    pixels: usize,
+    p: usize,
+) {
+    let (w, _) = w.as_chunks::<MR_>();
+    let acc = block::<V, MR_, NR>(idx.iter().map(|&i| &input[i]), w, b);
+    store::<V, MR_, NR>(acc, true, out, |r| (o0 + r) * pixels + p);
+}
+
+/// Fused multiply-adds executed per call of [`fma_peak_probe`].
+pub const PROBE_FMAS_PER_ITER: usize = 24 * LANES;
+
+/// The roofline probe: 24 independent accumulator vectors updated by fused multiply-adds in a
+/// loop, entirely in registers (no loads or stores), so its rate is the core's f32 FMA peak for
+/// the same instruction set the kernels use. Returns a value derived from the accumulators so
+/// the work cannot be optimized away; each iteration performs [`PROBE_FMAS_PER_ITER`] FMAs
+/// (2 flops each).
+#[inline(never)]
+pub fn fma_peak_probe<V: Lanes>(iterations: u64, seed: f32) -> f32 {
+    let mut acc = [V::splat(0.0); 24];
+    for (i, a) in acc.iter_mut().enumerate() {
+        *a = V::splat(seed + i as f32);
+    }
+    let (m, c) = (V::splat(0.999_999), V::splat(1e-7));
+    for _ in 0..iterations {
+        for a in acc.iter_mut() {
+            *a = c.mul_add(*a, m);
+        }
+    }
+    let mut s = V::splat(0.0);
+    for a in acc {
+        s = s.add(a);
+    }
+    s.to_array().iter().sum()
+}

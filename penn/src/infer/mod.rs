@@ -1,0 +1,703 @@
+//! Tape-free batched inference of all B members on K inputs: the hot path inside MPPI rollouts.
+//!
+//! Samples are processed in tiles of [`TILE`] (= `NR` × 16 lanes) held feature-major in
+//! registers and cache; each tile runs through every member's whole network before the next tile
+//! starts, so activations never leave the core's caches, and every layer is the register-blocked
+//! kernel of [`kernel`] with bias and ReLU fused into its stores. Input standardization is folded
+//! into the first layer's weights; the epilogue bounds the log-variance, converts to physical
+//! units and computes the per-sample uncertainty (JRD, uncertainty sampling or mixture variance)
+//! vectorized across the tile.
+//!
+//! All memory lives in a [`Workspace`] allocated once; [`InferenceEngine::predict`] allocates
+//! nothing. Work is split into fixed chunks of tiles run in parallel by rayon (for uncertainty
+//! sampling, each chunk with its own random stream), and every worker thread has its own scratch,
+//! which each tile overwrites before reading; so results are bit-identical whatever the thread
+//! count.
+
+pub mod kernel;
+pub mod lanes;
+
+use crate::uncertainty::{jrd_lanes, mixture_variance_lanes, sampling_variance_lanes};
+use crate::{MapEncoderConfig, Penn};
+use kernel::{PackedConv, PackedDense, Row};
+use lanes::{LANES, Lanes, Vf};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, StandardNormal};
+use rayon::prelude::*;
+use std::sync::Mutex;
+
+/// Lane vectors per tile row.
+pub const NR: usize = 3;
+/// Samples per tile.
+pub const TILE: usize = NR * LANES;
+/// Tiles per parallel chunk (fixed, so results do not depend on the thread count; small, so the
+/// last chunk leaves little imbalance between threads).
+pub const CHUNK_TILES: usize = 2;
+/// Samples per parallel chunk.
+pub const CHUNK: usize = TILE * CHUNK_TILES;
+
+/// The per-sample uncertainty to compute with the prediction, all in standardized output space.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Uncertainty {
+    /// None (zeros).
+    None,
+    /// Closed-form Jensen-Rényi divergence, α = 2, eq. (8)–(9).
+    Jrd,
+    /// Uncertainty sampling, eq. (5): one draw per member, unbiased variance across members,
+    /// summed over dimensions. `seed` selects the draws (vary it per call).
+    Sampling {
+        /// Seed of this call's draws.
+        seed: u64,
+    },
+    /// Variance of the uniform Gaussian mixture, eq. (3), summed over dimensions (the
+    /// deterministic counterpart of sampling).
+    MixtureVariance,
+}
+
+/// A [`Penn`] repacked for fast inference (f32, normalization folded in).
+#[derive(Clone, Debug)]
+pub struct InferenceEngine {
+    members: usize,
+    state_dim: usize,
+    history_dim: usize,
+    layers: Vec<PackedDense>,
+    encoder: Option<PackedEncoder>,
+    target_mean: Vec<f32>,
+    target_std: Vec<f32>,
+    max_logvar: Vec<f32>,
+    min_logvar: Vec<f32>,
+    widest: usize,
+}
+
+#[derive(Clone, Debug)]
+struct PackedEncoder {
+    patch_len: usize,
+    conv1: PackedConv,
+    conv2: PackedConv,
+}
+
+/// Scratch of one parallel chunk.
+struct Scratch {
+    /// First-layer input rows: history features, then map features.
+    input: Vec<[Row; NR]>,
+    a: Vec<[Row; NR]>,
+    b: Vec<[Row; NR]>,
+    /// Raw outputs of every member, `[B][2n]` rows.
+    outs: Vec<[Row; NR]>,
+    patch: Vec<[Row; NR]>,
+    conv1: Vec<[Row; NR]>,
+    normals: Vec<f32>,
+}
+
+/// Buffers of [`InferenceEngine::predict`], sized for up to `capacity` samples.
+pub struct Workspace {
+    capacity: usize,
+    /// One scratch per worker thread of the pool the workspace was made in.
+    scratch: Vec<Mutex<Scratch>>,
+    mean: Vec<f32>,
+    variance: Vec<f32>,
+    uncertainty: Vec<f32>,
+}
+
+impl Workspace {
+    /// Maximum number of samples per call.
+    pub fn capacity(&self) -> usize {
+        self.capacity
+    }
+}
+
+/// The result of [`InferenceEngine::predict`] for K samples, borrowed from the workspace.
+pub struct Prediction<'w> {
+    members: usize,
+    state_dim: usize,
+    /// Per-member mean of ẋ in physical units, `[K][B][n]`.
+    pub mean: &'w [f32],
+    /// Per-member variance of ẋ in physical units, `[K][B][n]`.
+    pub variance: &'w [f32],
+    /// Per-sample uncertainty (standardized space), `[K]`; zeros for [`Uncertainty::None`].
+    pub uncertainty: &'w [f32],
+}
+
+impl Prediction<'_> {
+    /// Mean of ẋ predicted by member `b` for sample `k`, physical units.
+    #[inline]
+    pub fn member_mean(&self, k: usize, b: usize) -> &[f32] {
+        &self.mean[(k * self.members + b) * self.state_dim..][..self.state_dim]
+    }
+
+    /// Variance of ẋ predicted by member `b` for sample `k`, physical units.
+    #[inline]
+    pub fn member_variance(&self, k: usize, b: usize) -> &[f32] {
+        &self.variance[(k * self.members + b) * self.state_dim..][..self.state_dim]
+    }
+}
+
+impl InferenceEngine {
+    /// Packs a model's weights (f32), folding the input standardization into the first layer:
+    /// `W'ᵢₒ = Wᵢₒ/sᵢ`, `b'ₒ = bₒ − Σᵢ Wᵢₒ mᵢ/sᵢ`.
+    ///
+    /// # Panics
+    /// If B exceeds 16 or B·n exceeds 64 (the epilogue keeps one lane vector per member and
+    /// dimension on the stack).
+    pub fn new(model: &Penn) -> Self {
+        let c = &model.config;
+        assert!(
+            c.members <= 16 && c.members * c.state_dim <= MAX_MEMBER_DIMS,
+            "fast inference supports B·n ≤ {MAX_MEMBER_DIMS}, got {}·{}",
+            c.members,
+            c.state_dim
+        );
+        let (b, hist) = (c.members, c.history_dim());
+        let norm = &model.normalizer;
+        let p = c.pair_dim();
+        let mut layers = Vec::new();
+        let last = model.layers.len() - 1;
+        for (l, layer) in model.layers.iter().enumerate() {
+            let (ni, no) = (layer.inputs(), layer.outputs());
+            let (mut w, mut bias) = (layer.weight.data().to_vec(), layer.bias.data().to_vec());
+            if l == 0 {
+                for m in 0..b {
+                    for o in 0..no {
+                        let mut shift = 0.0f64;
+                        for i in 0..ni {
+                            let k = (m * ni + i) * no + o;
+                            let (mean, std) = (norm.pair_mean[i % p], norm.pair_std[i % p]);
+                            shift += w[k] as f64 * mean / std;
+                            w[k] = (w[k] as f64 / std) as f32;
+                        }
+                        bias[m * no + o] = (bias[m * no + o] as f64 - shift) as f32;
+                    }
+                }
+                if let Some(enc) = &model.encoder {
+                    // The first layer's input is [history | map features]: append the map rows.
+                    let nf = enc.map_weight.dims()[1];
+                    let mut joined = Vec::with_capacity(b * (ni + nf) * no);
+                    for m in 0..b {
+                        joined.extend_from_slice(&w[m * ni * no..][..ni * no]);
+                        joined.extend_from_slice(&enc.map_weight.data()[m * nf * no..][..nf * no]);
+                    }
+                    layers.push(PackedDense::pack(&joined, &bias, b, ni + nf, no, true));
+                    continue;
+                }
+            }
+            layers.push(PackedDense::pack(&w, &bias, b, ni, no, l < last));
+        }
+        let encoder = model.encoder.as_ref().map(|e| {
+            let m = c
+                .map_encoder
+                .as_ref()
+                .expect("encoder weights imply a map config");
+            let k = MapEncoderConfig::KERNEL;
+            let s = MapEncoderConfig::STRIDE;
+            PackedEncoder {
+                patch_len: m.patch_len(),
+                conv1: PackedConv::pack(
+                    &refs(&e.conv1_weight),
+                    &refs(&e.conv1_bias),
+                    1,
+                    m.conv1_channels,
+                    k,
+                    s,
+                    m.patch_cells,
+                ),
+                conv2: PackedConv::pack(
+                    &refs(&e.conv2_weight),
+                    &refs(&e.conv2_bias),
+                    m.conv1_channels,
+                    m.conv2_channels,
+                    k,
+                    s,
+                    m.conv1_side(),
+                ),
+            }
+        });
+        InferenceEngine {
+            members: b,
+            state_dim: c.state_dim,
+            history_dim: hist,
+            widest: layers.iter().map(|l| l.outputs.max(l.inputs)).max().unwrap_or(0),
+            layers,
+            encoder,
+            target_mean: norm.target_mean.iter().map(|&v| v as f32).collect(),
+            target_std: norm.target_std.iter().map(|&v| v as f32).collect(),
+            max_logvar: model.max_logvar.data().to_vec(),
+            min_logvar: model.min_logvar.data().to_vec(),
+        }
+    }
+
+    /// Ensemble members B.
+    pub fn members(&self) -> usize {
+        self.members
+    }
+
+    /// State dimension n.
+    pub fn state_dim(&self) -> usize {
+        self.state_dim
+    }
+
+    /// Width of an input row (history features).
+    pub fn input_dim(&self) -> usize {
+        self.history_dim
+    }
+
+    /// Cells per map patch (0 without an encoder).
+    pub fn patch_len(&self) -> usize {
+        self.encoder.as_ref().map_or(0, |e| e.patch_len)
+    }
+
+    /// Multiply-adds per sample and member of the MLP (the FLOP count of eq. 19 is twice this).
+    pub fn mlp_macs(&self) -> usize {
+        self.layers.iter().map(|l| l.inputs * l.outputs).sum()
+    }
+
+    /// A workspace for up to `capacity` samples per call, with scratch for each thread of the
+    /// current rayon pool.
+    pub fn workspace(&self, capacity: usize) -> Workspace {
+        let threads = rayon::current_num_threads().max(1);
+        let rows = |n: usize| vec![[Row::default(); NR]; n];
+        let (b, n) = (self.members, self.state_dim);
+        let map_rows = self.encoder.as_ref().map_or(0, |e| e.conv2.output_rows());
+        let scratch = (0..threads)
+            .map(|_| {
+                Mutex::new(Scratch {
+                    input: rows(self.history_dim + map_rows),
+                    a: rows(self.widest),
+                    b: rows(self.widest),
+                    outs: rows(b * 2 * n),
+                    patch: rows(self.patch_len()),
+                    conv1: rows(self.encoder.as_ref().map_or(0, |e| e.conv1.output_rows())),
+                    normals: vec![0.0; TILE * b * n],
+                })
+            })
+            .collect();
+        Workspace {
+            capacity,
+            scratch,
+            mean: vec![0.0; capacity * b * n],
+            variance: vec![0.0; capacity * b * n],
+            uncertainty: vec![0.0; capacity],
+        }
+    }
+
+    /// Predicts every member's Gaussian over ẋ for K = `inputs.len() / input_dim()` samples
+    /// (history windows in physical units, oldest pair first; map patches `[K, P²]` for a
+    /// map-encoder model), and the per-sample uncertainty `mode`.
+    ///
+    /// # Panics
+    /// If `inputs` is not a whole number of rows, K exceeds the workspace capacity, the workspace
+    /// was made by another engine, or map patches are missing or of the wrong size.
+    #[track_caller]
+    pub fn predict<'w>(
+        &self,
+        inputs: &[f32],
+        maps: Option<&[f32]>,
+        mode: Uncertainty,
+        ws: &'w mut Workspace,
+    ) -> Prediction<'w> {
+        let f = self.history_dim;
+        assert!(
+            inputs.len().is_multiple_of(f),
+            "predict: {} input values is not a multiple of the row width {f}",
+            inputs.len()
+        );
+        let k = inputs.len() / f;
+        assert!(
+            k <= ws.capacity,
+            "predict: {k} samples exceed the workspace capacity {}",
+            ws.capacity
+        );
+        let (b, n) = (self.members, self.state_dim);
+        assert!(
+            ws.mean.len() == ws.capacity * b * n,
+            "predict: workspace made for another model"
+        );
+        let patch = self.patch_len();
+        match maps {
+            Some(m) => assert!(
+                m.len() == k * patch && patch > 0,
+                "predict: {} map values for {k} samples of {patch} cells",
+                m.len()
+            ),
+            None => assert!(patch == 0, "predict: this model needs map patches"),
+        }
+        let bn = b * n;
+        let (mean, variance, unc) = (
+            &mut ws.mean[..k * bn],
+            &mut ws.variance[..k * bn],
+            &mut ws.uncertainty[..k],
+        );
+        let pool = &ws.scratch;
+        mean.par_chunks_mut(CHUNK * bn)
+            .zip(variance.par_chunks_mut(CHUNK * bn))
+            .zip(unc.par_chunks_mut(CHUNK))
+            .enumerate()
+            .for_each(|(c, ((mean, variance), unc))| {
+                // This worker's scratch (shared only if the pool grew since the workspace was made).
+                let slot = rayon::current_thread_index().unwrap_or(0) % pool.len();
+                let mut guard = pool[slot].lock().unwrap_or_else(|e| e.into_inner());
+                let scratch = &mut *guard;
+                let start = c * CHUNK;
+                let rows = unc.len();
+                let inputs = &inputs[start * f..][..rows * f];
+                let maps = maps.map(|m| &m[start * patch..][..rows * patch]);
+                let mut rng = match mode {
+                    Uncertainty::Sampling { seed } => Some(ChaCha8Rng::seed_from_u64(chunk_seed(seed, c))),
+                    _ => None,
+                };
+                for t in 0..rows.div_ceil(TILE) {
+                    let lo = t * TILE;
+                    let len = TILE.min(rows - lo);
+                    let out = TileOut {
+                        mean: &mut mean[lo * bn..][..len * bn],
+                        variance: &mut variance[lo * bn..][..len * bn],
+                        uncertainty: &mut unc[lo..lo + len],
+                    };
+                    self.tile(
+                        &inputs[lo * f..][..len * f],
+                        maps.map(|m| &m[lo * patch..][..len * patch]),
+                        mode,
+                        rng.as_mut(),
+                        scratch,
+                        out,
+                    );
+                }
+            });
+        Prediction {
+            members: b,
+            state_dim: n,
+            mean: &ws.mean[..k * bn],
+            variance: &ws.variance[..k * bn],
+            uncertainty: &ws.uncertainty[..k],
+        }
+    }
+
+    /// One tile of up to [`TILE`] samples through every member, then the epilogue.
+    fn tile(
+        &self,
+        inputs: &[f32],
+        maps: Option<&[f32]>,
+        mode: Uncertainty,
+        rng: Option<&mut ChaCha8Rng>,
+        s: &mut Scratch,
+        out: TileOut<'_>,
+    ) {
+        let (f, b, n) = (self.history_dim, self.members, self.state_dim);
+        let len = out.uncertainty.len();
+        transpose_into(inputs, f, len, &mut s.input[..f]);
+        if let (Some(maps), Some(enc)) = (maps, &self.encoder) {
+            transpose_into(maps, enc.patch_len, len, &mut s.patch);
+        }
+        for m in 0..b {
+            if let Some(enc) = &self.encoder {
+                enc.conv1.run::<Vf, NR>(m, &s.patch, &mut s.conv1);
+                enc.conv2.run::<Vf, NR>(m, &s.conv1, &mut s.input[f..]);
+            }
+            let last = self.layers.len() - 1;
+            let (mut src, mut dst) = (&mut s.a, &mut s.b);
+            for (l, layer) in self.layers.iter().enumerate() {
+                let input: &[[Row; NR]] = if l == 0 { &s.input } else { src };
+                if l == last {
+                    layer.run::<Vf, NR>(m, input, &mut s.outs[m * 2 * n..][..2 * n]);
+                } else {
+                    layer.run::<Vf, NR>(m, input, dst);
+                    std::mem::swap(&mut src, &mut dst);
+                }
+            }
+        }
+        if let (Uncertainty::Sampling { .. }, Some(rng)) = (mode, rng) {
+            for v in &mut s.normals {
+                *v = StandardNormal.sample(rng);
+            }
+        }
+        self.epilogue(mode, s, out);
+    }
+
+    /// Bounds the log-variances, writes physical means and variances sample-major, computes the
+    /// uncertainty, vectorized across the tile.
+    fn epilogue(&self, mode: Uncertainty, s: &Scratch, out: TileOut<'_>) {
+        let (b, n) = (self.members, self.state_dim);
+        let len = out.uncertainty.len();
+        // Standardized means and bounded log-variances as lane vectors, [B·n] per lane group.
+        let mut mu = [Vf::splat(0.0); MAX_MEMBER_DIMS];
+        let mut lv = [Vf::splat(0.0); MAX_MEMBER_DIMS];
+        let mut eps = [Vf::splat(0.0); MAX_MEMBER_DIMS];
+        for r in 0..NR {
+            let lane0 = r * LANES;
+            if lane0 >= len {
+                break;
+            }
+            let lanes = LANES.min(len - lane0);
+            for m in 0..b {
+                for d in 0..n {
+                    let i = m * n + d;
+                    mu[i] = Vf::load(&s.outs[m * 2 * n + d][r].0);
+                    let raw = Vf::load(&s.outs[m * 2 * n + n + d][r].0);
+                    let (hi, lo) = (Vf::splat(self.max_logvar[d]), Vf::splat(self.min_logvar[d]));
+                    let upper = hi.sub(lanes::softplus(hi.sub(raw)));
+                    lv[i] = lo.add(lanes::softplus(upper.sub(lo)));
+                    let (sd, m0) = (self.target_std[d], self.target_mean[d]);
+                    let phys_mean = mu[i].mul(Vf::splat(sd)).add(Vf::splat(m0)).to_array();
+                    let phys_var = lanes::exp(lv[i]).mul(Vf::splat(sd * sd)).to_array();
+                    for l in 0..lanes {
+                        let o = (lane0 + l) * b * n + i;
+                        out.mean[o] = phys_mean[l];
+                        out.variance[o] = phys_var[l];
+                    }
+                }
+            }
+            let u = match mode {
+                Uncertainty::None => Vf::splat(0.0),
+                Uncertainty::Jrd => jrd_lanes::<Vf>(&mu[..b * n], &lv[..b * n], b, n),
+                Uncertainty::MixtureVariance => {
+                    mixture_variance_lanes::<Vf>(&mu[..b * n], &lv[..b * n], b, n)
+                }
+                Uncertainty::Sampling { .. } => {
+                    for (i, e) in eps.iter_mut().enumerate().take(b * n) {
+                        let mut a = [0.0; LANES];
+                        for (l, v) in a.iter_mut().enumerate() {
+                            *v = s.normals[(lane0 + l) * b * n + i];
+                        }
+                        *e = Vf::load(&a);
+                    }
+                    sampling_variance_lanes::<Vf>(&mu[..b * n], &lv[..b * n], &eps[..b * n], b, n)
+                }
+            }
+            .to_array();
+            out.uncertainty[lane0..lane0 + lanes].copy_from_slice(&u[..lanes]);
+        }
+    }
+}
+
+fn refs(v: &[autodiff::Tensor<f32>]) -> Vec<&[f32]> {
+    v.iter().map(|t| t.data()).collect()
+}
+
+/// Largest B·n the epilogue handles on the stack (e.g. 16 members × 4 state dims).
+const MAX_MEMBER_DIMS: usize = 64;
+
+struct TileOut<'a> {
+    mean: &'a mut [f32],
+    variance: &'a mut [f32],
+    uncertainty: &'a mut [f32],
+}
+
+/// Row-major `[len, width]` into feature-major tile rows (zeros past `len`).
+fn transpose_into(src: &[f32], width: usize, len: usize, dst: &mut [[Row; NR]]) {
+    for (j, row) in dst.iter_mut().enumerate().take(width) {
+        for (r, v) in row.iter_mut().enumerate() {
+            for (l, x) in v.0.iter_mut().enumerate() {
+                let s = r * LANES + l;
+                *x = if s < len { src[s * width + j] } else { 0.0 };
+            }
+        }
+    }
+}
+
+/// Seed of chunk `c`'s random stream for a call seeded `seed` (SplitMix64 of both).
+fn chunk_seed(seed: u64, c: usize) -> u64 {
+    let mut z = seed ^ (c as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::tests::test_model;
+    use crate::{ForwardInput, PennConfig, uncertainty};
+    use autodiff::{Graph, Tensor, bounded_log_variance};
+    use rand::RngExt;
+
+    fn random_inputs(k: usize, width: usize, seed: u64) -> Vec<f32> {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        (0..k * width).map(|_| rng.random_range(-3.0..3.0)).collect()
+    }
+
+    /// Per-member physical mean and variance from the f64 autodiff graph, `[K][B][n]`, plus the
+    /// standardized means and bounded log-variances.
+    fn reference(
+        model: &Penn,
+        inputs: &[f32],
+        maps: Option<&[f32]>,
+    ) -> (Vec<f64>, Vec<f64>, Vec<f32>, Vec<f32>) {
+        let c = model.config();
+        let (b, n, f) = (c.members, c.state_dim, c.history_dim());
+        let k = inputs.len() / f;
+        let mut std_in = inputs.to_vec();
+        for row in std_in.chunks_exact_mut(f) {
+            model.normalizer().standardize_input(row, f);
+        }
+        let mut g = Graph::<f64>::untracked();
+        let pv = model.param_vars(&mut g, false);
+        let x = g.constant(Tensor::from_vec(
+            &[k, f],
+            std_in.iter().map(|&v| v as f64).collect(),
+        ));
+        let maps = maps.map(|m| {
+            let side = c.map_encoder.as_ref().unwrap().patch_cells;
+            g.constant(Tensor::from_vec(
+                &[k, 1, side, side],
+                m.iter().map(|&v| v as f64).collect(),
+            ))
+        });
+        let (mean, raw) = model.forward(&mut g, &pv, &ForwardInput::Shared { inputs: x, maps });
+        let (hi, lo) = model.logvar_bounds();
+        let norm = model.normalizer();
+        let (mut pm, mut pv_, mut sm, mut sl) = (
+            vec![0.0; k * b * n],
+            vec![0.0; k * b * n],
+            vec![0.0; k * b * n],
+            vec![0.0; k * b * n],
+        );
+        for s in 0..k {
+            for m in 0..b {
+                for d in 0..n {
+                    let gi = (m * k + s) * n + d;
+                    let o = (s * b + m) * n + d;
+                    let mu = g.value(mean).data()[gi];
+                    let lv = bounded_log_variance(
+                        g.value(raw).data()[gi],
+                        hi.data()[d] as f64,
+                        lo.data()[d] as f64,
+                    );
+                    pm[o] = mu * norm.target_std[d] + norm.target_mean[d];
+                    pv_[o] = lv.exp() * norm.target_std[d].powi(2);
+                    sm[o] = mu as f32;
+                    sl[o] = lv as f32;
+                }
+            }
+        }
+        (pm, pv_, sm, sl)
+    }
+
+    fn assert_close(fast: &[f32], reference: &[f64], what: &str) {
+        let scale = reference.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        for (i, (&a, &b)) in fast.iter().zip(reference).enumerate() {
+            assert!(
+                (a as f64 - b).abs() <= 2e-5 * scale + 1e-4 * b.abs(),
+                "{what}[{i}]: fast {a} vs f64 {b}"
+            );
+        }
+    }
+
+    #[test]
+    fn fast_inference_equals_the_f64_graph_forward() {
+        let model = test_model(PennConfig::paper(), 11);
+        let engine = InferenceEngine::new(&model);
+        // Several chunks, a partial chunk and a partial tile.
+        let k = 2 * CHUNK + TILE + 7;
+        let inputs = random_inputs(k, 20, 12);
+        let mut ws = engine.workspace(k);
+        let p = engine.predict(&inputs, None, Uncertainty::Jrd, &mut ws);
+        let (mean, var, sm, sl) = reference(&model, &inputs, None);
+        assert_close(p.mean, &mean, "mean");
+        assert_close(p.variance, &var, "variance");
+        for s in 0..k {
+            let jrd = uncertainty::jrd(&sm[s * 15..][..15], &sl[s * 15..][..15], 5, 3);
+            assert!(
+                (p.uncertainty[s] as f64 - jrd).abs() < 1e-4 * jrd.abs().max(1.0),
+                "JRD of sample {s}: {} vs {jrd}",
+                p.uncertainty[s]
+            );
+        }
+    }
+
+    #[test]
+    fn fast_inference_with_map_encoder_equals_the_f64_graph_forward() {
+        let mut config = PennConfig::paper_with_map();
+        config.map_encoder.as_mut().unwrap().patch_cells = 12;
+        let model = test_model(config, 13);
+        let engine = InferenceEngine::new(&model);
+        let k = TILE + 5;
+        let inputs = random_inputs(k, 20, 14);
+        let maps = random_inputs(k, 144, 15);
+        let mut ws = engine.workspace(k);
+        let p = engine.predict(&inputs, Some(&maps), Uncertainty::MixtureVariance, &mut ws);
+        let (mean, var, sm, sl) = reference(&model, &inputs, Some(&maps));
+        assert_close(p.mean, &mean, "mean");
+        assert_close(p.variance, &var, "variance");
+        for s in 0..k {
+            let mv = uncertainty::mixture_variance(&sm[s * 15..][..15], &sl[s * 15..][..15], 5, 3);
+            assert!((p.uncertainty[s] as f64 - mv).abs() < 1e-4 * mv.max(1.0));
+        }
+    }
+
+    #[test]
+    fn sampling_matches_the_scalar_formula_with_the_same_draws() {
+        let model = test_model(PennConfig::paper(), 16);
+        let engine = InferenceEngine::new(&model);
+        let k = TILE;
+        let inputs = random_inputs(k, 20, 17);
+        let mut ws = engine.workspace(k);
+        let seed = 99;
+        let p = engine.predict(&inputs, None, Uncertainty::Sampling { seed }, &mut ws);
+        // The draws of chunk 0, tile 0, in sample-major order.
+        let mut rng = ChaCha8Rng::seed_from_u64(chunk_seed(seed, 0));
+        let normals: Vec<f32> = (0..TILE * 15).map(|_| StandardNormal.sample(&mut rng)).collect();
+        let (_, _, sm, sl) = reference(&model, &inputs, None);
+        for s in 0..k {
+            let us = uncertainty::uncertainty_sampling(
+                &sm[s * 15..][..15],
+                &sl[s * 15..][..15],
+                &normals[s * 15..][..15],
+                5,
+                3,
+            );
+            assert!(
+                (p.uncertainty[s] as f64 - us).abs() < 1e-4 * us.max(1.0),
+                "sample {s}: {} vs {us}",
+                p.uncertainty[s]
+            );
+        }
+    }
+
+    #[test]
+    fn results_are_bit_identical_with_one_or_two_threads() {
+        let model = test_model(PennConfig::paper(), 18);
+        let engine = InferenceEngine::new(&model);
+        let k = 3 * CHUNK + 11;
+        let inputs = random_inputs(k, 20, 19);
+        let run = |threads: usize, mode: Uncertainty| {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap();
+            pool.install(|| {
+                let mut ws = engine.workspace(k);
+                let p = engine.predict(&inputs, None, mode, &mut ws);
+                (p.mean.to_vec(), p.variance.to_vec(), p.uncertainty.to_vec())
+            })
+        };
+        for mode in [
+            Uncertainty::Jrd,
+            Uncertainty::Sampling { seed: 5 },
+            Uncertainty::MixtureVariance,
+        ] {
+            let (a, b) = (run(1, mode), run(2, mode));
+            assert!(a == b, "{mode:?} differs between 1 and 2 threads");
+        }
+    }
+
+    #[test]
+    fn inputs_differing_only_in_the_newest_action_are_predicted_like_any_others() {
+        // The first rollout step: K copies of one history, newest action varied.
+        let model = test_model(PennConfig::paper(), 20);
+        let engine = InferenceEngine::new(&model);
+        let base = random_inputs(1, 20, 21);
+        let k = 100;
+        let mut inputs = Vec::new();
+        for s in 0..k {
+            let mut row = base.clone();
+            row[18] = -2.0 + 0.04 * s as f32;
+            row[19] = 0.1 * s as f32;
+            inputs.extend(row);
+        }
+        let mut ws = engine.workspace(k);
+        let p = engine.predict(&inputs, None, Uncertainty::None, &mut ws);
+        let (mean, _, _, _) = reference(&model, &inputs, None);
+        assert_close(p.mean, &mean, "mean");
+        assert!(p.uncertainty.iter().all(|&u| u == 0.0));
+    }
+}

@@ -1,0 +1,346 @@
+//! Epistemic and total uncertainty of the ensemble's prediction for one input, computed in the
+//! **standardized output space** (ẋ divided by the training-split standard deviation per
+//! component), so that the components are comparable and the weights w_D, w₁, ξ of the paper do
+//! not depend on units.
+//!
+//! Each member b predicts a diagonal Gaussian N(μ_b, diag v_b) with v_b = e^{lv_b}.
+//!
+//! * [`jrd`] — the closed-form Jensen-Rényi divergence of order α = 2 of the uniform mixture,
+//!   eq. (8)–(9) (Wang et al. 2009):
+//!   `D = −ln[(1/B²) Σ_{i,j} 𝔇(E_i, E_j)] + (1/B) Σ_i ln 𝔇(E_i, E_i)`,
+//!   `𝔇(E_i, E_j) = |Φ|^{−½} exp(−½ Δᵀ Φ⁻¹ Δ)`, Φ = Σ_i + Σ_j, Δ = μ_i − μ_j (the paper's
+//!   "μ_i − μ_i" is a typo). The (2π)^{−d/2} factors of the Gaussian overlap integrals cancel
+//!   between the two terms and are dropped; the sum is evaluated in log space (log-sum-exp).
+//!   D = 0 when all members agree. It is ≥ 0 whenever the members share their covariance
+//!   (Cauchy–Schwarz); with very different variances it can become slightly negative, because
+//!   Rényi entropies of order α > 1 are not concave (see the tests for an example).
+//! * [`uncertainty_sampling`] — eq. (5): one draw x̃_b ~ N(μ_b, Σ_b) per member, the unbiased
+//!   variance of the B draws per component, summed over components. It mixes aleatoric noise
+//!   (the Σ_b) with disagreement (the spread of the μ_b), which is why the paper prefers JRD for
+//!   exploration and uses sampling for risk-averse deployment.
+//! * [`mixture_variance`] — the variance of the uniform mixture eq. (3), summed over components:
+//!   `(1/B) Σ_b v_b + (1/B) Σ_b (μ_b − μ̄)²`, a deterministic alternative to sampling (whose
+//!   expectation is `(1/B) Σ v_b + (1/(B−1)) Σ (μ_b − μ̄)²`).
+//!
+//! The `*_lanes` versions evaluate the same formulas for 16 samples at once inside the inference
+//! epilogue; the scalar versions (in f64) are the reference.
+
+use crate::infer::lanes::{self, Lanes};
+
+/// Closed-form α = 2 Jensen-Rényi divergence of B diagonal Gaussians with means `mean` and
+/// log-variances `logvar`, both `[B][n]` row-major. See the module docs.
+///
+/// ```
+/// // Two members that agree: D = 0. Moving them apart raises D.
+/// let same = penn::uncertainty::jrd(&[0.0, 1.0, 0.0, 1.0], &[0.0; 4], 2, 2);
+/// let apart = penn::uncertainty::jrd(&[0.0, 1.0, 3.0, 1.0], &[0.0; 4], 2, 2);
+/// assert!(same.abs() < 1e-12 && apart > 0.5);
+/// ```
+pub fn jrd(mean: &[f32], logvar: &[f32], members: usize, n: usize) -> f64 {
+    let log_overlap = |i: usize, j: usize| -> f64 {
+        (0..n)
+            .map(|d| {
+                let phi = (logvar[i * n + d] as f64).exp() + (logvar[j * n + d] as f64).exp();
+                let delta = mean[i * n + d] as f64 - mean[j * n + d] as f64;
+                -0.5 * (phi.ln() + delta * delta / phi)
+            })
+            .sum()
+    };
+    let terms: Vec<f64> = (0..members)
+        .flat_map(|i| (0..members).map(move |j| (i, j)))
+        .map(|(i, j)| log_overlap(i, j))
+        .collect();
+    let max = terms.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+    let lse = max + terms.iter().map(|t| (t - max).exp()).sum::<f64>().ln();
+    let b = members as f64;
+    let self_terms: f64 = (0..members).map(|i| log_overlap(i, i)).sum::<f64>() / b;
+    -(lse - (b * b).ln()) + self_terms
+}
+
+/// Uncertainty sampling, eq. (5), given one standard-normal draw per member and component
+/// (`normals` `[B][n]`): x̃ = μ + √v·ε, unbiased variance over members, summed over components.
+pub fn uncertainty_sampling(mean: &[f32], logvar: &[f32], normals: &[f32], members: usize, n: usize) -> f64 {
+    if members < 2 {
+        return 0.0;
+    }
+    (0..n)
+        .map(|d| {
+            let x: Vec<f64> = (0..members)
+                .map(|b| {
+                    mean[b * n + d] as f64
+                        + (0.5 * logvar[b * n + d] as f64).exp() * normals[b * n + d] as f64
+                })
+                .collect();
+            let m = x.iter().sum::<f64>() / members as f64;
+            x.iter().map(|v| (v - m).powi(2)).sum::<f64>() / (members - 1) as f64
+        })
+        .sum()
+}
+
+/// Variance of the uniform mixture, summed over components (see the module docs).
+pub fn mixture_variance(mean: &[f32], logvar: &[f32], members: usize, n: usize) -> f64 {
+    let b = members as f64;
+    (0..n)
+        .map(|d| {
+            let mu: f64 = (0..members).map(|m| mean[m * n + d] as f64).sum::<f64>() / b;
+            (0..members)
+                .map(|m| (logvar[m * n + d] as f64).exp() + (mean[m * n + d] as f64 - mu).powi(2))
+                .sum::<f64>()
+                / b
+        })
+        .sum()
+}
+
+/// [`jrd`] for 16 samples at once; `mu`, `lv` hold one lane vector per (member, component).
+///
+/// Uses that the largest overlap term is on the diagonal (𝔇_ij ≤ √(𝔇_ii 𝔇_jj) by
+/// Cauchy–Schwarz), so the log-sum-exp needs no separate pass for its maximum.
+#[inline]
+pub(crate) fn jrd_lanes<V: Lanes>(mu: &[V], lv: &[V], members: usize, n: usize) -> V {
+    let half = V::splat(-0.5);
+    let ln2 = V::splat(std::f32::consts::LN_2);
+    let mut var = [V::splat(0.0); 64];
+    for (v, &l) in var.iter_mut().zip(lv) {
+        *v = lanes::exp(l);
+    }
+    // ln 𝔇_ii = −½ Σ_d ln(2 v_id).
+    let mut diag = [V::splat(0.0); 16];
+    let mut max = V::splat(f32::NEG_INFINITY);
+    let mut self_sum = V::splat(0.0);
+    for i in 0..members {
+        let mut a = V::splat(0.0);
+        for d in 0..n {
+            a = a.add(ln2.add(lv[i * n + d]));
+        }
+        diag[i] = a.mul(half);
+        max = max.max(diag[i]);
+        self_sum = self_sum.add(diag[i]);
+    }
+    let mut sum = V::splat(0.0);
+    for i in 0..members {
+        sum = sum.add(lanes::exp(diag[i].sub(max)));
+        for j in i + 1..members {
+            let mut a = V::splat(0.0);
+            for d in 0..n {
+                let phi = var[i * n + d].add(var[j * n + d]);
+                let delta = mu[i * n + d].sub(mu[j * n + d]);
+                a = a.add(lanes::ln(phi)).add(delta.mul(delta).div(phi));
+            }
+            // Off-diagonal terms appear twice (i, j) and (j, i).
+            sum = sum.add(V::splat(2.0).mul(lanes::exp(a.mul(half).sub(max))));
+        }
+    }
+    let b = members as f32;
+    let lse = max.add(lanes::ln(sum));
+    V::splat((b * b).ln())
+        .sub(lse)
+        .add(self_sum.mul(V::splat(1.0 / b)))
+}
+
+/// [`uncertainty_sampling`] for 16 samples at once.
+#[inline]
+pub(crate) fn sampling_variance_lanes<V: Lanes>(
+    mu: &[V],
+    lv: &[V],
+    eps: &[V],
+    members: usize,
+    n: usize,
+) -> V {
+    if members < 2 {
+        return V::splat(0.0);
+    }
+    let mut total = V::splat(0.0);
+    for d in 0..n {
+        let mut x = [V::splat(0.0); 16];
+        let mut mean = V::splat(0.0);
+        for (m, xm) in x.iter_mut().enumerate().take(members) {
+            let i = m * n + d;
+            *xm = mu[i].add(lanes::exp(lv[i].mul(V::splat(0.5))).mul(eps[i]));
+            mean = mean.add(*xm);
+        }
+        mean = mean.mul(V::splat(1.0 / members as f32));
+        for xm in &x[..members] {
+            let e = xm.sub(mean);
+            total = total.mul_add(e, e.mul(V::splat(1.0 / (members - 1) as f32)));
+        }
+    }
+    total
+}
+
+/// [`mixture_variance`] for 16 samples at once.
+#[inline]
+pub(crate) fn mixture_variance_lanes<V: Lanes>(mu: &[V], lv: &[V], members: usize, n: usize) -> V {
+    let inv_b = V::splat(1.0 / members as f32);
+    let mut total = V::splat(0.0);
+    for d in 0..n {
+        let mut mean = V::splat(0.0);
+        for m in 0..members {
+            mean = mean.add(mu[m * n + d]);
+        }
+        mean = mean.mul(inv_b);
+        for m in 0..members {
+            let i = m * n + d;
+            let e = mu[i].sub(mean);
+            total = total.add(lanes::exp(lv[i]).mul_add(e, e).mul(inv_b));
+        }
+    }
+    total
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{RngExt, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
+    use rand_distr::{Distribution, StandardNormal};
+
+    fn random_ensemble(rng: &mut ChaCha8Rng, b: usize, n: usize, shared_var: bool) -> (Vec<f32>, Vec<f32>) {
+        let mean: Vec<f32> = (0..b * n).map(|_| rng.random_range(-2.0..2.0)).collect();
+        let lv: Vec<f32> = if shared_var {
+            let per_dim: Vec<f32> = (0..n).map(|_| rng.random_range(-2.0..1.0)).collect();
+            (0..b * n).map(|i| per_dim[i % n]).collect()
+        } else {
+            (0..b * n).map(|_| rng.random_range(-2.0..1.0)).collect()
+        };
+        (mean, lv)
+    }
+
+    #[test]
+    fn jrd_is_zero_for_identical_members() {
+        let mut rng = ChaCha8Rng::seed_from_u64(1);
+        for _ in 0..100 {
+            let (m, lv) = random_ensemble(&mut rng, 1, 3, false);
+            let mean: Vec<f32> = m.iter().cycle().take(15).copied().collect();
+            let logvar: Vec<f32> = lv.iter().cycle().take(15).copied().collect();
+            assert!(jrd(&mean, &logvar, 5, 3).abs() < 1e-12);
+        }
+    }
+
+    #[test]
+    fn jrd_is_never_negative_for_members_sharing_a_covariance() {
+        let mut rng = ChaCha8Rng::seed_from_u64(2);
+        for _ in 0..2000 {
+            let (m, lv) = random_ensemble(&mut rng, 5, 3, true);
+            assert!(jrd(&m, &lv, 5, 3) >= -1e-12);
+        }
+    }
+
+    #[test]
+    fn jrd_of_order_two_can_be_negative_for_very_different_variances() {
+        // Same mean, σ = 0.01 vs σ = 1 (1-D): H₂ of the mixture exceeds the mean of the members'
+        // H₂ by ≈ 0.95 nats, so D ≈ −0.95. Documented, not a bug: Rényi entropies of order > 1
+        // are not concave.
+        let d = jrd(&[0.0, 0.0], &[2.0 * 0.01f32.ln(), 0.0], 2, 1);
+        assert!((d + 0.95).abs() < 0.01, "{d}");
+    }
+
+    #[test]
+    fn jrd_is_invariant_to_member_order() {
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        let (m, lv) = random_ensemble(&mut rng, 5, 3, false);
+        let d = jrd(&m, &lv, 5, 3);
+        let perm = [3, 0, 4, 1, 2];
+        let pm: Vec<f32> = perm.iter().flat_map(|&b| m[b * 3..][..3].to_vec()).collect();
+        let pl: Vec<f32> = perm.iter().flat_map(|&b| lv[b * 3..][..3].to_vec()).collect();
+        assert!((jrd(&pm, &pl, 5, 3) - d).abs() < 1e-12);
+    }
+
+    /// Monte-Carlo estimate of H₂(mixture) − mean H₂(member), with H₂(p) = −ln E_p[p(x)], and its
+    /// standard error by the delta method.
+    fn jrd_monte_carlo(
+        mean: &[f32],
+        lv: &[f32],
+        b: usize,
+        n: usize,
+        draws: usize,
+        rng: &mut ChaCha8Rng,
+    ) -> (f64, f64) {
+        let density = |i: usize, x: &[f64]| -> f64 {
+            (0..n)
+                .map(|d| {
+                    let v = (lv[i * n + d] as f64).exp();
+                    let e = x[d] - mean[i * n + d] as f64;
+                    (-0.5 * e * e / v).exp() / (2.0 * std::f64::consts::PI * v).sqrt()
+                })
+                .product()
+        };
+        let draw = |i: usize, rng: &mut ChaCha8Rng| -> Vec<f64> {
+            (0..n)
+                .map(|d| {
+                    let z: f64 = StandardNormal.sample(rng);
+                    mean[i * n + d] as f64 + (0.5 * lv[i * n + d] as f64).exp() * z
+                })
+                .collect()
+        };
+        // E[X] and Var[X] of the estimator's mean.
+        let stats = |xs: &[f64]| {
+            let m = xs.iter().sum::<f64>() / xs.len() as f64;
+            let v = xs.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (xs.len() - 1) as f64;
+            (m, v / xs.len() as f64)
+        };
+        let mix: Vec<f64> = (0..draws)
+            .map(|_| {
+                let i = rng.random_range(0..b);
+                let x = draw(i, rng);
+                (0..b).map(|j| density(j, &x)).sum::<f64>() / b as f64
+            })
+            .collect();
+        let (mm, mv) = stats(&mix);
+        let mut estimate = -mm.ln();
+        let mut var = mv / (mm * mm);
+        for i in 0..b {
+            let own: Vec<f64> = (0..draws).map(|_| density(i, &draw(i, rng))).collect();
+            let (m, v) = stats(&own);
+            estimate += m.ln() / b as f64;
+            var += v / (m * m) / (b * b) as f64;
+        }
+        (estimate, var.sqrt())
+    }
+
+    #[test]
+    fn jrd_matches_a_monte_carlo_estimate_within_three_standard_errors() {
+        let mut rng = ChaCha8Rng::seed_from_u64(4);
+        for case in 0..4 {
+            let (m, lv) = random_ensemble(&mut rng, 5, 3, case % 2 == 0);
+            let closed = jrd(&m, &lv, 5, 3);
+            let (mc, se) = jrd_monte_carlo(&m, &lv, 5, 3, 200_000, &mut rng);
+            assert!(
+                (closed - mc).abs() < 3.0 * se,
+                "case {case}: closed {closed}, MC {mc} ± {se}"
+            );
+        }
+    }
+
+    #[test]
+    fn sampling_averages_to_its_expectation() {
+        // E[s²] = (1/B) Σ v_b + (1/(B−1)) Σ (μ_b − μ̄)², per dimension.
+        let mut rng = ChaCha8Rng::seed_from_u64(5);
+        let (m, lv) = random_ensemble(&mut rng, 5, 3, false);
+        let draws = 100_000;
+        let samples: Vec<f64> = (0..draws)
+            .map(|_| {
+                let eps: Vec<f32> = (0..15).map(|_| StandardNormal.sample(&mut rng)).collect();
+                uncertainty_sampling(&m, &lv, &eps, 5, 3)
+            })
+            .collect();
+        let mean = samples.iter().sum::<f64>() / draws as f64;
+        let sd = (samples.iter().map(|s| (s - mean).powi(2)).sum::<f64>() / (draws - 1) as f64).sqrt();
+        let expected: f64 = (0..3)
+            .map(|d| {
+                let mu = (0..5).map(|b| m[b * 3 + d] as f64).sum::<f64>() / 5.0;
+                (0..5).map(|b| (lv[b * 3 + d] as f64).exp()).sum::<f64>() / 5.0
+                    + (0..5).map(|b| (m[b * 3 + d] as f64 - mu).powi(2)).sum::<f64>() / 4.0
+            })
+            .sum();
+        assert!(
+            (mean - expected).abs() < 3.0 * sd / (draws as f64).sqrt(),
+            "{mean} vs {expected}"
+        );
+    }
+
+    #[test]
+    fn mixture_variance_of_identical_members_is_their_variance() {
+        let mv = mixture_variance(&[1.0, 2.0, 1.0, 2.0], &[0.0, 1.0, 0.0, 1.0], 2, 2);
+        assert!((mv - (1.0 + 1f64.exp())).abs() < 1e-12);
+    }
+}

@@ -2,3 +2,4 @@
 
 mod autodiff;
 mod penn;
+mod vehicle_sim;

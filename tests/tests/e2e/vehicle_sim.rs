@@ -1,0 +1,595 @@
+//! The simulator against physics: statics, steady-state cornering, braking, ride frequencies,
+//! energy, grade holding, tilt-table rollover, convergence over a bump, acceleration and top
+//! speed, gear shifts, the robot's speed loop, determinism and parameter validation.
+
+use std::sync::Arc;
+use vehicle_sim::dynamics::{ContactPlane, mechanical_energy};
+use vehicle_sim::integrate::physics_step;
+use vehicle_sim::math::Vec3;
+use vehicle_sim::params::{SuspensionKind, TireModel};
+use vehicle_sim::sim::control_step;
+use vehicle_sim::terrain::{Bump, HeightGrid, Layer, Terrain};
+use vehicle_sim::tire::{cornering_stiffness, locked_wheel_friction};
+use vehicle_sim::world::{FieldConfig, World};
+use vehicle_sim::*;
+
+const G: f64 = 9.81;
+
+fn flat_world(mu: f64) -> World {
+    let mut w = FieldConfig {
+        size: 4000.0,
+        map_cell: 50.0,
+        ..FieldConfig::default()
+    }
+    .build();
+    w.terrain = Terrain::flat(mu);
+    w
+}
+
+fn world_with(terrain: Terrain) -> World {
+    let mut w = flat_world(0.7);
+    w.terrain = terrain;
+    w
+}
+
+fn settle(model: &VehicleModel, world: &World, state: &mut VehicleState, seconds: f64, brake: f64) {
+    let n = (seconds / 0.01) as usize;
+    for _ in 0..n {
+        control_step(
+            model,
+            world,
+            &SimConfig::default(),
+            state,
+            Action::SteerPedals {
+                steer: 0.0,
+                throttle: 0.0,
+                brake,
+            },
+        );
+    }
+}
+
+#[test]
+fn static_load_split_equals_m_g_b_over_l() {
+    for params in [
+        VehicleParams::defender110(),
+        VehicleParams::autorally(),
+        VehicleParams::commonroad(2).unwrap(),
+    ] {
+        let model = VehicleModel::new(params.clone()).unwrap();
+        let world = flat_world(0.7);
+        let mut s = VehicleState::at_rest(&model, 0.0, 0.0, 0.0, 0.0, 0.0);
+        // Start 1 cm high so the vehicle really has to settle onto its tyres.
+        s.x.position.z += 0.01;
+        settle(&model, &world, &mut s, 4.0, 0.0);
+        let d = physics_step(&model, &world.terrain, &SimConfig::default(), &mut s);
+        let (a, _) = params.total_cg();
+        let l = params.geometry.wheelbase;
+        let expected_front = model.total_mass() * G * (l - a) / l;
+        let front = d.wheel_load[0] + d.wheel_load[1];
+        assert!(
+            (front / expected_front - 1.0).abs() < 0.01,
+            "{}: front axle {front} N vs m g b/L {expected_front} N",
+            params.name
+        );
+        let total: f64 = d.wheel_load.iter().sum();
+        assert!((total / (model.total_mass() * G) - 1.0).abs() < 0.005);
+    }
+}
+
+/// Steady-state yaw rate at constant road-wheel angle δ and speed v.
+fn steady_yaw_rate(model: &VehicleModel, world: &World, delta: f64, v: f64) -> f64 {
+    let mut s = VehicleState::at_rest(model, 0.0, 0.0, 0.0, 0.0, v);
+    let steer = delta * model.params.steering.ratio;
+    let mut r_sum = 0.0;
+    let n = 1500;
+    for k in 0..n {
+        control_step(
+            model,
+            world,
+            &SimConfig::default(),
+            &mut s,
+            Action::SteerSpeed { steer, speed: v },
+        );
+        if k >= n - 300 {
+            r_sum += s.x.angular_velocity.z;
+        }
+    }
+    r_sum / 300.0
+}
+
+#[test]
+fn steady_state_cornering_matches_linear_single_track_theory() {
+    // A front-heavy Defender (CG at 35 % of the wheelbase, 65 % front load): with the tyres'
+    // degressive cornering stiffness the front axle's stiffness per load is clearly lower, so the
+    // understeer gradient is large against second-order effects (lateral load transfer, combined
+    // slip), which are minimized by small lateral accelerations and no drag.
+    let mut params = VehicleParams::defender110();
+    params.geometry.sprung_cg_to_front = 0.3 * params.geometry.wheelbase;
+    params.aero.drag_area = 0.0;
+    params.tire.rolling_resistance = 0.0;
+    let TireModel::MagicFormula(mf) = params.tire.model.clone() else {
+        unreachable!()
+    };
+    let model = VehicleModel::new(params.clone()).unwrap();
+    let world = flat_world(0.7);
+    let loads = model.static_wheel_loads();
+    let (a, _) = params.total_cg();
+    let l = params.geometry.wheelbase;
+    let b = l - a;
+    let m = model.total_mass();
+    // Axle cornering stiffnesses of the same tyre model at the static loads.
+    let cf = 2.0 * cornering_stiffness(&mf, loads[0]);
+    let cr = 2.0 * cornering_stiffness(&mf, loads[2]);
+    let k_theory = m / l * (b / cf - a / cr);
+    // δ = L/R + K a_y: least-squares slope over three steady states at 12 m/s.
+    let v = 12.0;
+    let pts: Vec<(f64, f64)> = [0.004, 0.008, 0.012]
+        .iter()
+        .map(|&delta| {
+            let r = steady_yaw_rate(&model, &world, delta, v);
+            (v * r, delta - l * r / v)
+        })
+        .collect();
+    let n = pts.len() as f64;
+    let (mx, my) = (
+        pts.iter().map(|p| p.0).sum::<f64>() / n,
+        pts.iter().map(|p| p.1).sum::<f64>() / n,
+    );
+    let k_sim = pts.iter().map(|p| (p.0 - mx) * (p.1 - my)).sum::<f64>()
+        / pts.iter().map(|p| (p.0 - mx).powi(2)).sum::<f64>();
+    assert!(
+        k_theory > 1e-3,
+        "the test vehicle understeers clearly ({k_theory:.5})"
+    );
+    assert!(
+        (k_sim / k_theory - 1.0).abs() < 0.05,
+        "understeer gradient {k_sim:.5} vs theory {k_theory:.5} rad/(m/s²)"
+    );
+}
+
+#[test]
+fn locked_wheel_stopping_distance_is_v_squared_over_two_mu_g() {
+    let mut params = VehicleParams::defender110();
+    params.aero.drag_area = 0.0;
+    let TireModel::MagicFormula(mf) = params.tire.model.clone() else {
+        unreachable!()
+    };
+    let model = VehicleModel::new(params).unwrap();
+    let world = flat_world(0.7);
+    let mut s = VehicleState::at_rest(&model, 0.0, 0.0, 0.0, 0.0, 20.0);
+    let mut lock: Option<(f64, f64)> = None;
+    for _ in 0..1000 {
+        control_step(
+            &model,
+            &world,
+            &SimConfig::default(),
+            &mut s,
+            Action::SteerPedals {
+                steer: 0.0,
+                throttle: 0.0,
+                brake: 1.0,
+            },
+        );
+        if lock.is_none() && s.d.brake_held.iter().all(|&h| h) {
+            lock = Some((s.x.position.x, s.x.velocity.x));
+        }
+        if s.x.velocity.x < 0.01 {
+            break;
+        }
+    }
+    let (x_lock, v_lock) = lock.expect("all four wheels lock under full brakes");
+    let mu = locked_wheel_friction(&mf, model.static_wheel_loads()[0], 0.7);
+    let expected = v_lock * v_lock / (2.0 * mu * G);
+    let distance = s.x.position.x - x_lock;
+    assert!(
+        (distance / expected - 1.0).abs() < 0.05,
+        "stopped in {distance:.2} m after locking at {v_lock:.2} m/s; v²/(2μg) = {expected:.2} m (μ = {mu:.3})"
+    );
+}
+
+/// Frequency [Hz] of a signal from its zero crossings (linear interpolation).
+fn crossing_frequency(signal: &[f64], dt: f64) -> f64 {
+    let mean = signal.iter().sum::<f64>() / signal.len() as f64;
+    let mut crossings = Vec::new();
+    for i in 1..signal.len() {
+        let (a, b) = (signal[i - 1] - mean, signal[i] - mean);
+        if a <= 0.0 && b > 0.0 {
+            crossings.push((i as f64 - 1.0 + a / (a - b)) * dt);
+        }
+    }
+    (crossings.len() - 1) as f64 / (crossings[crossings.len() - 1] - crossings[0])
+}
+
+#[test]
+fn quarter_car_heave_and_wheel_hop_frequencies() {
+    // A symmetric Defender (CG midway, equal axles, pitch inertia m_s·a·b) so heave and pitch
+    // decouple and each axle is an exact two-mass quarter car; no damping anywhere.
+    let mut p = VehicleParams::defender110();
+    let l = p.geometry.wheelbase;
+    p.geometry.sprung_cg_to_front = 0.5 * l;
+    p.mass.unsprung_rear = p.mass.unsprung_front;
+    p.suspension.spring_rear = p.suspension.spring_front;
+    p.suspension.damper_front = 0.0;
+    p.suspension.damper_rear = 0.0;
+    p.tire.vertical_damping = 0.0;
+    p.mass.sprung_inertia[1] = p.mass.sprung * 0.25 * l * l;
+    assert_eq!(p.suspension.kind, SuspensionKind::BeamAxle);
+    let model = VehicleModel::new(p.clone()).unwrap();
+    let world = flat_world(0.7);
+    // Per axle: M = diag(m_s/2, m_u), K = [[2k, −2k], [−2k, 2k + 2k_t]].
+    let (ms, mu, k, kt) = (
+        0.5 * p.mass.sprung,
+        p.mass.unsprung_front,
+        2.0 * p.suspension.spring_front,
+        2.0 * p.tire.vertical_stiffness,
+    );
+    let (a11, a12, a22) = (k / ms, -k / (ms * mu).sqrt(), (k + kt) / mu);
+    let tr = a11 + a22;
+    let det = a11 * a22 - a12 * a12;
+    let disc = (tr * tr / 4.0 - det).sqrt();
+    let (w1, w2) = ((tr / 2.0 - disc).sqrt(), (tr / 2.0 + disc).sqrt());
+    for (mode, omega) in [(0, w1), (1, w2)] {
+        // Mode shape (sprung, unsprung) from (K − ω² M) u = 0: u_u = (k − ω² m_s)/k · u_s.
+        let us = 1.0;
+        let uu = (k - omega * omega * ms) / k * us;
+        let scale = 0.003 / us.abs().max(uu.abs());
+        let mut s = VehicleState::at_rest(&model, 0.0, 0.0, 0.0, 0.0, 0.0);
+        s.x.position.z += scale * us;
+        // The axle coordinates are relative to the body.
+        s.x.suspension[0] = scale * (uu - us);
+        s.x.suspension[2] = scale * (uu - us);
+        let dt = p.step;
+        let mut trace = Vec::new();
+        for _ in 0..3000 {
+            physics_step(&model, &world.terrain, &SimConfig::default(), &mut s);
+            trace.push(if mode == 0 {
+                s.x.position.z
+            } else {
+                s.x.position.z + s.x.suspension[0]
+            });
+        }
+        let f = crossing_frequency(&trace, dt);
+        let expected = omega / std::f64::consts::TAU;
+        assert!(
+            (f / expected - 1.0).abs() < 0.03,
+            "mode {mode}: {f:.3} Hz vs {expected:.3} Hz"
+        );
+    }
+}
+
+#[test]
+fn energy_is_conserved_without_dissipation() {
+    let mut p = VehicleParams::defender110();
+    p.suspension.damper_front = 0.0;
+    p.suspension.damper_rear = 0.0;
+    p.tire.vertical_damping = 0.0;
+    p.tire.rolling_resistance = 0.0;
+    p.aero.drag_area = 0.0;
+    let model = VehicleModel::new(p).unwrap();
+    // Frictionless ground: no tyre forces in the road plane, so nothing dissipates.
+    let world = flat_world(0.0);
+    let mut s = VehicleState::at_rest(&model, 0.0, 0.0, 0.0, 0.0, 0.0);
+    let rest = mechanical_energy(&model, &flat_contacts(), G, &s.x);
+    s.x.velocity = Vec3::new(3.0, 0.4, 0.05);
+    s.x.angular_velocity = Vec3::new(0.25, 0.15, 0.4);
+    s.x.suspension = [0.01, 0.01, -0.008, -0.012];
+    s.x.suspension_rate = [0.05, -0.1, 0.03, 0.08];
+    let e0 = mechanical_energy(&model, &flat_contacts(), G, &s.x);
+    let mut worst = 0.0f64;
+    for _ in 0..10_000 {
+        physics_step(&model, &world.terrain, &SimConfig::default(), &mut s);
+        let e = mechanical_energy(&model, &flat_contacts(), G, &s.x);
+        worst = worst.max((e - e0).abs());
+    }
+    let relative = worst / (e0 - rest);
+    assert!(
+        relative < 1e-4,
+        "energy drift {worst:.3e} J of {:.1} J ({relative:.2e})",
+        e0 - rest
+    );
+}
+
+fn flat_contacts() -> [ContactPlane; 4] {
+    [ContactPlane {
+        point: Vec3::ZERO,
+        normal: Vec3::Z,
+        mu: 0.0,
+    }; 4]
+}
+
+#[test]
+fn brakes_hold_the_vehicle_on_a_20_percent_grade() {
+    let model = VehicleModel::new(VehicleParams::defender110()).unwrap();
+    let grade = 0.2;
+    for facing in [0.0, std::f64::consts::PI] {
+        let world = world_with(Terrain {
+            layers: vec![Layer::Plane {
+                z0: 0.0,
+                slope_x: grade,
+                slope_y: 0.0,
+            }],
+            mu: 0.7,
+        });
+        let pitch = -grade.atan() * if facing == 0.0 { 1.0 } else { -1.0 };
+        let mut s = VehicleState::at_rest(&model, 0.0, 0.0, 0.0, facing, 0.0);
+        s.x.orientation = vehicle_sim::math::Quat::from_euler(0.0, pitch, facing);
+        s.x.position.z += 0.02;
+        settle(&model, &world, &mut s, 5.0, 1.0);
+        let start = s.x.position;
+        settle(&model, &world, &mut s, 10.0, 1.0);
+        let moved = (s.x.position - start).norm();
+        assert!(moved < 0.01, "facing {facing}: crept {moved:.4} m in 10 s");
+        assert!(s.x.velocity.norm() < 1e-3);
+    }
+}
+
+/// tan θ of the tilt angle at which both uphill wheels lift, tilting the table (gravity) about
+/// the vehicle's x axis at 0.5°/s (quasi-static).
+fn tilt_table(params: VehicleParams) -> (f64, f64) {
+    let model = VehicleModel::new(params).unwrap();
+    // High friction so the tyres hold sideways until the vehicle tips.
+    let world = flat_world(1.5);
+    let mut s = VehicleState::at_rest(&model, 0.0, 0.0, 0.0, 0.0, 0.0);
+    let mut config = SimConfig::default();
+    let steps = (80.0 / 0.5 / model.params.step) as usize;
+    for k in 0..steps {
+        let theta = 0.5f64.to_radians() * k as f64 * model.params.step;
+        config.gravity = Vec3::new(0.0, -G * theta.sin(), -G * theta.cos());
+        let d = physics_step(&model, &world.terrain, &config, &mut s);
+        if d.wheel_load[0] == 0.0 && d.wheel_load[2] == 0.0 {
+            return (theta.tan(), model.static_stability_factor());
+        }
+    }
+    panic!("the vehicle did not tip before 80°");
+}
+
+#[test]
+fn tilt_table_rollover_threshold_matches_the_static_stability_factor() {
+    // The law: a vehicle without compliance tips where tan θ = T/(2h). Stiffen suspension roll
+    // (anti-roll bars), tyres (vertical) and the tyres' standstill lateral spring (relaxation
+    // length) by orders of magnitude.
+    let mut rigid = VehicleParams::defender110();
+    rigid.suspension.anti_roll_front = 2e6;
+    rigid.suspension.anti_roll_rear = 2e6;
+    rigid.tire.vertical_stiffness = 3e7;
+    rigid.tire.relaxation_lateral = 0.02;
+    rigid.tire.relaxation_longitudinal = 0.02;
+    rigid.step = 2e-4;
+    let (tan_theta, ssf) = tilt_table(rigid);
+    assert!(
+        (tan_theta / ssf - 1.0).abs() < 0.10,
+        "rigid limit: tan θ = {tan_theta:.3} vs SSF {ssf:.3}"
+    );
+    // The compliant Defender tips earlier (body roll ≈ 6°/g, tyre deflection), as real vehicles
+    // on tilt tables do, but not by more than 20 %.
+    let (tan_theta, ssf) = tilt_table(VehicleParams::defender110());
+    assert!(
+        tan_theta < ssf && tan_theta > 0.8 * ssf,
+        "Defender: tan θ = {tan_theta:.3} vs SSF {ssf:.3}"
+    );
+}
+
+/// Peak |vertical acceleration| of the sprung mass crossing a 0.3 m ridge at `speed`.
+fn bump_peak(cell: f64, step: f64, speed: f64) -> f64 {
+    let mut p = VehicleParams::defender110();
+    p.step = step;
+    let model = VehicleModel::new(p).unwrap();
+    let ridge = Terrain {
+        layers: vec![Layer::Bumps(vec![Bump {
+            x: 15.0,
+            y: 0.0,
+            radius: 12.0,
+            height: 0.3,
+            stretch: 1.0 / 12.0,
+        }])],
+        mu: 0.7,
+    };
+    let grid = HeightGrid::from_fn(
+        -5.0,
+        -4.0,
+        cell,
+        (40.0 / cell) as usize + 1,
+        (8.0 / cell) as usize + 1,
+        |x, y| ridge.height(x, y),
+    );
+    let world = world_with(Terrain {
+        layers: vec![Layer::Grid(grid)],
+        mu: 0.7,
+    });
+    let mut s = VehicleState::at_rest(&model, 0.0, 0.0, 0.0, 0.0, speed);
+    let config = SimConfig::offroad();
+    let mut peak = 0.0f64;
+    let steps = ((25.0 / speed) / step) as usize;
+    let per_period = (0.01 / step).round() as usize;
+    for k in 0..steps {
+        if k % per_period == 0 {
+            let (t, b) = vehicle_sim::control::pi_speed(
+                &model.params.speed_control,
+                speed,
+                s.x.velocity.x,
+                &mut s.d.pi_throttle,
+                &mut s.d.pi_brake,
+            );
+            s.d.throttle = t;
+            s.d.brake_pedal = b;
+        }
+        let d = physics_step(&model, &world.terrain, &config, &mut s);
+        let a =
+            s.x.orientation
+                .to_matrix()
+                .mul_vec(d.velocity_rate + s.x.angular_velocity.cross(s.x.velocity));
+        peak = peak.max(a.z.abs());
+    }
+    peak
+}
+
+#[test]
+fn bump_response_converges_in_grid_and_step() {
+    for speed in [5.0, 10.0] {
+        let base = bump_peak(0.05, 1e-3, speed);
+        let fine_grid = bump_peak(0.025, 1e-3, speed);
+        let fine_step = bump_peak(0.05, 5e-4, speed);
+        assert!(
+            base > 2.0,
+            "{speed} m/s: the ridge must excite the body ({base:.2} m/s²)"
+        );
+        assert!(
+            (fine_grid / base - 1.0).abs() < 0.10,
+            "{speed} m/s: grid {base:.3} → {fine_grid:.3} m/s²"
+        );
+        assert!(
+            (fine_step / base - 1.0).abs() < 0.10,
+            "{speed} m/s: step {base:.3} → {fine_step:.3} m/s²"
+        );
+    }
+}
+
+#[test]
+fn defender_accelerates_to_100_kmh_in_about_15_8_s_and_tops_out_near_145_kmh() {
+    let model = VehicleModel::new(VehicleParams::defender110()).unwrap();
+    let world = flat_world(0.7);
+    let mut s = VehicleState::at_rest(&model, 0.0, 0.0, 0.0, 0.0, 0.0);
+    let mut t100 = None;
+    let mut gears = Vec::new();
+    for k in 0..20_000 {
+        control_step(
+            &model,
+            &world,
+            &SimConfig::default(),
+            &mut s,
+            Action::SteerPedals {
+                steer: 0.0,
+                throttle: 1.0,
+                brake: 0.0,
+            },
+        );
+        if t100.is_none() && s.x.velocity.x >= 100.0 / 3.6 {
+            t100 = Some((k + 1) as f64 * 0.01);
+        }
+        if gears.last() != Some(&s.d.gear) {
+            gears.push(s.d.gear);
+        }
+    }
+    let t100 = t100.expect("reaches 100 km/h");
+    assert!((t100 / 15.8 - 1.0).abs() < 0.10, "0–100 km/h in {t100:.1} s");
+    let top = s.x.velocity.x * 3.6;
+    assert!((top / 145.0 - 1.0).abs() < 0.10, "top speed {top:.1} km/h");
+    assert_eq!(gears, vec![0, 1, 2, 3, 4, 5], "upshifts through every gear");
+}
+
+#[test]
+fn gearbox_shifts_up_and_down() {
+    let model = VehicleModel::new(VehicleParams::defender110()).unwrap();
+    let world = flat_world(0.7);
+    let mut s = VehicleState::at_rest(&model, 0.0, 0.0, 0.0, 0.0, 0.0);
+    for _ in 0..2500 {
+        control_step(
+            &model,
+            &world,
+            &SimConfig::default(),
+            &mut s,
+            Action::SteerSpeed {
+                steer: 0.0,
+                speed: 25.0,
+            },
+        );
+    }
+    let high = s.d.gear;
+    assert!(high >= 3, "at 25 m/s in gear {}", high + 1);
+    for _ in 0..2500 {
+        control_step(
+            &model,
+            &world,
+            &SimConfig::default(),
+            &mut s,
+            Action::SteerSpeed {
+                steer: 0.0,
+                speed: 3.0,
+            },
+        );
+    }
+    assert!(
+        s.d.gear + 2 <= high,
+        "slowing to 3 m/s downshifted from {} to {}",
+        high + 1,
+        s.d.gear + 1
+    );
+    assert!((s.x.velocity.x - 3.0).abs() < 0.3);
+}
+
+#[test]
+fn robot_holds_15_kmh() {
+    let model = Arc::new(VehicleModel::new(VehicleParams::autorally()).unwrap());
+    // A field large enough for 15 s in a straight line.
+    let world = Arc::new(FieldConfig::default().build());
+    let mut sim = Sim::new(model, world, SimConfig::default(), NoiseModel::none(), 0, 0.0);
+    let target = 15.0 / 3.6;
+    let mut speeds = Vec::new();
+    for k in 0..1500 {
+        let r = sim.step(Action::SteerSpeed {
+            steer: 0.0,
+            speed: target,
+        });
+        assert!(!r.events.iter().any(Event::is_terminal), "{:?}", r.events);
+        if k >= 1000 {
+            speeds.push(sim.state().x.velocity.x);
+        }
+    }
+    let mean = speeds.iter().sum::<f64>() / speeds.len() as f64;
+    let worst = speeds.iter().map(|v| (v - target).abs()).fold(0.0, f64::max);
+    assert!((mean - target).abs() < 0.02 * target, "mean {mean:.3} m/s");
+    assert!(worst < 0.05 * target, "worst deviation {worst:.3} m/s");
+}
+
+#[test]
+fn same_seed_gives_an_identical_trajectory() {
+    let model = Arc::new(VehicleModel::new(VehicleParams::defender110()).unwrap());
+    let world = Arc::new(FieldConfig::default().build());
+    let run = |seed: u64| {
+        let mut sim = Sim::new(
+            model.clone(),
+            world.clone(),
+            SimConfig::default(),
+            NoiseModel::paper(),
+            seed,
+            5.0,
+        );
+        (0..300)
+            .map(|k| {
+                let steer = 3.0 * (k as f64 * 0.02).sin();
+                let r = sim.step(Action::SteerSpeed { steer, speed: 12.0 });
+                (r.observation.noisy, r.observation.position)
+            })
+            .collect::<Vec<_>>()
+    };
+    let (a, b, c) = (run(7), run(7), run(8));
+    assert!(a == b, "same seed, different trajectories");
+    assert!(
+        a.iter().zip(&c).all(|(x, y)| x.1 == y.1),
+        "noise must not feed back into the physics"
+    );
+    assert!(
+        a.iter().zip(&c).any(|(x, y)| x.0 != y.0),
+        "another seed gives other noise"
+    );
+}
+
+#[test]
+fn a_bad_parameter_file_is_a_typed_error() {
+    let dir = std::env::temp_dir().join(format!("vehicle-params-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let mut p = VehicleParams::defender110();
+    p.mass.sprung = -10.0;
+    let path = dir.join("bad.json");
+    std::fs::write(&path, serde_json::to_string(&p).unwrap()).unwrap();
+    match VehicleParams::from_json(&std::fs::read_to_string(&path).unwrap()) {
+        Err(SimError::InvalidParameter { field, .. }) => assert_eq!(field, "mass.sprung"),
+        other => panic!("expected InvalidParameter, got {other:?}"),
+    }
+    let mut p = VehicleParams::defender110();
+    p.geometry.front_overhang = 10.0;
+    assert!(
+        matches!(p.validate(), Err(SimError::InvalidParameter { field, .. }) if field == "geometry.front_overhang")
+    );
+}

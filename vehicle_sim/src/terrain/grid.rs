@@ -1,0 +1,155 @@
+//! A height raster with bilinear heights and bilinearly interpolated node gradients.
+
+use serde::{Deserialize, Serialize};
+
+/// Heights on a regular grid, row-major (y rows, x columns), outside of which the height is that
+/// of the nearest edge node.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(from = "RawGrid")]
+pub struct HeightGrid {
+    /// World x of node column 0 [m].
+    pub x0: f64,
+    /// World y of node row 0 [m].
+    pub y0: f64,
+    /// Node spacing [m].
+    pub cell: f64,
+    /// Node columns.
+    pub nx: usize,
+    /// Node rows.
+    pub ny: usize,
+    /// Heights [m], `ny × nx`.
+    pub heights: Vec<f32>,
+    /// Node gradients (∂h/∂x, ∂h/∂y) by central differences, `ny × nx`.
+    #[serde(skip)]
+    gradients: Vec<[f32; 2]>,
+}
+
+/// The stored form of a grid: gradients are recomputed on load.
+#[derive(Deserialize)]
+struct RawGrid {
+    x0: f64,
+    y0: f64,
+    cell: f64,
+    nx: usize,
+    ny: usize,
+    heights: Vec<f32>,
+}
+
+impl From<RawGrid> for HeightGrid {
+    fn from(r: RawGrid) -> Self {
+        HeightGrid::new(r.x0, r.y0, r.cell, r.nx, r.ny, r.heights)
+    }
+}
+
+impl HeightGrid {
+    /// A grid from node heights; computes the node gradients.
+    ///
+    /// # Panics
+    /// If `heights.len() != nx·ny` or the grid is smaller than 2 × 2.
+    pub fn new(x0: f64, y0: f64, cell: f64, nx: usize, ny: usize, heights: Vec<f32>) -> Self {
+        assert!(
+            nx >= 2 && ny >= 2 && heights.len() == nx * ny,
+            "height grid needs nx·ny ≥ 4 heights"
+        );
+        let mut g = HeightGrid {
+            x0,
+            y0,
+            cell,
+            nx,
+            ny,
+            heights,
+            gradients: Vec::new(),
+        };
+        g.compute_gradients();
+        g
+    }
+
+    /// Samples `f(x, y)` at every node.
+    pub fn from_fn(x0: f64, y0: f64, cell: f64, nx: usize, ny: usize, f: impl Fn(f64, f64) -> f64) -> Self {
+        let mut h = Vec::with_capacity(nx * ny);
+        for j in 0..ny {
+            for i in 0..nx {
+                h.push(f(x0 + i as f64 * cell, y0 + j as f64 * cell) as f32);
+            }
+        }
+        Self::new(x0, y0, cell, nx, ny, h)
+    }
+
+    fn compute_gradients(&mut self) {
+        let (nx, ny) = (self.nx, self.ny);
+        let h = |i: usize, j: usize| self.heights[j * nx + i] as f64;
+        let mut g = Vec::with_capacity(nx * ny);
+        for j in 0..ny {
+            for i in 0..nx {
+                let (il, ir) = (i.saturating_sub(1), (i + 1).min(nx - 1));
+                let (jl, jr) = (j.saturating_sub(1), (j + 1).min(ny - 1));
+                let gx = (h(ir, j) - h(il, j)) / ((ir - il) as f64 * self.cell);
+                let gy = (h(i, jr) - h(i, jl)) / ((jr - jl) as f64 * self.cell);
+                g.push([gx as f32, gy as f32]);
+            }
+        }
+        self.gradients = g;
+    }
+
+    /// Cell indices and fractions for (x, y), clamped to the grid.
+    #[inline]
+    fn locate(&self, x: f64, y: f64) -> (usize, usize, f64, f64) {
+        let fx = ((x - self.x0) / self.cell).clamp(0.0, (self.nx - 1) as f64);
+        let fy = ((y - self.y0) / self.cell).clamp(0.0, (self.ny - 1) as f64);
+        let i = (fx as usize).min(self.nx - 2);
+        let j = (fy as usize).min(self.ny - 2);
+        (i, j, fx - i as f64, fy - j as f64)
+    }
+
+    /// Bilinear height.
+    #[inline]
+    pub fn height(&self, x: f64, y: f64) -> f64 {
+        let (i, j, tx, ty) = self.locate(x, y);
+        let k = j * self.nx + i;
+        let h = &self.heights;
+        let (h00, h10, h01, h11) = (
+            h[k] as f64,
+            h[k + 1] as f64,
+            h[k + self.nx] as f64,
+            h[k + self.nx + 1] as f64,
+        );
+        (1.0 - ty) * ((1.0 - tx) * h00 + tx * h10) + ty * ((1.0 - tx) * h01 + tx * h11)
+    }
+
+    /// Bilinear height and bilinearly interpolated node gradient (continuous across cells).
+    #[inline]
+    pub fn height_grad(&self, x: f64, y: f64) -> (f64, f64, f64) {
+        let (i, j, tx, ty) = self.locate(x, y);
+        let k = j * self.nx + i;
+        let w = [(1.0 - tx) * (1.0 - ty), tx * (1.0 - ty), (1.0 - tx) * ty, tx * ty];
+        let idx = [k, k + 1, k + self.nx, k + self.nx + 1];
+        let (mut h, mut gx, mut gy) = (0.0, 0.0, 0.0);
+        for (w, &n) in w.iter().zip(&idx) {
+            h += w * self.heights[n] as f64;
+            gx += w * self.gradients[n][0] as f64;
+            gy += w * self.gradients[n][1] as f64;
+        }
+        (h, gx, gy)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn reproduces_a_plane_exactly_and_gradients_are_continuous() {
+        let g = HeightGrid::from_fn(-1.0, -2.0, 0.1, 30, 40, |x, y| 0.5 + 0.2 * x - 0.1 * y);
+        for &(x, y) in &[(0.03, 0.07), (1.234, -0.5), (0.5, 0.5)] {
+            let (h, gx, gy) = g.height_grad(x, y);
+            assert!((h - (0.5 + 0.2 * x - 0.1 * y)).abs() < 1e-6);
+            assert!((gx - 0.2).abs() < 1e-5 && (gy + 0.1).abs() < 1e-5);
+        }
+        // On a curved surface the interpolated gradient has no jump at a cell edge.
+        let c = HeightGrid::from_fn(0.0, 0.0, 0.1, 50, 50, |x, y| (x * 2.0).sin() * (y * 3.0).cos());
+        let e = 1e-9;
+        let (_, a, _) = c.height_grad(1.0 - e, 1.23);
+        let (_, b, _) = c.height_grad(1.0 + e, 1.23);
+        assert!((a - b).abs() < 1e-6);
+    }
+}

@@ -1,0 +1,73 @@
+//! The exploration field of Q1: large, flat, μ = 0.7, with a boundary.
+
+use super::{OccupancyMap, Pose2, Region, World};
+use crate::obstacles::Obstacles;
+use crate::terrain::Terrain;
+use serde::{Deserialize, Serialize};
+
+/// Size and friction of the exploration field.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FieldConfig {
+    /// Side of the square field [m]. Default 200 (30 s at 50 km/h is 417 m of driving, so the
+    /// vehicle must turn to stay inside: the Track cost matters).
+    pub size: f64,
+    /// Road friction. Paper: 0.7.
+    pub mu: f64,
+    /// Cell of the map M [m].
+    pub map_cell: f64,
+    /// Margin inside the boundary where M = 1 [m] (≈ half the vehicle's length, so the whole body
+    /// stays inside at any heading).
+    pub margin: f64,
+}
+
+impl Default for FieldConfig {
+    fn default() -> Self {
+        FieldConfig {
+            size: 200.0,
+            mu: 0.7,
+            map_cell: 0.5,
+            margin: 2.5,
+        }
+    }
+}
+
+impl FieldConfig {
+    /// The field for a 1:5 robot: every length divided by 5.
+    pub fn scaled(&self, factor: f64) -> Self {
+        FieldConfig {
+            size: self.size * factor,
+            map_cell: self.map_cell * factor,
+            margin: self.margin * factor,
+            ..self.clone()
+        }
+    }
+
+    /// Builds the field centred at the origin, spawning at its centre heading +x.
+    pub fn build(&self) -> World {
+        let h = 0.5 * self.size;
+        let pad = 4.0 * self.map_cell + self.margin;
+        let mut map = OccupancyMap::filled(-h - pad, -h - pad, h + pad, h + pad, self.map_cell, 1.0);
+        for j in 0..map.ny {
+            for i in 0..map.nx {
+                let (x, y) = map.cell_centre(i, j);
+                if x.abs() <= h - self.margin && y.abs() <= h - self.margin {
+                    map.data[j * map.nx + i] = 0.0;
+                }
+            }
+        }
+        World {
+            name: "exploration_field".into(),
+            terrain: Terrain::flat(self.mu),
+            obstacles: Obstacles::new(Vec::new()),
+            region: Region::Rectangle {
+                min: (-h, -h),
+                max: (h, h),
+            },
+            map,
+            centreline: None,
+            elevation: None,
+            spawn: Pose2::default(),
+        }
+    }
+}

@@ -1,0 +1,126 @@
+//! The paper's worlds, generated from seeds with every size a config value: the exploration
+//! field, the race track, the off-road course, the appendix track, and their 1:5 versions.
+//!
+//! Each world provides the terrain, its obstacles, the map **M** for the controllers (an f32
+//! grid that is 1 where the vehicle's centre of gravity must not be: outside the field or the
+//! track, or within reach of an obstacle — inflated by the vehicle's half width so a CG-only
+//! cost keeps the whole body clear), a centreline with arc length on tracks (lap counting), and
+//! the static 0.1 m elevation map for the terrain-aware model.
+
+mod centreline;
+mod field;
+mod map;
+mod offroad;
+mod track;
+
+pub use centreline::{Centreline, LapCounter};
+pub use field::FieldConfig;
+pub use map::{ElevationMap, OccupancyMap};
+pub use offroad::OffroadConfig;
+pub use track::{TrackConfig, TrackLayout, count_curves};
+
+use crate::obstacles::Obstacles;
+use crate::terrain::Terrain;
+use serde::{Deserialize, Serialize};
+
+/// A planar pose (x, y, yaw).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Pose2 {
+    /// x [m].
+    pub x: f64,
+    /// y [m].
+    pub y: f64,
+    /// Heading [rad].
+    pub yaw: f64,
+}
+
+/// Where the vehicle may drive.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub enum Region {
+    /// An axis-aligned rectangle (the exploration field, the off-road corridor).
+    Rectangle {
+        /// Lower-left corner (x, y) [m].
+        min: (f64, f64),
+        /// Upper-right corner [m].
+        max: (f64, f64),
+    },
+    /// Within `half_width` of the centreline.
+    Track {
+        /// Half of the track width [m].
+        half_width: f64,
+    },
+}
+
+/// A world: terrain, obstacles, drivable region, map M, optional centreline and elevation map.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct World {
+    /// Name for reports.
+    pub name: String,
+    /// Ground.
+    pub terrain: Terrain,
+    /// Trees, bushes, pillars.
+    pub obstacles: Obstacles,
+    /// The drivable region (events use the vehicle's footprint against it).
+    pub region: Region,
+    /// The controllers' map M.
+    pub map: OccupancyMap,
+    /// Centreline of a track (laps are counted along it).
+    pub centreline: Option<Centreline>,
+    /// Heights at 0.1 m for elevation patches (obstacles as columns).
+    pub elevation: Option<ElevationMap>,
+    /// Start pose.
+    pub spawn: Pose2,
+}
+
+impl World {
+    /// Whether a ground-plane point is inside the drivable region.
+    pub fn inside(&self, x: f64, y: f64) -> bool {
+        match &self.region {
+            Region::Rectangle { min, max } => x >= min.0 && x <= max.0 && y >= min.1 && y <= max.1,
+            Region::Track { half_width } => match &self.centreline {
+                Some(c) => c.project(x, y).1.abs() <= *half_width,
+                None => true,
+            },
+        }
+    }
+
+    /// Builds the elevation map at `cell` over the terrain's rectangle `[x0, x1] × [y0, y1]`,
+    /// with obstacles as columns of their height.
+    pub fn build_elevation(&mut self, x0: f64, y0: f64, x1: f64, y1: f64, cell: f64) {
+        let nx = ((x1 - x0) / cell).ceil() as usize + 1;
+        let ny = ((y1 - y0) / cell).ceil() as usize + 1;
+        let mut heights = Vec::with_capacity(nx * ny);
+        for j in 0..ny {
+            for i in 0..nx {
+                heights.push(self.terrain.height(x0 + i as f64 * cell, y0 + j as f64 * cell) as f32);
+            }
+        }
+        for c in &self.obstacles.cylinders {
+            let r = c.radius;
+            let (i0, i1) = (
+                ((c.x - r - x0) / cell).floor().max(0.0) as usize,
+                (((c.x + r - x0) / cell).ceil() as usize).min(nx - 1),
+            );
+            let (j0, j1) = (
+                ((c.y - r - y0) / cell).floor().max(0.0) as usize,
+                (((c.y + r - y0) / cell).ceil() as usize).min(ny - 1),
+            );
+            for j in j0..=j1 {
+                for i in i0..=i1 {
+                    let (px, py) = (x0 + i as f64 * cell, y0 + j as f64 * cell);
+                    if (px - c.x).powi(2) + (py - c.y).powi(2) <= r * r {
+                        heights[j * nx + i] += c.height as f32;
+                    }
+                }
+            }
+        }
+        self.elevation = Some(ElevationMap {
+            x0,
+            y0,
+            cell,
+            nx,
+            ny,
+            heights,
+        });
+    }
+}

@@ -100,26 +100,85 @@ pub fn run(args: &BenchArgs) -> Result<()> {
     }
     out.insert("train_epoch_s".into(), json!(epoch_secs));
 
+    // Simulator real-time factors, one vehicle on one thread.
+    let (rtf_flat, rtf_offroad, patch_us) = simulator(args.repeats);
+    out.insert("sim_rtf_flat".into(), json!(rtf_flat));
+    out.insert("sim_rtf_offroad".into(), json!(rtf_offroad));
+    out.insert("elevation_patch_us".into(), json!(patch_us));
+
     if args.json {
         println!("{}", serde_json::to_string_pretty(&Value::Object(out))?);
     } else {
         println!("machine: {threads} threads, kernels: {ISA}");
+        println!("f32 FMA peak        {peak:>9.1} GFLOP/s (1 thread {peak_1t:.1})");
+        let pct = 100.0 * gflops / peak;
         println!(
-            "f32 FMA peak           {:>9.1} GFLOP/s (1 thread {:.1})",
-            peak, peak_1t
+            "ensemble forward    {:>9.3} ms      B=5 K=5000 20-40-80-120-40-6, {gflops:.1} GFLOP/s = {pct:.1} % of peak (targets ≤ 12.5 ms, ≥ 75 %)",
+            secs * 1e3
         );
         println!(
-            "ensemble forward       {:>9.3} ms   B=5 K=5000 20-40-80-120-40-6, {:.1} GFLOP/s = {:.1} % of peak (target ≤ 12.5 ms)",
-            secs * 1e3,
-            gflops,
-            100.0 * gflops / peak
+            "training epoch      {epoch_secs:>9.3} s       100 000 transitions, 256/member (target ≤ 1.0 s)"
         );
         println!(
-            "training epoch         {:>9.3} s    100 000 transitions, 256/member (target ≤ 1.0 s)",
-            epoch_secs
+            "simulator, flat     {rtf_flat:>9.0} × real time, Defender slalom at 15 m/s, 1 thread (target ≥ 300×)"
         );
+        println!(
+            "simulator, off-road {rtf_offroad:>9.0} × real time, envelope contact over the course at 6 m/s (target ≥ 100×)"
+        );
+        println!("elevation patch     {patch_us:>9.2} µs      32 × 32 cells at 0.1 m, heading-aligned");
     }
     Ok(())
+}
+
+/// Real-time factors of the Defender on flat ground and off-road, and the cost of one 32×32
+/// elevation patch, each the best of `repeats` runs.
+fn simulator(repeats: usize) -> (f64, f64, f64) {
+    use std::sync::Arc;
+    use vehicle_sim::world::{FieldConfig, OffroadConfig};
+    use vehicle_sim::{Action, NoiseModel, Sim, SimConfig, VehicleModel, VehicleParams};
+    let model = Arc::new(VehicleModel::new(VehicleParams::defender110()).expect("preset is valid"));
+    let seconds = 20.0;
+    let run = |world: Arc<vehicle_sim::World>, config: SimConfig, speed: f64, steer_amp: f64| {
+        best_of(repeats, || {
+            let mut sim = Sim::new(
+                model.clone(),
+                world.clone(),
+                config.clone(),
+                NoiseModel::paper(),
+                1,
+                speed,
+            );
+            for i in 0..(seconds / 0.01) as usize {
+                let steer = steer_amp * (i as f64 * 0.01).sin();
+                black_box(sim.step(Action::SteerSpeed { steer, speed }));
+            }
+        })
+    };
+    let field = Arc::new(
+        FieldConfig {
+            size: 2000.0,
+            map_cell: 10.0,
+            ..FieldConfig::default()
+        }
+        .build(),
+    );
+    let flat = seconds / run(field, SimConfig::default(), 15.0, 2.0);
+    let course = Arc::new(OffroadConfig::default().build());
+    let offroad = seconds / run(course.clone(), SimConfig::offroad(), 6.0, 0.5);
+    let e = course
+        .elevation
+        .as_ref()
+        .expect("the course has an elevation map");
+    let mut patch = vec![0.0f32; 32 * 32];
+    let n = 5000;
+    let secs = best_of(repeats, || {
+        for i in 0..n {
+            let t = i as f32 * 0.01;
+            e.patch(10.0 + t, (t * 0.7).sin() * 5.0, t, 32, 0.1, &mut patch);
+            black_box(patch[0]);
+        }
+    });
+    (flat, offroad, secs / n as f64 * 1e6)
 }
 
 /// Transitions of a smooth synthetic system with random states and actions.

@@ -46,7 +46,9 @@ impl Default for SimConfig {
 }
 
 impl SimConfig {
-    /// The off-road setting: envelope contact with 21 samples and 3 slices.
+    /// The off-road setting: envelope contact with 21 samples on the tread centre line (three
+    /// lateral slices cost 2.5× the lookups for a 0.235 m tread; the grid convergence test passes
+    /// with one).
     pub fn offroad() -> Self {
         SimConfig {
             contact: ContactMode::Envelope {
@@ -124,11 +126,13 @@ pub(crate) fn contact_plane(
             let xk = -radius + k as f64 * dx;
             let s = c + forward * xk + a * off;
             let bottom = c.z - (radius * radius - xk * xk).max(0.0).sqrt();
-            let (h, n) = normal_at(s.x, s.y);
-            let pen = h - bottom;
+            // Heights first (cheap); the gradient only where the disc penetrates.
+            let pen = terrain.height(s.x, s.y) - bottom;
             if pen > 0.0 {
+                let (_, gx, gy) = terrain.height_grad(s.x, s.y);
                 area += pen * dx;
-                nsum += n * pen;
+                // Unnormalized normals (−∂h/∂x, −∂h/∂y, 1), depth-weighted; normalized once.
+                nsum += Vec3::new(-gx, -gy, 1.0) * pen;
                 total += pen;
             }
         }

@@ -593,3 +593,349 @@ fn a_bad_parameter_file_is_a_typed_error() {
         matches!(p.validate(), Err(SimError::InvalidParameter { field, .. }) if field == "geometry.front_overhang")
     );
 }
+
+mod worlds_and_events {
+    use super::*;
+    use vehicle_sim::obstacles::{Cylinder, ObstacleKind, Obstacles};
+    use vehicle_sim::world::{OffroadConfig, TrackConfig};
+
+    fn defender() -> Arc<VehicleModel> {
+        Arc::new(VehicleModel::new(VehicleParams::defender110()).unwrap())
+    }
+
+    fn terminal(events: &[Event]) -> Option<Event> {
+        events.iter().find(|e| e.is_terminal()).cloned()
+    }
+
+    /// Pure pursuit on a centreline: road-wheel angle atan(2 L sin α / l_d).
+    fn pursuit(sim: &Sim, lookahead: f64) -> f64 {
+        let line = sim.world().centreline.as_ref().unwrap();
+        let p = sim.state().x.position;
+        let (_, _, yaw) = sim.state().x.orientation.to_euler();
+        let (s, _) = line.project(p.x, p.y);
+        let (tx, ty, _) = line.pose_at(s + lookahead);
+        let alpha = (ty - p.y).atan2(tx - p.x) - yaw;
+        let l = sim.model().params.geometry.wheelbase;
+        (2.0 * l * alpha.sin() / lookahead).atan()
+    }
+
+    #[test]
+    fn a_lap_of_the_race_track_is_counted() {
+        let model = defender();
+        let world = Arc::new(TrackConfig::race(3).build());
+        let length = world.centreline.as_ref().unwrap().length;
+        let mut sim = Sim::new(
+            model.clone(),
+            world,
+            SimConfig::default(),
+            NoiseModel::none(),
+            1,
+            0.0,
+        );
+        let ratio = model.params.steering.ratio;
+        let mut lap = None;
+        for _ in 0..(2.0 * length / 7.0 / 0.01) as usize {
+            let steer = pursuit(&sim, 8.0) * ratio;
+            let r = sim.step(Action::SteerSpeed { steer, speed: 7.0 });
+            assert_eq!(terminal(&r.events), None, "at t = {:.1}", sim.state().time);
+            if let Some(Event::LapCompleted { lap: n, time }) =
+                r.events.iter().find(|e| matches!(e, Event::LapCompleted { .. }))
+            {
+                lap = Some((*n, *time));
+                break;
+            }
+        }
+        let (n, time) = lap.expect("one lap completes");
+        assert_eq!(n, 1);
+        // About the lap length at 7 m/s (plus the launch).
+        assert!(
+            (time - length / 7.0).abs() < 0.15 * length / 7.0,
+            "lap of {length:.0} m in {time:.1} s"
+        );
+    }
+
+    #[test]
+    fn leaving_the_field_is_out_of_bounds() {
+        let world = Arc::new(
+            FieldConfig {
+                size: 30.0,
+                ..FieldConfig::default()
+            }
+            .build(),
+        );
+        let mut sim = Sim::new(
+            defender(),
+            world,
+            SimConfig::default(),
+            NoiseModel::none(),
+            1,
+            8.0,
+        );
+        let r = sim.run(
+            Action::SteerSpeed {
+                steer: 0.0,
+                speed: 8.0,
+            },
+            5.0,
+        );
+        assert_eq!(terminal(&r.events), Some(Event::OutOfBounds));
+        // The front of the body (2.2 m ahead of the CG) crossed x = 15 m.
+        assert!(sim.state().x.position.x > 12.0 && sim.state().x.position.x < 13.5);
+    }
+
+    #[test]
+    fn hitting_a_pillar_is_a_collision() {
+        let mut w = FieldConfig::default().build();
+        w.obstacles = Obstacles::new(vec![Cylinder {
+            x: 12.0,
+            y: 0.3,
+            radius: 0.12,
+            height: 1.2,
+            kind: ObstacleKind::Pillar,
+        }]);
+        let mut sim = Sim::new(
+            defender(),
+            Arc::new(w),
+            SimConfig::default(),
+            NoiseModel::none(),
+            1,
+            5.0,
+        );
+        let r = sim.run(
+            Action::SteerSpeed {
+                steer: 0.0,
+                speed: 5.0,
+            },
+            4.0,
+        );
+        assert_eq!(terminal(&r.events), Some(Event::Collision(ObstacleKind::Pillar)));
+    }
+
+    #[test]
+    fn an_upside_down_vehicle_has_rolled_over() {
+        let mut sim = Sim::new(
+            defender(),
+            Arc::new(FieldConfig::default().build()),
+            SimConfig::default(),
+            NoiseModel::none(),
+            1,
+            0.0,
+        );
+        sim.state_mut().x.orientation = vehicle_sim::math::Quat::from_euler(1.5, 0.0, 0.0);
+        let r = sim.step(Action::SteerPedals {
+            steer: 0.0,
+            throttle: 0.0,
+            brake: 0.0,
+        });
+        assert_eq!(terminal(&r.events), Some(Event::Rollover));
+    }
+
+    #[test]
+    fn wheels_lift_then_the_vehicle_rolls_on_a_steep_side_slope() {
+        let mut config = SimConfig::default();
+        let theta = 50f64.to_radians();
+        config.gravity = Vec3::new(0.0, -G * theta.sin(), -G * theta.cos());
+        let mut w = FieldConfig::default().build();
+        w.terrain = Terrain::flat(1.5);
+        let mut sim = Sim::new(defender(), Arc::new(w), config, NoiseModel::none(), 1, 0.0);
+        let r = sim.run(
+            Action::SteerPedals {
+                steer: 0.0,
+                throttle: 0.0,
+                brake: 1.0,
+            },
+            5.0,
+        );
+        let lift = r
+            .events
+            .iter()
+            .position(|e| *e == Event::WheelLift)
+            .expect("wheel lift");
+        let roll = r
+            .events
+            .iter()
+            .position(|e| *e == Event::Rollover)
+            .expect("rollover");
+        assert!(lift < roll);
+    }
+
+    #[test]
+    fn throttle_against_the_brakes_is_stuck_after_five_seconds() {
+        let mut sim = Sim::new(
+            defender(),
+            Arc::new(FieldConfig::default().build()),
+            SimConfig::default(),
+            NoiseModel::none(),
+            1,
+            0.0,
+        );
+        let r = sim.run(
+            Action::SteerPedals {
+                steer: 0.0,
+                throttle: 1.0,
+                brake: 1.0,
+            },
+            8.0,
+        );
+        assert_eq!(terminal(&r.events), Some(Event::Stuck));
+        assert!((sim.state().time - 5.0).abs() < 0.2, "{}", sim.state().time);
+    }
+
+    #[test]
+    fn observation_noise_is_ten_percent_with_a_floor() {
+        let world = Arc::new(
+            FieldConfig {
+                size: 2000.0,
+                ..FieldConfig::default()
+            }
+            .build(),
+        );
+        let mut sim = Sim::new(
+            defender(),
+            world,
+            SimConfig::default(),
+            NoiseModel::paper(),
+            3,
+            15.0,
+        );
+        let mut err = Vec::new();
+        for _ in 0..4000 {
+            let r = sim.step(Action::SteerSpeed {
+                steer: 0.0,
+                speed: 15.0,
+            });
+            let o = r.observation;
+            err.push((
+                (o.noisy[0] - o.true_state[0]) / (0.1 * o.true_state[0].abs() + 0.01),
+                (o.noisy[1] - o.true_state[1]) / (0.1 * o.true_state[1].abs() + 0.01),
+            ));
+        }
+        for k in 0..2 {
+            let e: Vec<f64> = err.iter().map(|p| if k == 0 { p.0 } else { p.1 }).collect();
+            let m = e.iter().sum::<f64>() / e.len() as f64;
+            let sd = (e.iter().map(|v| (v - m).powi(2)).sum::<f64>() / e.len() as f64).sqrt();
+            assert!(
+                m.abs() < 0.05 && (sd - 1.0).abs() < 0.05,
+                "component {k}: standardized noise mean {m:.3}, sd {sd:.3}"
+            );
+        }
+    }
+
+    #[test]
+    fn commonroad_inputs_set_acceleration_and_steering_rate() {
+        let model = VehicleModel::new(VehicleParams::commonroad(2).unwrap()).unwrap();
+        let world = flat_world(1.0);
+        let mut s = VehicleState::at_rest(&model, 0.0, 0.0, 0.0, 0.0, 10.0);
+        for _ in 0..100 {
+            control_step(
+                &model,
+                &world,
+                &SimConfig::default(),
+                &mut s,
+                Action::CommonRoad {
+                    steer_rate: 0.05,
+                    accel: 2.0,
+                },
+            );
+        }
+        // 1 s at 2 m/s² (minus rolling losses and a 10 ms torque lag); δ = 0.05 rad.
+        assert!(
+            (s.x.velocity.norm() - 12.0).abs() < 0.15,
+            "speed {}",
+            s.x.velocity.norm()
+        );
+        assert!((s.x.steer - 0.05).abs() < 1e-3, "steer {}", s.x.steer);
+        for _ in 0..300 {
+            control_step(
+                &model,
+                &world,
+                &SimConfig::default(),
+                &mut s,
+                Action::CommonRoad {
+                    steer_rate: 5.0,
+                    accel: -3.0,
+                },
+            );
+        }
+        // Steering rate limited to CommonRoad's 0.4 rad/s: +1.2 rad demanded is capped at 1.066.
+        assert!((s.x.steer - 1.066).abs() < 1e-9);
+    }
+
+    #[test]
+    fn offroad_course_has_bumps_obstacles_in_m_and_a_clear_start() {
+        let w = OffroadConfig::default().build();
+        assert_eq!(w.map.value(w.spawn.x, w.spawn.y), 0.0);
+        let mut highest = 0.0f64;
+        for i in 0..300 {
+            for j in 0..60 {
+                highest = highest.max(w.terrain.height(i as f64 * 0.5, -15.0 + j as f64 * 0.5));
+            }
+        }
+        assert!(highest > 0.3, "largest bump {highest:.2} m");
+        for c in &w.obstacles.cylinders {
+            assert_eq!(w.map.value(c.x, c.y), 1.0, "{:?} is not in M", c.kind);
+        }
+        assert_eq!(w.obstacles.cylinders.len(), 25 + 15 + 12);
+        // A patch ahead of the start sees the terrain, heading-aligned.
+        let e = w.elevation.as_ref().unwrap();
+        let mut patch = vec![0.0f32; 32 * 32];
+        e.patch(w.spawn.x as f32, w.spawn.y as f32, 0.0, 32, 0.1, &mut patch);
+        assert!(patch.iter().all(|v| v.is_finite()));
+        // The 1:5 course is five times smaller with a finer grid.
+        let small = OffroadConfig::default().scaled(0.2).build();
+        assert!(
+            matches!(&small.region, vehicle_sim::world::Region::Rectangle { max, .. } if (max.0 - 30.0).abs() < 1e-9)
+        );
+    }
+
+    #[test]
+    fn elevation_patches_are_heading_aligned() {
+        // A single 0.5 m bump 1 m ahead of the vehicle at 30° heading.
+        let yaw = 30f64.to_radians();
+        let mut w = FieldConfig::default().build();
+        w.terrain = Terrain {
+            layers: vec![Layer::Bumps(vec![Bump {
+                x: yaw.cos(),
+                y: yaw.sin(),
+                radius: 0.5,
+                height: 0.5,
+                stretch: 1.0,
+            }])],
+            mu: 0.7,
+        };
+        w.build_elevation(-5.0, -5.0, 5.0, 5.0, 0.1);
+        let e = w.elevation.as_ref().unwrap();
+        let mut patch = vec![0.0f32; 32 * 32];
+        e.patch(0.0, 0.0, yaw as f32, 32, 0.1, &mut patch);
+        // Row index runs from behind to ahead; the peak is 1 m ahead: row 15.5 + 10, centre column.
+        let (best, _) = patch
+            .iter()
+            .enumerate()
+            .fold((0, f32::MIN), |b, (i, &v)| if v > b.1 { (i, v) } else { b });
+        let (row, col) = (best / 32, best % 32);
+        assert!(
+            (row as i32 - 25).abs() <= 1 && (col as i32 - 15).abs() <= 1,
+            "peak at row {row}, column {col}"
+        );
+    }
+
+    #[test]
+    fn the_robot_drives_its_scaled_race_track() {
+        let model = Arc::new(VehicleModel::new(VehicleParams::autorally()).unwrap());
+        let world = Arc::new(TrackConfig::race(3).scaled(0.2).build());
+        let mut sim = Sim::new(
+            model.clone(),
+            world,
+            SimConfig::default(),
+            NoiseModel::none(),
+            1,
+            0.0,
+        );
+        let ratio = model.params.steering.ratio;
+        for _ in 0..2000 {
+            let steer = pursuit(&sim, 1.6) * ratio;
+            let r = sim.step(Action::SteerSpeed { steer, speed: 2.5 });
+            assert_eq!(terminal(&r.events), None, "at t = {:.1}", sim.state().time);
+        }
+    }
+}

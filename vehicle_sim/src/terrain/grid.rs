@@ -22,6 +22,9 @@ pub struct HeightGrid {
     /// Node gradients (∂h/∂x, ∂h/∂y) by central differences, `ny × nx`.
     #[serde(skip)]
     gradients: Vec<[f32; 2]>,
+    /// 1/cell and the largest fractional indices keeping a cell inside the grid.
+    #[serde(skip)]
+    lookup: (f64, f64, f64),
 }
 
 /// The stored form of a grid: gradients are recomputed on load.
@@ -59,6 +62,11 @@ impl HeightGrid {
             ny,
             heights,
             gradients: Vec::new(),
+            lookup: (
+                1.0 / cell,
+                (nx - 1) as f64 * (1.0 - 1e-12),
+                (ny - 1) as f64 * (1.0 - 1e-12),
+            ),
         };
         g.compute_gradients();
         g

@@ -100,6 +100,30 @@ pub fn run(args: &BenchArgs) -> Result<()> {
     }
     out.insert("train_epoch_s".into(), json!(epoch_secs));
 
+    // MPPI exploration and SMPPI deployment steps with the paper's PENN.
+    let (explore_ms, deploy_ms) = controllers(args.repeats);
+    let macs = engine.members() as f64 * k as f64 * engine.mlp_macs() as f64;
+    let roofline = |ms: f64, horizon: f64| 100.0 * (2.0 * macs * horizon / (ms * 1e-3) / 1e9) / peak;
+    out.insert("mppi_explore_step_ms".into(), json!(explore_ms));
+    out.insert("smppi_deploy_step_ms".into(), json!(deploy_ms));
+    out.insert(
+        "mppi_explore_pct_roofline".into(),
+        json!(roofline(explore_ms, 10.0)),
+    );
+    out.insert(
+        "smppi_deploy_pct_roofline".into(),
+        json!(roofline(deploy_ms, 35.0)),
+    );
+    // The network-only floors at the measured peak, for comparison.
+    out.insert(
+        "mppi_explore_floor_ms".into(),
+        json!(2.0 * macs * 10.0 / (peak * 1e9) * 1e3),
+    );
+    out.insert(
+        "smppi_deploy_floor_ms".into(),
+        json!(2.0 * macs * 35.0 / (peak * 1e9) * 1e3),
+    );
+
     // Simulator real-time factors, one vehicle on one thread.
     let (rtf_flat, rtf_offroad, patch_us) = simulator(args.repeats);
     out.insert("sim_rtf_flat".into(), json!(rtf_flat));
@@ -120,6 +144,14 @@ pub fn run(args: &BenchArgs) -> Result<()> {
             "training epoch      {epoch_secs:>9.3} s       100 000 transitions, 256/member (target ≤ 1.0 s)"
         );
         println!(
+            "MPPI explore step   {explore_ms:>9.1} ms      K=5000 T=10 B=5, JRD; {:.1} % of the FLOP roofline (target ≤ 120 ms)",
+            roofline(explore_ms, 10.0)
+        );
+        println!(
+            "SMPPI deploy step   {deploy_ms:>9.1} ms      K=5000 T=35 B=5, uncertainty sampling; {:.1} % of the FLOP roofline (target ≤ 420 ms)",
+            roofline(deploy_ms, 35.0)
+        );
+        println!(
             "simulator, flat     {rtf_flat:>9.0} × real time, Defender slalom at 15 m/s, 1 thread (target ≥ 300×)"
         );
         println!(
@@ -128,6 +160,94 @@ pub fn run(args: &BenchArgs) -> Result<()> {
         println!("elevation patch     {patch_us:>9.2} µs      32 × 32 cells at 0.1 m, heading-aligned");
     }
     Ok(())
+}
+
+/// Best-of-`repeats` times [ms] of one MPPI exploration step (K = 5000, T = 10, JRD, Table I's
+/// Σ) and one SMPPI deployment step (K = 5000, T = 35, uncertainty sampling, Hybrid cost) with
+/// the paper's PENN.
+fn controllers(repeats: usize) -> (f64, f64) {
+    use mppi::strategy::TableI;
+    use mppi::*;
+    let table = TableI::default();
+    let model = Penn::new(PennConfig::paper(), 5).expect("paper config is valid");
+    let k = table.num_samples;
+    let past: Vec<f32> = (0..3).flat_map(|_| [10.0f32, 0.2, 0.05, 0.5, 12.0]).collect();
+    let bounds = Bounds {
+        lower: vec![-8.84, 0.0],
+        upper: vec![8.84, 25.0],
+    };
+    let mut explore = {
+        let mut d =
+            PennDynamics::new(&model, k, UncertaintyKind::Jrd, MemberChoice::PerStep).expect("paper PENN");
+        d.set_context(&past, [10.0, 0.2, 0.05], [0.0; 3]);
+        let cost = TaskCost::new(
+            TaskCostConfig::exploration(UncertaintyTerm::InfoGain { weight: 100.0 }),
+            NoMap,
+            10,
+        );
+        let sampler = GaussianSampler::new(GaussianConfig {
+            horizon: table.mppi_horizon,
+            std: table.mppi_variance.iter().map(|v| v.sqrt()).collect(),
+            bounds: bounds.clone(),
+            control_weight: vec![0.0, 0.0],
+            control_cost_fraction: 0.01,
+            initial: vec![0.0, 12.0],
+        });
+        Mppi::new(
+            MppiConfig {
+                num_samples: k,
+                temperature: table.temperature,
+                seed: 1,
+            },
+            d,
+            cost,
+            sampler,
+        )
+    };
+    let mut deploy = {
+        let mut d = PennDynamics::new(&model, k, UncertaintyKind::Sampling, MemberChoice::PerStep)
+            .expect("paper PENN");
+        d.set_context(&past, [10.0, 0.2, 0.05], [0.0; 3]);
+        let term = UncertaintyTerm::Hybrid {
+            weight: 1000.0,
+            hard_weight: 10_000.0,
+            threshold: 0.15,
+        };
+        let cost = TaskCost::new(TaskCostConfig::deployment(12.5, term), NoMap, 35);
+        let sampler = SmoothSampler::new(SmoothConfig {
+            horizon: table.smppi_horizon,
+            std: table.smppi_variance.iter().map(|v| v.sqrt()).collect(),
+            bounds,
+            rate_bounds: Bounds {
+                lower: vec![-10.0, -5.0],
+                upper: vec![10.0, 5.0],
+            },
+            integration_step: table.dt,
+            smoothing: table.smoothing.to_vec(),
+            control_weight: vec![0.0, 0.0],
+            control_cost_fraction: 1.0,
+            initial: vec![0.0, 12.0],
+        });
+        Mppi::new(
+            MppiConfig {
+                num_samples: k,
+                temperature: table.temperature,
+                seed: 2,
+            },
+            d,
+            cost,
+            sampler,
+        )
+    };
+    let e = best_of(repeats, || {
+        black_box(explore.command().0[0]);
+        explore.advance();
+    });
+    let d = best_of(repeats, || {
+        black_box(deploy.command().0[0]);
+        deploy.advance();
+    });
+    (e * 1e3, d * 1e3)
 }
 
 /// Real-time factors of the Defender on flat ground and off-road, and the cost of one 32×32

@@ -1,0 +1,205 @@
+//! The MPPI loop, generic over dynamics, cost and sampler (static dispatch): sample K action
+//! sequences, roll them out, weigh them by their costs, update the nominal sequence, and execute
+//! its first action (eq. 10–11; Williams et al. 2017/2018).
+//!
+//! Weights are the softmin `w_k = exp(−(S_k − min S)/λ) / Σ_j exp(−(S_j − min S)/λ)`; subtracting
+//! the minimum keeps the best sample's weight at exp(0) so nothing underflows.
+
+use crate::noise::mix;
+use crate::traits::{Cost, Dynamics, Sampler};
+use serde::{Deserialize, Serialize};
+
+/// Settings of the MPPI loop itself.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct MppiConfig {
+    /// Number of sampled sequences K (Table I: 5000).
+    pub num_samples: usize,
+    /// Temperature λ (10, as in the SMPPI reference implementation's examples): lower values
+    /// concentrate the update on the best samples.
+    pub temperature: f32,
+    /// Seed of all randomness; every control step draws from `mix(seed, step)`.
+    pub seed: u64,
+}
+
+/// What one control step computed, for diagnostics.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct StepInfo {
+    /// Lowest trajectory cost.
+    pub min_cost: f32,
+    /// Weighted mean trajectory cost.
+    pub mean_cost: f32,
+    /// Effective sample size 1/Σw².
+    pub effective_samples: f32,
+}
+
+/// Model predictive path integral control over `D`, `C`, `S`.
+pub struct Mppi<D, C, S> {
+    /// Settings.
+    pub config: MppiConfig,
+    /// The rollout model.
+    pub dynamics: D,
+    /// The trajectory cost.
+    pub cost: C,
+    /// The sampling distribution and nominal sequence.
+    pub sampler: S,
+    actions: Vec<f32>,
+    step_states: Vec<f32>,
+    uncertainty: Vec<f32>,
+    costs: Vec<f32>,
+    weights: Vec<f32>,
+    /// Per step of the last rollout: states `[T][K][S]`, kept for inspection.
+    trajectories: Vec<f32>,
+    step: u64,
+}
+
+impl<D: Dynamics, C: Cost, S: Sampler> Mppi<D, C, S> {
+    /// A controller; all buffers are allocated here, none per control step.
+    pub fn new(config: MppiConfig, dynamics: D, cost: C, sampler: S) -> Self {
+        let (k, t, m, s) = (
+            config.num_samples,
+            sampler.horizon(),
+            sampler.action_dim(),
+            dynamics.state_dim(),
+        );
+        Mppi {
+            actions: vec![0.0; t * k * m],
+            step_states: vec![0.0; k * s],
+            uncertainty: vec![0.0; k],
+            costs: vec![0.0; k],
+            weights: vec![0.0; k],
+            trajectories: vec![0.0; t * k * s],
+            step: 0,
+            config,
+            dynamics,
+            cost,
+            sampler,
+        }
+    }
+
+    /// One optimization: returns the action to execute now. Call [`Mppi::advance`] after
+    /// executing it.
+    pub fn command(&mut self) -> (&[f32], StepInfo) {
+        let (k, t_len, m, s) = (
+            self.config.num_samples,
+            self.sampler.horizon(),
+            self.sampler.action_dim(),
+            self.dynamics.state_dim(),
+        );
+        let seed = mix(self.config.seed, self.step);
+        self.sampler.sample(k, mix(seed, 1), &mut self.actions);
+        self.costs.iter_mut().for_each(|c| *c = 0.0);
+        self.sampler
+            .perturbation_cost(self.config.temperature, &self.actions, &mut self.costs);
+        self.dynamics.begin(k, mix(seed, 2));
+        for t in 0..t_len {
+            let a = &self.actions[t * k * m..][..k * m];
+            self.dynamics
+                .step(t, a, &mut self.step_states, &mut self.uncertainty);
+            self.cost
+                .running(t, &self.step_states, a, &self.uncertainty, &mut self.costs);
+            self.trajectories[t * k * s..][..k * s].copy_from_slice(&self.step_states);
+        }
+        self.cost.terminal(&self.step_states, &mut self.costs);
+        let info = softmin_weights(&self.costs, self.config.temperature, &mut self.weights);
+        self.sampler.update(&self.weights);
+        (self.sampler.current(), info)
+    }
+
+    /// Warm start for the next control step (shift the nominal sequence).
+    pub fn advance(&mut self) {
+        self.sampler.shift();
+        self.step += 1;
+    }
+
+    /// The normalized weights of the last optimization `[K]`.
+    pub fn weights(&self) -> &[f32] {
+        &self.weights
+    }
+
+    /// The trajectory costs of the last optimization `[K]`.
+    pub fn costs(&self) -> &[f32] {
+        &self.costs
+    }
+
+    /// The sampled actions of the last optimization `[T][K][m]`.
+    pub fn sampled_actions(&self) -> &[f32] {
+        &self.actions
+    }
+
+    /// The rollout states of the last optimization `[T][K][S]`.
+    pub fn trajectories(&self) -> &[f32] {
+        &self.trajectories
+    }
+}
+
+/// Softmin weights of `costs` at temperature λ into `weights` (Σ = 1); non-finite costs get
+/// weight 0 (unless all are, then uniform).
+pub fn softmin_weights(costs: &[f32], temperature: f32, weights: &mut [f32]) -> StepInfo {
+    let min = costs
+        .iter()
+        .copied()
+        .filter(|c| c.is_finite())
+        .fold(f32::INFINITY, f32::min);
+    if !min.is_finite() {
+        let w = 1.0 / costs.len() as f32;
+        weights.iter_mut().for_each(|v| *v = w);
+        return StepInfo {
+            min_cost: min,
+            mean_cost: f32::NAN,
+            effective_samples: costs.len() as f32,
+        };
+    }
+    let mut sum = 0.0f64;
+    for (w, &c) in weights.iter_mut().zip(costs) {
+        *w = if c.is_finite() {
+            (-(c - min) / temperature).exp()
+        } else {
+            0.0
+        };
+        sum += *w as f64;
+    }
+    let (mut mean, mut sq) = (0.0f64, 0.0f64);
+    for (w, &c) in weights.iter_mut().zip(costs) {
+        *w = (*w as f64 / sum) as f32;
+        if *w > 0.0 {
+            mean += *w as f64 * c as f64;
+        }
+        sq += (*w as f64).powi(2);
+    }
+    StepInfo {
+        min_cost: min,
+        mean_cost: mean as f32,
+        effective_samples: (1.0 / sq) as f32,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn weights_match_a_brute_force_softmin() {
+        let costs = [3.0f32, 1.0, 7.5, 1.0, 40.0, 2.2];
+        let lambda = 2.0;
+        let mut w = [0.0f32; 6];
+        softmin_weights(&costs, lambda, &mut w);
+        // Brute force in f64 without the min shift.
+        let e: Vec<f64> = costs
+            .iter()
+            .map(|&c| (-(c as f64) / lambda as f64).exp())
+            .collect();
+        let z: f64 = e.iter().sum();
+        for (a, b) in w.iter().zip(&e) {
+            assert!((*a as f64 - b / z).abs() < 1e-7);
+        }
+        // Huge costs do not underflow thanks to the shift.
+        let big = [1e6f32, 1e6 + 1.0];
+        let mut w2 = [0.0f32; 2];
+        softmin_weights(&big, 1.0, &mut w2);
+        assert!((w2[0] - 1.0 / (1.0 + (-1.0f32).exp())).abs() < 1e-6);
+        // Non-finite costs are excluded.
+        let mut w3 = [0.0f32; 3];
+        softmin_weights(&[1.0, f32::NAN, f32::INFINITY], 1.0, &mut w3);
+        assert_eq!(w3, [1.0, 0.0, 0.0]);
+    }
+}

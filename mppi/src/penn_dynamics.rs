@@ -1,0 +1,230 @@
+//! The PENN as rollout dynamics (eq. 4): every step, all B members predict ẋ for all K samples
+//! through `penn`'s tape-free inference; each sample propagates with one member's mean,
+//! `x_{t+1} = x_t + μ_b Δt`, b drawn uniformly per sample and step (or once per rollout), and its
+//! planar pose is integrated from the new velocities, `ψ += r Δt`, `p += R(ψ)(v_x, v_y) Δt`
+//! (semi-implicit Euler). The step's uncertainty (JRD, sampling or mixture variance, in the
+//! standardized output space) goes to the cost.
+//!
+//! Each sample keeps its own history window of the last H (x, u) pairs, oldest first; the first
+//! step's window is the real history with the sample's first action as the newest action. All
+//! buffers are allocated at construction.
+
+use crate::costs::state;
+use crate::noise::mix;
+use crate::traits::Dynamics;
+use penn::{InferenceEngine, Penn, Uncertainty, Workspace};
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+
+/// Which member propagates a sample.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub enum MemberChoice {
+    /// A fresh uniform draw per sample and step (the paper's eq. 4; TS∞ in PETS' terms).
+    PerStep,
+    /// One draw per rollout (TS1).
+    PerRollout,
+}
+
+/// What the adapter computes as the step uncertainty.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub enum UncertaintyKind {
+    /// None (zeros).
+    None,
+    /// The closed-form Jensen-Rényi divergence (eq. 8–9).
+    Jrd,
+    /// Uncertainty sampling (eq. 5).
+    Sampling,
+    /// The mixture variance.
+    MixtureVariance,
+}
+
+/// Errors of the adapter.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum AdapterError {
+    /// The model needs elevation patches, which this adapter does not supply.
+    #[error(
+        "the PENN has a map encoder; rollouts over elevation patches need a patch source this adapter does not provide"
+    )]
+    NeedsMaps,
+    /// The model is not the paper's (x = (v_x, v_y, r), u = (δ, v_des)) shape.
+    #[error("the PENN predicts {state} states from {action} actions; the rollout adapter needs 3 and 2")]
+    WrongShape {
+        /// State dimension n of the model.
+        state: usize,
+        /// Action dimension m.
+        action: usize,
+    },
+}
+
+/// The PENN rollout model.
+pub struct PennDynamics {
+    engine: InferenceEngine,
+    workspace: Workspace,
+    uncertainty: UncertaintyKind,
+    choice: MemberChoice,
+    dt: f32,
+    history: usize,
+    /// The real history: H − 1 past pairs, then the current state x₀ (its action slot unused).
+    context: Vec<f32>,
+    pose: [f32; 3],
+    inputs: Vec<f32>,
+    velocity: Vec<[f32; 3]>,
+    poses: Vec<[f32; 3]>,
+    members: Vec<u8>,
+    rng: ChaCha8Rng,
+    seed: u64,
+    samples: usize,
+}
+
+impl PennDynamics {
+    /// An adapter for up to `capacity` samples.
+    ///
+    /// # Errors
+    /// [`AdapterError`] if the model has a map encoder or not the paper's dimensions.
+    pub fn new(
+        model: &Penn,
+        capacity: usize,
+        uncertainty: UncertaintyKind,
+        choice: MemberChoice,
+    ) -> Result<Self, AdapterError> {
+        let c = model.config();
+        if c.map_encoder.is_some() {
+            return Err(AdapterError::NeedsMaps);
+        }
+        if c.state_dim != 3 || c.action_dim != 2 {
+            return Err(AdapterError::WrongShape {
+                state: c.state_dim,
+                action: c.action_dim,
+            });
+        }
+        let engine = InferenceEngine::new(model);
+        let workspace = engine.workspace(capacity);
+        let f = engine.input_dim();
+        Ok(PennDynamics {
+            workspace,
+            uncertainty,
+            choice,
+            dt: c.dt as f32,
+            history: c.history,
+            context: vec![0.0; f],
+            pose: [0.0; 3],
+            inputs: vec![0.0; capacity * f],
+            velocity: vec![[0.0; 3]; capacity],
+            poses: vec![[0.0; 3]; capacity],
+            members: vec![0; capacity],
+            rng: ChaCha8Rng::seed_from_u64(0),
+            seed: 0,
+            samples: 0,
+            engine,
+        })
+    }
+
+    /// Replaces the model (after retraining), keeping the buffers.
+    ///
+    /// # Panics
+    /// If the new model has other dimensions.
+    pub fn set_model(&mut self, model: &Penn) {
+        let engine = InferenceEngine::new(model);
+        assert_eq!(
+            engine.input_dim(),
+            self.engine.input_dim(),
+            "set_model: another input width"
+        );
+        assert_eq!(
+            engine.members(),
+            self.engine.members(),
+            "set_model: another ensemble size"
+        );
+        self.engine = engine;
+    }
+
+    /// The situation rollouts start from: the past H − 1 (x, u) pairs, oldest first
+    /// (`(H−1)·5` values), the current observed state x₀ = (v_x, v_y, r), and the pose
+    /// (x, y, ψ).
+    ///
+    /// # Panics
+    /// If `past` has the wrong length.
+    pub fn set_context(&mut self, past: &[f32], current: [f32; 3], pose: [f32; 3]) {
+        let p = 5;
+        assert_eq!(
+            past.len(),
+            (self.history - 1) * p,
+            "set_context: {} past values for H = {}",
+            past.len(),
+            self.history
+        );
+        self.context[..past.len()].copy_from_slice(past);
+        self.context[past.len()..past.len() + 3].copy_from_slice(&current);
+        self.pose = pose;
+    }
+}
+
+impl Dynamics for PennDynamics {
+    fn state_dim(&self) -> usize {
+        state::DIM
+    }
+
+    fn begin(&mut self, samples: usize, seed: u64) {
+        assert!(
+            samples <= self.velocity.len(),
+            "PennDynamics: {samples} samples exceed the capacity {}",
+            self.velocity.len()
+        );
+        let f = self.engine.input_dim();
+        self.samples = samples;
+        self.seed = seed;
+        self.rng = ChaCha8Rng::seed_from_u64(seed);
+        let current = [self.context[f - 5], self.context[f - 4], self.context[f - 3]];
+        let b = self.engine.members();
+        for k in 0..samples {
+            self.inputs[k * f..][..f].copy_from_slice(&self.context);
+            self.velocity[k] = current;
+            self.poses[k] = self.pose;
+            self.members[k] = self.rng.random_range(0..b) as u8;
+        }
+    }
+
+    fn step(&mut self, t: usize, actions: &[f32], states: &mut [f32], uncertainty: &mut [f32]) {
+        let (k_len, f, dt) = (self.samples, self.engine.input_dim(), self.dt);
+        // The newest pair of every window: (x_t, u_t).
+        for k in 0..k_len {
+            let w = &mut self.inputs[k * f..][..f];
+            w[f - 5..f - 2].copy_from_slice(&self.velocity[k]);
+            w[f - 2..].copy_from_slice(&actions[k * 2..][..2]);
+        }
+        let mode = match self.uncertainty {
+            UncertaintyKind::None => Uncertainty::None,
+            UncertaintyKind::Jrd => Uncertainty::Jrd,
+            UncertaintyKind::MixtureVariance => Uncertainty::MixtureVariance,
+            UncertaintyKind::Sampling => Uncertainty::Sampling {
+                seed: mix(self.seed, t as u64 + 1),
+            },
+        };
+        let pred = self
+            .engine
+            .predict(&self.inputs[..k_len * f], None, mode, &mut self.workspace);
+        let b = self.engine.members();
+        for k in 0..k_len {
+            let member = match self.choice {
+                MemberChoice::PerStep => self.rng.random_range(0..b),
+                MemberChoice::PerRollout => self.members[k] as usize,
+            };
+            let mu = pred.member_mean(k, member);
+            let v = &mut self.velocity[k];
+            for d in 0..3 {
+                v[d] += mu[d] * dt;
+            }
+            let p = &mut self.poses[k];
+            p[2] += v[2] * dt;
+            let (s, c) = p[2].sin_cos();
+            p[0] += (c * v[0] - s * v[1]) * dt;
+            p[1] += (s * v[0] + c * v[1]) * dt;
+            states[k * state::DIM..][..state::DIM].copy_from_slice(&[p[0], p[1], p[2], v[0], v[1], v[2]]);
+            uncertainty[k] = pred.uncertainty[k];
+            // Slide the window: drop the oldest pair.
+            self.inputs[k * f..][..f].copy_within(5.., 0);
+        }
+    }
+}

@@ -1,0 +1,350 @@
+//! The two samplers: MPPI's Gaussian perturbations of the actions, and Smooth MPPI's
+//! perturbations of the action *derivatives*, integrated over MPC iterations.
+
+use crate::noise::gaussian;
+use crate::traits::Sampler;
+use serde::{Deserialize, Serialize};
+
+/// Box bounds on each action (or action-derivative) component.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Bounds {
+    /// Lower bound per component.
+    pub lower: Vec<f32>,
+    /// Upper bound per component.
+    pub upper: Vec<f32>,
+}
+
+impl Bounds {
+    #[inline]
+    fn clamp(&self, d: usize, v: f32) -> f32 {
+        v.clamp(self.lower[d], self.upper[d])
+    }
+}
+
+/// MPPI's sampling distribution and control cost (Williams et al. 2018, information-theoretic
+/// form): v = clamp(u + ε), ε ~ N(0, Σ) with Σ diagonal.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct GaussianConfig {
+    /// Horizon T.
+    pub horizon: usize,
+    /// Sampling standard deviations √diag(Σ) (Table I: Σ = diag(4.0, 3.0) for exploration).
+    pub std: Vec<f32>,
+    /// Action bounds; perturbations are clamped, then the effective noise recomputed.
+    pub bounds: Bounds,
+    /// Explicit quadratic control cost ½ vᵀ R v on the sampled actions, R diagonal (the paper's
+    /// eq. 11 R). Default 0: the SMPPI reference leaves it unused.
+    pub control_weight: Vec<f32>,
+    /// Weight of the information-theoretic noise cross-term γ uᵀΣ⁻¹ε as a fraction of λ,
+    /// γ = λ(1 − α) in Williams et al. (2018). In expectation the term acts like a quadratic cost
+    /// ½γ uᵀΣ⁻¹u pulling the actions toward 0; with Table I's Σ and λ = 10 the full term
+    /// (fraction 1) would hold v_des near λu/σ² balance, ≈ 3.5 m/s instead of the 13.9 m/s
+    /// target, so the exploration presets use a small fraction (see `strategy`).
+    pub control_cost_fraction: f32,
+    /// Initial nominal action (the first sequence).
+    pub initial: Vec<f32>,
+}
+
+/// MPPI's sampler.
+pub struct GaussianSampler {
+    config: GaussianConfig,
+    nominal: Vec<f32>,
+    /// Effective perturbations `[T][K][m]`.
+    noise: Vec<f32>,
+    samples: usize,
+}
+
+impl GaussianSampler {
+    /// A sampler whose nominal sequence starts at `config.initial` everywhere.
+    ///
+    /// # Panics
+    /// If the dimensions of the config disagree.
+    pub fn new(config: GaussianConfig) -> Self {
+        let m = config.std.len();
+        assert!(
+            config.bounds.lower.len() == m
+                && config.bounds.upper.len() == m
+                && config.initial.len() == m
+                && config.control_weight.len() == m,
+            "GaussianConfig: every vector needs one entry per action component ({m})"
+        );
+        let nominal = config
+            .initial
+            .iter()
+            .copied()
+            .cycle()
+            .take(config.horizon * m)
+            .collect();
+        GaussianSampler {
+            nominal,
+            noise: Vec::new(),
+            samples: 0,
+            config,
+        }
+    }
+}
+
+impl Sampler for GaussianSampler {
+    fn horizon(&self) -> usize {
+        self.config.horizon
+    }
+
+    fn action_dim(&self) -> usize {
+        self.config.std.len()
+    }
+
+    fn sample(&mut self, samples: usize, seed: u64, actions: &mut [f32]) {
+        let (t_len, m) = (self.config.horizon, self.action_dim());
+        self.samples = samples;
+        self.noise.resize(t_len * samples * m, 0.0);
+        gaussian(&mut self.noise, &self.config.std, seed);
+        for t in 0..t_len {
+            let u = &self.nominal[t * m..][..m];
+            let block = t * samples * m;
+            for k in 0..samples {
+                for d in 0..m {
+                    let i = block + k * m + d;
+                    let v = self.config.bounds.clamp(d, u[d] + self.noise[i]);
+                    actions[i] = v;
+                    self.noise[i] = v - u[d];
+                }
+            }
+        }
+    }
+
+    fn perturbation_cost(&self, temperature: f32, actions: &[f32], cost: &mut [f32]) {
+        let (t_len, m, k_len) = (self.config.horizon, self.action_dim(), self.samples);
+        let gamma = temperature * self.config.control_cost_fraction;
+        let inv_var: Vec<f32> = self.config.std.iter().map(|s| 1.0 / (s * s)).collect();
+        for t in 0..t_len {
+            let u = &self.nominal[t * m..][..m];
+            for k in 0..k_len {
+                let i = (t * k_len + k) * m;
+                let mut c = 0.0;
+                for d in 0..m {
+                    // γ uᵀ Σ⁻¹ ε (the information-theoretic cross-term) + ½ vᵀ R v.
+                    c += gamma * u[d] * inv_var[d] * self.noise[i + d]
+                        + 0.5 * self.config.control_weight[d] * actions[i + d] * actions[i + d];
+                }
+                cost[k] += c;
+            }
+        }
+    }
+
+    fn update(&mut self, weights: &[f32]) {
+        let (t_len, m, k_len) = (self.config.horizon, self.action_dim(), self.samples);
+        for t in 0..t_len {
+            for d in 0..m {
+                let mut du = 0.0f64;
+                for k in 0..k_len {
+                    du += weights[k] as f64 * self.noise[(t * k_len + k) * m + d] as f64;
+                }
+                let u = &mut self.nominal[t * m + d];
+                *u = self.config.bounds.clamp(d, *u + du as f32);
+            }
+        }
+    }
+
+    fn current(&self) -> &[f32] {
+        &self.nominal[..self.action_dim()]
+    }
+
+    fn nominal(&self) -> &[f32] {
+        &self.nominal
+    }
+
+    fn shift(&mut self) {
+        let m = self.action_dim();
+        self.nominal.copy_within(m.., 0);
+        // The last step repeats its predecessor (the best guess for a slowly varying command).
+        let n = self.nominal.len();
+        if n >= 2 * m {
+            self.nominal.copy_within(n - 2 * m..n - m, n - m);
+        }
+    }
+}
+
+/// Smooth MPPI (Kim et al. 2022): noise is sampled on the action *derivatives* U̇, the sampled
+/// actions are `U + U̇·Δi`, and the optimal derivatives update the action trajectory by
+/// `U*_{i+1} = U*_i + U̇*_{i+1}·Δi` across MPC iterations, as the paper writes it.
+///
+/// **Convention.** The SMPPI reference implementation (smooth-mppi-pytorch, built on
+/// pytorch_mppi) adds the derivative sequence to the action sequence *without* Δi; our
+/// `integration_step` is Δi (0.1 s in Table I), and setting it to 1 reproduces the reference.
+/// With Δi = 0.1 s the paper's derivative variance diag(1.6, 0.4) moves the actions by
+/// √1.6·0.1 ≈ 0.13 rad of steering-wheel angle per iteration; the reference convention moves
+/// them ten times as far.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct SmoothConfig {
+    /// Horizon T.
+    pub horizon: usize,
+    /// Standard deviations of the derivative noise (Table I: Σ = diag(1.6, 0.4) for
+    /// deployment).
+    pub std: Vec<f32>,
+    /// Bounds on the actions U.
+    pub bounds: Bounds,
+    /// Bounds on the derivatives U̇ [units/s].
+    pub rate_bounds: Bounds,
+    /// Δi [s], the MPC update period (0.1 s). 1.0 gives the reference code's convention.
+    pub integration_step: f32,
+    /// ω of the smoothing cost Ω (eq. 13), diagonal (Table I: diag(0.4, 0.1)).
+    pub smoothing: Vec<f32>,
+    /// Quadratic cost ½ u̇ᵀ R u̇ on the sampled derivatives (eq. 14–15), diagonal. Default 0.
+    pub control_weight: Vec<f32>,
+    /// Weight of the noise cross-term γ U̇ᵀΣ⁻¹ε as a fraction of λ. On derivatives it only
+    /// favours steady actions, so the deployment presets keep the full term (1).
+    pub control_cost_fraction: f32,
+    /// Initial action.
+    pub initial: Vec<f32>,
+}
+
+/// Smooth MPPI's sampler.
+pub struct SmoothSampler {
+    config: SmoothConfig,
+    /// U `[T][m]`.
+    actions: Vec<f32>,
+    /// U̇ `[T][m]`.
+    rates: Vec<f32>,
+    /// Effective derivative perturbations `[T][K][m]`.
+    noise: Vec<f32>,
+    samples: usize,
+}
+
+impl SmoothSampler {
+    /// A sampler with U at `config.initial` and U̇ = 0.
+    ///
+    /// # Panics
+    /// If the dimensions of the config disagree.
+    pub fn new(config: SmoothConfig) -> Self {
+        let m = config.std.len();
+        assert!(
+            [
+                config.bounds.lower.len(),
+                config.bounds.upper.len(),
+                config.rate_bounds.lower.len(),
+                config.rate_bounds.upper.len(),
+                config.smoothing.len(),
+                config.control_weight.len(),
+                config.initial.len()
+            ]
+            .iter()
+            .all(|&n| n == m),
+            "SmoothConfig: every vector needs one entry per action component ({m})"
+        );
+        assert!(
+            config.integration_step > 0.0,
+            "SmoothConfig: integration_step must be positive"
+        );
+        let actions = config
+            .initial
+            .iter()
+            .copied()
+            .cycle()
+            .take(config.horizon * m)
+            .collect();
+        SmoothSampler {
+            rates: vec![0.0; config.horizon * m],
+            actions,
+            noise: Vec::new(),
+            samples: 0,
+            config,
+        }
+    }
+
+    /// The nominal derivative sequence U̇ `[T][m]`.
+    pub fn rates(&self) -> &[f32] {
+        &self.rates
+    }
+}
+
+impl Sampler for SmoothSampler {
+    fn horizon(&self) -> usize {
+        self.config.horizon
+    }
+
+    fn action_dim(&self) -> usize {
+        self.config.std.len()
+    }
+
+    fn sample(&mut self, samples: usize, seed: u64, out: &mut [f32]) {
+        let (t_len, m) = (self.config.horizon, self.action_dim());
+        let di = self.config.integration_step;
+        self.samples = samples;
+        self.noise.resize(t_len * samples * m, 0.0);
+        gaussian(&mut self.noise, &self.config.std, seed);
+        for t in 0..t_len {
+            let (u, r) = (&self.actions[t * m..][..m], &self.rates[t * m..][..m]);
+            let block = t * samples * m;
+            for k in 0..samples {
+                for d in 0..m {
+                    let i = block + k * m + d;
+                    let rate = self.config.rate_bounds.clamp(d, r[d] + self.noise[i]);
+                    let v = self.config.bounds.clamp(d, u[d] + rate * di);
+                    out[i] = v;
+                    // The derivative perturbation that produced v after both clamps.
+                    self.noise[i] = (v - u[d]) / di - r[d];
+                }
+            }
+        }
+    }
+
+    fn perturbation_cost(&self, temperature: f32, actions: &[f32], cost: &mut [f32]) {
+        let (t_len, m, k_len) = (self.config.horizon, self.action_dim(), self.samples);
+        let gamma = temperature * self.config.control_cost_fraction;
+        let inv_var: Vec<f32> = self.config.std.iter().map(|s| 1.0 / (s * s)).collect();
+        for t in 0..t_len {
+            let r = &self.rates[t * m..][..m];
+            for k in 0..k_len {
+                let i = (t * k_len + k) * m;
+                let mut c = 0.0;
+                for d in 0..m {
+                    let rate = r[d] + self.noise[i + d];
+                    c += gamma * r[d] * inv_var[d] * self.noise[i + d]
+                        + 0.5 * self.config.control_weight[d] * rate * rate;
+                    // Ω, eq. (13): Σ_{t≥1} (v_t − v_{t−1})ᵀ ω (v_t − v_{t−1}).
+                    if t >= 1 {
+                        let dv = actions[i + d] - actions[((t - 1) * k_len + k) * m + d];
+                        c += self.config.smoothing[d] * dv * dv;
+                    }
+                }
+                cost[k] += c;
+            }
+        }
+    }
+
+    fn update(&mut self, weights: &[f32]) {
+        let (t_len, m, k_len) = (self.config.horizon, self.action_dim(), self.samples);
+        let di = self.config.integration_step;
+        for t in 0..t_len {
+            for d in 0..m {
+                let mut dr = 0.0f64;
+                for k in 0..k_len {
+                    dr += weights[k] as f64 * self.noise[(t * k_len + k) * m + d] as f64;
+                }
+                let i = t * m + d;
+                self.rates[i] = self.config.rate_bounds.clamp(d, self.rates[i] + dr as f32);
+                self.actions[i] = self.config.bounds.clamp(d, self.actions[i] + self.rates[i] * di);
+            }
+        }
+    }
+
+    fn current(&self) -> &[f32] {
+        &self.actions[..self.action_dim()]
+    }
+
+    fn nominal(&self) -> &[f32] {
+        &self.actions
+    }
+
+    fn shift(&mut self) {
+        let m = self.action_dim();
+        let n = self.actions.len();
+        self.actions.copy_within(m.., 0);
+        self.rates.copy_within(m.., 0);
+        if n >= 2 * m {
+            self.actions.copy_within(n - 2 * m..n - m, n - m);
+        }
+        for v in &mut self.rates[n - m..] {
+            *v = 0.0;
+        }
+    }
+}

@@ -13,7 +13,7 @@ use std::hint::black_box;
 use std::time::Instant;
 
 /// Arguments of `experiments bench`.
-#[derive(clap::Args)]
+#[derive(clap::Args, Debug, Clone)]
 pub struct BenchArgs {
     /// Print one JSON object with stable keys instead of a table.
     #[arg(long)]
@@ -130,6 +130,10 @@ pub fn run(args: &BenchArgs) -> Result<()> {
     out.insert("sim_rtf_offroad".into(), json!(rtf_offroad));
     out.insert("elevation_patch_us".into(), json!(patch_us));
 
+    // The 5-D hull of Fig. volume over 100 000 (x, u) points.
+    let hull_s = hull_100k(args.repeats.min(3));
+    out.insert("hull_100k_s".into(), json!(hull_s));
+
     if args.json {
         println!("{}", serde_json::to_string_pretty(&Value::Object(out))?);
     } else {
@@ -158,8 +162,24 @@ pub fn run(args: &BenchArgs) -> Result<()> {
             "simulator, off-road {rtf_offroad:>9.0} × real time, envelope contact over the course at 6 m/s (target ≥ 100×)"
         );
         println!("elevation patch     {patch_us:>9.2} µs      32 × 32 cells at 0.1 m, heading-aligned");
+        println!(
+            "5-D convex hull     {hull_s:>9.3} s       100 000 Gaussian (x, u) points, Quickhull volume"
+        );
     }
     Ok(())
+}
+
+/// Best time [s] of the 5-D Quickhull volume of 100 000 Gaussian points (a dense cloud, like
+/// the exploration data; its hull has a few thousand vertices).
+fn hull_100k(repeats: usize) -> f64 {
+    let mut rng = ChaCha8Rng::seed_from_u64(5);
+    let normal = rand_distr::StandardNormal;
+    let pts: Vec<f64> = (0..100_000 * 5)
+        .map(|_| rand_distr::Distribution::<f64>::sample(&normal, &mut rng))
+        .collect();
+    best_of(repeats.max(1), || {
+        black_box(crate::hull::convex_hull(black_box(&pts), 5));
+    })
 }
 
 /// Best-of-`repeats` times [ms] of one MPPI exploration step (K = 5000, T = 10, JRD, Table I's

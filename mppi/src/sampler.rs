@@ -172,7 +172,13 @@ impl Sampler for GaussianSampler {
 /// `integration_step` is Δi (0.1 s in Table I), and setting it to 1 reproduces the reference.
 /// With Δi = 0.1 s the paper's derivative variance diag(1.6, 0.4) moves the actions by
 /// √1.6·0.1 ≈ 0.13 rad of steering-wheel angle per iteration; the reference convention moves
-/// them ten times as far.
+/// them ten times as far. The sampled actions are *not* integrated along the horizon (neither
+/// here nor in the reference): a derivative perturbation shifts one step's action by U̇·Δi, so
+/// with Δi = 0.1 s and the paper's Σ the K samples barely differ, and with the full noise
+/// cross-term the controller cannot even accelerate (measured on the race track: v_des stays
+/// below 2 m/s for 80 s with an analytic bicycle as the model). The `experiments` deployment
+/// therefore uses the reference convention (`integration_step` = 1, γ = 0.01 λ as in the
+/// reference's examples, λ = 10, γ = 0.1); the paper's convention stays available and tested.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct SmoothConfig {
     /// Horizon T.
@@ -190,8 +196,9 @@ pub struct SmoothConfig {
     pub smoothing: Vec<f32>,
     /// Quadratic cost ½ u̇ᵀ R u̇ on the sampled derivatives (eq. 14–15), diagonal. Default 0.
     pub control_weight: Vec<f32>,
-    /// Weight of the noise cross-term γ U̇ᵀΣ⁻¹ε as a fraction of λ. On derivatives it only
-    /// favours steady actions, so the deployment presets keep the full term (1).
+    /// Weight of the noise cross-term γ U̇ᵀΣ⁻¹ε as a fraction of λ. In expectation it is a
+    /// quadratic cost on the derivatives that damps the nominal rates toward 0; the reference's
+    /// examples use γ = 0.1 with λ = 10 (fraction 0.01).
     pub control_cost_fraction: f32,
     /// Initial action.
     pub initial: Vec<f32>,

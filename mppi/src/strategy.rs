@@ -15,10 +15,13 @@ pub enum Exploration {
     /// Ours: MPPI, T = 10, information gain −w_D·JRD, w_D = 100.
     Ours,
     /// Uncertainty sampling instead of JRD, w_D = 100.
+    #[serde(rename = "US")]
     Us,
     /// Reactive: JRD with T = 1.
+    #[serde(rename = "JDRX")]
     Jdrx,
     /// Random noise: no information gain; N(0, Σ) added to the executed action.
+    #[serde(rename = "RN")]
     Rn,
 }
 
@@ -92,6 +95,13 @@ impl Exploration {
         Exploration::Jdrx,
         Exploration::Rn,
     ];
+
+    /// The method of a short name (case-insensitive).
+    pub fn from_name(name: &str) -> Option<Self> {
+        Self::ALL
+            .into_iter()
+            .find(|m| m.name().eq_ignore_ascii_case(name))
+    }
 
     /// Short name (as in the paper's figures).
     pub fn name(self) -> &'static str {

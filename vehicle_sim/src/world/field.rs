@@ -19,6 +19,11 @@ pub struct FieldConfig {
     /// Margin inside the boundary where M = 1 [m] (≈ half the vehicle's length, so the whole body
     /// stays inside at any heading).
     pub margin: f64,
+    /// Width of a band inside the margin over which M rises linearly from 0 to 1 [m] (0: M is
+    /// binary). A controller inside a binary band sees every sample equally forbidden and has no
+    /// way back; the ramp points it inward.
+    #[serde(default)]
+    pub ramp: f64,
 }
 
 impl Default for FieldConfig {
@@ -28,6 +33,7 @@ impl Default for FieldConfig {
             mu: 0.7,
             map_cell: 0.5,
             margin: 2.5,
+            ramp: 0.0,
         }
     }
 }
@@ -39,6 +45,7 @@ impl FieldConfig {
             size: self.size * factor,
             map_cell: self.map_cell * factor,
             margin: self.margin * factor,
+            ramp: self.ramp * factor,
             ..self.clone()
         }
     }
@@ -51,8 +58,14 @@ impl FieldConfig {
         for j in 0..map.ny {
             for i in 0..map.nx {
                 let (x, y) = map.cell_centre(i, j);
+                // Depth into the ramp, measured from its inner edge.
+                let depth = x.abs().max(y.abs()) - (h - self.margin - self.ramp);
                 if x.abs() <= h - self.margin && y.abs() <= h - self.margin {
-                    map.data[j * map.nx + i] = 0.0;
+                    map.data[j * map.nx + i] = if self.ramp > 0.0 {
+                        (depth / self.ramp).clamp(0.0, 1.0) as f32
+                    } else {
+                        0.0
+                    };
                 }
             }
         }
@@ -69,5 +82,45 @@ impl FieldConfig {
             elevation: None,
             spawn: Pose2::default(),
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_ramp_rises_linearly_to_the_hard_margin() {
+        let w = FieldConfig {
+            size: 100.0,
+            margin: 2.0,
+            ramp: 10.0,
+            map_cell: 0.5,
+            ..FieldConfig::default()
+        }
+        .build();
+        // Free inside, 0 → 1 over x ∈ [38, 48], forbidden beyond, outside the map too.
+        for (x, want) in [
+            (0.0, 0.0),
+            (37.5, 0.0),
+            (43.0, 0.5),
+            (45.5, 0.75),
+            (48.5, 1.0),
+            (60.0, 1.0),
+        ] {
+            assert!(
+                (w.map.value(x, 0.0) - want).abs() < 0.051,
+                "M({x}, 0) = {}, want {want}",
+                w.map.value(x, 0.0)
+            );
+            assert_eq!(w.map.value(x, 0.0), w.map.value(0.0, -x), "symmetric");
+        }
+        // Without a ramp M stays binary.
+        let b = FieldConfig {
+            size: 100.0,
+            ..FieldConfig::default()
+        }
+        .build();
+        assert!(b.map.data.iter().all(|&v| v == 0.0 || v == 1.0));
     }
 }

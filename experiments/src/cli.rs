@@ -1,0 +1,295 @@
+//! The command line: `experiments explore|deploy|all|report|bench`.
+
+use crate::bench::{self, BenchArgs};
+use crate::config::ExperimentConfig;
+use crate::store::{Shard, Store, read_json, write_json};
+use crate::{deploy, explore, report};
+use anyhow::{Context, Result, bail};
+use clap::{Args, Parser, Subcommand};
+use indicatif::{ProgressBar, ProgressStyle};
+use mppi::strategy::Exploration;
+use serde_json::Value;
+use std::path::PathBuf;
+use std::time::Instant;
+
+/// Reproduce the experiments of the PENN exploration/deployment paper.
+#[derive(Parser, Debug)]
+#[command(name = "experiments", version)]
+pub struct Cli {
+    /// What to run.
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+/// The subcommands.
+#[derive(Subcommand, Debug)]
+pub enum Command {
+    /// Q1: active exploration on the field (Ours, US, JDRX, RN), retraining after every episode.
+    Explore(RunArgs),
+    /// Q2: every saved exploration model drives the race track with SMPPI.
+    Deploy(RunArgs),
+    /// explore, then deploy, then report.
+    All(RunArgs),
+    /// Merge whatever cells a results folder holds into figures and REPORT.md.
+    Report(ReportArgs),
+    /// Performance figures, each beside the FMA peak measured in the same run.
+    Bench(BenchArgs),
+}
+
+/// Options of the experiment subcommands.
+#[derive(Args, Debug, Clone)]
+pub struct RunArgs {
+    /// Starting values: `quick` (minutes) or `paper` (the paper's numbers; many hours).
+    #[arg(long, default_value = "quick")]
+    pub preset: String,
+    /// Seed of every random stream (overrides the preset's and the config file's).
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// Results folder.
+    #[arg(long, default_value = "results")]
+    pub out: PathBuf,
+    /// JSON file of overrides of any preset value, e.g. `{"explore": {"iterations": 50}}`
+    /// (a previous run's `config.json` reproduces that run).
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// Exploration methods, comma-separated (Ours, US, JDRX, RN); default all.
+    #[arg(long, value_delimiter = ',')]
+    pub methods: Option<Vec<String>>,
+    /// Skip finished cells and continue interrupted explorations from their last finished
+    /// iteration.
+    #[arg(long)]
+    pub resume: bool,
+    /// Run only shard I of N of the cells (explore: methods; deploy: method × model).
+    #[arg(long, default_value = "0/1")]
+    pub shard: Shard,
+    /// Stop after this many exploration iterations per method in this invocation (for
+    /// time-limited jobs; continue with --resume).
+    #[arg(long)]
+    pub budget: Option<usize>,
+    /// No progress bars.
+    #[arg(long)]
+    pub quiet: bool,
+}
+
+/// Options of `report`.
+#[derive(Args, Debug, Clone)]
+pub struct ReportArgs {
+    /// Results folder (holding the `config.json` of the run).
+    #[arg(long, default_value = "results")]
+    pub out: PathBuf,
+}
+
+/// Parses the command line and runs it.
+///
+/// # Errors
+/// Whatever the subcommand reports.
+pub fn main() -> Result<()> {
+    run(Cli::parse())
+}
+
+/// Runs a parsed command line.
+///
+/// # Errors
+/// Invalid configuration, missing inputs, failed writes, diverged training.
+pub fn run(cli: Cli) -> Result<()> {
+    match cli.command {
+        Command::Bench(args) => bench::run(&args),
+        Command::Report(args) => {
+            let store = Store::new(&args.out);
+            let cfg: ExperimentConfig = read_json(&store.config())?
+                .with_context(|| format!("{} has no config.json: nothing to report", args.out.display()))?;
+            cfg.validate()
+                .with_context(|| format!("{}", store.config().display()))?;
+            print_claims(&report::write(&cfg, &store)?);
+            println!("wrote {}", store.root.join("REPORT.md").display());
+            Ok(())
+        }
+        Command::Explore(args) => experiment(&args, true, false),
+        Command::Deploy(args) => experiment(&args, false, true),
+        Command::All(args) => experiment(&args, true, true),
+    }
+}
+
+/// The configuration of a run: preset, then the config file, then `--seed` and `--methods`,
+/// validated.
+///
+/// # Errors
+/// Unreadable file, unknown method, or any invalid value (named).
+pub fn resolve(args: &RunArgs) -> Result<ExperimentConfig> {
+    let mut overrides = match &args.config {
+        Some(path) => {
+            let text = std::fs::read_to_string(path)
+                .with_context(|| format!("reading config file {}", path.display()))?;
+            let v: Value = serde_json::from_str(&text)
+                .with_context(|| format!("parsing config file {} as JSON", path.display()))?;
+            if !v.is_object() {
+                bail!(
+                    "config file {} must hold a JSON object of overrides",
+                    path.display()
+                );
+            }
+            v
+        }
+        None => Value::Object(Default::default()),
+    };
+    let o = overrides.as_object_mut().expect("an object");
+    if let Some(seed) = args.seed {
+        o.insert("seed".into(), seed.into());
+    }
+    if let Some(names) = &args.methods {
+        let mut methods = Vec::new();
+        for n in names {
+            let m = Exploration::from_name(n.trim())
+                .with_context(|| format!("unknown method `{n}` in --methods (use Ours, US, JDRX, RN)"))?;
+            if !methods.contains(&m) {
+                methods.push(m);
+            }
+        }
+        o.insert("methods".into(), serde_json::to_value(methods)?);
+    }
+    Ok(ExperimentConfig::resolve(&args.preset, Some(&overrides))?)
+}
+
+fn bar(args: &RunArgs, len: usize, what: &str) -> ProgressBar {
+    if args.quiet {
+        return ProgressBar::hidden();
+    }
+    let b = ProgressBar::new(len as u64);
+    b.set_style(
+        ProgressStyle::with_template(
+            "{prefix:>8} [{elapsed_precise}] {wide_bar} {pos}/{len} ETA {eta_precise} {msg}",
+        )
+        .expect("a valid template"),
+    );
+    b.set_prefix(what.to_string());
+    b
+}
+
+fn experiment(args: &RunArgs, do_explore: bool, do_deploy: bool) -> Result<()> {
+    let start = Instant::now();
+    let cfg = resolve(args)?;
+    let store = Store::new(&args.out);
+    if do_explore && do_deploy && args.shard.count > 1 {
+        bail!(
+            "`all` cannot be sharded (deploy needs every method's models): run `explore --shard I/N` on each machine, then `deploy --shard I/N`, then `report`"
+        );
+    }
+    // The folder must hold this configuration's results or none.
+    match read_json::<ExperimentConfig>(&store.config()) {
+        Ok(Some(old)) if old.hash() != cfg.hash() => bail!(
+            "{} holds results of another configuration (hash {} vs {}); use another --out or remove the folder",
+            args.out.display(),
+            old.hash(),
+            cfg.hash()
+        ),
+        Ok(_) => {}
+        Err(e) => {
+            return Err(e.context(format!(
+                "{} exists but is not a configuration; use another --out",
+                store.config().display()
+            )));
+        }
+    }
+    if do_deploy && !do_explore {
+        let missing: Vec<String> = deploy::cells(&cfg)
+            .into_iter()
+            .enumerate()
+            .filter(|(c, _)| args.shard.has(*c))
+            .filter(|(_, (m, i))| !store.model(*m, *i).exists())
+            .map(|(_, (m, i))| format!("{} iteration {i}", m.name()))
+            .collect();
+        if !missing.is_empty() {
+            bail!(
+                "deploy needs the exploration models first; missing in {}: {} (run `explore` with the same configuration)",
+                args.out.display(),
+                missing.join(", ")
+            );
+        }
+    }
+    write_json(&store.config(), &cfg)?;
+    let mut timing = serde_json::Map::new();
+    let mut explore_done = true;
+    if do_explore {
+        let t0 = Instant::now();
+        let mine: Vec<Exploration> = cfg
+            .methods
+            .iter()
+            .enumerate()
+            .filter(|(c, _)| args.shard.has(*c))
+            .map(|(_, &m)| m)
+            .collect();
+        let b = bar(args, mine.len() * cfg.explore.iterations, "explore");
+        for &m in &mine {
+            let p = explore::run_method(&cfg, &store, m, args.resume, args.budget, &b)?;
+            explore_done &= p.finished == cfg.explore.iterations;
+        }
+        b.finish_and_clear();
+        timing.insert("explore_s".into(), t0.elapsed().as_secs_f64().into());
+        if !args.quiet {
+            eprintln!(
+                "explore: {} method(s) in {:.0} s",
+                mine.len(),
+                t0.elapsed().as_secs_f64()
+            );
+        }
+    }
+    if do_deploy && !explore_done {
+        eprintln!(
+            "explore stopped at its --budget: deploy is skipped until it finishes (rerun with --resume)"
+        );
+    } else if do_deploy {
+        let t0 = Instant::now();
+        let all = deploy::cells(&cfg);
+        let mine: Vec<(usize, Exploration, usize)> = all
+            .iter()
+            .enumerate()
+            .filter(|(c, _)| args.shard.has(*c))
+            .map(|(c, &(m, i))| (c, m, i))
+            .collect();
+        let showcase = args.shard.has(all.len());
+        let b = bar(args, mine.len() + showcase as usize, "deploy");
+        deploy::run_cells(&cfg, &store, &mine, args.resume, &b)?;
+        if showcase {
+            b.set_message("showcase laps of the last Ours model");
+            deploy::run_showcase(&cfg, &store, args.resume)?;
+            b.inc(1);
+        }
+        b.finish_and_clear();
+        timing.insert("deploy_s".into(), t0.elapsed().as_secs_f64().into());
+        if !args.quiet {
+            eprintln!(
+                "deploy: {} trial(s) in {:.0} s",
+                mine.len(),
+                t0.elapsed().as_secs_f64()
+            );
+        }
+    }
+    timing.insert("total_s".into(), start.elapsed().as_secs_f64().into());
+    let name = if args.shard.count == 1 {
+        "timing.json".to_string()
+    } else {
+        format!("timing_shard_{}_of_{}.json", args.shard.index, args.shard.count)
+    };
+    write_json(&store.root.join(name), &Value::Object(timing))?;
+    let claims = report::write(&cfg, &store)?;
+    if !args.quiet {
+        print_claims(&claims);
+        eprintln!(
+            "wrote {} in {:.0} s",
+            store.root.join("REPORT.md").display(),
+            start.elapsed().as_secs_f64()
+        );
+    }
+    Ok(())
+}
+
+fn print_claims(claims: &[report::Claim]) {
+    for c in claims {
+        let v = match c.supported {
+            Some(true) => "supported",
+            Some(false) => "NOT supported",
+            None => "not evaluated",
+        };
+        println!("{} {:<70} {:<14} {}", c.experiment, c.claim, v, c.ours);
+    }
+}

@@ -1,0 +1,206 @@
+//! Q2, direct deployment (Experiments B): every saved exploration model (or every N-th) drives
+//! the race track counter-clockwise with SMPPI, T = 35, 45 km/h, Track + Speed + Stable and no
+//! information gain. A trial is one lap attempt; each (method, iteration) is a cell.
+
+use crate::config::ExperimentConfig;
+use crate::driver::{Ending, Run, deployment_controller, drive, seed_for};
+use crate::explore::sideslip;
+use crate::store::{Store, read_json, write_json};
+use anyhow::{Context, Result};
+use indicatif::ProgressBar;
+use mppi::strategy::Exploration;
+use penn::Penn;
+use serde::{Deserialize, Serialize};
+use std::sync::Arc;
+use vehicle_sim::{Sim, SimConfig, VehicleModel, VehicleParams, World};
+
+/// One deployment trial.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Trial {
+    /// Exploration method of the model.
+    pub method: Exploration,
+    /// Exploration iteration of the model.
+    pub iteration: usize,
+    /// Whether a full lap was completed without leaving the track.
+    pub completed: bool,
+    /// Lap time [s] if completed.
+    pub lap_time: Option<f64>,
+    /// Fraction of the lap driven before the end.
+    pub progress: f64,
+    /// Mean speed cost (|v| − v_target)² over the trial [m²/s²].
+    pub speed_cost: f64,
+    /// 95 % confidence half-width of that mean (1.96·s/√n over the control steps).
+    pub speed_cost_ci95: f64,
+    /// Whether |β| > 0.3 rad was reached (true state).
+    pub sideslip_violation: bool,
+    /// Largest |β| [rad].
+    pub max_abs_sideslip: f64,
+    /// How it ended.
+    pub ending: Ending,
+}
+
+/// The deploy cells in order: (method, iteration) for every method and deployed iteration.
+pub fn cells(cfg: &ExperimentConfig) -> Vec<(Exploration, usize)> {
+    let iters: Vec<usize> = (1..=cfg.explore.iterations)
+        .filter(|i| i % cfg.deploy.every == 0 || *i == cfg.explore.iterations)
+        .collect();
+    cfg.methods
+        .iter()
+        .flat_map(|&m| iters.iter().map(move |&i| (m, i)))
+        .collect()
+}
+
+/// Lap length of the track.
+fn lap_length(world: &World) -> f64 {
+    world.centreline.as_ref().expect("a track").length
+}
+
+/// Unwrapped progress along the centreline over the run, as a fraction of a lap.
+fn lap_progress(world: &World, run: &Run) -> f64 {
+    let line = world.centreline.as_ref().expect("a track");
+    let mut total = 0.0;
+    let mut prev = None;
+    for s in run.samples.iter().chain(std::iter::once(&run.last)) {
+        let (a, _) = line.project(s.p[0] as f64, s.p[1] as f64);
+        if let Some(p) = prev {
+            let mut ds: f64 = a - p;
+            if ds > 0.5 * line.length {
+                ds -= line.length;
+            } else if ds < -0.5 * line.length {
+                ds += line.length;
+            }
+            total += ds;
+        }
+        prev = Some(a);
+    }
+    (total / line.length).max(0.0)
+}
+
+/// Drives `model` around the track for up to `laps` laps.
+pub fn drive_track(
+    cfg: &ExperimentConfig,
+    model: &Penn,
+    world: Arc<World>,
+    laps: usize,
+    seed: u64,
+) -> Result<Run> {
+    let vehicle = Arc::new(VehicleModel::new(VehicleParams::preset(&cfg.vehicle)?)?);
+    let mut controller = deployment_controller(cfg, model, world.clone(), seed_for(seed, "mppi", 0, 0));
+    let mut sim = Sim::new(
+        vehicle,
+        world.clone(),
+        SimConfig::default(),
+        cfg.explore.noise,
+        seed_for(seed, "sim", 0, 0),
+        0.0,
+    );
+    let seconds =
+        cfg.deploy.time_limit_factor * laps as f64 * lap_length(&world) / cfg.deploy.target_speed as f64;
+    Ok(drive(
+        cfg,
+        &mut sim,
+        &mut controller,
+        seconds,
+        Some(laps),
+        None,
+        0,
+    ))
+}
+
+/// Runs the trial of one cell.
+pub fn run_trial(
+    cfg: &ExperimentConfig,
+    store: &Store,
+    world: Arc<World>,
+    method: Exploration,
+    iteration: usize,
+) -> Result<Trial> {
+    let model = Penn::load(&store.model(method, iteration)).with_context(|| {
+        format!(
+            "the model of {} iteration {iteration} (run explore first)",
+            method.name()
+        )
+    })?;
+    let run = drive_track(
+        cfg,
+        &model,
+        world.clone(),
+        1,
+        seed_for(cfg.seed, "deploy", method as u64, iteration as u64),
+    )?;
+    let v_target = cfg.deploy.target_speed as f64;
+    let costs: Vec<f64> = run
+        .samples
+        .iter()
+        .map(|s| ((s.truth[0] as f64).hypot(s.truth[1] as f64) - v_target).powi(2))
+        .collect();
+    let n = costs.len().max(1) as f64;
+    let mean = costs.iter().sum::<f64>() / n;
+    let sd = (costs.iter().map(|c| (c - mean).powi(2)).sum::<f64>() / (n - 1.0).max(1.0)).sqrt();
+    let max_beta = run
+        .samples
+        .iter()
+        .map(|s| sideslip(s.truth[0], s.truth[1]).abs())
+        .fold(0.0, f64::max);
+    let completed = !run.laps.is_empty();
+    Ok(Trial {
+        method,
+        iteration,
+        completed,
+        lap_time: run.laps.first().copied(),
+        progress: if completed {
+            1.0
+        } else {
+            lap_progress(&world, &run).min(1.0)
+        },
+        speed_cost: mean,
+        speed_cost_ci95: 1.96 * sd / n.sqrt(),
+        sideslip_violation: max_beta > 0.3,
+        max_abs_sideslip: max_beta,
+        ending: run.ending,
+    })
+}
+
+/// Runs the deploy cells of this shard (skipping finished ones when resuming).
+pub fn run_cells(
+    cfg: &ExperimentConfig,
+    store: &Store,
+    cells: &[(usize, Exploration, usize)],
+    resume: bool,
+    bar: &ProgressBar,
+) -> Result<()> {
+    let world = Arc::new(cfg.deploy.track.build());
+    for &(_, method, iteration) in cells {
+        bar.set_message(format!("{} model {iteration}", method.name()));
+        let path = store.trial(method, iteration);
+        if resume && read_json::<Trial>(&path)?.is_some() {
+            bar.inc(1);
+            continue;
+        }
+        let trial = run_trial(cfg, store, world.clone(), method, iteration)?;
+        write_json(&path, &trial)?;
+        bar.inc(1);
+    }
+    Ok(())
+}
+
+/// The showcase: the last Ours model driving `showcase_laps` laps; None without Ours.
+pub fn run_showcase(cfg: &ExperimentConfig, store: &Store, resume: bool) -> Result<Option<Run>> {
+    if !cfg.methods.contains(&Exploration::Ours) {
+        return Ok(None);
+    }
+    if resume && let Some(run) = read_json::<Run>(&store.showcase())? {
+        return Ok(Some(run));
+    }
+    let model = Penn::load(&store.model(Exploration::Ours, cfg.explore.iterations))?;
+    let world = Arc::new(cfg.deploy.track.build());
+    let run = drive_track(
+        cfg,
+        &model,
+        world,
+        cfg.deploy.showcase_laps,
+        seed_for(cfg.seed, "showcase", 0, 0),
+    )?;
+    write_json(&store.showcase(), &run)?;
+    Ok(Some(run))
+}

@@ -1,0 +1,350 @@
+//! Driving the simulated vehicle with an MPPI controller over the PENN: the loop shared by the
+//! exploration episodes and the deployment trials.
+//!
+//! Every Δt = 0.1 s the controller sees the noisy observation x = (v_x, v_y, r), the last
+//! H − 1 (x, u) pairs and the vehicle's pose (exact: the paper's GPS/IMU localization is not
+//! modelled), and returns u = (steering-wheel angle, desired speed); the simulator holds u for
+//! 0.1 s, with its PI speed loop at 100 Hz inside.
+
+use crate::config::ExperimentConfig;
+use mppi::{
+    Bounds, CostMap, GaussianConfig, GaussianSampler, MemberChoice, Mppi, MppiConfig, PennDynamics, Sampler,
+    SmoothConfig, SmoothSampler, TaskCost, TaskCostConfig, UncertaintyKind,
+};
+use penn::{Episode, Penn};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, Normal};
+use std::sync::Arc;
+use vehicle_sim::{Action, Event, Sim, World};
+
+/// The world's map M for the controller's Track cost.
+pub struct WorldMap(pub Arc<World>);
+
+impl CostMap for WorldMap {
+    fn value(&self, x: f32, y: f32) -> f32 {
+        self.0.map.value_f32(x, y)
+    }
+}
+
+/// SplitMix64 of a seed and a label: every random stream of an experiment cell.
+pub fn seed_for(seed: u64, label: &str, a: u64, b: u64) -> u64 {
+    let mut z = seed;
+    for v in label.bytes().map(u64::from).chain([a, b]) {
+        z ^= v
+            .wrapping_add(0x9E37_79B9_7F4A_7C15)
+            .wrapping_add(z << 6)
+            .wrapping_add(z >> 2);
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^= z >> 31;
+    }
+    z
+}
+
+/// One recorded step.
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Sample {
+    /// Time [s].
+    pub t: f64,
+    /// Noisy observed (v_x, v_y, r).
+    pub x: [f32; 3],
+    /// True (v_x, v_y, r).
+    pub truth: [f32; 3],
+    /// Executed action (steering-wheel angle, desired speed).
+    pub u: [f32; 2],
+    /// Position (x, y) [m].
+    pub p: [f32; 2],
+    /// The controller's lowest sampled cost at this step.
+    #[serde(default)]
+    pub min_cost: f32,
+    /// Its effective sample size 1/Σw² (1: one sample decides; K: uniform weights).
+    #[serde(default)]
+    pub ess: f32,
+}
+
+/// How a run ended.
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub enum Ending {
+    /// It ran its full time.
+    TimeUp,
+    /// The requested laps were completed.
+    Laps,
+    /// A terminal event (rollover, out of bounds, collision, stuck).
+    Event(String),
+}
+
+/// A recorded run.
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Run {
+    /// Every control step.
+    pub samples: Vec<Sample>,
+    /// The final observation (the state after the last action).
+    pub last: Sample,
+    /// Lap times [s] of completed laps.
+    pub laps: Vec<f64>,
+    /// How it ended.
+    pub ending: Ending,
+}
+
+impl Run {
+    /// The run as a training episode: observed states and the actions applied after them.
+    pub fn episode(&self) -> Episode {
+        let mut e = Episode::default();
+        for s in self.samples.iter().chain(std::iter::once(&self.last)) {
+            e.states.extend_from_slice(&s.x);
+        }
+        for s in &self.samples {
+            e.actions.extend_from_slice(&s.u);
+        }
+        e.actions.extend_from_slice(&[0.0, 0.0]);
+        e
+    }
+}
+
+/// Either controller, behind one interface for the loop.
+pub enum Controller {
+    /// MPPI (exploration).
+    Mppi(Box<Mppi<PennDynamics, TaskCost<WorldMap>, GaussianSampler>>),
+    /// Smooth MPPI (deployment).
+    Smooth(Box<Mppi<PennDynamics, TaskCost<WorldMap>, SmoothSampler>>),
+}
+
+impl Controller {
+    fn dynamics(&mut self) -> &mut PennDynamics {
+        match self {
+            Controller::Mppi(c) => &mut c.dynamics,
+            Controller::Smooth(c) => &mut c.dynamics,
+        }
+    }
+
+    fn command(&mut self) -> ([f32; 2], mppi::StepInfo) {
+        let (u, info) = match self {
+            Controller::Mppi(c) => {
+                let (u, info) = c.command();
+                ([u[0], u[1]], info)
+            }
+            Controller::Smooth(c) => {
+                let (u, info) = c.command();
+                ([u[0], u[1]], info)
+            }
+        };
+        match self {
+            Controller::Mppi(c) => c.advance(),
+            Controller::Smooth(c) => c.advance(),
+        }
+        (u, info)
+    }
+
+    /// The current nominal action sequence (for inspection).
+    pub fn nominal(&self) -> &[f32] {
+        match self {
+            Controller::Mppi(c) => c.sampler.nominal(),
+            Controller::Smooth(c) => c.sampler.nominal(),
+        }
+    }
+}
+
+fn bounds(cfg: &ExperimentConfig) -> Bounds {
+    let c = &cfg.controller;
+    Bounds {
+        lower: vec![-c.steer_limit, c.speed_range[0]],
+        upper: vec![c.steer_limit, c.speed_range[1]],
+    }
+}
+
+/// The exploration controller: MPPI with Table I's Σ, horizon `horizon`, the task cost over
+/// the field's M.
+pub fn exploration_controller(
+    cfg: &ExperimentConfig,
+    model: &Penn,
+    world: Arc<World>,
+    horizon: usize,
+    term: mppi::UncertaintyTerm,
+    uncertainty: UncertaintyKind,
+    seed: u64,
+) -> Controller {
+    let t = &cfg.controller.table;
+    let k = cfg.explore.samples;
+    let dynamics =
+        PennDynamics::new(model, k, uncertainty, MemberChoice::PerStep).expect("validated PENN shape");
+    let cost = TaskCost::new(
+        TaskCostConfig {
+            target_speed: cfg.explore.target_speed,
+            ..TaskCostConfig::exploration(term)
+        },
+        WorldMap(world),
+        horizon,
+    );
+    let sampler = GaussianSampler::new(GaussianConfig {
+        horizon,
+        std: t.mppi_variance.iter().map(|v| v.sqrt()).collect(),
+        bounds: bounds(cfg),
+        control_weight: vec![0.0, 0.0],
+        control_cost_fraction: cfg.controller.mppi_cross_term,
+        initial: vec![0.0, cfg.explore.target_speed],
+    });
+    Controller::Mppi(Box::new(Mppi::new(
+        MppiConfig {
+            num_samples: k,
+            temperature: t.temperature,
+            seed,
+        },
+        dynamics,
+        cost,
+        sampler,
+    )))
+}
+
+/// The deployment controller: SMPPI with Table I's Σ and ω, T = 35, Track + Speed + Stable
+/// over the track's M, no uncertainty term.
+pub fn deployment_controller(
+    cfg: &ExperimentConfig,
+    model: &Penn,
+    world: Arc<World>,
+    seed: u64,
+) -> Controller {
+    let t = &cfg.controller.table;
+    let k = cfg.deploy.samples;
+    let dynamics = PennDynamics::new(model, k, UncertaintyKind::None, MemberChoice::PerStep)
+        .expect("validated PENN shape");
+    let cost = TaskCost::new(
+        TaskCostConfig::deployment(cfg.deploy.target_speed, mppi::UncertaintyTerm::None),
+        WorldMap(world),
+        t.smppi_horizon,
+    );
+    let r = cfg.controller.smppi_rate_bounds();
+    let sampler = SmoothSampler::new(SmoothConfig {
+        horizon: t.smppi_horizon,
+        std: t.smppi_variance.iter().map(|v| v.sqrt()).collect(),
+        bounds: bounds(cfg),
+        rate_bounds: Bounds {
+            lower: vec![-r[0], -r[1]],
+            upper: vec![r[0], r[1]],
+        },
+        integration_step: cfg.controller.smppi_integration_step,
+        smoothing: t.smoothing.to_vec(),
+        control_weight: vec![0.0, 0.0],
+        control_cost_fraction: cfg.controller.smppi_cross_term,
+        initial: vec![0.0, 0.0],
+    });
+    Controller::Smooth(Box::new(Mppi::new(
+        MppiConfig {
+            num_samples: k,
+            temperature: cfg.controller.smppi_temperature,
+            seed,
+        },
+        dynamics,
+        cost,
+        sampler,
+    )))
+}
+
+/// Runs `sim` under `controller` for up to `seconds`, or until `laps` laps or a terminal event.
+/// `action_noise` (standard deviations) is added to the executed action (RN), from `noise_seed`.
+pub fn drive(
+    cfg: &ExperimentConfig,
+    sim: &mut Sim,
+    controller: &mut Controller,
+    seconds: f64,
+    laps: Option<usize>,
+    action_noise: Option<[f32; 2]>,
+    noise_seed: u64,
+) -> Run {
+    let dt = cfg.controller.table.dt as f64;
+    let periods = (dt / 0.01).round() as usize;
+    let h = cfg.penn.history;
+    let b = bounds(cfg);
+    let mut noise_rng = ChaCha8Rng::seed_from_u64(noise_seed);
+    let noise = action_noise.map(|s| {
+        [
+            Normal::new(0.0f32, s[0]).expect("positive"),
+            Normal::new(0.0f32, s[1]).expect("positive"),
+        ]
+    });
+    // At rest: H − 1 past pairs of zeros.
+    let mut past: Vec<f32> = vec![0.0; (h - 1) * 5];
+    let obs = |sim: &Sim| -> Sample {
+        let s = sim.state();
+        let v = s.x.velocity;
+        Sample {
+            t: s.time,
+            x: [v.x as f32, v.y as f32, s.x.angular_velocity.z as f32],
+            truth: [v.x as f32, v.y as f32, s.x.angular_velocity.z as f32],
+            u: [0.0; 2],
+            p: [s.x.position.x as f32, s.x.position.y as f32],
+            ..Sample::default()
+        }
+    };
+    let mut current = obs(sim);
+    let mut samples = Vec::new();
+    let mut lap_times = Vec::new();
+    let steps = (seconds / dt).round() as usize;
+    let mut ending = Ending::TimeUp;
+    for _ in 0..steps {
+        let (_, _, yaw) = sim.state().x.orientation.to_euler();
+        controller
+            .dynamics()
+            .set_context(&past, current.x, [current.p[0], current.p[1], yaw as f32]);
+        let (mut u, info) = controller.command();
+        (current.min_cost, current.ess) = (info.min_cost, info.effective_samples);
+        if let Some(n) = &noise {
+            for d in 0..2 {
+                u[d] = (u[d] + n[d].sample(&mut noise_rng)).clamp(b.lower[d], b.upper[d]);
+            }
+        }
+        current.u = u;
+        samples.push(current);
+        let mut terminal = None;
+        let mut last_obs = None;
+        for _ in 0..periods {
+            let r = sim.step(Action::SteerSpeed {
+                steer: u[0] as f64,
+                speed: u[1] as f64,
+            });
+            for e in &r.events {
+                if let Event::LapCompleted { time, .. } = e {
+                    lap_times.push(*time);
+                }
+                if e.is_terminal() && terminal.is_none() {
+                    terminal = Some(format!("{e:?}"));
+                }
+            }
+            last_obs = Some(r.observation);
+            if terminal.is_some() {
+                break;
+            }
+        }
+        let o = last_obs.expect("at least one period");
+        let next = Sample {
+            t: o.time,
+            x: [o.noisy[0] as f32, o.noisy[1] as f32, o.noisy[2] as f32],
+            truth: [
+                o.true_state[0] as f32,
+                o.true_state[1] as f32,
+                o.true_state[2] as f32,
+            ],
+            u: [0.0; 2],
+            p: [o.position[0] as f32, o.position[1] as f32],
+            ..Sample::default()
+        };
+        // Slide the history: the pair just executed becomes the newest past pair.
+        past.drain(..5);
+        past.extend_from_slice(&[current.x[0], current.x[1], current.x[2], u[0], u[1]]);
+        current = next;
+        if let Some(e) = terminal {
+            ending = Ending::Event(e);
+            break;
+        }
+        if laps.is_some_and(|n| lap_times.len() >= n) {
+            ending = Ending::Laps;
+            break;
+        }
+    }
+    Run {
+        samples,
+        last: current,
+        laps: lap_times,
+        ending,
+    }
+}

@@ -1,0 +1,268 @@
+//! Q1, active exploration (Experiments A): per method, iterations of a 30 s episode on the
+//! field followed by retraining the PENN on all data so far; the hull volume of all (x, u) and
+//! the episode's statistics per iteration; every iteration's model saved. Each method is a cell;
+//! an interrupted cell resumes after its last finished iteration, with identical results (every
+//! random stream is seeded per method and iteration, and the model resumes from its file).
+
+use crate::config::ExperimentConfig;
+use crate::driver::{Run, drive, exploration_controller, seed_for};
+use crate::hull::convex_hull;
+use crate::store::{Store, read_json, write_bytes, write_json};
+use anyhow::{Context, Result};
+use indicatif::ProgressBar;
+use mppi::strategy::Exploration;
+use penn::{Penn, PennError, TrainConfig, TransitionDataset};
+use serde::{Deserialize, Serialize};
+use std::sync::Arc;
+use vehicle_sim::{Sim, SimConfig, VehicleModel, VehicleParams};
+
+/// One iteration's numbers.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct IterationRow {
+    /// 1-based iteration.
+    pub iteration: usize,
+    /// Transitions collected so far.
+    pub transitions: usize,
+    /// Control steps of this episode.
+    pub steps: usize,
+    /// How the episode ended.
+    pub ending: String,
+    /// Mean true speed of the episode [m/s].
+    pub mean_speed: f64,
+    /// Largest |β| of the episode's true states [rad].
+    pub max_abs_sideslip: f64,
+    /// Largest |r| of the episode's true states [rad/s].
+    pub max_abs_yaw_rate: f64,
+    /// 5-D convex-hull volume of all (v_x, v_y, r, δ, v_des) so far, physical units, over the
+    /// true states visited (observation noise would inflate the hull by its tails).
+    pub hull_volume: f64,
+    /// Mean training loss of the kept epoch (NaN if not trained).
+    pub train_loss: f64,
+    /// Test NLL of the kept epoch.
+    pub test_nll: f64,
+    /// Test RMSE of ẋ (v̇_x, v̇_y, ṙ) of the kept epoch.
+    pub test_rmse: [f64; 3],
+}
+
+/// A method's progress: the commit point of every iteration.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Progress {
+    /// Hash of the configuration that produced it.
+    pub config_hash: String,
+    /// Last finished iteration (0: none).
+    pub finished: usize,
+    /// Vertices of the hull so far (physical units), to grow it incrementally.
+    pub hull_points: Vec<[f64; 5]>,
+    /// Rows of the finished iterations.
+    pub rows: Vec<IterationRow>,
+}
+
+/// β = −atan(v_y/|v_x|), the paper's sideslip.
+pub fn sideslip(vx: f32, vy: f32) -> f64 {
+    -(vy as f64 / (vx.abs() as f64).max(1e-3)).atan()
+}
+
+/// Runs the exploration cell of `method` (resuming from its progress if `resume`).
+/// `budget` caps the iterations finished in this call (None: run to the end).
+pub fn run_method(
+    cfg: &ExperimentConfig,
+    store: &Store,
+    method: Exploration,
+    resume: bool,
+    budget: Option<usize>,
+    bar: &ProgressBar,
+) -> Result<Progress> {
+    let mi = method as u64;
+    let hash = cfg.hash();
+    let mut progress: Progress = if resume {
+        read_json(&store.progress(method))?.unwrap_or_default()
+    } else {
+        Progress::default()
+    };
+    if progress.finished > 0 && progress.config_hash != hash {
+        anyhow::bail!(
+            "{} was produced by another configuration; run without --resume or use another --out",
+            store.progress(method).display()
+        );
+    }
+    progress.config_hash = hash;
+    let mut model = if progress.finished == 0 {
+        Penn::new(cfg.penn.clone(), seed_for(cfg.seed, "penn", mi, 0))?
+    } else {
+        Penn::load(&store.model(method, progress.finished))?
+    };
+    let mut data = TransitionDataset::new(&cfg.penn);
+    for i in 1..=progress.finished {
+        let run: Run = read_json(&store.run(method, i))?
+            .with_context(|| format!("missing episode {i} of {}", method.name()))?;
+        data.push_episode(&cfg.penn, &run.episode())?;
+    }
+    bar.inc(progress.finished as u64);
+    let vehicle = Arc::new(VehicleModel::new(VehicleParams::preset(&cfg.vehicle)?)?);
+    let world = Arc::new(cfg.explore.field.build());
+    let preset = method.preset(&cfg.controller.table);
+    let last = budget.map_or(cfg.explore.iterations, |b| {
+        (progress.finished + b).min(cfg.explore.iterations)
+    });
+    for i in progress.finished + 1..=last {
+        bar.set_message(format!("{} iteration {i}", method.name()));
+        let it = i as u64;
+        let mut controller = exploration_controller(
+            cfg,
+            &model,
+            world.clone(),
+            preset.horizon,
+            preset.term,
+            preset.uncertainty,
+            seed_for(cfg.seed, "mppi", mi, it),
+        );
+        let mut sim = Sim::new(
+            vehicle.clone(),
+            world.clone(),
+            SimConfig::default(),
+            cfg.explore.noise,
+            seed_for(cfg.seed, "sim", mi, it),
+            0.0,
+        );
+        // Each episode starts at the centre with its own heading (the supervisors' reset).
+        let yaw = (seed_for(cfg.seed, "spawn", mi, it) % 3600) as f64 / 3600.0 * std::f64::consts::TAU;
+        sim.state_mut().x.orientation = vehicle_sim::math::Quat::from_euler(0.0, 0.0, yaw);
+        let run = drive(
+            cfg,
+            &mut sim,
+            &mut controller,
+            cfg.explore.episode_seconds,
+            None,
+            preset.execution_noise,
+            seed_for(cfg.seed, "rn", mi, it),
+        );
+        data.push_episode(&cfg.penn, &run.episode())?;
+        // Grow the hull from its previous vertices and the new (x, u).
+        let mut pts: Vec<f64> = progress
+            .hull_points
+            .iter()
+            .flat_map(|p| p.iter().copied())
+            .collect();
+        for s in &run.samples {
+            pts.extend([
+                s.truth[0] as f64,
+                s.truth[1] as f64,
+                s.truth[2] as f64,
+                s.u[0] as f64,
+                s.u[1] as f64,
+            ]);
+        }
+        let hull = convex_hull(&pts, 5);
+        progress.hull_points = hull
+            .vertices
+            .iter()
+            .map(|&v| {
+                [
+                    pts[v * 5],
+                    pts[v * 5 + 1],
+                    pts[v * 5 + 2],
+                    pts[v * 5 + 3],
+                    pts[v * 5 + 4],
+                ]
+            })
+            .collect();
+        if hull.vertices.is_empty() {
+            // Too few points for a 5-D hull yet: keep them all.
+            progress.hull_points = pts
+                .chunks_exact(5)
+                .map(|p| [p[0], p[1], p[2], p[3], p[4]])
+                .collect();
+        }
+        let train = TrainConfig {
+            seed: seed_for(cfg.seed, "train", mi, it),
+            ..cfg.train.clone()
+        };
+        let (train_loss, test_nll, test_rmse) = match penn::train(&mut model, &data, &train, |_| {}) {
+            Ok(report) => {
+                let b = report.best();
+                (
+                    b.train_loss,
+                    b.test_nll,
+                    [b.test_rmse[0], b.test_rmse[1], b.test_rmse[2]],
+                )
+            }
+            // Fewer transitions than a split needs (the first episodes may end at once).
+            Err(PennError::NotEnoughData(_)) => (f64::NAN, f64::NAN, [f64::NAN; 3]),
+            Err(e) => {
+                return Err(e).with_context(|| {
+                    format!(
+                        "training {} after iteration {i}; the model of iteration {} is kept",
+                        method.name(),
+                        i - 1
+                    )
+                });
+            }
+        };
+        let speeds: Vec<f64> = run
+            .samples
+            .iter()
+            .map(|s| (s.truth[0] as f64).hypot(s.truth[1] as f64))
+            .collect();
+        progress.rows.push(IterationRow {
+            iteration: i,
+            transitions: data.len(),
+            steps: run.samples.len(),
+            ending: format!("{:?}", run.ending),
+            mean_speed: speeds.iter().sum::<f64>() / speeds.len().max(1) as f64,
+            max_abs_sideslip: run
+                .samples
+                .iter()
+                .map(|s| sideslip(s.truth[0], s.truth[1]).abs())
+                .fold(0.0, f64::max),
+            max_abs_yaw_rate: run
+                .samples
+                .iter()
+                .map(|s| s.truth[2].abs() as f64)
+                .fold(0.0, f64::max),
+            hull_volume: hull.volume,
+            train_loss,
+            test_nll,
+            test_rmse,
+        });
+        // Commit: model and episode first, then the progress that points at them.
+        let path = store.model(method, i);
+        std::fs::create_dir_all(path.parent().expect("a folder"))
+            .with_context(|| format!("creating the folder of {}", path.display()))?;
+        model.save(&path).map_err(anyhow::Error::from)?;
+        write_json(&store.run(method, i), &run)?;
+        progress.finished = i;
+        write_json(&store.progress(method), &progress)?;
+        write_bytes(
+            &store.explore_dir(method).join("iterations.csv"),
+            csv(&progress.rows).as_bytes(),
+        )?;
+        bar.inc(1);
+    }
+    Ok(progress)
+}
+
+/// The rows as CSV.
+pub fn csv(rows: &[IterationRow]) -> String {
+    let mut s = String::from(
+        "iteration,transitions,steps,ending,mean_speed,max_abs_sideslip,max_abs_yaw_rate,hull_volume,train_loss,test_nll,test_rmse_vx,test_rmse_vy,test_rmse_r\n",
+    );
+    for r in rows {
+        s.push_str(&format!(
+            "{},{},{},{},{:.6},{:.6},{:.6},{:.6e},{:.6},{:.6},{:.6},{:.6},{:.6}\n",
+            r.iteration,
+            r.transitions,
+            r.steps,
+            r.ending,
+            r.mean_speed,
+            r.max_abs_sideslip,
+            r.max_abs_yaw_rate,
+            r.hull_volume,
+            r.train_loss,
+            r.test_nll,
+            r.test_rmse[0],
+            r.test_rmse[1],
+            r.test_rmse[2]
+        ));
+    }
+    s
+}

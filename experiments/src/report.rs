@@ -1,0 +1,587 @@
+//! Merging whatever cells a results folder holds into the figures, `summary.json`, the deploy
+//! CSV and `REPORT.md`: our numbers beside the paper's claims, each claim marked supported or
+//! not supported by this run.
+
+use crate::config::ExperimentConfig;
+use crate::deploy::{Trial, cells};
+use crate::driver::Run;
+use crate::explore::{Progress, sideslip};
+use crate::figures;
+use crate::hull::convex_hull;
+use crate::store::{Store, read_json, write_bytes, write_json};
+use anyhow::{Context, Result};
+use mppi::strategy::Exploration;
+use serde::{Deserialize, Serialize};
+use std::fmt::Write as _;
+
+/// Everything found in a results folder.
+pub struct Collected {
+    /// Exploration progress per method found.
+    pub progress: Vec<(Exploration, Progress)>,
+    /// Exploration episodes per method, in iteration order.
+    pub runs: Vec<(Exploration, Vec<Run>)>,
+    /// Deployment trials per method, in iteration order.
+    pub trials: Vec<(Exploration, Vec<Trial>)>,
+    /// The last Ours model's laps.
+    pub showcase: Option<Run>,
+    /// Cells not found (explore methods short of their iterations, deploy trials).
+    pub missing: Vec<String>,
+}
+
+/// Reads every cell of `cfg` that exists in `store`.
+///
+/// # Errors
+/// A file that exists but cannot be read or parsed.
+pub fn collect(cfg: &ExperimentConfig, store: &Store) -> Result<Collected> {
+    let mut c = Collected {
+        progress: Vec::new(),
+        runs: Vec::new(),
+        trials: Vec::new(),
+        showcase: None,
+        missing: Vec::new(),
+    };
+    for &m in &cfg.methods {
+        match read_json::<Progress>(&store.progress(m))? {
+            Some(p) => {
+                if p.finished < cfg.explore.iterations {
+                    c.missing.push(format!(
+                        "explore {}: {} of {} iterations",
+                        m.name(),
+                        p.finished,
+                        cfg.explore.iterations
+                    ));
+                }
+                let mut runs = Vec::with_capacity(p.finished);
+                for i in 1..=p.finished {
+                    runs.push(read_json::<Run>(&store.run(m, i))?.with_context(|| {
+                        format!(
+                            "explore {} lists iteration {i} but its episode is missing",
+                            m.name()
+                        )
+                    })?);
+                }
+                c.runs.push((m, runs));
+                c.progress.push((m, p));
+            }
+            None => c.missing.push(format!("explore {}: not started", m.name())),
+        }
+    }
+    for &m in &cfg.methods {
+        let mut ts = Vec::new();
+        for (_, i) in cells(cfg).into_iter().filter(|&(cm, _)| cm == m) {
+            match read_json::<Trial>(&store.trial(m, i))? {
+                Some(t) => ts.push(t),
+                None => c.missing.push(format!("deploy {} model {i}", m.name())),
+            }
+        }
+        if !ts.is_empty() {
+            c.trials.push((m, ts));
+        }
+    }
+    c.showcase = read_json::<Run>(&store.showcase())?;
+    if c.showcase.is_none() && cfg.methods.contains(&Exploration::Ours) {
+        c.missing.push("deploy showcase (last Ours model)".into());
+    }
+    Ok(c)
+}
+
+/// Per-method numbers behind the claims.
+#[derive(Clone, Debug, Default, Serialize, Deserialize)]
+pub struct MethodSummary {
+    /// The method.
+    pub method: String,
+    /// Finished exploration iterations.
+    pub iterations: usize,
+    /// Transitions collected.
+    pub transitions: usize,
+    /// Final 5-D hull volume.
+    pub hull_volume: f64,
+    /// Area of the 2-D convex hull of all (β, r) collected [rad·rad/s].
+    pub beta_r_area: f64,
+    /// Largest |β| collected [rad].
+    pub max_abs_sideslip: f64,
+    /// Deployment trials found.
+    pub trials: usize,
+    /// Completed laps.
+    pub laps: usize,
+    /// Mean over trials of the mean speed cost [m²/s²].
+    pub mean_speed_cost: f64,
+    /// Trials that reached |β| > 0.3.
+    pub sideslip_violations: usize,
+    /// Mean lap time of completed laps [s].
+    pub mean_lap_time: Option<f64>,
+}
+
+fn summaries(c: &Collected) -> Vec<MethodSummary> {
+    let mut out: Vec<MethodSummary> = Vec::new();
+    let entry = |m: Exploration, out: &mut Vec<MethodSummary>| -> usize {
+        if let Some(i) = out.iter().position(|s| s.method == m.name()) {
+            return i;
+        }
+        out.push(MethodSummary {
+            method: m.name().into(),
+            ..Default::default()
+        });
+        out.len() - 1
+    };
+    for ((m, p), (_, runs)) in c.progress.iter().zip(&c.runs) {
+        let i = entry(*m, &mut out);
+        let s = &mut out[i];
+        s.iterations = p.finished;
+        if let Some(last) = p.rows.last() {
+            s.transitions = last.transitions;
+            s.hull_volume = last.hull_volume;
+        }
+        let br: Vec<f64> = runs
+            .iter()
+            .flat_map(|r| r.samples.iter())
+            .flat_map(|x| [sideslip(x.truth[0], x.truth[1]), x.truth[2] as f64])
+            .collect();
+        s.beta_r_area = convex_hull(&br, 2).volume;
+        s.max_abs_sideslip = br.chunks_exact(2).map(|p| p[0].abs()).fold(0.0, f64::max);
+    }
+    for (m, ts) in &c.trials {
+        let i = entry(*m, &mut out);
+        let s = &mut out[i];
+        s.trials = ts.len();
+        s.laps = ts.iter().filter(|t| t.completed).count();
+        s.mean_speed_cost = ts.iter().map(|t| t.speed_cost).sum::<f64>() / ts.len() as f64;
+        s.sideslip_violations = ts.iter().filter(|t| t.sideslip_violation).count();
+        let times: Vec<f64> = ts.iter().filter_map(|t| t.lap_time).collect();
+        s.mean_lap_time = (!times.is_empty()).then(|| times.iter().sum::<f64>() / times.len() as f64);
+    }
+    out
+}
+
+/// A claim of the paper and what this run says about it.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct Claim {
+    /// Experiment (Q1, Q2).
+    pub experiment: String,
+    /// The paper's claim.
+    pub claim: String,
+    /// Our numbers.
+    pub ours: String,
+    /// Supported (Some(true)), not supported (Some(false)), or not evaluable (None).
+    pub supported: Option<bool>,
+}
+
+fn claims(cfg: &ExperimentConfig, c: &Collected, s: &[MethodSummary]) -> Vec<Claim> {
+    let get = |m: Exploration| s.iter().find(|x| x.method == m.name());
+    let explored = |m: Exploration| get(m).filter(|x| x.iterations == cfg.explore.iterations);
+    let deployed = |m: Exploration| get(m).filter(|x| x.trials > 0);
+    let mut out = Vec::new();
+    let mut push = |exp: &str, claim: &str, ours: String, supported: Option<bool>| {
+        out.push(Claim {
+            experiment: exp.into(),
+            claim: claim.into(),
+            ours,
+            supported,
+        });
+    };
+    use Exploration::*;
+    let na = || "not evaluated: cells missing".to_string();
+    // Q1.
+    match (explored(Ours), explored(Rn)) {
+        (Some(o), Some(r)) => {
+            let ratio =
+                o.hull_volume.max(r.hull_volume) / o.hull_volume.min(r.hull_volume).max(f64::MIN_POSITIVE);
+            push(
+                "Q1",
+                "Hull volume: Ours ≈ RN (within a factor 2)",
+                format!(
+                    "Ours {:.3e}, RN {:.3e} (ratio {ratio:.2})",
+                    o.hull_volume, r.hull_volume
+                ),
+                Some(ratio <= 2.0),
+            );
+        }
+        _ => push("Q1", "Hull volume: Ours ≈ RN (within a factor 2)", na(), None),
+    }
+    match (explored(Ours), explored(Rn), explored(Us)) {
+        (Some(o), Some(r), Some(u)) => push(
+            "Q1",
+            "Hull volume: Ours and RN > US",
+            format!(
+                "min(Ours, RN) {:.3e}, US {:.3e}",
+                o.hull_volume.min(r.hull_volume),
+                u.hull_volume
+            ),
+            Some(o.hull_volume.min(r.hull_volume) > u.hull_volume),
+        ),
+        _ => push("Q1", "Hull volume: Ours and RN > US", na(), None),
+    }
+    match (explored(Us), explored(Jdrx)) {
+        (Some(u), Some(j)) => push(
+            "Q1",
+            "Hull volume: US > JDRX",
+            format!("US {:.3e}, JDRX {:.3e}", u.hull_volume, j.hull_volume),
+            Some(u.hull_volume > j.hull_volume),
+        ),
+        _ => push("Q1", "Hull volume: US > JDRX", na(), None),
+    }
+    let all_explored: Vec<&MethodSummary> = cfg.methods.iter().filter_map(|&m| explored(m)).collect();
+    match explored(Ours) {
+        Some(o) if all_explored.len() == cfg.methods.len() && all_explored.len() > 1 => {
+            let best = all_explored
+                .iter()
+                .filter(|x| x.method != "Ours")
+                .map(|x| x.beta_r_area)
+                .fold(0.0, f64::max);
+            let list = all_explored
+                .iter()
+                .map(|x| format!("{} {:.3}", x.method, x.beta_r_area))
+                .collect::<Vec<_>>()
+                .join(", ");
+            push(
+                "Q1",
+                "Ours covers the widest β–r region (area of the 2-D hull of (β, r))",
+                format!("{list} rad²/s"),
+                Some(o.beta_r_area >= best),
+            );
+        }
+        _ => push(
+            "Q1",
+            "Ours covers the widest β–r region (area of the 2-D hull of (β, r))",
+            na(),
+            None,
+        ),
+    }
+    // Q2.
+    let all_deployed: Vec<&MethodSummary> = cfg.methods.iter().filter_map(|&m| deployed(m)).collect();
+    match deployed(Ours) {
+        Some(o) if all_deployed.len() == cfg.methods.len() && all_deployed.len() > 1 => {
+            let best = all_deployed
+                .iter()
+                .filter(|x| x.method != "Ours")
+                .map(|x| x.laps)
+                .max()
+                .unwrap_or(0);
+            let list = all_deployed
+                .iter()
+                .map(|x| format!("{} {}/{}", x.method, x.laps, x.trials))
+                .collect::<Vec<_>>()
+                .join(", ");
+            push(
+                "Q2",
+                "Ours completes the most laps",
+                list,
+                Some(o.laps >= best && o.laps > 0),
+            );
+        }
+        _ => push("Q2", "Ours completes the most laps", na(), None),
+    }
+    match deployed(Jdrx) {
+        Some(j) => push(
+            "Q2",
+            "JDRX completes no lap",
+            format!("JDRX {}/{}", j.laps, j.trials),
+            Some(j.laps == 0),
+        ),
+        None => push("Q2", "JDRX completes no lap", na(), None),
+    }
+    // US degrades after ~100 of 300 iterations: its completion rate after N/3 is below its
+    // rate over (N/6, N/3], the models just before.
+    let n = cfg.explore.iterations as f64;
+    match c.trials.iter().find(|(m, _)| *m == Us) {
+        Some((_, ts)) => {
+            let rate = |lo: f64, hi: f64| {
+                let sel: Vec<&Trial> = ts
+                    .iter()
+                    .filter(|t| (t.iteration as f64) > lo && (t.iteration as f64) <= hi)
+                    .collect();
+                (sel.iter().filter(|t| t.completed).count(), sel.len())
+            };
+            let (b, nb) = rate(n / 6.0, n / 3.0);
+            let (a, na_) = rate(n / 3.0, n);
+            let ours = format!(
+                "US laps {b}/{nb} for models in ({:.0}, {:.0}], {a}/{na_} after",
+                n / 6.0,
+                n / 3.0
+            );
+            let supported = (nb > 0 && na_ > 0).then(|| (a as f64 / na_ as f64) < (b as f64 / nb as f64));
+            push(
+                "Q2",
+                "US degrades after ~1/3 of the iterations (paper: ~100 of 300)",
+                ours,
+                supported,
+            );
+        }
+        None => push(
+            "Q2",
+            "US degrades after ~1/3 of the iterations (paper: ~100 of 300)",
+            na(),
+            None,
+        ),
+    }
+    match (deployed(Rn), deployed(Ours)) {
+        (Some(r), Some(o)) => push(
+            "Q2",
+            "RN exceeds |β| > 0.3 more often than Ours",
+            format!(
+                "RN {}/{}, Ours {}/{} trials",
+                r.sideslip_violations, r.trials, o.sideslip_violations, o.trials
+            ),
+            Some(r.sideslip_violations > o.sideslip_violations),
+        ),
+        _ => push("Q2", "RN exceeds |β| > 0.3 more often than Ours", na(), None),
+    }
+    out
+}
+
+/// Wall times of the invocations that wrote `timing*.json`.
+fn timings(store: &Store) -> Vec<(String, serde_json::Value)> {
+    let mut out = Vec::new();
+    if let Ok(rd) = std::fs::read_dir(&store.root) {
+        let mut names: Vec<String> = rd
+            .filter_map(|e| e.ok())
+            .map(|e| e.file_name().to_string_lossy().into_owned())
+            .filter(|n| n.starts_with("timing") && n.ends_with(".json"))
+            .collect();
+        names.sort();
+        for n in names {
+            if let Ok(Some(v)) = read_json::<serde_json::Value>(&store.root.join(&n)) {
+                out.push((n, v));
+            }
+        }
+    }
+    out
+}
+
+/// The deploy trials as CSV.
+pub fn trials_csv(c: &Collected) -> String {
+    let mut s = String::from(
+        "method,iteration,completed,lap_time,progress,speed_cost,speed_cost_ci95,sideslip_violation,max_abs_sideslip,ending\n",
+    );
+    for (m, ts) in &c.trials {
+        for t in ts {
+            let ending = match &t.ending {
+                crate::driver::Ending::Event(e) => {
+                    e.split(['{', ' ', '(']).next().unwrap_or("Event").to_string()
+                }
+                other => format!("{other:?}"),
+            };
+            let _ = writeln!(
+                s,
+                "{},{},{},{},{:.4},{:.6},{:.6},{},{:.6},{}",
+                m.name(),
+                t.iteration,
+                t.completed,
+                t.lap_time.map_or(String::new(), |x| format!("{x:.2}")),
+                t.progress,
+                t.speed_cost,
+                t.speed_cost_ci95,
+                t.sideslip_violation,
+                t.max_abs_sideslip,
+                ending
+            );
+        }
+    }
+    s
+}
+
+/// Writes the figures, `summary.json`, `deploy/trials.csv` and `REPORT.md` from what exists.
+///
+/// # Errors
+/// Unreadable cells or unwritable files.
+pub fn write(cfg: &ExperimentConfig, store: &Store) -> Result<Vec<Claim>> {
+    let c = collect(cfg, store)?;
+    let s = summaries(&c);
+    let claims = claims(cfg, &c, &s);
+    let mut figs: Vec<(&str, &str)> = Vec::new();
+    if !c.progress.is_empty() {
+        std::fs::create_dir_all(store.root.join("figures"))?;
+        figures::hull_volume(&store.figure("hull_volume.svg"), &c.progress)?;
+        let shown: Vec<usize> = cfg
+            .explore
+            .coverage_iterations
+            .iter()
+            .copied()
+            .filter(|&i| i <= cfg.explore.iterations)
+            .collect();
+        figures::coverage(&store.figure("coverage.svg"), &c.runs, &shown)?;
+        figs.push((
+            "hull_volume.svg",
+            "Fig. volume: 5-D hull volume of the collected (x, u) per iteration",
+        ));
+        figs.push((
+            "coverage.svg",
+            "Fig. coverage: β–r of the data collected up to the shown iterations",
+        ));
+    }
+    if !c.trials.is_empty() {
+        std::fs::create_dir_all(store.root.join("figures"))?;
+        let (bin, n) = (cfg.deploy.bin_iterations, cfg.explore.iterations);
+        figures::lap_completions(&store.figure("lap_completions.svg"), &c.trials, bin, n)?;
+        figures::speed_cost(&store.figure("speed_cost.svg"), &c.trials, n)?;
+        figures::sideslip_violations(&store.figure("sideslip_violations.svg"), &c.trials, bin, n)?;
+        write_bytes(
+            &store.root.join("deploy").join("trials.csv"),
+            trials_csv(&c).as_bytes(),
+        )?;
+        figs.push((
+            "lap_completions.svg",
+            "Fig. direct_inference (b): completed laps per bin",
+        ));
+        figs.push((
+            "speed_cost.svg",
+            "Fig. direct_inference (c): speed cost per model, 95 % CI",
+        ));
+        figs.push((
+            "sideslip_violations.svg",
+            "Fig. direct_inference (d): trials with |β| > 0.3",
+        ));
+    }
+    if let Some(run) = &c.showcase {
+        let world = cfg.deploy.track.build();
+        figures::showcase(
+            &store.figure("showcase.svg"),
+            &world,
+            run,
+            cfg.deploy.showcase_laps,
+        )?;
+        figs.push((
+            "showcase.svg",
+            "Fig. direct_inference (a): the last Ours model's laps, coloured by speed",
+        ));
+    }
+    write_json(
+        &store.root.join("summary.json"),
+        &serde_json::json!({ "config_hash": cfg.hash(), "methods": s, "claims": claims, "missing": c.missing }),
+    )?;
+    write_bytes(
+        &store.root.join("REPORT.md"),
+        markdown(cfg, store, &s, &claims, &c.missing, &figs).as_bytes(),
+    )?;
+    Ok(claims)
+}
+
+fn verdict(s: Option<bool>) -> &'static str {
+    match s {
+        Some(true) => "**supported**",
+        Some(false) => "**not supported**",
+        None => "not evaluated",
+    }
+}
+
+fn markdown(
+    cfg: &ExperimentConfig,
+    store: &Store,
+    s: &[MethodSummary],
+    claims: &[Claim],
+    missing: &[String],
+    figs: &[(&str, &str)],
+) -> String {
+    let mut m = String::new();
+    let _ = writeln!(m, "# Reproduction report\n");
+    let _ = writeln!(
+        m,
+        "Preset `{}`, seed {}, config hash `{}` (the full configuration is in `config.json`). Vehicle `{}`; \
+         {} exploration iterations of {} s, K = {} (explore) / {} (deploy); every {} model deployed.\n",
+        cfg.preset,
+        cfg.seed,
+        cfg.hash(),
+        cfg.vehicle,
+        cfg.explore.iterations,
+        cfg.explore.episode_seconds,
+        cfg.explore.samples,
+        cfg.deploy.samples,
+        match cfg.deploy.every {
+            1 => "".to_string(),
+            k => format!("{k}-th"),
+        }
+    );
+    let t = timings(store);
+    if !t.is_empty() {
+        let _ = writeln!(m, "Wall time of the invocations that wrote this folder:\n");
+        for (name, v) in &t {
+            let parts: Vec<String> = v
+                .as_object()
+                .map(|o| {
+                    o.iter()
+                        .filter_map(|(k, x)| x.as_f64().map(|f| format!("{k} {f:.0} s")))
+                        .collect()
+                })
+                .unwrap_or_default();
+            let _ = writeln!(m, "- `{name}`: {}", parts.join(", "));
+        }
+        let _ = writeln!(m);
+    }
+    let _ = writeln!(m, "## The paper's claims\n");
+    let _ = writeln!(
+        m,
+        "| Exp. | Paper's claim | This run | Verdict |\n|---|---|---|---|"
+    );
+    for c in claims {
+        let _ = writeln!(
+            m,
+            "| {} | {} | {} | {} |",
+            c.experiment,
+            c.claim,
+            c.ours,
+            verdict(c.supported)
+        );
+    }
+    let supported = claims.iter().filter(|c| c.supported == Some(true)).count();
+    let evaluated = claims.iter().filter(|c| c.supported.is_some()).count();
+    let _ = writeln!(
+        m,
+        "\n{supported} of {evaluated} evaluated claims are supported by this run."
+    );
+    if cfg.preset != "paper" {
+        let _ = writeln!(
+            m,
+            "This is the `{}` preset: far fewer iterations and samples than the paper, so the verdicts say what this \
+             small run shows, not what the paper's scale would show.",
+            cfg.preset
+        );
+    }
+    let _ = writeln!(m, "\n## Per method\n");
+    let _ = writeln!(
+        m,
+        "| Method | Iterations | Transitions | Hull volume | β–r area [rad²/s] | max abs(β) [rad] | Laps / trials | Mean speed cost [m²/s²] | abs(β) > 0.3 trials | Mean lap time [s] |\n|---|---|---|---|---|---|---|---|---|---|"
+    );
+    for x in s {
+        let _ = writeln!(
+            m,
+            "| {} | {} | {} | {:.3e} | {:.3} | {:.3} | {}/{} | {:.2} | {} | {} |",
+            x.method,
+            x.iterations,
+            x.transitions,
+            x.hull_volume,
+            x.beta_r_area,
+            x.max_abs_sideslip,
+            x.laps,
+            x.trials,
+            x.mean_speed_cost,
+            x.sideslip_violations,
+            x.mean_lap_time.map_or("–".to_string(), |t| format!("{t:.1}"))
+        );
+    }
+    let _ = writeln!(
+        m,
+        "\nHull volume is in (m/s)²·(rad/s)·rad·(m/s) (v_x, v_y, r, steering-wheel angle, v_des), over the true states the vehicle visited (the 10 % observation noise would inflate a hull by its tails); β–r likewise."
+    );
+    if !figs.is_empty() {
+        let _ = writeln!(m, "\n## Figures\n");
+        for (f, caption) in figs {
+            let _ = writeln!(m, "- [{caption}](figures/{f})");
+        }
+    }
+    if !missing.is_empty() {
+        let _ = writeln!(
+            m,
+            "\n## Missing cells\n\nThese cells were not found; claims that need them are not evaluated.\n"
+        );
+        for x in missing {
+            let _ = writeln!(m, "- {x}");
+        }
+    }
+    let _ = writeln!(
+        m,
+        "\n## Data\n\n`explore/<method>/iterations.csv` (per iteration: transitions, episode statistics, hull volume, \
+         training losses), `explore/<method>/models/` (every iteration's PENN), `deploy/trials.csv` (per trial: lap, \
+         speed cost with 95 % CI, sideslip), `summary.json` (the numbers above)."
+    );
+    m
+}

@@ -1,0 +1,293 @@
+//! The `experiments` pipeline end to end at a tiny scale: explore + deploy write valid files, an
+//! interrupted run resumed equals an uninterrupted one, shards merge to the unsharded run, and a
+//! bad config value is rejected before any work.
+
+use clap::Parser;
+use experiments::cli::{Cli, run};
+use std::path::{Path, PathBuf};
+use std::sync::OnceLock;
+
+/// Three iterations of 5 s, K = 48, every model deployed on a quarter-size track for at most
+/// one lap's time at the target speed.
+const TINY: &str = r#"{
+  "explore": {"iterations": 3, "samples": 48, "episode_seconds": 5, "coverage_iterations": [1, 3]},
+  "deploy": {"samples": 48, "every": 1, "bin_iterations": 2, "showcase_laps": 1, "time_limit_factor": 1.0,
+             "track": {"scale": 0.25, "width": 8.0, "margin": 0.9, "map_cell": 0.25}},
+  "train": {"epochs": 3}
+}"#;
+
+fn fresh_dir(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("experiments-e2e-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+fn tiny_config(dir: &Path) -> PathBuf {
+    let p = dir.join("tiny.json");
+    std::fs::write(&p, TINY).unwrap();
+    p
+}
+
+fn experiments(args: &[&str]) -> anyhow::Result<()> {
+    let mut argv = vec!["experiments"];
+    argv.extend_from_slice(args);
+    run(Cli::try_parse_from(argv)?)
+}
+
+fn exec(sub: &str, out: &Path, cfg: &Path, extra: &[&str]) {
+    let (o, c) = (out.to_str().unwrap(), cfg.to_str().unwrap());
+    let mut args = vec![sub, "--preset", "quick", "--config", c, "--out", o, "--quiet"];
+    args.extend_from_slice(extra);
+    experiments(&args).unwrap_or_else(|e| panic!("experiments {args:?}: {e:#}"));
+}
+
+/// The uninterrupted, unsharded reference run (shared by the tests).
+fn reference() -> &'static Path {
+    static DIR: OnceLock<PathBuf> = OnceLock::new();
+    DIR.get_or_init(|| {
+        let d = fresh_dir("reference");
+        let out = d.join("results");
+        exec("all", &out, &tiny_config(&d), &[]);
+        out
+    })
+}
+
+/// Every data file of a results folder (not the timing, report or figures), relative path →
+/// bytes.
+fn data_files(root: &Path) -> Vec<(String, Vec<u8>)> {
+    fn walk(dir: &Path, root: &Path, out: &mut Vec<(String, Vec<u8>)>) {
+        let mut entries: Vec<_> = std::fs::read_dir(dir)
+            .unwrap()
+            .map(|e| e.unwrap().path())
+            .collect();
+        entries.sort();
+        for p in entries {
+            let rel = p.strip_prefix(root).unwrap().to_string_lossy().into_owned();
+            if p.is_dir() {
+                if rel != "figures" {
+                    walk(&p, root, out);
+                }
+            } else if !rel.starts_with("timing") && rel != "REPORT.md" {
+                out.push((rel, std::fs::read(&p).unwrap()));
+            }
+        }
+    }
+    let mut out = Vec::new();
+    walk(root, root, &mut out);
+    out
+}
+
+fn assert_same_results(a: &Path, b: &Path) {
+    let (fa, fb) = (data_files(a), data_files(b));
+    let names = |f: &[(String, Vec<u8>)]| f.iter().map(|(n, _)| n.clone()).collect::<Vec<_>>();
+    assert_eq!(names(&fa), names(&fb), "the two runs wrote different files");
+    for ((name, x), (_, y)) in fa.iter().zip(&fb) {
+        assert!(
+            x == y,
+            "{name} differs between {} and {}",
+            a.display(),
+            b.display()
+        );
+    }
+}
+
+fn csv(path: &Path) -> (Vec<String>, Vec<Vec<String>>) {
+    let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    let mut lines = text.lines();
+    let header = lines
+        .next()
+        .unwrap()
+        .split(',')
+        .map(String::from)
+        .collect::<Vec<_>>();
+    let rows = lines
+        .map(|l| l.split(',').map(String::from).collect::<Vec<_>>())
+        .collect();
+    (header, rows)
+}
+
+#[test]
+fn tiny_explore_and_deploy_write_valid_files() {
+    let out = reference();
+    for m in ["Ours", "US", "JDRX", "RN"] {
+        let (header, rows) = csv(&out.join("explore").join(m).join("iterations.csv"));
+        assert_eq!(
+            header,
+            [
+                "iteration",
+                "transitions",
+                "steps",
+                "ending",
+                "mean_speed",
+                "max_abs_sideslip",
+                "max_abs_yaw_rate",
+                "hull_volume",
+                "train_loss",
+                "test_nll",
+                "test_rmse_vx",
+                "test_rmse_vy",
+                "test_rmse_r"
+            ]
+        );
+        assert_eq!(rows.len(), 3, "{m}: one row per iteration");
+        let mut last_volume = 0.0;
+        let mut last_transitions = 0;
+        for (i, r) in rows.iter().enumerate() {
+            assert_eq!(r.len(), header.len());
+            assert_eq!(r[0], (i + 1).to_string());
+            for (h, v) in header.iter().zip(r) {
+                if h != "ending" {
+                    let x: f64 = v.parse().unwrap_or_else(|_| panic!("{m} {h} = {v}"));
+                    assert!(x.is_finite(), "{m} iteration {}: {h} = {v}", i + 1);
+                }
+            }
+            let (t, vol): (usize, f64) = (r[1].parse().unwrap(), r[7].parse().unwrap());
+            assert!(t > last_transitions, "{m}: transitions must grow");
+            assert!(
+                vol >= last_volume * (1.0 - 1e-9),
+                "{m}: hull volume fell from {last_volume} to {vol}"
+            );
+            assert!(vol > 0.0 || i == 0, "{m}: no hull after iteration {}", i + 1);
+            (last_volume, last_transitions) = (vol, t);
+        }
+        for i in 1..=3 {
+            let model = out
+                .join("explore")
+                .join(m)
+                .join("models")
+                .join(format!("iter_{i:04}.json"));
+            penn::Penn::load(&model).unwrap_or_else(|e| panic!("{}: {e}", model.display()));
+        }
+    }
+    let (header, rows) = csv(&out.join("deploy").join("trials.csv"));
+    assert_eq!(
+        header,
+        [
+            "method",
+            "iteration",
+            "completed",
+            "lap_time",
+            "progress",
+            "speed_cost",
+            "speed_cost_ci95",
+            "sideslip_violation",
+            "max_abs_sideslip",
+            "ending"
+        ]
+    );
+    assert_eq!(rows.len(), 4 * 3, "one trial per method and model");
+    for r in &rows {
+        for j in [4, 5, 6, 8] {
+            let x: f64 = r[j].parse().unwrap();
+            assert!(x.is_finite() && x >= 0.0, "{} = {}", header[j], r[j]);
+        }
+        assert!(r[2] == "true" || r[2] == "false");
+        assert_eq!(
+            r[2] == "true",
+            !r[3].is_empty(),
+            "a lap time exactly when the lap was completed"
+        );
+    }
+    for f in [
+        "hull_volume",
+        "coverage",
+        "lap_completions",
+        "speed_cost",
+        "sideslip_violations",
+        "showcase",
+    ] {
+        let svg = std::fs::read_to_string(out.join("figures").join(format!("{f}.svg"))).unwrap();
+        assert!(svg.starts_with("<svg") && svg.len() > 1000, "{f}.svg");
+    }
+    let report = std::fs::read_to_string(out.join("REPORT.md")).unwrap();
+    assert!(report.contains("| Exp. | Paper's claim | This run | Verdict |"));
+    assert_eq!(report.matches("| Q1 |").count(), 4);
+    assert_eq!(report.matches("| Q2 |").count(), 4);
+    let cfg: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("config.json")).unwrap()).unwrap();
+    assert_eq!(cfg["explore"]["iterations"], 3);
+    assert_eq!(cfg["explore"]["samples"], 48);
+    // `report` alone regenerates the same report.
+    let before = data_files(out);
+    experiments(&["report", "--out", out.to_str().unwrap()]).unwrap();
+    assert_eq!(before, data_files(out));
+}
+
+#[test]
+fn an_interrupted_run_resumed_equals_the_uninterrupted_run() {
+    let d = fresh_dir("resume");
+    let (out, cfg) = (d.join("results"), tiny_config(&d));
+    // Interrupted after one iteration per method (the budget of a time-limited job)…
+    exec("explore", &out, &cfg, &["--budget", "1"]);
+    let progress: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("explore/Ours/progress.json")).unwrap()).unwrap();
+    assert_eq!(progress["finished"], 1);
+    // …and as if killed while writing iteration 2: its model already written, a stray
+    // temporary file left behind, the progress still at 1.
+    std::fs::copy(
+        out.join("explore/Ours/models/iter_0001.json"),
+        out.join("explore/Ours/models/iter_0002.json"),
+    )
+    .unwrap();
+    std::fs::write(
+        out.join("explore/Ours/runs/.iter_0002.json.999.tmp"),
+        b"{ truncated",
+    )
+    .unwrap();
+    exec("all", &out, &cfg, &["--resume"]);
+    std::fs::remove_file(out.join("explore/Ours/runs/.iter_0002.json.999.tmp")).unwrap();
+    assert_same_results(reference(), &out);
+    // Resuming a finished run does no work and changes nothing.
+    let before = data_files(&out);
+    exec("all", &out, &cfg, &["--resume"]);
+    assert_eq!(before, data_files(&out));
+}
+
+#[test]
+fn two_shards_merged_equal_one_unsharded_run() {
+    let d = fresh_dir("shards");
+    let (out, cfg) = (d.join("results"), tiny_config(&d));
+    for sub in ["explore", "deploy"] {
+        for shard in ["1/2", "0/2"] {
+            exec(sub, &out, &cfg, &["--shard", shard]);
+        }
+    }
+    experiments(&["report", "--out", out.to_str().unwrap()]).unwrap();
+    assert_same_results(reference(), &out);
+    assert!(out.join("timing_shard_0_of_2.json").exists() && out.join("timing_shard_1_of_2.json").exists());
+}
+
+#[test]
+fn a_bad_config_value_is_rejected_before_any_work() {
+    let d = fresh_dir("bad");
+    let out = d.join("results");
+    let o = out.to_str().unwrap();
+    let bad = |json: &str| {
+        let p = d.join("bad.json");
+        std::fs::write(&p, json).unwrap();
+        let e =
+            experiments(&["explore", "--config", p.to_str().unwrap(), "--out", o, "--quiet"]).unwrap_err();
+        assert!(!out.exists(), "nothing may be written before the config is valid");
+        format!("{e:#}")
+    };
+    let e = bad(r#"{"explore": {"samples": 0}}"#);
+    assert!(e.contains("explore.samples"), "{e}");
+    let e = bad(r#"{"deploy": {"target_speed": -1.0}}"#);
+    assert!(e.contains("deploy.target_speed"), "{e}");
+    let e = bad(r#"{"explore": {"episode_secs": 30}}"#);
+    assert!(e.contains("episode_secs"), "{e}");
+    let e = bad(r#"{"controller": {"table": {"temperature": 0.0}}}"#);
+    assert!(e.contains("temperature"), "{e}");
+    let e = bad("[1, 2]");
+    assert!(e.contains("JSON object"), "{e}");
+    let e = experiments(&["explore", "--methods", "Ours,XYZ", "--out", o, "--quiet"]).unwrap_err();
+    assert!(format!("{e:#}").contains("XYZ"), "{e:#}");
+    let e = experiments(&["explore", "--preset", "huge", "--out", o, "--quiet"]).unwrap_err();
+    assert!(format!("{e:#}").contains("huge"), "{e:#}");
+    assert!(experiments(&["explore", "--shard", "2/2", "--out", o]).is_err());
+    // Deploy without models says which are missing, before driving anything.
+    let e = experiments(&["deploy", "--out", o, "--quiet"]).unwrap_err();
+    assert!(format!("{e:#}").contains("Ours iteration"), "{e:#}");
+    assert!(!out.exists());
+}

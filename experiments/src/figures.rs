@@ -11,6 +11,10 @@ use plotters::prelude::*;
 use std::path::Path;
 use vehicle_sim::World;
 
+/// Points drawn per panel of Fig. coverage at most (the β–r area in REPORT.md uses every
+/// point).
+const COVERAGE_POINTS: usize = 1500;
+
 fn color(m: Exploration) -> RGBColor {
     match m {
         Exploration::Ours => RGBColor(214, 39, 40),
@@ -117,12 +121,21 @@ pub fn coverage(path: &Path, data: &[(Exploration, Vec<Run>)], iterations: &[usi
                 .draw()
                 .map_err(err)?;
             let c = color(*m);
-            let pts = runs.iter().take(it).flat_map(|r| r.samples.iter()).map(|s| {
-                (
-                    sideslip(s.truth[0], s.truth[1]).clamp(-bmax, bmax),
-                    (s.truth[2] as f64).clamp(-rmax, rmax),
-                )
-            });
+            // At most COVERAGE_POINTS per panel: an even stride keeps the file small and the
+            // shape of the cloud.
+            let n: usize = runs.iter().take(it).map(|r| r.samples.len()).sum();
+            let stride = n.div_ceil(COVERAGE_POINTS).max(1);
+            let pts = runs
+                .iter()
+                .take(it)
+                .flat_map(|r| r.samples.iter())
+                .step_by(stride)
+                .map(|s| {
+                    (
+                        sideslip(s.truth[0], s.truth[1]).clamp(-bmax, bmax),
+                        (s.truth[2] as f64).clamp(-rmax, rmax),
+                    )
+                });
             chart
                 .draw_series(pts.map(|p| Circle::new(p, 1, c.mix(0.5).filled())))
                 .map_err(err)?;

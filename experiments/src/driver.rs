@@ -334,6 +334,11 @@ pub fn drive(
         current = next;
         if let Some(e) = terminal {
             ending = Ending::Event(e);
+            // The event cut the period short: the last action was not held for Δt, so its
+            // transition would not be a (x_t, u_t) → x_{t+1} sample. End at the state before it.
+            if let Some(cut) = samples.pop() {
+                current = Sample { u: [0.0; 2], ..cut };
+            }
             break;
         }
         if laps.is_some_and(|n| lap_times.len() >= n) {

@@ -7,10 +7,12 @@ use experiments::cli::{Cli, run};
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 
-/// Three iterations of 5 s, K = 48, every model deployed on a quarter-size track for at most
-/// one lap's time at the target speed.
+/// Three iterations of at most 5 s on a 16 m field (so episodes end at the boundary, mid-period),
+/// K = 48, every model deployed on a quarter-size track for at most one lap's time at the
+/// target speed.
 const TINY: &str = r#"{
-  "explore": {"iterations": 3, "samples": 48, "episode_seconds": 5, "coverage_iterations": [1, 3]},
+  "explore": {"iterations": 3, "samples": 48, "episode_seconds": 5, "coverage_iterations": [1, 3],
+              "field": {"size": 16.0, "mu": 0.7, "map_cell": 0.5, "margin": 1.0, "ramp": 0.0}},
   "deploy": {"samples": 48, "every": 1, "bin_iterations": 2, "showcase_laps": 1, "time_limit_factor": 1.0,
              "track": {"scale": 0.25, "width": 8.0, "margin": 0.9, "map_cell": 0.25}},
   "train": {"epochs": 3}
@@ -152,6 +154,28 @@ fn tiny_explore_and_deploy_write_valid_files() {
             (last_volume, last_transitions) = (vol, t);
         }
         for i in 1..=3 {
+            // Every recorded transition spans one full control period, even when an event ended
+            // the episode mid-period.
+            let file = out
+                .join("explore")
+                .join(m)
+                .join("runs")
+                .join(format!("iter_{i:04}.json"));
+            let run: serde_json::Value = serde_json::from_slice(&std::fs::read(file).unwrap()).unwrap();
+            let mut times: Vec<f64> = run["samples"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .map(|s| s["t"].as_f64().unwrap())
+                .collect();
+            times.push(run["last"]["t"].as_f64().unwrap());
+            for w in times.windows(2) {
+                assert!(
+                    (w[1] - w[0] - 0.1).abs() < 1e-6,
+                    "{m} iteration {i}: a step of {} s",
+                    w[1] - w[0]
+                );
+            }
             let model = out
                 .join("explore")
                 .join(m)

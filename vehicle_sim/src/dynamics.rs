@@ -111,6 +111,15 @@ struct BodyKin {
     q_force: [f64; 2],
 }
 
+impl BodyKin {
+    /// The body's suspension rates q̇ (the second is 0 for a one-DOF corner).
+    #[inline]
+    fn rates(&self, x: &Continuous) -> [f64; 2] {
+        let q = &x.suspension_rate;
+        [q[self.dof], if self.nd > 1 { q[self.dof + 1] } else { 0.0 }]
+    }
+}
+
 /// Left and right road-wheel angles for a mean angle δ with Ackermann factor A:
 /// the turn centre on the rear axle line at R = L/tan δ gives full-Ackermann angles; both are
 /// then shifted so their mean is δ, and the split scaled by A.
@@ -332,14 +341,7 @@ pub(crate) fn derivatives(
 
     for k in 0..nb {
         let b = &kin[k];
-        let qd = [
-            x.suspension_rate[b.dof],
-            if b.nd > 1 {
-                x.suspension_rate[b.dof + 1]
-            } else {
-                0.0
-            },
-        ];
+        let qd = b.rates(x);
         let rel_v = b.jq[0] * qd[0] + b.jq[1] * qd[1];
         let rel_w = b.rot[0] * qd[0] + b.rot[1] * qd[1];
         let vel = v + w.cross(b.r) + rel_v;
@@ -380,14 +382,7 @@ pub(crate) fn derivatives(
     let mut geo = [WheelGeo::default(); WHEELS];
     for k in 0..nb {
         let b = &kin[k];
-        let qd = [
-            x.suspension_rate[b.dof],
-            if b.nd > 1 {
-                x.suspension_rate[b.dof + 1]
-            } else {
-                0.0
-            },
-        ];
+        let qd = b.rates(x);
         for h in 0..b.n_hubs {
             let wi = b.hub_wheel[h];
             let plane = &env.contacts[wi];
@@ -635,14 +630,7 @@ pub fn mechanical_energy(m: &VehicleModel, contacts: &[ContactPlane; WHEELS], g:
     let nb = unsprung_kinematics(m, x, steer, &mut kin);
     for k in 0..nb {
         let b = &kin[k];
-        let qd = [
-            x.suspension_rate[b.dof],
-            if b.nd > 1 {
-                x.suspension_rate[b.dof + 1]
-            } else {
-                0.0
-            },
-        ];
+        let qd = b.rates(x);
         let vel = v + w.cross(b.r) + b.jq[0] * qd[0] + b.jq[1] * qd[1];
         let om = w + b.rot[0] * qd[0] + b.rot[1] * qd[1];
         e += 0.5 * b.mass * vel.norm2() + 0.5 * om.dot(b.inertia.mul_vec(om));

@@ -32,21 +32,26 @@ fn world_with(terrain: Terrain) -> World {
     w
 }
 
+/// Holds `action` for `periods` control periods (10 ms each) on the default contact.
+fn hold(model: &VehicleModel, world: &World, state: &mut VehicleState, action: Action, periods: usize) {
+    for _ in 0..periods {
+        control_step(model, world, &SimConfig::default(), state, action);
+    }
+}
+
 fn settle(model: &VehicleModel, world: &World, state: &mut VehicleState, seconds: f64, brake: f64) {
     let n = (seconds / 0.01) as usize;
-    for _ in 0..n {
-        control_step(
-            model,
-            world,
-            &SimConfig::default(),
-            state,
-            Action::SteerPedals {
-                steer: 0.0,
-                throttle: 0.0,
-                brake,
-            },
-        );
-    }
+    hold(
+        model,
+        world,
+        state,
+        Action::SteerPedals {
+            steer: 0.0,
+            throttle: 0.0,
+            brake,
+        },
+        n,
+    );
 }
 
 #[test]
@@ -483,32 +488,28 @@ fn gearbox_shifts_up_and_down() {
     let model = VehicleModel::new(VehicleParams::defender110()).unwrap();
     let world = flat_world(0.7);
     let mut s = VehicleState::at_rest(&model, 0.0, 0.0, 0.0, 0.0, 0.0);
-    for _ in 0..2500 {
-        control_step(
-            &model,
-            &world,
-            &SimConfig::default(),
-            &mut s,
-            Action::SteerSpeed {
-                steer: 0.0,
-                speed: 25.0,
-            },
-        );
-    }
+    hold(
+        &model,
+        &world,
+        &mut s,
+        Action::SteerSpeed {
+            steer: 0.0,
+            speed: 25.0,
+        },
+        2500,
+    );
     let high = s.d.gear;
     assert!(high >= 3, "at 25 m/s in gear {}", high + 1);
-    for _ in 0..2500 {
-        control_step(
-            &model,
-            &world,
-            &SimConfig::default(),
-            &mut s,
-            Action::SteerSpeed {
-                steer: 0.0,
-                speed: 3.0,
-            },
-        );
-    }
+    hold(
+        &model,
+        &world,
+        &mut s,
+        Action::SteerSpeed {
+            steer: 0.0,
+            speed: 3.0,
+        },
+        2500,
+    );
     assert!(
         s.d.gear + 2 <= high,
         "slowing to 3 m/s downshifted from {} to {}",
@@ -826,18 +827,16 @@ mod worlds_and_events {
         let model = VehicleModel::new(VehicleParams::commonroad(2).unwrap()).unwrap();
         let world = flat_world(1.0);
         let mut s = VehicleState::at_rest(&model, 0.0, 0.0, 0.0, 0.0, 10.0);
-        for _ in 0..100 {
-            control_step(
-                &model,
-                &world,
-                &SimConfig::default(),
-                &mut s,
-                Action::CommonRoad {
-                    steer_rate: 0.05,
-                    accel: 2.0,
-                },
-            );
-        }
+        hold(
+            &model,
+            &world,
+            &mut s,
+            Action::CommonRoad {
+                steer_rate: 0.05,
+                accel: 2.0,
+            },
+            100,
+        );
         // 1 s at 2 m/s² (minus rolling losses and a 10 ms torque lag); δ = 0.05 rad.
         assert!(
             (s.x.velocity.norm() - 12.0).abs() < 0.15,
@@ -845,18 +844,16 @@ mod worlds_and_events {
             s.x.velocity.norm()
         );
         assert!((s.x.steer - 0.05).abs() < 1e-3, "steer {}", s.x.steer);
-        for _ in 0..300 {
-            control_step(
-                &model,
-                &world,
-                &SimConfig::default(),
-                &mut s,
-                Action::CommonRoad {
-                    steer_rate: 5.0,
-                    accel: -3.0,
-                },
-            );
-        }
+        hold(
+            &model,
+            &world,
+            &mut s,
+            Action::CommonRoad {
+                steer_rate: 5.0,
+                accel: -3.0,
+            },
+            300,
+        );
         // Steering rate limited to CommonRoad's 0.4 rad/s: +1.2 rad demanded is capped at 1.066.
         assert!((s.x.steer - 1.066).abs() < 1e-9);
     }

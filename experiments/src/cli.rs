@@ -1,9 +1,9 @@
-//! The command line: `experiments explore|deploy|all|report|bench`.
+//! The command line: `experiments explore|deploy|speed|all|report|bench`.
 
 use crate::bench::{self, BenchArgs};
 use crate::config::ExperimentConfig;
 use crate::store::{Shard, Store, read_json, write_json};
-use crate::{deploy, explore, report};
+use crate::{deploy, explore, report, speed};
 use anyhow::{Context, Result, bail};
 use clap::{Args, Parser, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
@@ -28,7 +28,11 @@ pub enum Command {
     Explore(RunArgs),
     /// Q2: every saved exploration model drives the race track with SMPPI.
     Deploy(RunArgs),
-    /// explore, then deploy, then report.
+    /// Deployment at speed: SMPPI over (a) a dynamic bicycle fitted to the vehicle, (b) a PENN
+    /// on the run's pooled exploration data, (c) a PENN on scripted high-speed driving, and
+    /// the ablation of the controller's settings (needs `explore` first).
+    Speed(RunArgs),
+    /// explore, then deploy, then the speed study, then report.
     All(RunArgs),
     /// Merge whatever cells a results folder holds into figures and REPORT.md.
     Report(ReportArgs),
@@ -104,9 +108,10 @@ pub fn run(cli: Cli) -> Result<()> {
             println!("wrote {}", store.root.join("REPORT.md").display());
             Ok(())
         }
-        Command::Explore(args) => experiment(&args, true, false),
-        Command::Deploy(args) => experiment(&args, false, true),
-        Command::All(args) => experiment(&args, true, true),
+        Command::Explore(args) => experiment(&args, Phases::EXPLORE),
+        Command::Deploy(args) => experiment(&args, Phases::DEPLOY),
+        Command::Speed(args) => experiment(&args, Phases::SPEED),
+        Command::All(args) => experiment(&args, Phases::ALL),
     }
 }
 
@@ -165,10 +170,45 @@ fn bar(args: &RunArgs, len: usize, what: &str) -> ProgressBar {
     b
 }
 
-fn experiment(args: &RunArgs, do_explore: bool, do_deploy: bool) -> Result<()> {
+/// Which phases an invocation runs.
+#[derive(Clone, Copy)]
+struct Phases {
+    explore: bool,
+    deploy: bool,
+    speed: bool,
+}
+
+impl Phases {
+    const EXPLORE: Phases = Phases {
+        explore: true,
+        deploy: false,
+        speed: false,
+    };
+    const DEPLOY: Phases = Phases {
+        explore: false,
+        deploy: true,
+        speed: false,
+    };
+    const SPEED: Phases = Phases {
+        explore: false,
+        deploy: false,
+        speed: true,
+    };
+    const ALL: Phases = Phases {
+        explore: true,
+        deploy: true,
+        speed: true,
+    };
+}
+
+fn experiment(args: &RunArgs, phases: Phases) -> Result<()> {
     let start = Instant::now();
     let cfg = resolve(args)?;
     let store = Store::new(&args.out);
+    let (do_explore, do_deploy) = (phases.explore, phases.deploy);
+    if phases.speed && !do_explore && args.shard.count > 1 {
+        bail!("`speed` runs in one process: drop --shard (it needs every method's exploration episodes)");
+    }
     if do_explore && do_deploy && args.shard.count > 1 {
         bail!(
             "`all` cannot be sharded (deploy needs every method's models): run `explore --shard I/N` on each machine, then `deploy --shard I/N`, then `report`"
@@ -188,6 +228,21 @@ fn experiment(args: &RunArgs, do_explore: bool, do_deploy: bool) -> Result<()> {
                 "{} exists but is not a configuration; use another --out",
                 store.config().display()
             )));
+        }
+    }
+    if phases.speed && !do_explore {
+        let missing: Vec<String> = cfg
+            .methods
+            .iter()
+            .filter(|m| !store.progress(**m).exists())
+            .map(|m| m.name().to_string())
+            .collect();
+        if !missing.is_empty() {
+            bail!(
+                "speed needs the exploration episodes first; missing in {}: {} (run `explore` with the same configuration)",
+                args.out.display(),
+                missing.join(", ")
+            );
         }
     }
     if do_deploy && !do_explore {
@@ -260,6 +315,20 @@ fn experiment(args: &RunArgs, do_explore: bool, do_deploy: bool) -> Result<()> {
             eprintln!(
                 "deploy: {} trial(s) in {:.0} s",
                 mine.len(),
+                t0.elapsed().as_secs_f64()
+            );
+        }
+    }
+    if phases.speed && explore_done {
+        let t0 = Instant::now();
+        let b = bar(args, 1, "speed");
+        let study = speed::run(&cfg, &store, args.resume, &b)?;
+        b.finish_and_clear();
+        timing.insert("speed_s".into(), t0.elapsed().as_secs_f64().into());
+        if !args.quiet {
+            eprintln!(
+                "speed: {} lap(s) in {:.0} s",
+                study.models.len() + study.ablation.len(),
                 t0.elapsed().as_secs_f64()
             );
         }

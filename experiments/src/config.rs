@@ -4,6 +4,8 @@
 //! Every number an experiment uses is here, resolved and written to `config.json` before any
 //! work starts.
 
+use crate::speed::{ModelKind, SpeedConfig};
+use mppi::MemberChoice;
 use mppi::strategy::{Exploration, TableI};
 use penn::{PennConfig, TrainConfig};
 use serde::{Deserialize, Serialize};
@@ -40,23 +42,35 @@ pub struct ControllerConfig {
     pub steer_limit: f32,
     /// Desired-speed bounds [m/s].
     pub speed_range: [f32; 2],
-    /// Largest change of the nominal actions per second (steering wheel [rad/s], v_des
-    /// [m/s²]): SMPPI's bounds on U̇, converted to its integration step.
+    /// SMPPI's bounds on U̇ per second (steering wheel [rad/s], v_des [m/s²]), converted to its
+    /// integration step; they bound the sampled rates as well as the nominal's. Steering: the
+    /// actuator's 0.6 rad/s at the road wheels × ratio 17. v_des: 20 m/s², 3.2 σ of the
+    /// sampled v_des rate (σ = √0.4 per iteration): a bound below σ (5 m/s² = 0.8 σ) clips
+    /// most samples on one side whenever the nominal rate is not 0, and the clipped samples
+    /// pull every update back toward a zero rate — the deployment could not accelerate (see
+    /// ARCHITECTURE.md, "Smooth MPPI at speed").
     pub rate_limits: [f32; 2],
     /// Fraction of λ weighting MPPI's noise cross-term (see `mppi::GaussianConfig`).
     pub mppi_cross_term: f32,
-    /// Fraction of λ weighting SMPPI's noise cross-term on the derivatives (reference examples:
-    /// γ = 0.1 at λ = 10).
+    /// Fraction of λ weighting SMPPI's noise cross-term on the derivatives. It damps the
+    /// nominal rates, which otherwise carry over from one iteration to the next: with 0.01 the
+    /// v_des command overshoots to the bound and the vehicle enters the curves too fast; with
+    /// 1 (the information-theoretic value) the term's spread across samples dwarfs λ and the
+    /// weights collapse onto 1–2 samples. 0.2 (measured, ARCHITECTURE.md).
     pub smppi_cross_term: f32,
     /// SMPPI's Δi in U = U_prev + U̇·Δi [s]. The paper writes Δi = Δt = 0.1 s; its SMPPI
     /// reference code integrates without it (1), which is what lets the paper's derivative
     /// variance move the samples: with 0.1 the controller cannot accelerate (see
     /// `mppi::SmoothConfig`).
     pub smppi_integration_step: f32,
-    /// SMPPI temperature λ for deployment. λ = 10 collapses the weights onto 2–5 samples under
-    /// the per-step member sampling of eq. (4) with young models (commands chatter by 2–3 rad
-    /// of steering wheel per step); 30 keeps ~200 effective samples of 800.
+    /// SMPPI temperature λ for deployment. λ = 10 collapses the weights onto a few samples
+    /// under the per-step member sampling of eq. (4) (the steering chatters by 2–3 rad of
+    /// steering wheel per step and the vehicle leaves the track); higher λ averages the speed
+    /// term's signal away (λ = 100: 8.4 m/s mean). 45 (measured, ARCHITECTURE.md).
     pub smppi_temperature: f32,
+    /// Which member propagates an SMPPI rollout sample: a fresh draw per step (the paper's
+    /// eq. 4) or one per rollout.
+    pub smppi_members: MemberChoice,
 }
 
 impl ControllerConfig {
@@ -106,6 +120,8 @@ pub struct DeployConfig {
     pub bin_iterations: usize,
     /// Laps of the last Ours model's trajectory figure. Paper: 10.
     pub showcase_laps: usize,
+    /// α₂, the weight of the Speed term against Track's 10000·0.9ᵗ·M. Paper: 1.
+    pub speed_weight: f32,
 }
 
 /// Everything an `experiments` run uses.
@@ -130,6 +146,8 @@ pub struct ExperimentConfig {
     pub explore: ExploreConfig,
     /// Q2.
     pub deploy: DeployConfig,
+    /// The deployment-at-speed study (controller or model?).
+    pub speed: SpeedConfig,
 }
 
 impl ExperimentConfig {
@@ -146,11 +164,12 @@ impl ExperimentConfig {
                 table: TableI::default(),
                 steer_limit: 0.52 * 17.0,
                 speed_range: [0.0, 25.0],
-                rate_limits: [10.2, 5.0],
+                rate_limits: [10.2, 20.0],
                 mppi_cross_term: 0.01,
-                smppi_cross_term: 0.01,
+                smppi_cross_term: 0.2,
                 smppi_integration_step: 1.0,
-                smppi_temperature: 30.0,
+                smppi_temperature: 45.0,
+                smppi_members: MemberChoice::PerStep,
             },
             explore: ExploreConfig {
                 iterations: 300,
@@ -177,7 +196,9 @@ impl ExperimentConfig {
                 time_limit_factor: 2.5,
                 bin_iterations: 50,
                 showcase_laps: 10,
+                speed_weight: 1.0,
             },
+            speed: SpeedConfig::paper(),
         }
     }
 
@@ -195,6 +216,11 @@ impl ExperimentConfig {
         c.deploy.time_limit_factor = 2.0;
         c.deploy.bin_iterations = 10;
         c.deploy.showcase_laps = 2;
+        c.speed.scripted.minutes = 15.0;
+        c.speed.train_epochs = 50;
+        c.speed.trials = 2;
+        c.speed.ablation_trials = 1;
+        c.speed.ablation_models = vec![ModelKind::Pooled];
         c
     }
 
@@ -222,6 +248,19 @@ impl ExperimentConfig {
         if let Some(o) = overrides {
             merge(&mut v, o);
         }
+        let c: ExperimentConfig =
+            serde_json::from_value(v).map_err(|e| ConfigError::Schema(e.to_string()))?;
+        c.validate()?;
+        Ok(c)
+    }
+
+    /// This configuration with a JSON object of overrides merged in, validated.
+    ///
+    /// # Errors
+    /// As [`ExperimentConfig::resolve`].
+    pub fn with_overrides(&self, overrides: &Value) -> Result<Self, ConfigError> {
+        let mut v = serde_json::to_value(self).expect("configs serialize");
+        merge(&mut v, overrides);
         let c: ExperimentConfig =
             serde_json::from_value(v).map_err(|e| ConfigError::Schema(e.to_string()))?;
         c.validate()?;
@@ -334,6 +373,40 @@ impl ExperimentConfig {
         }
         if !positive(d.target_speed as f64) {
             return bad("deploy.target_speed", "must be positive");
+        }
+        if !at_least(d.speed_weight as f64, 0.0) {
+            return bad("deploy.speed_weight", "must be ≥ 0");
+        }
+        let sp = &self.speed;
+        if sp.train_epochs == 0 || sp.trials == 0 {
+            return bad("speed", "train_epochs and trials must be positive");
+        }
+        if !positive(sp.scripted.minutes) || !at_least(sp.scripted.episode_seconds, 1.0) {
+            return bad(
+                "speed.scripted",
+                "needs positive minutes and episodes of at least 1 s",
+            );
+        }
+        let ranges = [sp.scripted.top_speed, sp.scripted.grip_factor, sp.scripted.weave];
+        if ranges.iter().any(|r| !(r[0] >= 0.0 && r[1] >= r[0]))
+            || !(0.0..=1.0).contains(&sp.scripted.clockwise)
+        {
+            return bad(
+                "speed.scripted",
+                "ranges need 0 ≤ low ≤ high and clockwise a fraction in [0, 1]",
+            );
+        }
+        if !(positive(sp.scripted.braking)
+            && at_least(sp.scripted.steer_noise, 0.0)
+            && at_least(sp.scripted.speed_noise, 0.0))
+        {
+            return bad(
+                "speed.scripted",
+                "needs a positive braking deceleration and noise levels ≥ 0",
+            );
+        }
+        if !at_least(d.track.ramp, 0.0) {
+            return bad("deploy.track.ramp", "must be ≥ 0");
         }
         if !at_least(d.time_limit_factor, 1.0) {
             return bad("deploy.time_limit_factor", "must be at least 1");

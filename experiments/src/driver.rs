@@ -9,7 +9,7 @@
 use crate::config::ExperimentConfig;
 use mppi::{
     Bounds, CostMap, GaussianConfig, GaussianSampler, MemberChoice, Mppi, MppiConfig, PennDynamics, Sampler,
-    SmoothConfig, SmoothSampler, TaskCost, TaskCostConfig, UncertaintyKind,
+    Situated, SmoothConfig, SmoothSampler, TaskCost, TaskCostConfig, UncertaintyKind,
 };
 use penn::{Episode, Penn};
 use rand::SeedableRng;
@@ -102,16 +102,17 @@ impl Run {
     }
 }
 
-/// Either controller, behind one interface for the loop.
-pub enum Controller {
+/// Either controller over rollout dynamics `D` (the PENN unless a reference model is probed),
+/// behind one interface for the loop.
+pub enum Controller<D = PennDynamics> {
     /// MPPI (exploration).
-    Mppi(Box<Mppi<PennDynamics, TaskCost<WorldMap>, GaussianSampler>>),
+    Mppi(Box<Mppi<D, TaskCost<WorldMap>, GaussianSampler>>),
     /// Smooth MPPI (deployment).
-    Smooth(Box<Mppi<PennDynamics, TaskCost<WorldMap>, SmoothSampler>>),
+    Smooth(Box<Mppi<D, TaskCost<WorldMap>, SmoothSampler>>),
 }
 
-impl Controller {
-    fn dynamics(&mut self) -> &mut PennDynamics {
+impl<D: Situated> Controller<D> {
+    fn dynamics(&mut self) -> &mut D {
         match self {
             Controller::Mppi(c) => &mut c.dynamics,
             Controller::Smooth(c) => &mut c.dynamics,
@@ -204,12 +205,31 @@ pub fn deployment_controller(
     world: Arc<World>,
     seed: u64,
 ) -> Controller {
+    let dynamics = PennDynamics::new(
+        model,
+        cfg.deploy.samples,
+        UncertaintyKind::None,
+        cfg.controller.smppi_members,
+    )
+    .expect("validated PENN shape");
+    smooth_controller(cfg, dynamics, world, seed)
+}
+
+/// The deployment controller of [`deployment_controller`] over any rollout dynamics (the PENN,
+/// or a reference model when probing the controller itself).
+pub fn smooth_controller<D: Situated>(
+    cfg: &ExperimentConfig,
+    dynamics: D,
+    world: Arc<World>,
+    seed: u64,
+) -> Controller<D> {
     let t = &cfg.controller.table;
     let k = cfg.deploy.samples;
-    let dynamics = PennDynamics::new(model, k, UncertaintyKind::None, MemberChoice::PerStep)
-        .expect("validated PENN shape");
     let cost = TaskCost::new(
-        TaskCostConfig::deployment(cfg.deploy.target_speed, mppi::UncertaintyTerm::None),
+        TaskCostConfig {
+            speed_weight: cfg.deploy.speed_weight,
+            ..TaskCostConfig::deployment(cfg.deploy.target_speed, mppi::UncertaintyTerm::None)
+        },
         WorldMap(world),
         t.smppi_horizon,
     );
@@ -242,18 +262,15 @@ pub fn deployment_controller(
 
 /// Runs `sim` under `controller` for up to `seconds`, or until `laps` laps or a terminal event.
 /// `action_noise` (standard deviations) is added to the executed action (RN), from `noise_seed`.
-pub fn drive(
+pub fn drive<D: Situated>(
     cfg: &ExperimentConfig,
     sim: &mut Sim,
-    controller: &mut Controller,
+    controller: &mut Controller<D>,
     seconds: f64,
     laps: Option<usize>,
     action_noise: Option<[f32; 2]>,
     noise_seed: u64,
 ) -> Run {
-    let dt = cfg.controller.table.dt as f64;
-    let periods = (dt / 0.01).round() as usize;
-    let h = cfg.penn.history;
     let b = bounds(cfg);
     let mut noise_rng = ChaCha8Rng::seed_from_u64(noise_seed);
     let noise = action_noise.map(|s| {
@@ -262,6 +279,33 @@ pub fn drive(
             Normal::new(0.0f32, s[1]).expect("positive"),
         ]
     });
+    drive_policy(cfg, sim, seconds, laps, |past, current, yaw| {
+        controller
+            .dynamics()
+            .set_context(past, current.x, [current.p[0], current.p[1], yaw]);
+        let (mut u, info) = controller.command();
+        if let Some(n) = &noise {
+            for d in 0..2 {
+                u[d] = (u[d] + n[d].sample(&mut noise_rng)).clamp(b.lower[d], b.upper[d]);
+            }
+        }
+        (u, info)
+    })
+}
+
+/// The loop of [`drive`] under any policy: every Δt, `policy(past, current, yaw)` sees the last
+/// H − 1 (x, u) pairs (oldest first), the current observation and the heading, and returns the
+/// action to hold for Δt with the controller's step diagnostics.
+pub fn drive_policy(
+    cfg: &ExperimentConfig,
+    sim: &mut Sim,
+    seconds: f64,
+    laps: Option<usize>,
+    mut policy: impl FnMut(&[f32], &Sample, f32) -> ([f32; 2], mppi::StepInfo),
+) -> Run {
+    let dt = cfg.controller.table.dt as f64;
+    let periods = (dt / 0.01).round() as usize;
+    let h = cfg.penn.history;
     // At rest: H − 1 past pairs of zeros.
     let mut past: Vec<f32> = vec![0.0; (h - 1) * 5];
     let obs = |sim: &Sim| -> Sample {
@@ -283,16 +327,8 @@ pub fn drive(
     let mut ending = Ending::TimeUp;
     for _ in 0..steps {
         let (_, _, yaw) = sim.state().x.orientation.to_euler();
-        controller
-            .dynamics()
-            .set_context(&past, current.x, [current.p[0], current.p[1], yaw as f32]);
-        let (mut u, info) = controller.command();
+        let (u, info) = policy(&past, &current, yaw as f32);
         (current.min_cost, current.ess) = (info.min_cost, info.effective_samples);
-        if let Some(n) = &noise {
-            for d in 0..2 {
-                u[d] = (u[d] + n[d].sample(&mut noise_rng)).clamp(b.lower[d], b.upper[d]);
-            }
-        }
         current.u = u;
         samples.push(current);
         let mut terminal = None;

@@ -11,5 +11,8 @@ pub mod driver;
 pub mod explore;
 pub mod figures;
 pub mod hull;
+pub mod identify;
 pub mod report;
+pub mod scripted;
+pub mod speed;
 pub mod store;

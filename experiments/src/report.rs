@@ -445,14 +445,34 @@ pub fn write(cfg: &ExperimentConfig, store: &Store) -> Result<Vec<Claim>> {
             "Fig. direct_inference (a): the last Ours model's laps, coloured by speed",
         ));
     }
+    let study: Option<crate::speed::Study> = read_json(&store.root.join("speed").join("study.json"))?;
+    if let Some(st) = &study {
+        std::fs::create_dir_all(store.root.join("figures"))?;
+        figures::deploy_speed(
+            &store.figure("deploy_speed.svg"),
+            st,
+            cfg.deploy.target_speed as f64,
+        )?;
+        figs.push((
+            "deploy_speed.svg",
+            "Deployment at speed: speed along the lap with each rollout model, chosen settings vs before",
+        ));
+    }
+    let speed_summary = study.as_ref().map(|st| {
+        serde_json::json!({
+            "models": crate::speed::summarize(&st.models),
+            "ablation": crate::speed::summarize(&st.ablation),
+        })
+    });
     write_json(
         &store.root.join("summary.json"),
-        &serde_json::json!({ "config_hash": cfg.hash(), "methods": s, "claims": claims, "missing": c.missing }),
+        &serde_json::json!({ "config_hash": cfg.hash(), "methods": s, "claims": claims, "missing": c.missing, "speed": speed_summary }),
     )?;
-    write_bytes(
-        &store.root.join("REPORT.md"),
-        markdown(cfg, store, &s, &claims, &c.missing, &figs).as_bytes(),
-    )?;
+    let mut text = markdown(cfg, store, &s, &claims, &c.missing, &figs);
+    if let Some(st) = &study {
+        text.push_str(&speed_markdown(cfg, st));
+    }
+    write_bytes(&store.root.join("REPORT.md"), text.as_bytes())?;
     Ok(claims)
 }
 
@@ -582,6 +602,83 @@ fn markdown(
         "\n## Data\n\n`explore/<method>/iterations.csv` (per iteration: transitions, episode statistics, hull volume, \
          training losses), `explore/<method>/models/` (every iteration's PENN), `deploy/trials.csv` (per trial: lap, \
          speed cost with 95 % CI, sideslip), `summary.json` (the numbers above)."
+    );
+    m
+}
+
+/// The deployment-at-speed section of REPORT.md.
+fn speed_markdown(cfg: &ExperimentConfig, st: &crate::speed::Study) -> String {
+    use crate::speed::{LAG_STEP, summarize, summary_table};
+    let mut m = String::new();
+    let c = &cfg.controller;
+    let _ = writeln!(
+        m,
+        "\n## Deployment at speed: controller or model?\n\n\
+         The deployment controller (SMPPI, T = {}, K = {}, target {:.1} m/s) drives the race track ({:.0} m, {} sharp \
+         curves) with three rollout models: (a) a dynamic bicycle fitted to the vehicle in the simulator \
+         (`speed/bicycle.json`), (b) a PENN trained on every exploration episode of this run pooled, (c) a PENN trained \
+         on {:.0} minutes of scripted high-speed driving on the track. `chosen` is this run's configuration \
+         (λ = {}, cross-term {} λ, rate bounds {} rad/s and {} m/s²); `before` the settings before the fix \
+         (λ = 30, cross-term 0.01 λ, v_des rate bound 5 m/s²). Every lap has its own seed, shared across settings.\n",
+        c.table.smppi_horizon,
+        cfg.deploy.samples,
+        cfg.deploy.target_speed,
+        st.lap_length,
+        st.sharp_curves.len(),
+        cfg.speed.scripted.minutes,
+        c.smppi_temperature,
+        c.smppi_cross_term,
+        c.rate_limits[0],
+        c.rate_limits[1],
+    );
+    m.push_str(&summary_table(&summarize(&st.models)));
+    let (v0, v1, steps) = LAG_STEP;
+    let _ = writeln!(
+        m,
+        "\nOpen-loop speed response to a v_des step from {v0} to {v1} m/s (straight ahead; models: the mean of 64 rollouts):\n\n\
+         | | after 0.5 s | 1 s | 2 s | {:.0} s |\n|---|---|---|---|---|",
+        steps as f64 * cfg.controller.table.dt as f64
+    );
+    for l in &st.lag {
+        let at = |k: usize| l.speed.get(k).map_or("–".to_string(), |v| format!("{v:.2}"));
+        let _ = writeln!(
+            m,
+            "| {} | {} | {} | {} | {} |",
+            l.who,
+            at(5),
+            at(10),
+            at(20),
+            at(steps)
+        );
+    }
+    let _ = writeln!(
+        m,
+        "\nOpen-loop prediction of a held-out scripted drive over the deployment horizon ({} steps, 3.5 s), from every 25th step:\n\n\
+         | Model | Position error [m] | Speed bias [m/s] | Starts |\n|---|---|---|---|",
+        crate::speed::HORIZON_STEPS
+    );
+    for h in &st.horizon {
+        let _ = writeln!(
+            m,
+            "| {} | {:.2} | {:+.2} | {} |",
+            h.who, h.position_error, h.speed_bias, h.starts
+        );
+    }
+    if !st.ablation.is_empty() {
+        let _ = writeln!(m, "\n### Ablation: each suspect changed alone from `chosen`\n");
+        let _ = writeln!(m, "| Variant | What changes |\n|---|---|");
+        for v in crate::speed::VARIANTS {
+            let _ = writeln!(m, "| {} | {} |", v.name, v.suspect);
+        }
+        let _ = writeln!(m);
+        let mut rows = summarize(&st.models);
+        rows.retain(|r| r.variant == crate::speed::CHOSEN && cfg.speed.ablation_models.contains(&r.model));
+        rows.extend(summarize(&st.ablation));
+        m.push_str(&summary_table(&rows));
+    }
+    let _ = writeln!(
+        m,
+        "\nPer lap: `speed/models.csv`, `speed/ablation.csv`; traces in `speed/study.json`."
     );
     m
 }

@@ -79,3 +79,9 @@ impl Dynamics for KinematicBicycle {
         uncertainty.iter_mut().for_each(|u| *u = 0.0);
     }
 }
+
+impl crate::traits::Situated for KinematicBicycle {
+    fn set_context(&mut self, _past: &[f32], current: [f32; 3], pose: [f32; 3]) {
+        self.initial = [pose[0], pose[1], pose[2], current[0].hypot(current[1])];
+    }
+}

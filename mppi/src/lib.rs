@@ -5,13 +5,15 @@
 //! * [`Dynamics`], [`Cost`], [`Sampler`] — the three concepts; [`Mppi`] is generic over them.
 //! * [`GaussianSampler`] (MPPI) and [`SmoothSampler`] (SMPPI: derivative actions + Ω).
 //! * [`TaskCost`] — Track, Speed, Stable, information gain, Naive and Hybrid penalties.
-//! * [`PennDynamics`] — the PENN adapter; [`KinematicBicycle`] — an analytic model.
+//! * [`PennDynamics`] — the PENN adapter; [`KinematicBicycle`] and [`DynamicBicycle`] —
+//!   analytic models.
 //! * [`strategy`] — Ours, US, JDRX, RN and UN, NP, Hybrid, Conservative as presets.
 #![warn(missing_docs)]
 
 mod bicycle;
 mod controller;
 pub mod costs;
+mod dynamic_bicycle;
 mod noise;
 mod penn_dynamics;
 mod sampler;
@@ -21,6 +23,7 @@ mod traits;
 pub use bicycle::KinematicBicycle;
 pub use controller::{Mppi, MppiConfig, StepInfo, softmin_weights};
 pub use costs::{CostMap, NoMap, TaskCost, TaskCostConfig, UncertaintyTerm};
+pub use dynamic_bicycle::{DynamicBicycle, DynamicBicycleParams};
 pub use penn_dynamics::{AdapterError, MemberChoice, PennDynamics, UncertaintyKind};
 pub use sampler::{Bounds, GaussianConfig, GaussianSampler, SmoothConfig, SmoothSampler};
-pub use traits::{Cost, Dynamics, Sampler};
+pub use traits::{Cost, Dynamics, Sampler, Situated};

@@ -11,7 +11,7 @@
 
 use crate::costs::state;
 use crate::noise::mix;
-use crate::traits::Dynamics;
+use crate::traits::{Dynamics, Situated};
 use penn::{InferenceEngine, Penn, Uncertainty, Workspace};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -139,14 +139,16 @@ impl PennDynamics {
         );
         self.engine = engine;
     }
+}
 
+impl Situated for PennDynamics {
     /// The situation rollouts start from: the past H − 1 (x, u) pairs, oldest first
     /// (`(H−1)·5` values), the current observed state x₀ = (v_x, v_y, r), and the pose
     /// (x, y, ψ).
     ///
     /// # Panics
     /// If `past` has the wrong length.
-    pub fn set_context(&mut self, past: &[f32], current: [f32; 3], pose: [f32; 3]) {
+    fn set_context(&mut self, past: &[f32], current: [f32; 3], pose: [f32; 3]) {
         let p = 5;
         assert_eq!(
             past.len(),

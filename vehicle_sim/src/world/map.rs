@@ -74,6 +74,29 @@ impl OccupancyMap {
             }
         }
     }
+
+    /// Lowers every cell within `r` of (x, y) to at most its ramp value: 0 up to `r − ramp`,
+    /// rising linearly to 1 at `r` (with `ramp` = 0, 0 everywhere within `r`).
+    pub fn stamp_ramp(&mut self, x: f64, y: f64, r: f64, ramp: f64) {
+        if ramp <= 0.0 {
+            return self.stamp_disc(x, y, r, 0.0);
+        }
+        let i0 = (((x - r - self.x0) / self.cell).floor().max(0.0)) as usize;
+        let j0 = (((y - r - self.y0) / self.cell).floor().max(0.0)) as usize;
+        let i1 = (((x + r - self.x0) / self.cell).ceil() as usize).min(self.nx.saturating_sub(1));
+        let j1 = (((y + r - self.y0) / self.cell).ceil() as usize).min(self.ny.saturating_sub(1));
+        for j in j0..=j1 {
+            for i in i0..=i1 {
+                let (cx, cy) = self.cell_centre(i, j);
+                let d = ((cx - x).powi(2) + (cy - y).powi(2)).sqrt();
+                if d <= r {
+                    let v = ((d - (r - ramp)) / ramp).clamp(0.0, 1.0) as f32;
+                    let cell = &mut self.data[j * self.nx + i];
+                    *cell = cell.min(v);
+                }
+            }
+        }
+    }
 }
 
 /// Terrain heights (and obstacle tops) on a 0.1 m grid, from which heading-aligned patches are

@@ -17,7 +17,7 @@ pub use centreline::{Centreline, LapCounter};
 pub use field::FieldConfig;
 pub use map::{ElevationMap, OccupancyMap};
 pub use offroad::OffroadConfig;
-pub use track::{TrackConfig, TrackLayout, count_curves};
+pub use track::{Curve, TrackConfig, TrackLayout, count_curves, curves};
 
 use crate::obstacles::Obstacles;
 use crate::terrain::Terrain;

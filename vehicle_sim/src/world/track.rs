@@ -44,6 +44,10 @@ pub struct TrackConfig {
     pub map_cell: f64,
     /// Margin inside the track edge where M = 1 [m] (≈ half the vehicle's width).
     pub margin: f64,
+    /// Width of a band inside the margin over which M rises linearly from 0 to 1 [m] (0: M is
+    /// binary, 0 on the drivable band and 1 beyond it).
+    #[serde(default)]
+    pub ramp: f64,
     /// Seed of the jitter.
     pub seed: u64,
 }
@@ -60,6 +64,7 @@ impl TrackConfig {
             jitter: 0.1,
             map_cell: 0.25,
             margin: 0.9,
+            ramp: 0.0,
             seed,
         }
     }
@@ -80,6 +85,7 @@ impl TrackConfig {
             width: self.width * factor,
             map_cell: self.map_cell * factor,
             margin: self.margin * factor,
+            ramp: self.ramp * factor,
             target_length: self.target_length.map(|l| l * factor),
             ..self.clone()
         }
@@ -262,13 +268,14 @@ impl TrackConfig {
         let pad = self.width + 4.0 * self.map_cell;
         let mut map = OccupancyMap::filled(x0 - pad, y0 - pad, x1 + pad, y1 + pad, self.map_cell, 1.0);
         // Stamp the drivable band: discs of radius (half width − margin) along the centreline,
-        // densely enough that consecutive discs overlap.
+        // densely enough that consecutive discs overlap; with a ramp, M rises toward the band's
+        // edge over its last `ramp` metres.
         let r = half - self.margin;
         let stride = (r * 0.25).max(self.map_cell);
         let mut s = 0.0;
         while s < line.length {
             let (x, y, _) = line.pose_at(s);
-            map.stamp_disc(x, y, r, 0.0);
+            map.stamp_ramp(x, y, r, self.ramp);
             s += stride;
         }
         let (sx, sy, yaw) = line.pose_at(0.0);
@@ -288,38 +295,62 @@ impl TrackConfig {
     }
 }
 
-/// Number of curves of each kind in a centreline (moderate: radius 25–80 m at full scale,
-/// sharp: below 25 m), found as runs of curvature above 1/80 m⁻¹ (scaled).
-pub fn count_curves(line: &Centreline, scale: f64) -> (usize, usize) {
+/// A curve of a centreline: where it runs along the line and how sharp it is.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Curve {
+    /// Arc length where it starts [m] (may exceed the lap length when it wraps).
+    pub start: f64,
+    /// Arc length where it ends [m] (> `start`).
+    pub end: f64,
+    /// Largest |curvature| inside [1/m].
+    pub max_curvature: f64,
+    /// Sharp (radius below 25 m at full scale) rather than moderate (25–80 m).
+    pub sharp: bool,
+}
+
+/// The curves of a centreline in driving order, found as runs of curvature above 1/80 m⁻¹
+/// (scaled) of one sign; a curve is sharp if its radius falls below 25 m (scaled).
+pub fn curves(line: &Centreline, scale: f64) -> Vec<Curve> {
     let k = line.curvature();
-    let (mut moderate, mut sharp) = (0, 0);
-    let mut i = 0;
     let n = k.len();
     // Start on a straight so no curve is split by the wrap-around.
     let start = (0..n).find(|&i| k[i].abs() * scale < 1.0 / 80.0).unwrap_or(0);
-    let mut max_k = 0.0f64;
-    let mut in_curve = false;
-    let mut sign = 0.0;
-    while i <= n {
+    let s_at = |i: usize| {
+        let j = (start + i) % n;
+        line.s[j] + if start + i >= n { line.length } else { 0.0 }
+    };
+    let mut out = Vec::new();
+    let mut open: Option<(usize, f64, f64)> = None; // (first index, sign, max |κ|)
+    for i in 0..=n {
         let ki = k[(start + i) % n] * scale;
-        let curving = ki.abs() > 1.0 / 80.0;
-        if curving && (!in_curve || ki.signum() == sign) {
-            in_curve = true;
-            sign = ki.signum();
-            max_k = max_k.max(ki.abs());
-        } else if in_curve {
-            if max_k > 1.0 / 25.0 {
-                sharp += 1;
-            } else {
-                moderate += 1;
+        let curving = ki.abs() > 1.0 / 80.0 && i < n;
+        match open {
+            Some((i0, sign, max_k)) if curving && ki.signum() == sign => {
+                open = Some((i0, sign, max_k.max(ki.abs())));
             }
-            in_curve = curving;
-            sign = ki.signum();
-            max_k = if curving { ki.abs() } else { 0.0 };
+            _ => {
+                if let Some((i0, _, max_k)) = open.take() {
+                    out.push(Curve {
+                        start: s_at(i0),
+                        end: s_at(i),
+                        max_curvature: max_k / scale,
+                        sharp: max_k > 1.0 / 25.0,
+                    });
+                }
+                if curving {
+                    open = Some((i, ki.signum(), ki.abs()));
+                }
+            }
         }
-        i += 1;
     }
-    (moderate, sharp)
+    out
+}
+
+/// Number of (moderate, sharp) curves of a centreline (see [`curves`]).
+pub fn count_curves(line: &Centreline, scale: f64) -> (usize, usize) {
+    let c = curves(line, scale);
+    let sharp = c.iter().filter(|c| c.sharp).count();
+    (c.len() - sharp, sharp)
 }
 
 #[cfg(test)]
@@ -364,6 +395,19 @@ mod tests {
             // 6 m to the side is off an 8 m track.
             assert_eq!(w.map.value(x - 6.0 * h.sin(), y + 6.0 * h.cos()), 1.0);
         }
+        // With a ramp, M is 0 on the centreline, rises toward the band's edge, and is 1 beyond.
+        let ramped = TrackConfig {
+            ramp: 1.5,
+            ..TrackConfig::race(2)
+        }
+        .build();
+        let (x, y, h) = line.pose_at(100.0);
+        let at = |d: f64| ramped.map.value(x - d * h.sin(), y + d * h.cos());
+        assert_eq!(at(0.0), 0.0);
+        // The band's edge is at 4 − 0.9 = 3.1 m; halfway up the ramp at 2.35 m (one cell of
+        // quantization either way).
+        assert!((at(2.35) - 0.5).abs() < 0.2, "{}", at(2.35));
+        assert!(at(1.0) == 0.0 && at(6.0) == 1.0);
         let small = TrackConfig::race(2).scaled(0.2).centreline();
         assert!((small.length / line.length - 0.2).abs() < 1e-9);
     }

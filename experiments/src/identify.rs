@@ -1,0 +1,279 @@
+//! Fitting the analytic [`DynamicBicycle`] to a `vehicle_sim` preset by driving the simulator:
+//! the reference model of the deployment-at-speed study ([`crate::speed`]).
+//!
+//! * **Geometry and inertia** from the preset: total mass, CG position, steering ratio, and the
+//!   yaw inertia of the whole vehicle (the sprung body's I_zz, its offset from the total CG, and
+//!   the axles as point masses at the wheel centres).
+//! * **Steady-state cornering.** At each speed of [`CORNERING_SPEEDS`] and steering-wheel angle
+//!   of [`CORNERING_STEERS`] the simulator holds the action for [`SETTLE_SECONDS`] and the
+//!   last second is averaged. Steady state gives both axle forces from the lateral acceleration
+//!   a_y = v_x r (F_f + F_r = m a_y, a F_f = b F_r) and both slip angles from (v_x, v_y, r) and
+//!   δ. Per axle, the cornering stiffness C is the least-squares slope through the origin of
+//!   the points below 40 % of the largest force, and the peak D of D tanh(Cα/D) is the value of
+//!   a grid search that fits all points best (at least the largest force seen).
+//! * **Speed loop.** From rest with v_des = [`LAUNCH_SPEED`]: the largest acceleration over any
+//!   0.5 s window is the drive limit, and the lag τ is the grid value whose first-order response
+//!   with that limit matches the recorded speed best. From [`LAUNCH_SPEED`] with v_des = 0: the
+//!   largest deceleration over a 0.5 s window is the braking limit.
+
+use anyhow::Result;
+use mppi::{DynamicBicycle, DynamicBicycleParams};
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+use std::sync::Arc;
+use vehicle_sim::world::FieldConfig;
+use vehicle_sim::{Action, NoiseModel, Sim, SimConfig, VehicleModel, VehicleParams, World};
+
+/// Speeds of the cornering points [m/s].
+pub const CORNERING_SPEEDS: [f64; 3] = [6.0, 9.0, 12.0];
+/// Steering-wheel angles of the cornering points [rad].
+pub const CORNERING_STEERS: [f64; 9] = [0.3, 0.6, 1.0, 1.5, 2.2, 3.0, 4.0, 5.5, 7.5];
+/// How long each cornering point is held [s] (the last second is averaged).
+pub const SETTLE_SECONDS: f64 = 6.0;
+/// The launch's desired speed and the braking run's start [m/s] (the race track's 45 km/h).
+pub const LAUNCH_SPEED: f64 = 12.5;
+
+/// One steady-state cornering point.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct CorneringPoint {
+    /// Speed held [m/s].
+    pub speed: f64,
+    /// Steering-wheel angle held [rad].
+    pub steer: f64,
+    /// Mean (v_x, v_y, r) of the last second.
+    pub state: [f64; 3],
+    /// Lateral acceleration v_x r [m/s²].
+    pub lateral_accel: f64,
+    /// Slip angles (front, rear) [rad].
+    pub slip: [f64; 2],
+    /// Axle forces (front, rear) [N].
+    pub force: [f64; 2],
+}
+
+/// The fitted model and the measurements it came from.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Identification {
+    /// The fitted parameters.
+    pub params: DynamicBicycleParams,
+    /// The cornering points that settled (a point that spun is left out).
+    pub cornering: Vec<CorneringPoint>,
+    /// The launch: (t, v_x) every 0.1 s.
+    pub launch: Vec<[f64; 2]>,
+    /// The braking run: (t, v_x) every 0.1 s.
+    pub braking: Vec<[f64; 2]>,
+}
+
+/// A large flat field with the track's friction for the identification runs.
+fn open_field(mu: f64) -> Arc<World> {
+    Arc::new(
+        FieldConfig {
+            size: 4000.0,
+            mu,
+            map_cell: 20.0,
+            ..FieldConfig::default()
+        }
+        .build(),
+    )
+}
+
+/// Fits the dynamic bicycle to the preset `vehicle` on flat ground of friction `mu`, for the
+/// control period `dt`.
+///
+/// # Errors
+/// An unknown or invalid preset.
+pub fn identify(vehicle: &str, mu: f64, dt: f64) -> Result<Identification> {
+    let params = VehicleParams::preset(vehicle)?;
+    let model = Arc::new(VehicleModel::new(params.clone())?);
+    let world = open_field(mu);
+    let m = params.total_mass();
+    let (x_cg, _) = params.total_cg();
+    let l = params.geometry.wheelbase;
+    let (a, b) = (x_cg, l - x_cg);
+    let ms = &params.mass;
+    let yaw_inertia = ms.sprung_inertia[2]
+        + ms.sprung * (params.geometry.sprung_cg_to_front - x_cg).powi(2)
+        + ms.unsprung_front * a * a
+        + ms.unsprung_rear * b * b;
+    let ratio = params.steering.ratio;
+
+    let grid: Vec<(f64, f64)> = CORNERING_SPEEDS
+        .iter()
+        .flat_map(|&v| CORNERING_STEERS.iter().map(move |&s| (v, s)))
+        .collect();
+    let cornering: Vec<CorneringPoint> = grid
+        .par_iter()
+        .filter_map(|&(speed, steer)| {
+            let mut sim = Sim::new(
+                model.clone(),
+                world.clone(),
+                SimConfig::default(),
+                NoiseModel::none(),
+                0,
+                speed,
+            );
+            let periods = (SETTLE_SECONDS / 0.01).round() as usize;
+            let mut sum = [0.0; 3];
+            let mut n = 0.0;
+            for i in 0..periods {
+                let r = sim.step(Action::SteerSpeed { steer, speed });
+                let s = r.observation.true_state;
+                if (s[1] / s[0].abs().max(0.1)).abs() > 0.5 || r.events.iter().any(|e| e.is_terminal()) {
+                    return None;
+                }
+                if i + 100 >= periods {
+                    (0..3).for_each(|d| sum[d] += s[d]);
+                    n += 1.0;
+                }
+            }
+            let [vx, vy, r] = sum.map(|v| v / n);
+            let ay = vx * r;
+            let delta = steer / ratio;
+            Some(CorneringPoint {
+                speed,
+                steer,
+                state: [vx, vy, r],
+                lateral_accel: ay,
+                slip: [delta - ((vy + a * r) / vx).atan(), -((vy - b * r) / vx).atan()],
+                force: [m * ay * b / l / delta.cos(), m * ay * a / l],
+            })
+        })
+        .collect();
+    let axle = |i: usize| -> (f64, f64) {
+        let pts: Vec<(f64, f64)> = cornering.iter().map(|p| (p.slip[i], p.force[i])).collect();
+        fit_tanh_axle(&pts)
+    };
+    let (front_stiffness, front_peak) = axle(0);
+    let (rear_stiffness, rear_peak) = axle(1);
+
+    // Speed loop: launch and braking.
+    let trace = |start: f64, target: f64, seconds: f64| -> Vec<[f64; 2]> {
+        let mut sim = Sim::new(
+            model.clone(),
+            world.clone(),
+            SimConfig::default(),
+            NoiseModel::none(),
+            0,
+            start,
+        );
+        let mut out = vec![[0.0, start]];
+        for k in 1..=(seconds / 0.1).round() as usize {
+            let r = sim.run(
+                Action::SteerSpeed {
+                    steer: 0.0,
+                    speed: target,
+                },
+                0.1,
+            );
+            out.push([k as f64 * 0.1, r.observation.true_state[0]]);
+        }
+        out
+    };
+    let launch = trace(0.0, LAUNCH_SPEED, 12.0);
+    let braking = trace(LAUNCH_SPEED, 0.0, 5.0);
+    let window_rate = |t: &[[f64; 2]]| -> f64 {
+        t.windows(6)
+            .map(|w| (w[5][1] - w[0][1]) / (w[5][0] - w[0][0]))
+            .fold(0.0f64, |m, r| m.max(r.abs()))
+    };
+    let max_accel = window_rate(&launch);
+    let max_decel = window_rate(&braking);
+    let speed_lag = (1..=60)
+        .map(|i| i as f64 * 0.05)
+        .min_by(|&x, &y| {
+            let e = |tau: f64| launch_error(&launch, tau, max_accel);
+            e(x).total_cmp(&e(y))
+        })
+        .expect("a grid");
+    Ok(Identification {
+        params: DynamicBicycleParams {
+            mass: m as f32,
+            yaw_inertia: yaw_inertia as f32,
+            cg_to_front: a as f32,
+            cg_to_rear: b as f32,
+            steering_ratio: ratio as f32,
+            front_stiffness: front_stiffness as f32,
+            front_peak: front_peak as f32,
+            rear_stiffness: rear_stiffness as f32,
+            rear_peak: rear_peak as f32,
+            speed_lag: speed_lag as f32,
+            max_accel: max_accel as f32,
+            max_decel: max_decel as f32,
+            min_speed: 1.0,
+            substeps: 10,
+            dt: dt as f32,
+        },
+        cornering,
+        launch,
+        braking,
+    })
+}
+
+/// Squared error of the first-order, rate-limited response v̇ = clamp((v* − v)/τ, ·, a_max)
+/// against a recorded launch toward [`LAUNCH_SPEED`].
+fn launch_error(launch: &[[f64; 2]], tau: f64, max_accel: f64) -> f64 {
+    let mut v = launch[0][1];
+    let mut err = 0.0;
+    for w in launch.windows(2) {
+        let h = (w[1][0] - w[0][0]) / 10.0;
+        for _ in 0..10 {
+            v += ((LAUNCH_SPEED - v) / tau).min(max_accel) * h;
+        }
+        err += (v - w[1][1]).powi(2);
+    }
+    err
+}
+
+/// Fits F = D tanh(C α / D) to (α, F) points: a first C by least squares through the origin
+/// on the points below 40 % of the largest |F|, then (C, D) by grid search on all points, C
+/// within −10 %…+30 % of the first guess (tanh bends below its tangent even there) and
+/// D ≥ max |F|.
+pub fn fit_tanh_axle(points: &[(f64, f64)]) -> (f64, f64) {
+    let f_max = points.iter().map(|p| p.1.abs()).fold(0.0, f64::max);
+    let linear: Vec<&(f64, f64)> = points.iter().filter(|p| p.1.abs() <= 0.4 * f_max).collect();
+    let (sxy, sxx) = linear
+        .iter()
+        .fold((0.0, 0.0), |(a, b), p| (a + p.0 * p.1, b + p.0 * p.0));
+    let c0 = sxy / sxx.max(1e-12);
+    let sse = |c: f64, d: f64| -> f64 {
+        points
+            .iter()
+            .map(|&(x, y)| (d * (c * x / d).tanh() - y).powi(2))
+            .sum()
+    };
+    let mut best = (c0, f_max, f64::INFINITY);
+    for i in 0..=80 {
+        let c = c0 * (0.9 + i as f64 * 0.005);
+        for j in 0..=100 {
+            let d = f_max * (1.0 + j as f64 * 0.01);
+            let e = sse(c, d);
+            if e < best.2 {
+                best = (c, d, e);
+            }
+        }
+    }
+    (best.0, best.1)
+}
+
+/// The fitted model as rollout dynamics.
+pub fn bicycle(id: &Identification) -> DynamicBicycle {
+    DynamicBicycle::new(id.params.clone())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_axle_fit_recovers_a_known_tanh_curve() {
+        let (c, d) = (85_000.0, 7_500.0);
+        let pts: Vec<(f64, f64)> = (1..40)
+            .map(|i| {
+                let a = i as f64 * 0.004;
+                (a, d * (c * a / d).tanh())
+            })
+            .collect();
+        let (fc, fd) = fit_tanh_axle(&pts);
+        assert!((fc - c).abs() < 0.01 * c, "C {fc}");
+        assert!((fd - d).abs() < 0.01 * d, "D {fd}");
+    }
+}

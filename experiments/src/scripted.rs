@@ -1,0 +1,151 @@
+//! A scripted driver on a track: pure pursuit on the centreline with a weaving lateral offset,
+//! and a speed profile from the curvature ahead with a per-episode grip factor — above 1 it
+//! enters the curves faster than the tyres can hold, so the vehicle slides. It produces the
+//! kind of data a human racing driver would: high-speed laps, weaving, sliding, both directions.
+//!
+//! Every episode draws its own style from the seeded stream: top speed, grip factor, weave
+//! amplitude and period, steering noise, direction, start point.
+
+use crate::config::ExperimentConfig;
+use crate::driver::{Run, drive_policy, seed_for};
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, Normal};
+use serde::{Deserialize, Serialize};
+use std::sync::Arc;
+use vehicle_sim::world::Centreline;
+use vehicle_sim::{Sim, SimConfig, VehicleModel, VehicleParams, VehicleState, World};
+
+/// Ranges the per-episode driving style is drawn from.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ScriptedConfig {
+    /// Minutes of driving in all: episodes are driven until their control steps add up.
+    pub minutes: f64,
+    /// Length of an episode [s] (shorter if the vehicle leaves the track).
+    pub episode_seconds: f64,
+    /// Top speed on the straights [m/s], drawn uniformly.
+    pub top_speed: [f64; 2],
+    /// Lateral acceleration of the speed profile as a fraction of μg, drawn uniformly (> 1
+    /// slides).
+    pub grip_factor: [f64; 2],
+    /// Weave amplitude [m] of the lateral offset from the centreline, drawn uniformly.
+    pub weave: [f64; 2],
+    /// Standard deviation of the steering-wheel noise, an Ornstein–Uhlenbeck process with a
+    /// 0.3 s correlation time [rad]: it covers the steering a sampling controller tries.
+    pub steer_noise: f64,
+    /// Standard deviation of the v_des noise, the same kind of process [m/s].
+    pub speed_noise: f64,
+    /// Fraction of episodes driven clockwise.
+    pub clockwise: f64,
+    /// Braking deceleration assumed by the speed profile [m/s²].
+    pub braking: f64,
+}
+
+impl ScriptedConfig {
+    /// High-speed laps with occasional slides: 45 km/h ± on the straights.
+    pub fn high_speed(minutes: f64) -> Self {
+        ScriptedConfig {
+            minutes,
+            episode_seconds: 40.0,
+            top_speed: [8.0, 17.0],
+            grip_factor: [0.6, 1.4],
+            weave: [0.0, 2.0],
+            steer_noise: 1.5,
+            speed_noise: 2.0,
+            clockwise: 0.3,
+            braking: 5.0,
+        }
+    }
+}
+
+/// Arc-length index into a centreline's samples.
+fn index_at(line: &Centreline, s: f64) -> usize {
+    let s = s.rem_euclid(line.length);
+    line.s.partition_point(|&v| v <= s).saturating_sub(1)
+}
+
+/// Drives the scripted episodes on `world` (a track) and returns their runs.
+///
+/// # Errors
+/// An invalid vehicle preset.
+pub fn scripted_runs(
+    cfg: &ExperimentConfig,
+    sc: &ScriptedConfig,
+    world: Arc<World>,
+    seed: u64,
+) -> anyhow::Result<Vec<Run>> {
+    let params = VehicleParams::preset(&cfg.vehicle)?;
+    let vehicle = Arc::new(VehicleModel::new(params.clone())?);
+    let line = world.centreline.clone().expect("a track");
+    let kappa = line.curvature();
+    let (wheelbase, ratio) = (params.geometry.wheelbase, params.steering.ratio);
+    let mu_g = world.terrain.mu(0.0, 0.0) * 9.81;
+    let steer_limit = cfg.controller.steer_limit as f64;
+    let (v_lo, v_hi) = (
+        cfg.controller.speed_range[0] as f64,
+        cfg.controller.speed_range[1] as f64,
+    );
+    let dt = cfg.controller.table.dt as f64;
+    let mut runs = Vec::new();
+    let wanted = (sc.minutes * 60.0 / dt).round() as usize;
+    let mut steps = 0;
+    for e in 0.. {
+        if steps >= wanted {
+            break;
+        }
+        let mut rng = ChaCha8Rng::seed_from_u64(seed_for(seed, "scripted", e as u64, 0));
+        let top = rng.random_range(sc.top_speed[0]..=sc.top_speed[1]);
+        let grip = rng.random_range(sc.grip_factor[0]..=sc.grip_factor[1]);
+        let weave = rng.random_range(sc.weave[0]..=sc.weave[1]);
+        let period = rng.random_range(3.0..8.0);
+        let dir = if rng.random_bool(sc.clockwise) { -1.0 } else { 1.0 };
+        let s0 = rng.random_range(0.0..line.length);
+        let (x0, y0, h0) = line.pose_at(s0);
+        let yaw0 = if dir > 0.0 { h0 } else { h0 + std::f64::consts::PI };
+        let mut sim = Sim::new(
+            vehicle.clone(),
+            world.clone(),
+            SimConfig::default(),
+            cfg.explore.noise,
+            seed_for(seed, "scripted-sim", e as u64, 0),
+            0.0,
+        );
+        let ground = world.terrain.height(x0, y0);
+        *sim.state_mut() = VehicleState::at_rest(&vehicle, x0, y0, ground, yaw0, 0.0);
+        let noise = Normal::new(0.0, 1.0).expect("unit normal");
+        let a = (-dt / 0.3f64).exp();
+        let (mut ou_steer, mut ou_speed) = (0.0f64, 0.0f64);
+        let run = drive_policy(cfg, &mut sim, sc.episode_seconds, None, |_, current, yaw| {
+            let (px, py) = (current.p[0] as f64, current.p[1] as f64);
+            let v = (current.truth[0] as f64).hypot(current.truth[1] as f64);
+            let (s, _) = line.project(px, py);
+            // Speed: the slowest of the curve limits ahead, each reachable by braking.
+            let mut v_ref = top;
+            let mut ahead = 0.0;
+            while ahead < 60.0 {
+                let k = kappa[index_at(&line, s + dir * ahead)].abs().max(1e-6);
+                let v_curve = (grip * mu_g / k).sqrt();
+                v_ref = v_ref.min((v_curve * v_curve + 2.0 * sc.braking * ahead).sqrt());
+                ahead += 1.0;
+            }
+            // Steering: pure pursuit toward the offset centreline.
+            let look = (0.8 * v).max(6.0);
+            let offset = weave * (std::f64::consts::TAU * current.t / period).sin();
+            let (tx, ty, th) = line.pose_at((s + dir * look).rem_euclid(line.length));
+            let (tx, ty) = (tx - offset * th.sin(), ty + offset * th.cos());
+            let alpha = (ty - py).atan2(tx - px) - yaw as f64;
+            let alpha = alpha.sin().atan2(alpha.cos());
+            let road = (2.0 * wheelbase * alpha.sin() / look).atan();
+            let w = (1.0 - a * a).sqrt();
+            ou_steer = a * ou_steer + w * sc.steer_noise * noise.sample(&mut rng);
+            ou_speed = a * ou_speed + w * sc.speed_noise * noise.sample(&mut rng);
+            let steer = (road * ratio + ou_steer).clamp(-steer_limit, steer_limit);
+            let speed = (v_ref + ou_speed).clamp(v_lo, v_hi);
+            ([steer as f32, speed as f32], mppi::StepInfo::default())
+        });
+        steps += run.samples.len();
+        runs.push(run);
+    }
+    Ok(runs)
+}

@@ -11,10 +11,10 @@
 //!   δ. Per axle, the cornering stiffness C is the least-squares slope through the origin of
 //!   the points below 40 % of the largest force, and the peak D of D tanh(Cα/D) is the value of
 //!   a grid search that fits all points best (at least the largest force seen).
-//! * **Speed loop.** From rest with v_des = [`LAUNCH_SPEED`]: the largest acceleration over any
-//!   0.5 s window is the drive limit, and the lag τ is the grid value whose first-order response
-//!   with that limit matches the recorded speed best. From [`LAUNCH_SPEED`] with v_des = 0: the
-//!   largest deceleration over a 0.5 s window is the braking limit.
+//! * **Speed loop.** From rest with v_des = [`LAUNCH_SPEED`]: the drive limit a (50–100 % of the
+//!   largest acceleration over any 0.5 s window) and the lag τ are the grid pair whose
+//!   first-order, rate-limited response matches the recorded speed best. From [`LAUNCH_SPEED`]
+//!   with v_des = 0: the largest deceleration over a 0.5 s window is the braking limit.
 
 use anyhow::Result;
 use mppi::{DynamicBicycle, DynamicBicycleParams};
@@ -175,15 +175,20 @@ pub fn identify(vehicle: &str, mu: f64, dt: f64) -> Result<Identification> {
             .map(|w| (w[5][1] - w[0][1]) / (w[5][0] - w[0][0]))
             .fold(0.0f64, |m, r| m.max(r.abs()))
     };
-    let max_accel = window_rate(&launch);
     let max_decel = window_rate(&braking);
-    let speed_lag = (1..=60)
-        .map(|i| i as f64 * 0.05)
-        .min_by(|&x, &y| {
-            let e = |tau: f64| launch_error(&launch, tau, max_accel);
-            e(x).total_cmp(&e(y))
-        })
-        .expect("a grid");
+    // Drive limit and lag together: the grid pair whose response matches the launch best.
+    let peak = window_rate(&launch);
+    let (mut max_accel, mut speed_lag, mut best) = (peak, 1.0, f64::INFINITY);
+    for i in 0..=50 {
+        let a = peak * (0.5 + 0.01 * i as f64);
+        for j in 1..=60 {
+            let tau = j as f64 * 0.05;
+            let e = launch_error(&launch, tau, a);
+            if e < best {
+                (max_accel, speed_lag, best) = (a, tau, e);
+            }
+        }
+    }
     Ok(Identification {
         params: DynamicBicycleParams {
             mass: m as f32,
@@ -262,6 +267,59 @@ pub fn bicycle(id: &Identification) -> DynamicBicycle {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_fitted_bicycle_reproduces_the_simulators_steady_cornering_and_launch() {
+        let id = identify("defender110", 0.7, 0.1).unwrap();
+        let bike = bicycle(&id);
+        let peak = id
+            .cornering
+            .iter()
+            .map(|p| p.lateral_accel.abs())
+            .fold(0.0, f64::max);
+        // The Defender on μ = 0.7: grip-limited near 0.7 g, as the tyres' friction says.
+        assert!(peak > 0.6 * 9.81 && peak < 0.75 * 9.81, "peak a_y {peak}");
+        let mut checked = 0;
+        for p in id.cornering.iter().filter(|p| p.lateral_accel.abs() < 0.7 * peak) {
+            let mut s = [0.0, 0.0, 0.0, p.speed as f32, 0.0, 0.0];
+            for _ in 0..60 {
+                s = bike.advance(s, p.steer as f32, p.speed as f32);
+            }
+            let r = p.state[2] as f32;
+            assert!(
+                (s[5] - r).abs() < 0.1 * r.abs() + 0.01,
+                "{} m/s, steer {}: r {} vs simulator {r}",
+                p.speed,
+                p.steer,
+                s[5]
+            );
+            checked += 1;
+        }
+        assert!(checked >= 12, "{checked} points in the linear range");
+        // The launch (gear shifts and all) within 0.6 m/s RMS of the simulator, and 90 % of
+        // the target reached within 0.5 s of when the simulator reaches it.
+        let mut s = [0.0f32; 6];
+        let (mut sq, mut t_model, mut t_sim) = (0.0, None, None);
+        for w in id.launch.windows(2) {
+            s = bike.advance(s, 0.0, LAUNCH_SPEED as f32);
+            sq += (s[3] as f64 - w[1][1]).powi(2);
+            if s[3] as f64 > 0.9 * LAUNCH_SPEED && t_model.is_none() {
+                t_model = Some(w[1][0]);
+            }
+            if w[1][1] > 0.9 * LAUNCH_SPEED && t_sim.is_none() {
+                t_sim = Some(w[1][0]);
+            }
+        }
+        let rms = (sq / (id.launch.len() - 1) as f64).sqrt();
+        assert!(rms < 0.6, "launch RMS error {rms} m/s");
+        let (tm, ts) = (t_model.unwrap(), t_sim.unwrap());
+        assert!((tm - ts).abs() <= 0.5, "90 % of the target at {tm} s vs {ts} s");
+        assert!(
+            id.params.max_decel > 5.0 && id.params.max_decel < 0.8 * 9.81,
+            "braking {}",
+            id.params.max_decel
+        );
+    }
 
     #[test]
     fn the_axle_fit_recovers_a_known_tanh_curve() {

@@ -468,10 +468,8 @@ pub fn write(cfg: &ExperimentConfig, store: &Store) -> Result<Vec<Claim>> {
         &store.root.join("summary.json"),
         &serde_json::json!({ "config_hash": cfg.hash(), "methods": s, "claims": claims, "missing": c.missing, "speed": speed_summary }),
     )?;
-    let mut text = markdown(cfg, store, &s, &claims, &c.missing, &figs);
-    if let Some(st) = &study {
-        text.push_str(&speed_markdown(cfg, st));
-    }
+    let speed = study.as_ref().map_or(String::new(), |st| speed_markdown(cfg, st));
+    let text = markdown(cfg, store, &s, &claims, &c.missing, &figs, &speed);
     write_bytes(&store.root.join("REPORT.md"), text.as_bytes())?;
     Ok(claims)
 }
@@ -491,6 +489,7 @@ fn markdown(
     claims: &[Claim],
     missing: &[String],
     figs: &[(&str, &str)],
+    speed: &str,
 ) -> String {
     let mut m = String::new();
     let _ = writeln!(m, "# Reproduction report\n");
@@ -582,6 +581,7 @@ fn markdown(
         m,
         "\nHull volume is in (m/s)²·(rad/s)·rad·(m/s) (v_x, v_y, r, steering-wheel angle, v_des), over the true states the vehicle visited (the 10 % observation noise would inflate a hull by its tails); β–r likewise."
     );
+    m.push_str(speed);
     if !figs.is_empty() {
         let _ = writeln!(m, "\n## Figures\n");
         for (f, caption) in figs {
@@ -601,7 +601,8 @@ fn markdown(
         m,
         "\n## Data\n\n`explore/<method>/iterations.csv` (per iteration: transitions, episode statistics, hull volume, \
          training losses), `explore/<method>/models/` (every iteration's PENN), `deploy/trials.csv` (per trial: lap, \
-         speed cost with 95 % CI, sideslip), `summary.json` (the numbers above)."
+         speed cost with 95 % CI, sideslip), `speed/models.csv` and `speed/ablation.csv` (per lap of the \
+         deployment-at-speed study), `summary.json` (the numbers above)."
     );
     m
 }

@@ -4,7 +4,8 @@
 //! kind of data a human racing driver would: high-speed laps, weaving, sliding, both directions.
 //!
 //! Every episode draws its own style from the seeded stream: top speed, grip factor, weave
-//! amplitude and period, steering noise, direction, start point.
+//! amplitude and period, start point, and its noise; a fixed share of the episodes, spread
+//! evenly, is driven clockwise.
 
 use crate::config::ExperimentConfig;
 use crate::driver::{Run, drive_policy, seed_for};
@@ -43,12 +44,12 @@ pub struct ScriptedConfig {
 }
 
 impl ScriptedConfig {
-    /// High-speed laps with occasional slides: 45 km/h ± on the straights.
+    /// High-speed laps with occasional slides: 36–65 km/h on the straights.
     pub fn high_speed(minutes: f64) -> Self {
         ScriptedConfig {
             minutes,
             episode_seconds: 40.0,
-            top_speed: [8.0, 17.0],
+            top_speed: [10.0, 18.0],
             grip_factor: [0.6, 1.4],
             weave: [0.0, 2.0],
             steer_noise: 1.5,
@@ -99,7 +100,9 @@ pub fn scripted_runs(
         let grip = rng.random_range(sc.grip_factor[0]..=sc.grip_factor[1]);
         let weave = rng.random_range(sc.weave[0]..=sc.weave[1]);
         let period = rng.random_range(3.0..8.0);
-        let dir = if rng.random_bool(sc.clockwise) { -1.0 } else { 1.0 };
+        // Clockwise for a `clockwise` share of the episodes, spread evenly over them.
+        let cw = ((e + 1) as f64 * sc.clockwise).floor() > (e as f64 * sc.clockwise).floor();
+        let dir = if cw { -1.0 } else { 1.0 };
         let s0 = rng.random_range(0.0..line.length);
         let (x0, y0, h0) = line.pose_at(s0);
         let yaw0 = if dir > 0.0 { h0 } else { h0 + std::f64::consts::PI };
@@ -148,4 +151,70 @@ pub fn scripted_runs(
         runs.push(run);
     }
     Ok(runs)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::explore::sideslip;
+
+    #[test]
+    fn scripted_driving_is_fast_varied_and_in_both_directions() {
+        let cfg = ExperimentConfig::quick();
+        let world = Arc::new(cfg.deploy.track.build());
+        let sc = ScriptedConfig {
+            minutes: 3.0,
+            ..cfg.speed.scripted.clone()
+        };
+        let runs = scripted_runs(&cfg, &sc, world.clone(), 4).unwrap();
+        let steps: usize = runs.iter().map(|r| r.samples.len()).sum();
+        assert!(steps >= 1800, "{steps} control steps for 3 minutes");
+        let speeds: Vec<f64> = runs
+            .iter()
+            .flat_map(|r| {
+                r.samples
+                    .iter()
+                    .map(|s| (s.truth[0] as f64).hypot(s.truth[1] as f64))
+            })
+            .collect();
+        let above = |v: f64| speeds.iter().filter(|s| **s > v).count();
+        assert!(
+            above(10.0) > steps / 3,
+            "{} of {steps} steps above 10 m/s",
+            above(10.0)
+        );
+        assert!(
+            above(12.5) > steps / 10,
+            "{} of {steps} steps above 45 km/h",
+            above(12.5)
+        );
+        let max_beta = runs
+            .iter()
+            .flat_map(|r| r.samples.iter().map(|s| sideslip(s.truth[0], s.truth[1]).abs()))
+            .fold(0.0, f64::max);
+        assert!(max_beta > 0.1, "no sliding: max |β| {max_beta}");
+        // Both directions: the distance driven along the centreline has both signs.
+        let line = world.centreline.as_ref().unwrap();
+        let dirs: Vec<f64> = runs
+            .iter()
+            .filter(|r| r.samples.len() > 50)
+            .map(|r| {
+                let a = line
+                    .project(r.samples[10].p[0] as f64, r.samples[10].p[1] as f64)
+                    .0;
+                let b = line
+                    .project(r.samples[40].p[0] as f64, r.samples[40].p[1] as f64)
+                    .0;
+                let mut d = b - a;
+                if d.abs() > 0.5 * line.length {
+                    d -= d.signum() * line.length;
+                }
+                d
+            })
+            .collect();
+        assert!(
+            dirs.iter().any(|d| *d > 0.0) && dirs.iter().any(|d| *d < 0.0),
+            "{dirs:?}"
+        );
+    }
 }

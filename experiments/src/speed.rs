@@ -336,26 +336,46 @@ fn distance_along(world: &World, run: &Run) -> Vec<f64> {
         .collect()
 }
 
-/// Drives one lap with `dynamics` in the deployment controller and measures it.
+/// Drives the deployment controller over `dynamics` from the track's start for up to
+/// `seconds` or `laps` laps.
+///
+/// # Errors
+/// An invalid vehicle preset.
+pub fn drive_track<D: Situated>(
+    cfg: &ExperimentConfig,
+    dynamics: D,
+    world: Arc<World>,
+    seed: u64,
+    seconds: f64,
+    laps: Option<usize>,
+) -> Result<Run> {
+    let vehicle = Arc::new(VehicleModel::new(VehicleParams::preset(&cfg.vehicle)?)?);
+    let mut controller = smooth_controller(cfg, dynamics, world.clone(), seed_for(seed, "mppi", 0, 0));
+    let mut sim = Sim::new(
+        vehicle,
+        world,
+        SimConfig::default(),
+        cfg.explore.noise,
+        seed_for(seed, "sim", 0, 0),
+        0.0,
+    );
+    Ok(drive(cfg, &mut sim, &mut controller, seconds, laps, None, 0))
+}
+
+/// Drives one lap (within the deployment's time limit) and returns it with the distance driven
+/// at every step.
+///
+/// # Errors
+/// An invalid vehicle preset.
 pub fn lap<D: Situated>(
     cfg: &ExperimentConfig,
     dynamics: D,
     world: Arc<World>,
     seed: u64,
 ) -> Result<(Run, Vec<f64>)> {
-    let vehicle = Arc::new(VehicleModel::new(VehicleParams::preset(&cfg.vehicle)?)?);
-    let mut controller = smooth_controller(cfg, dynamics, world.clone(), seed_for(seed, "mppi", 0, 0));
-    let mut sim = Sim::new(
-        vehicle,
-        world.clone(),
-        SimConfig::default(),
-        cfg.explore.noise,
-        seed_for(seed, "sim", 0, 0),
-        0.0,
-    );
     let line = world.centreline.as_ref().expect("a track");
     let seconds = cfg.deploy.time_limit_factor * line.length / cfg.deploy.target_speed as f64;
-    let run = drive(cfg, &mut sim, &mut controller, seconds, Some(1), None, 0);
+    let run = drive_track(cfg, dynamics, world.clone(), seed, seconds, Some(1))?;
     let along = distance_along(&world, &run);
     Ok((run, along))
 }
@@ -558,7 +578,8 @@ pub struct HorizonCheck {
 /// Steps of the open-loop check: the deployment horizon T = 35 (3.5 s).
 pub const HORIZON_STEPS: usize = 35;
 
-/// Open-loop: from every 25th step of a held-out scripted episode (not in model c's data),
+/// Open-loop: from every 25th step of held-out scripted driving (up to 2 minutes, not in
+/// model c's data),
 /// each model rolls the executed actions forward [`HORIZON_STEPS`] steps from the observed
 /// history (64 rollouts, members drawn as in deployment; their mean is the prediction).
 pub fn horizon_check(
@@ -567,7 +588,7 @@ pub fn horizon_check(
     models: &[(ModelKind, &Model)],
 ) -> Result<Vec<HorizonCheck>> {
     let sc = ScriptedConfig {
-        minutes: 2.0,
+        minutes: cfg.speed.scripted.minutes.min(2.0),
         ..cfg.speed.scripted.clone()
     };
     let runs = scripted_runs(cfg, &sc, world, seed_for(cfg.seed, "held-out", 0, 0))?;

@@ -231,11 +231,13 @@ mod tests {
             assert!(ay + 1e-3 >= prev * 0.9, "a_y fell from {prev} to {ay}");
             prev = ay;
         }
-        // Full lock at speed is limited by the front axle's grip, F_f = m b a_y / L ≤ D_f.
+        // Full lock at speed is limited by the front axle's grip: in steady state
+        // F_f cos δ = m b a_y / L with F_f → D_f.
         let l = p.cg_to_front + p.cg_to_rear;
-        let front_limit = p.front_peak * l / (p.mass * p.cg_to_rear);
+        let delta = 8.0 / p.steering_ratio;
+        let front_limit = p.front_peak * delta.cos() * l / (p.mass * p.cg_to_rear);
         assert!(
-            prev > 0.9 * front_limit,
+            (prev - front_limit).abs() < 0.02 * front_limit,
             "a_y {prev} vs the front limit {front_limit}"
         );
     }

@@ -177,8 +177,13 @@ impl Sampler for GaussianSampler {
 /// with Δi = 0.1 s and the paper's Σ the K samples barely differ, and with the full noise
 /// cross-term the controller cannot even accelerate (measured on the race track: v_des stays
 /// below 2 m/s for 80 s with an analytic bicycle as the model). The `experiments` deployment
-/// therefore uses the reference convention (`integration_step` = 1, γ = 0.01 λ as in the
-/// reference's examples, λ = 10, γ = 0.1); the paper's convention stays available and tested.
+/// therefore uses the reference convention (`integration_step` = 1); its temperature,
+/// cross-term and rate bounds are measured choices documented there.
+///
+/// **Rate bounds bound the samples.** As in the reference, each sampled rate U̇ + ε is clamped to
+/// `rate_bounds` before it moves the action, and the update uses the clamped perturbation. A
+/// bound below the noise's σ clips most samples on one side whenever the nominal rate is not 0,
+/// and the clipped noise pulls the update back toward a zero rate.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct SmoothConfig {
     /// Horizon T.
@@ -196,9 +201,10 @@ pub struct SmoothConfig {
     pub smoothing: Vec<f32>,
     /// Quadratic cost ½ u̇ᵀ R u̇ on the sampled derivatives (eq. 14–15), diagonal. Default 0.
     pub control_weight: Vec<f32>,
-    /// Weight of the noise cross-term γ U̇ᵀΣ⁻¹ε as a fraction of λ. In expectation it is a
-    /// quadratic cost on the derivatives that damps the nominal rates toward 0; the reference's
-    /// examples use γ = 0.1 with λ = 10 (fraction 0.01).
+    /// Weight of the noise cross-term γ U̇ᵀΣ⁻¹ε as a fraction of λ. It tilts the weights toward
+    /// samples whose perturbation opposes the nominal rate, so it damps the rates, which
+    /// otherwise carry over from one MPC iteration to the next (1: the information-theoretic
+    /// value).
     pub control_cost_fraction: f32,
     /// Initial action.
     pub initial: Vec<f32>,

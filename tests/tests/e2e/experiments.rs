@@ -1,6 +1,7 @@
-//! The `experiments` pipeline end to end at a tiny scale: explore + deploy write valid files, an
-//! interrupted run resumed equals an uninterrupted one, shards merge to the unsharded run, and a
-//! bad config value is rejected before any work.
+//! The `experiments` pipeline end to end at a tiny scale: explore + deploy + the speed study
+//! write valid files, an interrupted run resumed equals an uninterrupted one, shards merge to
+//! the unsharded run, a bad config value is rejected before any work, and the deployment holds
+//! speed over the fitted bicycle.
 
 use clap::Parser;
 use experiments::cli::{Cli, run};
@@ -15,7 +16,8 @@ const TINY: &str = r#"{
               "field": {"size": 16.0, "mu": 0.7, "map_cell": 0.5, "margin": 1.0, "ramp": 0.0}},
   "deploy": {"samples": 48, "every": 1, "bin_iterations": 2, "showcase_laps": 1, "time_limit_factor": 1.0,
              "track": {"scale": 0.25, "width": 8.0, "margin": 0.9, "map_cell": 0.25}},
-  "train": {"epochs": 3}
+  "train": {"epochs": 3},
+  "speed": {"scripted": {"minutes": 0.5}, "train_epochs": 2, "trials": 1, "ablation_trials": 0}
 }"#;
 
 fn fresh_dir(name: &str) -> PathBuf {
@@ -213,6 +215,18 @@ fn tiny_explore_and_deploy_write_valid_files() {
             "a lap time exactly when the lap was completed"
         );
     }
+    // The deployment-at-speed study: each model with the chosen and the former settings.
+    let (header, rows) = csv(&out.join("speed").join("models.csv"));
+    assert_eq!(header[..4], ["model", "variant", "lap", "completed"]);
+    assert_eq!(rows.len(), 3 * 2, "three models × (chosen, before) × one lap");
+    for r in &rows {
+        assert_eq!(r.len(), header.len());
+        let v: f64 = r[6].parse().unwrap();
+        assert!(v.is_finite() && v >= 0.0, "mean speed {v}");
+    }
+    for f in ["bicycle.json", "pooled.json", "scripted.json", "study.json"] {
+        assert!(out.join("speed").join(f).exists(), "speed/{f}");
+    }
     for f in [
         "hull_volume",
         "coverage",
@@ -220,6 +234,7 @@ fn tiny_explore_and_deploy_write_valid_files() {
         "speed_cost",
         "sideslip_violations",
         "showcase",
+        "deploy_speed",
     ] {
         let svg = std::fs::read_to_string(out.join("figures").join(format!("{f}.svg"))).unwrap();
         assert!(svg.starts_with("<svg") && svg.len() > 1000, "{f}.svg");
@@ -228,6 +243,7 @@ fn tiny_explore_and_deploy_write_valid_files() {
     assert!(report.contains("| Exp. | Paper's claim | This run | Verdict |"));
     assert_eq!(report.matches("| Q1 |").count(), 4);
     assert_eq!(report.matches("| Q2 |").count(), 4);
+    assert!(report.contains("## Deployment at speed"));
     let cfg: serde_json::Value =
         serde_json::from_slice(&std::fs::read(out.join("config.json")).unwrap()).unwrap();
     assert_eq!(cfg["explore"]["iterations"], 3);
@@ -277,6 +293,7 @@ fn two_shards_merged_equal_one_unsharded_run() {
             exec(sub, &out, &cfg, &["--shard", shard]);
         }
     }
+    exec("speed", &out, &cfg, &[]);
     experiments(&["report", "--out", out.to_str().unwrap()]).unwrap();
     assert_same_results(reference(), &out);
     assert!(out.join("timing_shard_0_of_2.json").exists() && out.join("timing_shard_1_of_2.json").exists());
@@ -314,4 +331,45 @@ fn a_bad_config_value_is_rejected_before_any_work() {
     let e = experiments(&["deploy", "--out", o, "--quiet"]).unwrap_err();
     assert!(format!("{e:#}").contains("Ours iteration"), "{e:#}");
     assert!(!out.exists());
+}
+
+/// Behaviour, not timing: the deployment controller with the preset's settings, over the
+/// dynamic bicycle fitted to the Defender, drives the first 25 s of the race track (the start,
+/// the first straight, the first curve) at a mean speed above 8 m/s without leaving it; with the
+/// Speed term switched off, or the v_des rate bound back at 5 m/s² (the setting that held the
+/// deployment at half the target speed), it does not reach that mean.
+#[test]
+fn deployment_holds_speed_over_the_fitted_bicycle() {
+    use experiments::config::ExperimentConfig;
+    use experiments::driver::Ending;
+    use std::sync::Arc;
+    const THRESHOLD: f64 = 8.0;
+    let cfg = ExperimentConfig::quick();
+    let id =
+        experiments::identify::identify(&cfg.vehicle, cfg.deploy.track.mu, cfg.controller.table.dt as f64)
+            .unwrap();
+    let world = Arc::new(cfg.deploy.track.build());
+    let mean_speed = |patch: serde_json::Value| {
+        let c = cfg.with_overrides(&patch).unwrap();
+        let bike = mppi::DynamicBicycle::new(id.params.clone());
+        let run = experiments::speed::drive_track(&c, bike, world.clone(), 11, 25.0, None).unwrap();
+        let n = run.samples.len() as f64;
+        let v = run
+            .samples
+            .iter()
+            .map(|s| (s.truth[0] as f64).hypot(s.truth[1] as f64))
+            .sum::<f64>()
+            / n;
+        (v, run.ending)
+    };
+    let (v, ending) = mean_speed(serde_json::json!({}));
+    println!("chosen: {v:.2} m/s, {ending:?}");
+    assert_eq!(ending, Ending::TimeUp, "the vehicle must stay on the track");
+    assert!(v > THRESHOLD, "mean speed {v:.2} m/s with the preset's settings");
+    let (v, _) = mean_speed(serde_json::json!({"deploy": {"speed_weight": 0.0}}));
+    println!("no speed term: {v:.2} m/s");
+    assert!(v < THRESHOLD, "without the Speed term: {v:.2} m/s");
+    let (v, _) = mean_speed(serde_json::json!({"controller": {"rate_limits": [10.2, 5.0]}}));
+    println!("v_des rate 5 m/s²: {v:.2} m/s");
+    assert!(v < THRESHOLD, "with the v_des rate bound at 5 m/s²: {v:.2} m/s");
 }

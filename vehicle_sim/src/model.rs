@@ -220,6 +220,32 @@ impl VehicleModel {
         self.total_mass
     }
 
+    /// Yaw inertia of the whole vehicle about its total CG at the design position [kg m²]: the
+    /// sprung body's I_zz, its offset from the total CG, and every unsprung body's own yaw
+    /// inertia and offset (in the chassis frame, origin at the sprung CG).
+    pub fn yaw_inertia(&self) -> f64 {
+        let ms = self.params.mass.sprung;
+        let parts: Vec<(f64, f64, f64, f64)> = self
+            .bodies
+            .iter()
+            .map(|b| match b {
+                Unsprung::Axle(a) => (a.mass, a.x, 0.0, a.inertia.z),
+                Unsprung::Corner(c) => (c.mass, c.x, c.y, 0.0),
+            })
+            .collect();
+        let m = ms + parts.iter().map(|p| p.0).sum::<f64>();
+        let (xc, yc) = (
+            parts.iter().map(|p| p.0 * p.1).sum::<f64>() / m,
+            parts.iter().map(|p| p.0 * p.2).sum::<f64>() / m,
+        );
+        self.params.mass.sprung_inertia[2]
+            + ms * (xc * xc + yc * yc)
+            + parts
+                .iter()
+                .map(|&(mu, x, y, iz)| iz + mu * ((x - xc).powi(2) + (y - yc).powi(2)))
+                .sum::<f64>()
+    }
+
     /// Static load of each wheel on flat ground [N] (FL, FR, RL, RR).
     pub fn static_wheel_loads(&self) -> [f64; WHEELS] {
         self.static_load

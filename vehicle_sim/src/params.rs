@@ -230,6 +230,25 @@ impl MagicFormula {
         }
     }
 
+    /// This set with the offset terms zeroed (p_Hx1, p_Vx1, p_Hy1, p_Hy3, p_Vy1, p_Vy3, r_Hx1,
+    /// r_Hy1, r_Vy1, r_Vy3): a symmetric tyre, so straight running is straight — the tyre of
+    /// the CommonRoad validation data.
+    pub fn symmetric(&self) -> Self {
+        MagicFormula {
+            p_hx1: 0.0,
+            p_vx1: 0.0,
+            p_hy1: 0.0,
+            p_hy3: 0.0,
+            p_vy1: 0.0,
+            p_vy3: 0.0,
+            r_hx1: 0.0,
+            r_hy1: 0.0,
+            r_vy1: 0.0,
+            r_vy3: 0.0,
+            ..self.clone()
+        }
+    }
+
     /// The CommonRoad set with a load-dependent (degressive) cornering stiffness around `fz0`:
     /// K_y = p_ky1·F_z0·sin(2 atan(F_z/(p_ky2 F_z0))), scaled so K_y(F_z0) = 21.92·F_z0 as in
     /// CommonRoad. Degressive stiffness is what makes lateral load transfer reduce an axle's grip.
@@ -314,13 +333,55 @@ pub enum Powertrain {
     /// A DC motor with a fixed reduction (the 1:5 robot).
     Motor(DcMotor),
     /// A torque source of the validation mode: throttle 1 gives `max_accel`·m of drive force
-    /// at the driven wheels, with no engine or gears (CommonRoad's vehicles).
+    /// at the driven wheels, with no engine or gears (CommonRoad's vehicles). Under
+    /// [`crate::Action::CommonRoad`] the commanded acceleration a passes CommonRoad's
+    /// `acceleration_constraints` first: |a| ≤ `max_accel`, and above `switch_speed` v_S the
+    /// drive acceleration is limited to `max_accel`·v_S/v; none at or beyond the speed range.
     Direct {
-        /// Drive force per vehicle mass at full throttle [m/s²].
+        /// Drive force per vehicle mass at full throttle, and CommonRoad's a_max [m/s²].
         max_accel: f64,
         /// Driven wheels.
         drive: Drive,
+        /// CommonRoad's switching speed v_S [m/s] (None: no constant-power limit).
+        #[serde(default)]
+        switch_speed: Option<f64>,
+        /// CommonRoad's (v_min, v_max) [m/s]: no acceleration beyond them (None: no limit).
+        #[serde(default)]
+        speed_range: Option<[f64; 2]>,
+        /// First-order lag of the drive torque [s]; 0 applies the command at once (CommonRoad).
+        #[serde(default = "default_drive_lag")]
+        drive_lag: f64,
     },
+}
+
+/// CommonRoad's a_max of vehicles 1–3 (`longitudinal.a_max`) [m/s²].
+pub const COMMONROAD_MAX_ACCEL: f64 = 11.5;
+
+/// The sprung body's yaw inertia about its own CG that makes the model's whole-vehicle yaw
+/// inertia CommonRoad's I_z: I_z less the sprung mass's offset from the total CG, the axles as
+/// point masses at their distances from it, and the yaw inertia the model gives each beam axle
+/// (its roll inertia I_u).
+#[allow(clippy::too_many_arguments)]
+fn commonroad_sprung_yaw_inertia(
+    iz: f64,
+    ms: f64,
+    muf: f64,
+    mur: f64,
+    a: f64,
+    b: f64,
+    iuf: f64,
+    iur: f64,
+) -> f64 {
+    let l = a + b;
+    let m = ms + muf + mur;
+    // Total CG behind the front axle; the sprung CG is at a.
+    let x = (ms * a + mur * l) / m;
+    iz - ms * (a - x).powi(2) - muf * x * x - mur * (l - x).powi(2) - iuf - iur
+}
+
+/// The drive-torque lag of [`Powertrain::Direct`] when a file gives none [s].
+fn default_drive_lag() -> f64 {
+    0.01
 }
 
 /// A combustion engine with an automated manual gearbox.
@@ -383,7 +444,7 @@ pub struct Brakes {
     pub max_torque: f64,
     /// Fraction of it on the front axle.
     pub front_share: f64,
-    /// Pressure build-up lag τ_b [s].
+    /// Pressure build-up lag τ_b [s]; 0 applies the pedal at once (CommonRoad).
     pub time_constant: f64,
 }
 
@@ -639,7 +700,8 @@ impl VehicleParams {
     /// [`SimError::InvalidParameter`] for an id other than 1, 2 or 3.
     pub fn commonroad(id: u8) -> Result<Self, SimError> {
         // (name, m_s, m_uf, m_ur, a, b, I_phi, I_y, I_z, K_sf, K_sdf, K_sr, K_sdr, T_f, T_r,
-        //  K_tsf, K_tsr, K_zt, h_s, I_uf, I_ur, T_sb, T_se, D_f, D_r, δ_max, length, width, v_max)
+        //  K_tsf, K_tsr, K_zt, h_s, I_uf, I_ur, T_sb, T_se, D_f, D_r, δ_max, length, width, v_max),
+        // and the longitudinal constraints (v_switch, v_min) of the same files.
         #[rustfmt::skip]
         let v: (&str, [f64; 28]) = match id {
             1 => ("commonroad1_ford_escort", [
@@ -705,15 +767,24 @@ impl VehicleParams {
             dmax,
             len,
             wid,
-            _vmax,
+            vmax,
         ] = p;
+        let (v_switch, v_min) = match id {
+            1 => (4.755, -13.9),
+            2 => (7.319, -13.6),
+            _ => (7.824, -11.2),
+        };
         let mut v = Self::defender110();
         v.name = name.into();
         v.mass = MassParams {
             sprung: ms,
             unsprung_front: muf,
             unsprung_rear: mur,
-            sprung_inertia: [ix, iy, iz],
+            sprung_inertia: [
+                ix,
+                iy,
+                commonroad_sprung_yaw_inertia(iz, ms, muf, mur, a, b, iuf, iur),
+            ],
             axle_roll_inertia_front: iuf,
             axle_roll_inertia_rear: iur,
         };
@@ -773,12 +844,17 @@ impl VehicleParams {
         } else {
             Drive::All
         };
+        let a_max = COMMONROAD_MAX_ACCEL;
         v.powertrain = Powertrain::Direct {
-            max_accel: 11.5,
+            max_accel: a_max,
             drive,
+            switch_speed: Some(v_switch),
+            speed_range: Some([v_min, vmax]),
+            drive_lag: 0.01,
         };
+        // CommonRoad brakes with T_B = m R_w |a| (split T_sb front): full pedal is a_max.
         v.brakes = Brakes {
-            max_torque: (ms + muf + mur) * 9.81 * 1.1 * 0.344,
+            max_torque: (ms + muf + mur) * a_max * 0.344,
             front_share: tsb,
             time_constant: 0.02,
         };
@@ -787,6 +863,26 @@ impl VehicleParams {
             air_density: 1.2,
         };
         Ok(v)
+    }
+
+    /// These parameters with a symmetric Magic-Formula tyre ([`MagicFormula::symmetric`]; other
+    /// tyre models are left as they are).
+    pub fn with_symmetric_tire(mut self) -> Self {
+        if let TireModel::MagicFormula(mf) = &self.tire.model {
+            self.tire.model = TireModel::MagicFormula(mf.symmetric());
+        }
+        self
+    }
+
+    /// These parameters with the actuator lags of a [`Powertrain::Direct`] drive removed: the
+    /// drive torque and the brakes follow their commands at once, as CommonRoad's inputs do
+    /// (other powertrains keep their lags; the steering actuator keeps its own).
+    pub fn without_actuator_lags(mut self) -> Self {
+        if let Powertrain::Direct { drive_lag, .. } = &mut self.powertrain {
+            *drive_lag = 0.0;
+            self.brakes.time_constant = 0.0;
+        }
+        self
     }
 
     /// A preset by name: `defender110`, `autorally`, `commonroad1` … `commonroad3`.
@@ -1008,14 +1104,29 @@ impl VehicleParams {
                 pos("powertrain.no_load_speed", mo.no_load_speed)?;
                 nonneg("powertrain.reflected_inertia", mo.reflected_inertia)?;
             }
-            Powertrain::Direct { max_accel, .. } => pos("powertrain.max_accel", *max_accel)?,
+            Powertrain::Direct {
+                max_accel,
+                switch_speed,
+                speed_range,
+                drive_lag,
+                ..
+            } => {
+                pos("powertrain.max_accel", *max_accel)?;
+                nonneg("powertrain.drive_lag", *drive_lag)?;
+                if let Some(v) = switch_speed {
+                    pos("powertrain.switch_speed", *v)?;
+                }
+                if speed_range.is_some_and(|[lo, hi]| !(lo < hi)) {
+                    return bad("powertrain.speed_range", "needs v_min < v_max");
+                }
+            }
         }
         let b = &self.brakes;
         nonneg("brakes.max_torque", b.max_torque)?;
         if !(0.0..=1.0).contains(&b.front_share) {
             return bad("brakes.front_share", "must be in [0, 1]");
         }
-        pos("brakes.time_constant", b.time_constant)?;
+        nonneg("brakes.time_constant", b.time_constant)?;
         nonneg("aero.drag_area", self.aero.drag_area)?;
         nonneg("aero.air_density", self.aero.air_density)?;
         let sc = &self.speed_control;

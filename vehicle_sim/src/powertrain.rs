@@ -70,6 +70,25 @@ fn engine_command(e: &Engine, rpm: f64, throttle: f64) -> f64 {
     drag + throttle * (interp(&e.full_load, rpm) - drag)
 }
 
+/// The brake pedal ∈ [0, 1]: the driver's, or under CommonRoad's acceleration input −a/a_max
+/// (so the brake torque is m R_w |a|, as CommonRoad applies it).
+fn brake_pedal(model: &VehicleModel, d: &Discrete) -> f64 {
+    match (&model.params.powertrain, d.accel_command) {
+        (Powertrain::Direct { max_accel, .. }, Some(a)) => (-a / max_accel).clamp(0.0, 1.0),
+        _ => d.brake_pedal,
+    }
+}
+
+/// Brake activation per axle (front, rear): the lagged state, or the pedal itself when the
+/// brakes have no lag.
+fn brake_activation(model: &VehicleModel, x: &Continuous, d: &Discrete) -> [f64; 2] {
+    if model.params.brakes.time_constant > 0.0 {
+        x.brake
+    } else {
+        [brake_pedal(model, d); 2]
+    }
+}
+
 /// The time derivatives of the wheel spins and of the engine and brake lags, given each wheel's
 /// load torque `load[i]` = F_x R_e + rolling-resistance moment (positive resists forward spin).
 /// `net[i]` receives the wheel's net torque without its brake, for the stop latch.
@@ -117,29 +136,39 @@ pub(crate) fn wheel_dynamics(
             torque = x.engine_torque;
             inertia = m.reflected_inertia;
         }
-        Powertrain::Direct { max_accel, .. } => {
+        Powertrain::Direct {
+            max_accel, drive_lag, ..
+        } => {
             let r = p.tire.radius;
             let cmd = match d.accel_command {
                 Some(a) => model.total_mass * a.max(0.0) * r,
                 None => d.throttle * model.total_mass * max_accel * r,
             };
-            rate.engine_torque = (cmd - x.engine_torque) / 0.01;
-            torque = x.engine_torque;
+            // A zero lag applies the command at once (the state then stays unused).
+            if *drive_lag > 0.0 {
+                rate.engine_torque = (cmd - x.engine_torque) / drive_lag;
+                torque = x.engine_torque;
+            } else {
+                rate.engine_torque = 0.0;
+                torque = cmd;
+            }
         }
     }
 
-    // Brake lags toward the pedal; brake torque per wheel.
+    // Brake lags toward the pedal (or follows it at once with a zero lag); torque per wheel.
     let tau_b = p.brakes.time_constant;
-    let pedal = match (&p.powertrain, d.accel_command) {
-        (Powertrain::Direct { .. }, Some(a)) => (-a / crate::model::GRAVITY).clamp(0.0, 1.0),
-        _ => d.brake_pedal,
+    let pedal = brake_pedal(model, d);
+    rate.brake = if tau_b > 0.0 {
+        [(pedal - x.brake[0]) / tau_b, (pedal - x.brake[1]) / tau_b]
+    } else {
+        [0.0; 2]
     };
-    rate.brake = [(pedal - x.brake[0]) / tau_b, (pedal - x.brake[1]) / tau_b];
+    let activation = brake_activation(model, x, d);
     let per_wheel = [
         0.5 * p.brakes.max_torque * p.brakes.front_share,
         0.5 * p.brakes.max_torque * (1.0 - p.brakes.front_share),
     ];
-    let brake_torque = |i: usize| per_wheel[i / 2] * x.brake[i / 2].clamp(0.0, 1.0);
+    let brake_torque = |i: usize| per_wheel[i / 2] * activation[i / 2].clamp(0.0, 1.0);
 
     // Driven wheels not held by their brakes share the common mode: with S = Σ_free ω̇,
     // S (I_w + n_free J/n²) = (n_free/n) T − Σ_free (τ_i + T_b,i sgn ω_i).
@@ -221,8 +250,9 @@ pub(crate) fn update_discrete(
         0.5 * p.brakes.max_torque * p.brakes.front_share,
         0.5 * p.brakes.max_torque * (1.0 - p.brakes.front_share),
     ];
+    let activation = brake_activation(model, x, d);
     for i in 0..WHEELS {
-        let tb = per_wheel[i / 2] * x.brake[i / 2].clamp(0.0, 1.0);
+        let tb = per_wheel[i / 2] * activation[i / 2].clamp(0.0, 1.0);
         // Largest speed change one step of full brake torque can make: below it, the brake
         // would reverse the wheel within the step.
         let latch = (tb / p.tire.spin_inertia * dt).max(1e-3);

@@ -6,6 +6,7 @@ use crate::dynamics::Diagnostics;
 use crate::events::{Event, EventDetector};
 use crate::integrate::{SimConfig, physics_step};
 use crate::model::VehicleModel;
+use crate::params::Powertrain;
 use crate::sensors::{NoiseModel, Observation, Sensors};
 use crate::state::VehicleState;
 use crate::world::World;
@@ -81,7 +82,7 @@ pub fn control_step(
         }
         Action::CommonRoad { steer_rate, accel } => {
             d.steer_rate_command = Some(steer_rate);
-            d.accel_command = Some(accel);
+            d.accel_command = Some(commonroad_acceleration(p, state.x.velocity.x, accel));
             d.throttle = 0.0;
             d.brake_pedal = 0.0;
         }
@@ -92,6 +93,32 @@ pub fn control_step(
         diag = physics_step(model, &world.terrain, config, state);
     }
     diag
+}
+
+/// CommonRoad's `acceleration_constraints` on a commanded acceleration at longitudinal speed
+/// `v`, with the limits of a [`Powertrain::Direct`] (other powertrains pass `accel` through):
+/// none at or beyond the speed range in its direction, at most a_max·v_S/v above the switching
+/// speed v_S, and |a| ≤ a_max.
+pub fn commonroad_acceleration(p: &crate::VehicleParams, v: f64, accel: f64) -> f64 {
+    let Powertrain::Direct {
+        max_accel,
+        switch_speed,
+        speed_range,
+        ..
+    } = &p.powertrain
+    else {
+        return accel;
+    };
+    let positive = match switch_speed {
+        Some(vs) if v > *vs => max_accel * vs / v,
+        _ => *max_accel,
+    };
+    if let Some([lo, hi]) = speed_range
+        && ((v <= *lo && accel <= 0.0) || (v >= *hi && accel >= 0.0))
+    {
+        return 0.0;
+    }
+    accel.clamp(-max_accel, positive)
 }
 
 /// The result of one [`Sim::step`].

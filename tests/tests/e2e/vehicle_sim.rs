@@ -936,3 +936,133 @@ mod worlds_and_events {
         }
     }
 }
+
+/// The CommonRoad mode maps CommonRoad's multi-body model: its acceleration constraint, its
+/// brake torque m·R_w·|a|, its whole-vehicle yaw inertia, lag-free actuators and the symmetric
+/// tyre of the validation data.
+mod commonroad_mode {
+    use super::*;
+    use vehicle_sim::params::MagicFormula;
+    use vehicle_sim::sim::commonroad_acceleration;
+
+    fn validation_model() -> VehicleModel {
+        VehicleModel::new(
+            VehicleParams::commonroad(2)
+                .unwrap()
+                .with_symmetric_tire()
+                .without_actuator_lags(),
+        )
+        .unwrap()
+    }
+
+    #[test]
+    fn the_acceleration_constraint_is_commonroads() {
+        let p = VehicleParams::commonroad(2).unwrap();
+        // Vehicle 2: a_max 11.5 m/s², v_S 7.319 m/s, speeds −13.6…50.8 m/s.
+        assert_eq!(commonroad_acceleration(&p, 5.0, 20.0), 11.5);
+        assert!((commonroad_acceleration(&p, 15.0, 6.18) - 11.5 * 7.319 / 15.0).abs() < 1e-12);
+        assert_eq!(commonroad_acceleration(&p, 15.0, 3.0), 3.0);
+        assert_eq!(commonroad_acceleration(&p, 15.0, -20.0), -11.5);
+        assert_eq!(commonroad_acceleration(&p, 50.8, 1.0), 0.0);
+        assert_eq!(commonroad_acceleration(&p, -13.6, -1.0), 0.0);
+        // Driven: 1 s of +0.63 g from 15 m/s gains what the constant-power limit allows,
+        // ∫ a_max v_S / v dt, v(1 s) = √(v0² + 2 a_max v_S) = 19.8 m/s (MB: 19.6).
+        let model = validation_model();
+        let world = flat_world(1.0);
+        let mut s = VehicleState::at_rest(&model, 0.0, 0.0, 0.0, 0.0, 15.0);
+        let accel = Action::CommonRoad {
+            steer_rate: 0.0,
+            accel: 0.63 * G,
+        };
+        hold(&model, &world, &mut s, accel, 100);
+        let want = (15.0f64 * 15.0 + 2.0 * 11.5 * 7.319).sqrt();
+        assert!(
+            (s.x.velocity.x - want).abs() < 0.25,
+            "{} vs {want}",
+            s.x.velocity.x
+        );
+    }
+
+    #[test]
+    fn braking_applies_m_r_w_a() {
+        // −5 m/s² for 0.5 s from 15 m/s: 2.5 m/s less (rolling resistance is 0 in these
+        // presets; the tyres' slip takes a little of the first steps).
+        let model = validation_model();
+        let world = flat_world(1.0);
+        let mut s = VehicleState::at_rest(&model, 0.0, 0.0, 0.0, 0.0, 15.0);
+        let brake = Action::CommonRoad {
+            steer_rate: 0.0,
+            accel: -5.0,
+        };
+        hold(&model, &world, &mut s, brake, 50);
+        let dv = 15.0 - s.x.velocity.x;
+        assert!((dv - 2.5).abs() < 0.1, "Δv {dv}");
+    }
+
+    #[test]
+    fn the_whole_vehicles_yaw_inertia_is_commonroads_i_z() {
+        // I_z of parameters_vehicle{1,2,3}.yaml.
+        for (id, iz) in [
+            (1, 1538.8533713561394),
+            (2, 1791.5995300122856),
+            (3, 2473.1176915564442),
+        ] {
+            let model = VehicleModel::new(VehicleParams::commonroad(id).unwrap()).unwrap();
+            let got = model.yaw_inertia();
+            assert!((got - iz).abs() < 1e-9 * iz, "vehicle {id}: {got} vs {iz}");
+        }
+    }
+
+    #[test]
+    fn without_lags_the_actuators_follow_their_commands_at_once() {
+        let world = flat_world(1.0);
+        let dv = |model: &VehicleModel| {
+            let mut s = VehicleState::at_rest(model, 0.0, 0.0, 0.0, 0.0, 15.0);
+            let brake = Action::CommonRoad {
+                steer_rate: 0.0,
+                accel: -5.0,
+            };
+            hold(model, &world, &mut s, brake, 10);
+            15.0 - s.x.velocity.x
+        };
+        let lagged = VehicleModel::new(VehicleParams::commonroad(2).unwrap().with_symmetric_tire()).unwrap();
+        let (fast, slow) = (dv(&validation_model()), dv(&lagged));
+        // A 20 ms first-order lag loses a·τ = 0.1 m/s over the first 0.1 s.
+        assert!(fast - slow > 0.06 && fast - slow < 0.14, "{fast} vs {slow}");
+        assert!(matches!(
+            validation_model().params.powertrain,
+            vehicle_sim::params::Powertrain::Direct { drive_lag, .. } if drive_lag == 0.0
+        ));
+    }
+
+    #[test]
+    fn the_symmetric_tyre_runs_straight() {
+        let mf = MagicFormula::commonroad().symmetric();
+        let offsets = [
+            mf.p_hx1, mf.p_vx1, mf.p_hy1, mf.p_hy3, mf.p_vy1, mf.p_vy3, mf.r_hx1, mf.r_hy1, mf.r_vy1,
+            mf.r_vy3,
+        ];
+        assert!(offsets.iter().all(|v| *v == 0.0));
+        let world = flat_world(1.0);
+        let drift = |model: &VehicleModel| {
+            let mut s = VehicleState::at_rest(model, 0.0, 0.0, 0.0, 0.0, 15.0);
+            let coast = Action::CommonRoad {
+                steer_rate: 0.0,
+                accel: 0.0,
+            };
+            hold(model, &world, &mut s, coast, 100);
+            s.x.position.y.abs()
+        };
+        let asymmetric = VehicleModel::new(VehicleParams::commonroad(2).unwrap()).unwrap();
+        assert!(
+            drift(&validation_model()) < 1e-6,
+            "{}",
+            drift(&validation_model())
+        );
+        assert!(
+            drift(&asymmetric) > 1e-4,
+            "the offsets pull: {}",
+            drift(&asymmetric)
+        );
+    }
+}

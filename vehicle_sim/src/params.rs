@@ -1116,7 +1116,7 @@ impl VehicleParams {
                 if let Some(v) = switch_speed {
                     pos("powertrain.switch_speed", *v)?;
                 }
-                if speed_range.is_some_and(|[lo, hi]| !(lo < hi)) {
+                if speed_range.is_some_and(|[lo, hi]| lo.partial_cmp(&hi) != Some(std::cmp::Ordering::Less)) {
                     return bad("powertrain.speed_range", "needs v_min < v_max");
                 }
             }

@@ -16,7 +16,6 @@ use vehicle_sim::*;
 
 /// One MB trajectory: a row every 10 ms.
 struct Reference {
-    name: &'static str,
     rows: Vec<Row>,
 }
 
@@ -95,7 +94,7 @@ fn load(name: &'static str) -> Reference {
             }
         })
         .collect();
-    Reference { name, rows }
+    Reference { rows }
 }
 
 fn flat(mu: f64) -> World {
@@ -189,7 +188,7 @@ fn rmse(a: &[Row], b: &[Row], f: impl Fn(&Row) -> f64) -> f64 {
 
 fn peak(rows: &[Row], f: impl Fn(&Row) -> f64) -> f64 {
     rows.iter()
-        .map(|r| f(r))
+        .map(f)
         .fold(0.0, |m: f64, v| if v.abs() > m.abs() { v } else { m })
 }
 
@@ -318,7 +317,8 @@ fn commonroad2_follows_commonroads_multibody_model() {
     let mut failures = Vec::new();
     let mut check = |scenario: &str, signal: &str, value: f64, bound: f64| {
         eprintln!("{scenario:55} {signal:28} {value:10.4} ≤ {bound:.4}");
-        if !(value <= bound) {
+        // NaN fails too.
+        if value.is_nan() || value > bound {
             failures.push(format!("{scenario}: {signal} = {value:.4} > {bound:.4}"));
         }
     };

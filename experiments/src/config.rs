@@ -54,19 +54,19 @@ pub struct ControllerConfig {
     pub mppi_cross_term: f32,
     /// Fraction of λ weighting SMPPI's noise cross-term on the derivatives. It damps the
     /// nominal rates, which otherwise carry over from one iteration to the next: with 0.01 the
-    /// v_des command overshoots to the bound and the vehicle enters the curves too fast; with
-    /// 1 (the information-theoretic value) the term's spread across samples dwarfs λ and the
-    /// weights collapse onto 1–2 samples. 0.2 (measured, ARCHITECTURE.md).
+    /// v_des command swings and the vehicle leaves the track; with 1 (the information-theoretic
+    /// value) the rates are damped so hard that it is slow again. 0.2 (measured,
+    /// ARCHITECTURE.md).
     pub smppi_cross_term: f32,
     /// SMPPI's Δi in U = U_prev + U̇·Δi [s]. The paper writes Δi = Δt = 0.1 s; its SMPPI
     /// reference code integrates without it (1), which is what lets the paper's derivative
     /// variance move the samples: with 0.1 the controller cannot accelerate (see
     /// `mppi::SmoothConfig`).
     pub smppi_integration_step: f32,
-    /// SMPPI temperature λ for deployment. λ = 10 collapses the weights onto a few samples
-    /// under the per-step member sampling of eq. (4) (the steering chatters by 2–3 rad of
-    /// steering wheel per step and the vehicle leaves the track); higher λ averages the speed
-    /// term's signal away (λ = 100: 8.4 m/s mean). 45 (measured, ARCHITECTURE.md).
+    /// SMPPI temperature λ for deployment. λ = 10 collapses the weights under the per-step
+    /// member sampling of eq. (4) with the pooled PENN (ESS 9 of 600, the steering chatters off
+    /// the track); λ = 30 let it enter a sharp curve too fast; higher λ averages the speed
+    /// term's signal away (λ = 100: 7.5–9.2 m/s mean). 45 (measured, ARCHITECTURE.md).
     pub smppi_temperature: f32,
     /// Which member propagates an SMPPI rollout sample: a fresh draw per step (the paper's
     /// eq. 4) or one per rollout.

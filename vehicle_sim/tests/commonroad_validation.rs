@@ -363,9 +363,9 @@ fn commonroad2_follows_commonroads_multibody_model() {
             );
             let ay_peak = peak(mb, |r| r.ay).abs();
             // The sine's lateral acceleration at the sprung CG carries the roll acceleration
-            // h·φ̈: our body rolls 19 % further than MB's there (within roll's 25 %), and the
-            // CG's a_y with it (measured 7.9 % of peak at μ 1 and 0.7; yaw rate, which carries
-            // no roll, agrees within 0.6 %).
+            // h·φ̈: with the larger roll inertia (below) our body rolls 19 % further than MB's
+            // there (within roll's 25 %), and the CG's a_y with it (measured 7.9 % of peak at
+            // μ 1 and 0.7; yaw rate, which carries no roll, agrees within 0.6 %).
             let ay_bound = if sc.file.contains("sine") { 0.085 } else { 0.05 };
             check(
                 name,
@@ -399,9 +399,12 @@ fn commonroad2_follows_commonroads_multibody_model() {
                 0.0,
             );
             // Time to 90 % of the roll peak: within 50 ms in the 1 s ramps (measured 20–40 ms).
-            // In the sine and the steps the two roll modes differ — ours rolls 8–19 % further
-            // (the roll-peak check) and reaches 90 % of its peak 60–80 ms later in the sine,
-            // 110–150 ms earlier in the steps; the structural cause is not isolated yet.
+            // In the sine and the steps the roll inertias differ in structure: our body rolls
+            // about the ground-level roll axis with its own I_xx (207 kg m²) plus m_s h_s²
+            // (364 kg m²), while MB's roll responds as if its inertia about that axis were
+            // far smaller — lowering our I_xx toward 0 moves the sine's t90 difference from 80 to
+            // 50 ms, the step's from 110 to 40 ms and the sine's roll peak from 19 to 11 %, but
+            // the parallel-axis term cannot go. Measured 60–80 ms (sine), 110–150 ms (steps).
             let t_bound = if sc.short { 0.05 } else { 0.16 };
             check(
                 name,

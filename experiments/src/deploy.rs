@@ -3,7 +3,7 @@
 //! information gain. A trial is one lap attempt; each (method, iteration) is a cell.
 
 use crate::config::ExperimentConfig;
-use crate::driver::{Ending, Run, deployment_controller, drive, seed_for};
+use crate::driver::{Ending, Run, Sample, deployment_controller, drive, seed_for};
 use crate::explore::sideslip;
 use crate::store::{Store, read_json, write_json};
 use anyhow::{Context, Result};
@@ -55,25 +55,35 @@ fn lap_length(world: &World) -> f64 {
     world.centreline.as_ref().expect("a track").length
 }
 
-/// Unwrapped progress along the centreline over the run, as a fraction of a lap.
-fn lap_progress(world: &World, run: &Run) -> f64 {
+/// Distance driven along the centreline at every sample [m]: the projections unwrapped across
+/// the start line, counting back-and-forth.
+pub fn distance_along<'a>(world: &World, samples: impl IntoIterator<Item = &'a Sample>) -> Vec<f64> {
     let line = world.centreline.as_ref().expect("a track");
     let mut total = 0.0;
-    let mut prev = None;
-    for s in run.samples.iter().chain(std::iter::once(&run.last)) {
-        let (a, _) = line.project(s.p[0] as f64, s.p[1] as f64);
-        if let Some(p) = prev {
-            let mut ds: f64 = a - p;
-            if ds > 0.5 * line.length {
-                ds -= line.length;
-            } else if ds < -0.5 * line.length {
-                ds += line.length;
+    let mut prev: Option<f64> = None;
+    samples
+        .into_iter()
+        .map(|s| {
+            let (a, _) = line.project(s.p[0] as f64, s.p[1] as f64);
+            if let Some(p) = prev {
+                let mut ds = a - p;
+                if ds > 0.5 * line.length {
+                    ds -= line.length;
+                } else if ds < -0.5 * line.length {
+                    ds += line.length;
+                }
+                total += ds;
             }
-            total += ds;
-        }
-        prev = Some(a);
-    }
-    (total / line.length).max(0.0)
+            prev = Some(a);
+            total
+        })
+        .collect()
+}
+
+/// Unwrapped progress along the centreline over the run, as a fraction of a lap.
+fn lap_progress(world: &World, run: &Run) -> f64 {
+    let along = distance_along(world, run.samples.iter().chain(std::iter::once(&run.last)));
+    (along.last().copied().unwrap_or(0.0) / lap_length(world)).max(0.0)
 }
 
 /// Drives `model` around the track for up to `laps` laps.

@@ -1,6 +1,6 @@
 //! Convex-hull volume in d dimensions by Quickhull (Barber, Dobkin & Huhdanpaa 1996), for the
-//! 5-D state–action hull of Fig. volume. No crate computes a 5-D hull volume (see
-//! `CRATES.md`), so this is ours.
+//! 5-D state–action hull of Fig. volume. No well-kept Rust crate computes the volume of a hull
+//! in more than three dimensions, so this is ours.
 //!
 //! The hull is grown from an initial simplex: every facet keeps the points outside it; the
 //! farthest outside point of a facet is added by replacing all facets it sees with a cone from

@@ -10,6 +10,7 @@
 //! with what the simulator's PI loop does ([`lag_check`]).
 
 use crate::config::ExperimentConfig;
+use crate::deploy::distance_along;
 use crate::driver::{Run, drive, seed_for, smooth_controller};
 use crate::explore::sideslip;
 use crate::identify::{Identification, identify};
@@ -311,31 +312,6 @@ pub fn scripted_model(cfg: &ExperimentConfig, store: &Store, world: Arc<World>) 
     Ok(model)
 }
 
-/// Distance driven along the centreline at every sample of a run (unwrapped across the start
-/// line, counting back-and-forth).
-fn distance_along(world: &World, run: &Run) -> Vec<f64> {
-    let line = world.centreline.as_ref().expect("a track");
-    let mut total = 0.0;
-    let mut prev: Option<f64> = None;
-    run.samples
-        .iter()
-        .map(|s| {
-            let (a, _) = line.project(s.p[0] as f64, s.p[1] as f64);
-            if let Some(p) = prev {
-                let mut ds = a - p;
-                if ds > 0.5 * line.length {
-                    ds -= line.length;
-                } else if ds < -0.5 * line.length {
-                    ds += line.length;
-                }
-                total += ds;
-            }
-            prev = Some(a);
-            total
-        })
-        .collect()
-}
-
 /// Drives the deployment controller over `dynamics` from the track's start for up to
 /// `seconds` or `laps` laps.
 ///
@@ -376,7 +352,7 @@ pub fn lap<D: Situated>(
     let line = world.centreline.as_ref().expect("a track");
     let seconds = cfg.deploy.time_limit_factor * line.length / cfg.deploy.target_speed as f64;
     let run = drive_track(cfg, dynamics, world.clone(), seed, seconds, Some(1))?;
-    let along = distance_along(&world, &run);
+    let along = distance_along(&world, &run.samples);
     Ok((run, along))
 }
 

@@ -1,8 +1,8 @@
 //! Vehicle parameters as data: presets for the Land Rover Defender 110, a 1:5 AutoRally-like
 //! robot and CommonRoad's vehicles 1–3, serde-loadable from JSON and validated on load.
 //!
-//! Values marked **[est]** are estimates (see `VEHICLE_SIM.md`); all of them are parameters,
-//! not constants. Positions of the sprung mass use its own centre of gravity (as CommonRoad
+//! Values marked **[est]** are estimates (no published figure was found; they are chosen to be
+//! physically plausible for the vehicle); all of them are parameters, not constants. Positions of the sprung mass use its own centre of gravity (as CommonRoad
 //! does); [`VehicleParams::total_cg`] gives the whole vehicle's.
 
 use crate::SimError;
@@ -494,7 +494,9 @@ impl SpeedControl {
 
 impl VehicleParams {
     /// Land Rover Defender 110 (2.2 TDCi, MT82 6-speed, LT230 1.21, axle 3.54, 235/85 R16),
-    /// the paper's vehicle; values from `VEHICLE_SIM.md` §3.16.
+    /// the paper's vehicle: total 2300 kg (kerb 2111 kg with driver and sensors), wheelbase
+    /// 2.794 m, tracks 1.486 m, body 4.64 × 1.79 × 2.08 m; the values marked [est] below are
+    /// estimates.
     pub fn defender110() -> Self {
         // Totals: 2300 kg, CG 1.35 m behind the front axle (51.7 % front), 0.85 m high; axles
         // 200/190 kg at the wheel centres. The sprung mass's CG follows from them.

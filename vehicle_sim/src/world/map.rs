@@ -59,12 +59,19 @@ impl OccupancyMap {
         (self.x0 + i as f64 * self.cell, self.y0 + j as f64 * self.cell)
     }
 
+    /// The index box (i0, j0, i1, j1), inclusive, of the cells within `r` of (x, y).
+    fn cells_around(&self, x: f64, y: f64, r: f64) -> (usize, usize, usize, usize) {
+        (
+            ((x - r - self.x0) / self.cell).floor().max(0.0) as usize,
+            ((y - r - self.y0) / self.cell).floor().max(0.0) as usize,
+            (((x + r - self.x0) / self.cell).ceil() as usize).min(self.nx.saturating_sub(1)),
+            (((y + r - self.y0) / self.cell).ceil() as usize).min(self.ny.saturating_sub(1)),
+        )
+    }
+
     /// Sets every cell whose centre lies within `r` of (x, y) to `value`.
     pub fn stamp_disc(&mut self, x: f64, y: f64, r: f64, value: f32) {
-        let i0 = (((x - r - self.x0) / self.cell).floor().max(0.0)) as usize;
-        let j0 = (((y - r - self.y0) / self.cell).floor().max(0.0)) as usize;
-        let i1 = (((x + r - self.x0) / self.cell).ceil() as usize).min(self.nx.saturating_sub(1));
-        let j1 = (((y + r - self.y0) / self.cell).ceil() as usize).min(self.ny.saturating_sub(1));
+        let (i0, j0, i1, j1) = self.cells_around(x, y, r);
         for j in j0..=j1 {
             for i in i0..=i1 {
                 let (cx, cy) = self.cell_centre(i, j);
@@ -81,10 +88,7 @@ impl OccupancyMap {
         if ramp <= 0.0 {
             return self.stamp_disc(x, y, r, 0.0);
         }
-        let i0 = (((x - r - self.x0) / self.cell).floor().max(0.0)) as usize;
-        let j0 = (((y - r - self.y0) / self.cell).floor().max(0.0)) as usize;
-        let i1 = (((x + r - self.x0) / self.cell).ceil() as usize).min(self.nx.saturating_sub(1));
-        let j1 = (((y + r - self.y0) / self.cell).ceil() as usize).min(self.ny.saturating_sub(1));
+        let (i0, j0, i1, j1) = self.cells_around(x, y, r);
         for j in j0..=j1 {
             for i in i0..=i1 {
                 let (cx, cy) = self.cell_centre(i, j);

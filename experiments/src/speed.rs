@@ -197,7 +197,7 @@ pub const VARIANTS: &[Variant] = &[
     },
     Variant {
         name: "per_rollout",
-        suspect: "one member per rollout (TS1) instead of per step (eq. 4)",
+        suspect: "one member per rollout (TS∞) instead of a fresh one per step (eq. 4)",
         patch: |_| json!({"controller": {"smppi_members": "PerRollout"}}),
     },
     Variant {

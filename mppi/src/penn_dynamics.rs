@@ -20,9 +20,9 @@ use serde::{Deserialize, Serialize};
 /// Which member propagates a sample.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 pub enum MemberChoice {
-    /// A fresh uniform draw per sample and step (the paper's eq. 4; TS∞ in PETS' terms).
+    /// A fresh uniform draw per sample and step (the paper's eq. 4; TS1 in PETS' terms).
     PerStep,
-    /// One draw per rollout (TS1).
+    /// One draw per rollout, kept for the whole horizon (TS∞ in PETS' terms).
     PerRollout,
 }
 

@@ -134,10 +134,14 @@ fn drive(reference: &Reference, mu_scale: f64) -> Vec<Row> {
     let (_, _, yaw0) = s.x.orientation.to_euler();
     let r0 = model.params.tire.radius;
     let mut out = Vec::new();
-    for (k, row) in reference.rows.iter().enumerate() {
+    let mut psi = 0.0;
+    for row in &reference.rows {
         let (roll, pitch, yaw) = s.x.orientation.to_euler();
+        // The diagnostics (v̇, tyre deflections) of the current state, from a step of a copy.
         let d = physics_step(&model, &world.terrain, &SimConfig::default(), &mut s.clone());
-        let psi = yaw - yaw0;
+        // Heading unwrapped from the last sample's.
+        let turn = yaw - yaw0 - psi;
+        psi += turn.sin().atan2(turn.cos());
         let (dx, dy) = (s.x.position.x - x0, s.x.position.y - y0);
         let (c, sn) = (yaw0.cos(), yaw0.sin());
         let h = model.params.geometry.sprung_cg_height;
@@ -155,7 +159,6 @@ fn drive(reference: &Reference, mu_scale: f64) -> Vec<Row> {
         };
         let v = heading(s.x.velocity);
         let a = heading(d.velocity_rate + s.x.angular_velocity.cross(s.x.velocity));
-        let _ = k;
         // MB's "left" wheels are the physically right ones; ω·r_e / R_w compares radius-free.
         let re = |i: usize| r0 - d.tire_deflection[i] / 3.0;
         let w = |i: usize| s.x.wheel_speed[i] * re(i) / 0.344;

@@ -36,12 +36,13 @@ pub struct IterationRow {
     /// 5-D convex-hull volume of all (v_x, v_y, r, δ, v_des) so far, physical units, over the
     /// true states visited (observation noise would inflate the hull by its tails).
     pub hull_volume: f64,
-    /// Mean training loss of the kept epoch (NaN if not trained).
-    pub train_loss: f64,
-    /// Test NLL of the kept epoch.
-    pub test_nll: f64,
-    /// Test RMSE of ẋ (v̇_x, v̇_y, ṙ) of the kept epoch.
-    pub test_rmse: [f64; 3],
+    /// Mean training loss of the kept epoch; None if the model was not trained (fewer
+    /// transitions than a train/test split needs) — written as `null`, read back as None.
+    pub train_loss: Option<f64>,
+    /// Test NLL of the kept epoch (None: not trained).
+    pub test_nll: Option<f64>,
+    /// Test RMSE of ẋ (v̇_x, v̇_y, ṙ) of the kept epoch (None: not trained).
+    pub test_rmse: Option<[f64; 3]>,
 }
 
 /// A method's progress: the commit point of every iteration.
@@ -181,13 +182,13 @@ pub fn run_method(
             Ok(report) => {
                 let b = report.best();
                 (
-                    b.train_loss,
-                    b.test_nll,
-                    [b.test_rmse[0], b.test_rmse[1], b.test_rmse[2]],
+                    Some(b.train_loss),
+                    Some(b.test_nll),
+                    Some([b.test_rmse[0], b.test_rmse[1], b.test_rmse[2]]),
                 )
             }
             // Fewer transitions than a split needs (the first episodes may end at once).
-            Err(PennError::NotEnoughData(_)) => (f64::NAN, f64::NAN, [f64::NAN; 3]),
+            Err(PennError::NotEnoughData(_)) => (None, None, None),
             Err(e) => {
                 return Err(e).with_context(|| {
                     format!(
@@ -246,9 +247,15 @@ pub fn csv(rows: &[IterationRow]) -> String {
     let mut s = String::from(
         "iteration,transitions,steps,ending,mean_speed,max_abs_sideslip,max_abs_yaw_rate,hull_volume,train_loss,test_nll,test_rmse_vx,test_rmse_vy,test_rmse_r\n",
     );
+    // An empty cell for a value that does not exist (not trained) or is not finite.
+    let cell = |v: Option<f64>| {
+        v.filter(|x| x.is_finite())
+            .map_or(String::new(), |x| format!("{x:.6}"))
+    };
     for r in rows {
+        let rmse = |d: usize| cell(r.test_rmse.map(|e| e[d]));
         s.push_str(&format!(
-            "{},{},{},{},{:.6},{:.6},{:.6},{:.6e},{:.6},{:.6},{:.6},{:.6},{:.6}\n",
+            "{},{},{},{},{:.6},{:.6},{:.6},{:.6e},{},{},{},{},{}\n",
             r.iteration,
             r.transitions,
             r.steps,
@@ -257,11 +264,11 @@ pub fn csv(rows: &[IterationRow]) -> String {
             r.max_abs_sideslip,
             r.max_abs_yaw_rate,
             r.hull_volume,
-            r.train_loss,
-            r.test_nll,
-            r.test_rmse[0],
-            r.test_rmse[1],
-            r.test_rmse[2]
+            cell(r.train_loss),
+            cell(r.test_nll),
+            rmse(0),
+            rmse(1),
+            rmse(2)
         ));
     }
     s

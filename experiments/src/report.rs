@@ -633,6 +633,9 @@ fn speed_markdown(cfg: &ExperimentConfig, st: &crate::speed::Study) -> String {
         c.rate_limits[1],
     );
     m.push_str(&summary_table(&summarize(&st.models)));
+    for (kind, why) in &st.skipped {
+        let _ = writeln!(m, "\n{} was left out: {why}.", kind.label());
+    }
     let (v0, v1, steps) = LAG_STEP;
     let _ = writeln!(
         m,

@@ -16,7 +16,7 @@ use crate::explore::sideslip;
 use crate::identify::{Identification, identify};
 use crate::scripted::{ScriptedConfig, scripted_runs};
 use crate::store::{Store, read_json, write_bytes, write_json};
-use anyhow::{Context, Result};
+use anyhow::Result;
 use mppi::{DynamicBicycle, Dynamics, PennDynamics, Situated, UncertaintyKind};
 use penn::{Penn, TrainConfig, TransitionDataset};
 use serde::{Deserialize, Serialize};
@@ -641,6 +641,9 @@ pub struct Study {
     pub lap_length: f64,
     /// The sharp curves (start, end) along the lap [m].
     pub sharp_curves: Vec<[f64; 2]>,
+    /// Models left out, and why (a PENN with too little data to train).
+    #[serde(default)]
+    pub skipped: Vec<(ModelKind, String)>,
 }
 
 /// Name of the configuration as given in the tables.
@@ -661,17 +664,24 @@ pub fn run(
     bar.set_message("identifying the bicycle");
     let id = bicycle_model(cfg, store)?;
     bar.set_message("training the pooled PENN");
-    let pooled = pooled_model(cfg, store).context("model (b)")?;
+    let pooled = pooled_model(cfg, store);
     bar.set_message("scripted driving and its PENN");
-    let scripted = scripted_model(cfg, store, world.clone()).context("model (c)")?;
-    let models = [
-        (
-            ModelKind::Bicycle,
-            Model::Bicycle(DynamicBicycle::new(id.params.clone())),
-        ),
-        (ModelKind::Pooled, Model::Penn(Box::new(pooled))),
-        (ModelKind::Scripted, Model::Penn(Box::new(scripted))),
-    ];
+    let scripted = scripted_model(cfg, store, world.clone());
+    let mut models = vec![(
+        ModelKind::Bicycle,
+        Model::Bicycle(DynamicBicycle::new(id.params.clone())),
+    )];
+    // A PENN that cannot be trained (too few transitions for a split) is left out, with why.
+    let mut skipped = Vec::new();
+    for (kind, model) in [(ModelKind::Pooled, pooled), (ModelKind::Scripted, scripted)] {
+        match model {
+            Ok(m) => models.push((kind, Model::Penn(Box::new(m)))),
+            Err(e) if matches!(e.downcast_ref(), Some(penn::PennError::NotEnoughData(_))) => {
+                skipped.push((kind, format!("{e:#}")));
+            }
+            Err(e) => return Err(e.context(kind.label())),
+        }
+    }
     let sp = &cfg.speed;
     // Every cell: (model, variant name, its configuration, lap index, in the model table?).
     let before = cfg.with_overrides(&(BEFORE.patch)(cfg))?;
@@ -743,6 +753,7 @@ pub fn run(
             .filter(|c| c.sharp)
             .map(|c| [c.start, c.end])
             .collect(),
+        skipped,
     };
     write_json(&path(store, "study.json"), &study)?;
     write_bytes(&path(store, "models.csv"), trials_csv(&study.models).as_bytes())?;

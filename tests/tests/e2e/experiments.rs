@@ -141,7 +141,8 @@ fn tiny_explore_and_deploy_write_valid_files() {
             assert_eq!(r.len(), header.len());
             assert_eq!(r[0], (i + 1).to_string());
             for (h, v) in header.iter().zip(r) {
-                if h != "ending" {
+                // The training columns are empty only for an untrained iteration.
+                if h != "ending" && !(v.is_empty() && (h.starts_with("test_") || h == "train_loss")) {
                     let x: f64 = v.parse().unwrap_or_else(|_| panic!("{m} {h} = {v}"));
                     assert!(x.is_finite(), "{m} iteration {}: {h} = {v}", i + 1);
                 }
@@ -297,6 +298,33 @@ fn two_shards_merged_equal_one_unsharded_run() {
     experiments(&["report", "--out", out.to_str().unwrap()]).unwrap();
     assert_same_results(reference(), &out);
     assert!(out.join("timing_shard_0_of_2.json").exists() && out.join("timing_shard_1_of_2.json").exists());
+}
+
+/// A valid configuration whose iterations cannot train (a 99 % training split leaves no test
+/// set) records "not trained" as `null` / empty cells, and the folder stays readable: explore,
+/// resume, deploy and report all run on it.
+#[test]
+fn untrained_iterations_leave_a_readable_folder() {
+    let d = fresh_dir("untrained");
+    let out = d.join("results");
+    let mut cfg: serde_json::Value = serde_json::from_str(TINY).unwrap();
+    cfg["train"]["train_fraction"] = 0.99.into();
+    let path = d.join("untrained.json");
+    std::fs::write(&path, cfg.to_string()).unwrap();
+    exec("explore", &out, &path, &["--budget", "1", "--methods", "Ours"]);
+    exec("all", &out, &path, &["--resume", "--methods", "Ours"]);
+    let progress: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("explore/Ours/progress.json")).unwrap()).unwrap();
+    assert_eq!(progress["finished"], 3);
+    assert!(
+        progress["rows"][0]["test_nll"].is_null(),
+        "{}",
+        progress["rows"][0]
+    );
+    let (header, rows) = csv(&out.join("explore").join("Ours").join("iterations.csv"));
+    let nll = header.iter().position(|h| h == "test_nll").unwrap();
+    assert_eq!(rows[0][nll], "", "an untrained iteration has an empty cell");
+    experiments(&["report", "--out", out.to_str().unwrap()]).unwrap();
 }
 
 #[test]

@@ -339,7 +339,16 @@ fn experiment(args: &RunArgs, phases: Phases) -> Result<()> {
     } else {
         format!("timing_shard_{}_of_{}.json", args.shard.index, args.shard.count)
     };
-    write_json(&store.root.join(name), &Value::Object(timing))?;
+    // Every invocation adds its phases to the folder's timing file: `explore`, then `deploy`,
+    // then `speed` keep all three (a rerun of a phase replaces its own figure); `total_s` is
+    // the last invocation's.
+    let path = store.root.join(name);
+    let mut all = match read_json::<Value>(&path) {
+        Ok(Some(Value::Object(m))) => m,
+        _ => serde_json::Map::new(),
+    };
+    all.extend(timing);
+    write_json(&path, &Value::Object(all))?;
     let claims = report::write(&cfg, &store)?;
     if !args.quiet {
         print_claims(&claims);

@@ -330,6 +330,18 @@ fn claims(cfg: &ExperimentConfig, c: &Collected, s: &[MethodSummary]) -> Vec<Cla
 }
 
 /// Wall times of the invocations that wrote `timing*.json`.
+/// "2nd", "3rd", "11th", "21st": the English ordinal of `k`.
+pub fn ordinal(k: usize) -> String {
+    let suffix = match (k % 10, k % 100) {
+        (_, 11..=13) => "th",
+        (1, _) => "st",
+        (2, _) => "nd",
+        (3, _) => "rd",
+        _ => "th",
+    };
+    format!("{k}{suffix}")
+}
+
 fn timings(store: &Store) -> Vec<(String, serde_json::Value)> {
     let mut out = Vec::new();
     if let Ok(rd) = std::fs::read_dir(&store.root) {
@@ -507,7 +519,7 @@ fn markdown(
         cfg.deploy.samples,
         match cfg.deploy.every {
             1 => "".to_string(),
-            k => format!("{k}-th"),
+            k => ordinal(k),
         }
     );
     let t = timings(store);
@@ -685,4 +697,23 @@ fn speed_markdown(cfg: &ExperimentConfig, st: &crate::speed::Study) -> String {
         "\nPer lap: `speed/models.csv`, `speed/ablation.csv`; traces in `speed/study.json`."
     );
     m
+}
+
+#[cfg(test)]
+mod tests {
+    use super::ordinal;
+
+    #[test]
+    fn ordinals_read_as_english() {
+        let got: Vec<String> = [1, 2, 3, 4, 5, 11, 12, 13, 21, 22, 23, 101, 111]
+            .map(ordinal)
+            .to_vec();
+        assert_eq!(
+            got,
+            [
+                "1st", "2nd", "3rd", "4th", "5th", "11th", "12th", "13th", "21st", "22nd", "23rd", "101st",
+                "111th"
+            ]
+        );
+    }
 }

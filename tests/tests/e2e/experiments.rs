@@ -298,6 +298,13 @@ fn two_shards_merged_equal_one_unsharded_run() {
     experiments(&["report", "--out", out.to_str().unwrap()]).unwrap();
     assert_same_results(reference(), &out);
     assert!(out.join("timing_shard_0_of_2.json").exists() && out.join("timing_shard_1_of_2.json").exists());
+    // Each shard's timing keeps both of its invocations (explore's time survives deploy).
+    let timing: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("timing_shard_0_of_2.json")).unwrap()).unwrap();
+    assert!(
+        timing["explore_s"].is_number() && timing["deploy_s"].is_number(),
+        "{timing}"
+    );
 }
 
 /// A valid configuration whose iterations cannot train (a 99 % training split leaves no test

@@ -119,10 +119,41 @@ impl<'de> Deserialize<'de> for Shape {
 ///
 /// Matrices are `[rows, cols]`; ensemble tensors put the member first, `[B, N, features]`;
 /// images are NCHW.
+///
+/// Deserialization checks that `data` holds exactly as many elements as the shape has, so a
+/// damaged file is an error where it is read, not a panic where the tensor is used.
 #[derive(Clone, PartialEq, Serialize, Deserialize)]
+#[serde(try_from = "StoredTensor<T>")]
 pub struct Tensor<T> {
     shape: Shape,
     data: Vec<T>,
+}
+
+/// A tensor as read from a file, before its length is checked against its shape.
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct StoredTensor<T> {
+    shape: Shape,
+    data: Vec<T>,
+}
+
+impl<T> TryFrom<StoredTensor<T>> for Tensor<T> {
+    type Error = String;
+    fn try_from(t: StoredTensor<T>) -> Result<Self, String> {
+        let numel = t.shape.dims().iter().try_fold(1usize, |n, &d| n.checked_mul(d));
+        if numel != Some(t.data.len()) {
+            return Err(format!(
+                "a tensor of shape {:?} needs {} elements, the data holds {}",
+                t.shape.dims(),
+                numel.map_or("more than 2^64".to_string(), |n| n.to_string()),
+                t.data.len()
+            ));
+        }
+        Ok(Tensor {
+            shape: t.shape,
+            data: t.data,
+        })
+    }
 }
 
 impl<T: Float> Tensor<T> {
@@ -393,5 +424,15 @@ mod tests {
         let s = serde_json::to_string(&t).unwrap();
         let back: Tensor<f32> = serde_json::from_str(&s).unwrap();
         assert_eq!(t, back);
+    }
+
+    #[test]
+    fn deserializing_checks_the_length_against_the_shape() {
+        let e = serde_json::from_str::<Tensor<f32>>(r#"{"shape": [2, 3], "data": [1, 2, 3, 4, 5]}"#)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("needs 6 elements, the data holds 5"), "{e}");
+        let ok: Tensor<f32> = serde_json::from_str(r#"{"shape": [2], "data": [1, 2]}"#).unwrap();
+        assert_eq!(ok.data(), &[1.0, 2.0]);
     }
 }

@@ -13,7 +13,7 @@ fn main() -> anyhow::Result<()> {
         None => None,
     };
     let cfg = ExperimentConfig::resolve("quick", overrides.as_ref())?;
-    let world = Arc::new(cfg.deploy.track.build());
+    let world = Arc::new(cfg.deploy.track.build()?);
     let line = world.centreline.as_ref().expect("a track");
     println!("track length {:.0} m", line.length);
     let run = drive_track(&cfg, &model, world.clone(), 1, 7)?;

@@ -13,7 +13,7 @@ fn main() -> anyhow::Result<()> {
         Some(p) => base.with_overrides(&serde_json::from_str(&std::fs::read_to_string(p)?)?)?,
         None => base.clone(),
     };
-    let world = Arc::new(cfg.deploy.track.build());
+    let world = Arc::new(cfg.deploy.track.build()?);
     for name in args[2].split(',') {
         let (kind, model) = match name {
             "bicycle" => (

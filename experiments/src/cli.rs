@@ -3,7 +3,7 @@
 use crate::bench::{self, BenchArgs};
 use crate::config::ExperimentConfig;
 use crate::store::{Shard, Store, read_json, write_json};
-use crate::{deploy, explore, report, speed};
+use crate::{deploy, explore, lock, report, speed};
 use anyhow::{Context, Result, bail};
 use clap::{Args, Parser, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
@@ -214,20 +214,11 @@ fn experiment(args: &RunArgs, phases: Phases) -> Result<()> {
             "`all` cannot be sharded (deploy needs every method's models): run `explore --shard I/N` on each machine, then `deploy --shard I/N`, then `report`"
         );
     }
-    // The folder must hold this configuration's results or none.
-    match read_json::<ExperimentConfig>(&store.config()) {
-        Ok(Some(old)) if old.hash() != cfg.hash() => bail!(
-            "{} holds results of another configuration (hash {} vs {}); use another --out or remove the folder",
-            args.out.display(),
-            old.hash(),
-            cfg.hash()
-        ),
-        Ok(_) => {}
-        Err(e) => {
-            return Err(e.context(format!(
-                "{} exists but is not a configuration; use another --out",
-                store.config().display()
-            )));
+    // Whatever exists must belong to this configuration, `config.json` or not (checked before
+    // anything is written).
+    if !do_explore {
+        for &m in &cfg.methods {
+            explore::read_progress(&cfg, &store, m)?;
         }
     }
     if phases.speed && !do_explore {
@@ -261,7 +252,32 @@ fn experiment(args: &RunArgs, phases: Phases) -> Result<()> {
             );
         }
     }
-    write_json(&store.config(), &cfg)?;
+    // One writer per shard of the folder, for the whole run (released on exit, however it ends).
+    let _writer = lock::writer(&store.root, args.shard)?;
+    let swept = penn::persist::sweep_stale_temps(&store.root)
+        .with_context(|| format!("sweeping temporary files of {}", store.root.display()))?;
+    if swept > 0 && !args.quiet {
+        eprintln!("removed {swept} temporary file(s) left by interrupted saves");
+    }
+    // The folder must hold this configuration's results or none; the check and the write of
+    // `config.json` are one step for every process starting into this folder.
+    lock::with_config_lock(&store.root, || {
+        match read_json::<ExperimentConfig>(&store.config()) {
+            Ok(Some(old)) if old.hash() != cfg.hash() => bail!(
+                "{} holds results of another configuration (hash {} vs {}); use another --out or remove the folder",
+                args.out.display(),
+                old.hash(),
+                cfg.hash()
+            ),
+            // Unchanged: not rewritten (a resume on a full disk must not fail here).
+            Ok(Some(_)) => Ok(()),
+            Ok(None) => write_json(&store.config(), &cfg),
+            Err(e) => Err(e.context(format!(
+                "{} exists but is not a configuration; use another --out",
+                store.config().display()
+            ))),
+        }
+    })?;
     let mut timing = serde_json::Map::new();
     let mut explore_done = true;
     if do_explore {

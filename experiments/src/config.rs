@@ -267,7 +267,11 @@ impl ExperimentConfig {
         Ok(c)
     }
 
-    /// Checks every value, naming the first bad one.
+    /// Checks every value, naming the first bad one: counts ≥ 1, lengths, rates and weights
+    /// finite and of the right sign (`inf` is not a valid number of anything), the control
+    /// period a whole multiple of the 10 ms speed loop (compared in integer milliseconds, so
+    /// 0.3 s passes), the race track closable, and the memory the run needs within the
+    /// machine's (see [`ExperimentConfig::memory_estimate`]). Called before anything is written.
     ///
     /// # Errors
     /// [`ConfigError::Invalid`].
@@ -295,41 +299,48 @@ impl ExperimentConfig {
                 "exploration and deployment need the paper's (vx, vy, r) / (δ, v_des) model without a map encoder",
             );
         }
-        if (self.penn.dt - self.controller.table.dt as f64).abs() > 1e-6 {
+        let t = &self.controller.table;
+        let Some(period_ms) = whole_ms(t.dt as f64).filter(|ms| *ms >= 10 && ms % 10 == 0) else {
+            return bad(
+                "controller.table.dt",
+                "must be a positive whole multiple of the 10 ms speed-loop period (0.01, 0.1, 0.3, …)",
+            );
+        };
+        if whole_ms(self.penn.dt) != Some(period_ms) {
             return bad("penn.dt", "must equal controller.table.dt (the control period)");
         }
         vehicle_sim::VehicleParams::preset(&self.vehicle).map_err(|e| ConfigError::Invalid {
             field: "vehicle".into(),
             problem: e.to_string(),
         })?;
-        let t = &self.controller.table;
         if t.num_samples == 0 || t.mppi_horizon == 0 || t.smppi_horizon == 0 {
             return bad("controller.table", "samples and horizons must be positive");
         }
         if !positive(t.temperature as f64) {
             return bad("controller.table.temperature", "must be positive");
         }
-        if t.mppi_variance
+        if !t
+            .mppi_variance
             .iter()
             .chain(&t.smppi_variance)
-            .any(|&v| !positive(v as f64))
+            .all(|&v| positive(v as f64))
         {
             return bad("controller.table", "sampling variances must be positive");
         }
-        if !positive(t.dt as f64) || ((t.dt as f64 / 0.01).round() - t.dt as f64 / 0.01).abs() > 1e-6 {
-            return bad(
-                "controller.table.dt",
-                "must be a positive multiple of the 10 ms speed-loop period",
-            );
+        if !t.smoothing.iter().all(|&w| non_negative(w as f64)) {
+            return bad("controller.table.smoothing", "weights must be ≥ 0");
         }
         let c = &self.controller;
         if !positive(c.steer_limit as f64) {
             return bad("controller.steer_limit", "must be positive");
         }
-        if !(c.speed_range[0] >= 0.0 && c.speed_range[1] > c.speed_range[0]) {
-            return bad("controller.speed_range", "needs 0 ≤ min < max");
+        if !(non_negative(c.speed_range[0] as f64)
+            && positive(c.speed_range[1] as f64)
+            && c.speed_range[1] > c.speed_range[0])
+        {
+            return bad("controller.speed_range", "needs 0 ≤ min < max, both finite");
         }
-        if c.rate_limits.iter().any(|&r| !positive(r as f64)) {
+        if !c.rate_limits.iter().all(|&r| positive(r as f64)) {
             return bad("controller.rate_limits", "must be positive");
         }
         if !positive(c.smppi_integration_step as f64) {
@@ -338,14 +349,17 @@ impl ExperimentConfig {
         if !positive(c.smppi_temperature as f64) {
             return bad("controller.smppi_temperature", "must be positive");
         }
-        if !at_least(c.mppi_cross_term as f64, 0.0) || !at_least(c.smppi_cross_term as f64, 0.0) {
-            return bad("controller.mppi_cross_term", "cross-term fractions must be ≥ 0");
+        if !non_negative(c.mppi_cross_term as f64) {
+            return bad("controller.mppi_cross_term", "must be ≥ 0");
+        }
+        if !non_negative(c.smppi_cross_term as f64) {
+            return bad("controller.smppi_cross_term", "must be ≥ 0");
         }
         let e = &self.explore;
         if e.iterations == 0 {
             return bad("explore.iterations", "must be at least 1");
         }
-        if !at_least(e.episode_seconds, 1.0) {
+        if !(e.episode_seconds.is_finite() && e.episode_seconds >= 1.0) {
             return bad("explore.episode_seconds", "must be at least 1 s");
         }
         if e.samples == 0 {
@@ -354,15 +368,24 @@ impl ExperimentConfig {
         if !positive(e.target_speed as f64) {
             return bad("explore.target_speed", "must be positive");
         }
-        if !(e.field.size > 10.0
-            && positive(e.field.map_cell)
-            && positive(e.field.mu)
-            && at_least(e.field.ramp, 0.0))
-        {
+        let f = &e.field;
+        if !(f.size.is_finite() && f.size > 10.0) {
+            return bad("explore.field.size", "must be more than 10 m");
+        }
+        if !positive(f.map_cell) {
+            return bad("explore.field.map_cell", "must be positive");
+        }
+        if !(positive(f.mu) && f.mu <= 3.0) {
+            return bad("explore.field.mu", "must be positive and at most 3");
+        }
+        if !(non_negative(f.margin) && non_negative(f.ramp) && 2.0 * (f.margin + f.ramp) < f.size) {
             return bad(
-                "explore.field",
-                "needs size > 10 m, a positive map cell and friction",
+                "explore.field.margin",
+                "margin and ramp must be ≥ 0 and leave free ground inside the field",
             );
+        }
+        if !(non_negative(e.noise.fraction) && non_negative(e.noise.floor)) {
+            return bad("explore.noise", "fraction and floor must be ≥ 0");
         }
         if e.coverage_iterations.contains(&0) {
             return bad("explore.coverage_iterations", "iterations are counted from 1");
@@ -374,69 +397,168 @@ impl ExperimentConfig {
         if !positive(d.target_speed as f64) {
             return bad("deploy.target_speed", "must be positive");
         }
-        if !at_least(d.speed_weight as f64, 0.0) {
+        if !non_negative(d.speed_weight as f64) {
             return bad("deploy.speed_weight", "must be ≥ 0");
         }
+        if !(d.time_limit_factor.is_finite() && d.time_limit_factor >= 1.0) {
+            return bad("deploy.time_limit_factor", "must be at least 1");
+        }
+        d.track.validate().map_err(|e| prefixed("deploy.track", e))?;
         let sp = &self.speed;
         if sp.train_epochs == 0 || sp.trials == 0 {
             return bad("speed", "train_epochs and trials must be positive");
         }
-        if !positive(sp.scripted.minutes) || !at_least(sp.scripted.episode_seconds, 1.0) {
+        let sc = &sp.scripted;
+        if !(positive(sc.minutes) && sc.episode_seconds.is_finite() && sc.episode_seconds >= 1.0) {
             return bad(
                 "speed.scripted",
                 "needs positive minutes and episodes of at least 1 s",
             );
         }
-        let ranges = [sp.scripted.top_speed, sp.scripted.grip_factor, sp.scripted.weave];
-        if ranges.iter().any(|r| !(r[0] >= 0.0 && r[1] >= r[0]))
-            || !(0.0..=1.0).contains(&sp.scripted.clockwise)
+        let ranges = [sc.top_speed, sc.grip_factor, sc.weave];
+        if ranges
+            .iter()
+            .any(|r| !(non_negative(r[0]) && r[1].is_finite() && r[1] >= r[0]))
+            || !(0.0..=1.0).contains(&sc.clockwise)
         {
             return bad(
                 "speed.scripted",
                 "ranges need 0 ≤ low ≤ high and clockwise a fraction in [0, 1]",
             );
         }
-        if !(positive(sp.scripted.braking)
-            && at_least(sp.scripted.steer_noise, 0.0)
-            && at_least(sp.scripted.speed_noise, 0.0))
-        {
+        if !(positive(sc.braking) && non_negative(sc.steer_noise) && non_negative(sc.speed_noise)) {
             return bad(
                 "speed.scripted",
                 "needs a positive braking deceleration and noise levels ≥ 0",
             );
         }
-        if !at_least(d.track.ramp, 0.0) {
-            return bad("deploy.track.ramp", "must be ≥ 0");
-        }
-        if !at_least(d.time_limit_factor, 1.0) {
-            return bad("deploy.time_limit_factor", "must be at least 1");
-        }
-        if !(d.track.width > 2.0 * d.track.margin && positive(d.track.scale)) {
-            return bad("deploy.track", "needs width > 2·margin and a positive scale");
+        // The track must close (the jitter's draws), before its map size can be estimated.
+        let line = d.track.centreline().map_err(|e| prefixed("deploy.track", e))?;
+        let (need, field) = self.memory_estimate(&line);
+        let have = machine_memory();
+        if need > 0.8 * have {
+            return bad(
+                field,
+                &format!(
+                    "the run would need about {:.1} GiB, more than 80 % of this machine's {:.1} GiB",
+                    need / GIB,
+                    have / GIB
+                ),
+            );
         }
         Ok(())
+    }
+
+    /// Bytes the largest allocations of a run need, estimated, and the field that drives the
+    /// largest one: the controllers' sample buffers (K × T × rollout state, action, noise and
+    /// cost), the PENN's batched inference (K × B × widest layer, twice), its weights, the maps
+    /// (field and race track, one f32 per cell), the episodes (one sample per control step)
+    /// and the scripted driving set.
+    pub fn memory_estimate(&self, track: &vehicle_sim::world::Centreline) -> (f64, &'static str) {
+        let t = &self.controller.table;
+        let k = [t.num_samples, self.explore.samples, self.deploy.samples]
+            .into_iter()
+            .max()
+            .unwrap_or(0) as f64;
+        let horizon = t.mppi_horizon.max(t.smppi_horizon) as f64;
+        let widest = self.penn.hidden.iter().copied().max().unwrap_or(0) as f64;
+        let inputs = self.penn.history as f64 * self.penn.pair_dim() as f64;
+        let members = self.penn.members as f64;
+        let mut layer_in = inputs;
+        let mut weights = 0.0;
+        for &h in &self.penn.hidden {
+            weights += members * (layer_in + 1.0) * h as f64;
+            layer_in = h as f64;
+        }
+        weights += members * (layer_in + 1.0) * 2.0 * self.penn.state_dim as f64;
+        let f32b = 4.0;
+        let steps_per_s = 1.0 / t.dt as f64;
+        let sample_bytes = 200.0;
+        let field_cells = (self.explore.field.size / self.explore.field.map_cell).powi(2);
+        let (mut x0, mut y0, mut x1, mut y1) = (f64::MAX, f64::MAX, f64::MIN, f64::MIN);
+        for &(x, y) in &track.points {
+            (x0, y0, x1, y1) = (x0.min(x), y0.min(y), x1.max(x), y1.max(y));
+        }
+        let pad = 2.0 * self.deploy.track.width;
+        let cell = self.deploy.track.map_cell;
+        let track_cells = ((x1 - x0 + pad) / cell) * ((y1 - y0 + pad) / cell);
+        let parts = [
+            (k * horizon * 16.0 * f32b, "controller.table.num_samples"),
+            (
+                k * members * widest * 2.0 * f32b + k * inputs * f32b,
+                "penn.members",
+            ),
+            (weights * f32b * 4.0, "penn.hidden"),
+            (field_cells * f32b, "explore.field.map_cell"),
+            (track_cells * f32b, "deploy.track.map_cell"),
+            (
+                self.explore.episode_seconds * steps_per_s * sample_bytes,
+                "explore.episode_seconds",
+            ),
+            (
+                self.speed.scripted.minutes * 60.0 * steps_per_s * sample_bytes,
+                "speed.scripted.minutes",
+            ),
+        ];
+        let total = parts.iter().map(|p| p.0).sum::<f64>();
+        let field = parts
+            .iter()
+            .max_by(|a, b| a.0.total_cmp(&b.0))
+            .map_or("controller", |p| p.1);
+        (if total.is_finite() { total } else { f64::MAX }, field)
     }
 
     /// FNV-1a hash of the canonical JSON: identifies the configuration of a results folder.
     pub fn hash(&self) -> String {
         let s = serde_json::to_string(self).expect("configs serialize");
-        let mut h: u64 = 0xcbf2_9ce4_8422_2325;
-        for b in s.bytes() {
-            h ^= b as u64;
-            h = h.wrapping_mul(0x100_0000_01b3);
-        }
-        format!("{h:016x}")
+        format!("{:016x}", penn::persist::fnv1a(s.as_bytes()))
     }
 }
 
-/// `x > 0`, false for NaN.
+/// `x` finite and > 0 (false for NaN and ∞).
 fn positive(x: f64) -> bool {
-    x > 0.0
+    x.is_finite() && x > 0.0
 }
 
-/// `x ≥ lo`, false for NaN.
-fn at_least(x: f64, lo: f64) -> bool {
-    x >= lo
+/// `x` finite and ≥ 0.
+fn non_negative(x: f64) -> bool {
+    x.is_finite() && x >= 0.0
+}
+
+/// A duration in whole milliseconds, if it is one (to 1 µs: f32 periods such as 0.3 are not
+/// exact multiples of 0.01 in binary, but are 300 ms to well within that).
+fn whole_ms(seconds: f64) -> Option<u64> {
+    let ms = seconds * 1000.0;
+    (ms.is_finite() && ms >= 0.5 && (ms - ms.round()).abs() < 1e-3 && ms < 1e9).then(|| ms.round() as u64)
+}
+
+const GIB: f64 = 1024.0 * 1024.0 * 1024.0;
+
+/// This machine's memory in bytes (`MemTotal` of `/proc/meminfo`; 16 GiB where that cannot be
+/// read).
+fn machine_memory() -> f64 {
+    std::fs::read_to_string("/proc/meminfo")
+        .ok()
+        .and_then(|m| {
+            m.lines()
+                .find_map(|l| l.strip_prefix("MemTotal:"))
+                .and_then(|v| v.trim().trim_end_matches("kB").trim().parse::<f64>().ok())
+        })
+        .map_or(16.0 * GIB, |kib| kib * 1024.0)
+}
+
+/// A simulator settings error as a config error under `prefix`.
+fn prefixed(prefix: &str, e: vehicle_sim::SimError) -> ConfigError {
+    match e {
+        vehicle_sim::SimError::InvalidWorld { field, problem } => ConfigError::Invalid {
+            field: format!("{prefix}.{field}"),
+            problem,
+        },
+        other => ConfigError::Invalid {
+            field: prefix.into(),
+            problem: other.to_string(),
+        },
+    }
 }
 
 /// Deep merge of `patch` into `base`.
@@ -485,5 +607,120 @@ mod tests {
             .to_string();
         assert!(e.contains("iteratoins"), "{e}");
         assert!(ExperimentConfig::resolve("fast", None).is_err());
+    }
+
+    fn problem(overrides: serde_json::Value) -> String {
+        match ExperimentConfig::resolve("quick", Some(&overrides)) {
+            Ok(_) => String::new(),
+            Err(e) => e.to_string(),
+        }
+    }
+
+    #[test]
+    fn control_periods_are_compared_in_whole_milliseconds() {
+        for dt in [0.01, 0.1, 0.3, 0.45, 0.6] {
+            let o = serde_json::json!({"controller": {"table": {"dt": dt}}, "penn": {"dt": dt}});
+            assert_eq!(problem(o), "", "dt {dt}");
+        }
+        for dt in [1e-9, 0.015] {
+            let o = serde_json::json!({"controller": {"table": {"dt": dt}}, "penn": {"dt": dt}});
+            assert!(problem(o).contains("controller.table.dt"), "dt {dt}");
+        }
+        // The PENN's own check names its field first.
+        for dt in [0.0, -0.1] {
+            let o = serde_json::json!({"controller": {"table": {"dt": dt}}, "penn": {"dt": dt}});
+            assert!(problem(o).contains("dt"), "dt {dt}");
+        }
+    }
+
+    #[test]
+    fn infinite_negative_and_zero_values_are_named() {
+        // 1e39 overflows f32 to ∞ when read.
+        let cases = [
+            (
+                serde_json::json!({"explore": {"target_speed": 1e39}}),
+                "explore.target_speed",
+            ),
+            (
+                serde_json::json!({"deploy": {"time_limit_factor": 1e308, "speed_weight": 1e39}}),
+                "deploy.speed_weight",
+            ),
+            (
+                serde_json::json!({"explore": {"noise": {"fraction": -0.1}}}),
+                "explore.noise",
+            ),
+            (
+                serde_json::json!({"explore": {"field": {"margin": -1.0}}}),
+                "explore.field.margin",
+            ),
+            (
+                serde_json::json!({"deploy": {"track": {"margin": -1.0}}}),
+                "deploy.track.width",
+            ),
+            (
+                serde_json::json!({"controller": {"table": {"smoothing": [-0.4, 0.1]}}}),
+                "controller.table.smoothing",
+            ),
+            (
+                serde_json::json!({"explore": {"field": {"mu": 0.0}}}),
+                "explore.field.mu",
+            ),
+            (
+                serde_json::json!({"deploy": {"track": {"mu": 0.0}}}),
+                "deploy.track.mu",
+            ),
+            (
+                serde_json::json!({"deploy": {"track": {"target_length": -5.0}}}),
+                "deploy.track.target_length",
+            ),
+            (
+                serde_json::json!({"deploy": {"track": {"jitter": -5.0}}}),
+                "deploy.track.jitter",
+            ),
+            (
+                serde_json::json!({"controller": {"smppi_cross_term": -1.0}}),
+                "controller.smppi_cross_term",
+            ),
+        ];
+        for (o, field) in cases {
+            let e = problem(o.clone());
+            assert!(e.contains(field), "{o}: {e}");
+        }
+    }
+
+    #[test]
+    fn sizes_beyond_the_machine_are_refused_by_the_memory_estimate() {
+        let cases = [
+            serde_json::json!({"controller": {"table": {"num_samples": 1_000_000_000_000u64}}}),
+            serde_json::json!({"controller": {"table": {"smppi_horizon": 1_000_000_000_000u64}}}),
+            serde_json::json!({"penn": {"members": 1_000_000_000_000u64}}),
+            serde_json::json!({"explore": {"field": {"map_cell": 1e-6}}}),
+            serde_json::json!({"deploy": {"track": {"map_cell": 1e-6}}}),
+            serde_json::json!({"explore": {"episode_seconds": 1e15}}),
+        ];
+        for o in cases {
+            let e = problem(o.clone());
+            assert!(e.contains("GiB"), "{o}: {e}");
+        }
+        // The presets fit.
+        let paper = ExperimentConfig::paper();
+        let line = paper.deploy.track.centreline().unwrap();
+        assert!(paper.memory_estimate(&line).0 < 2.0 * GIB);
+    }
+
+    #[test]
+    fn unknown_keys_of_nested_settings_are_refused() {
+        for o in [
+            serde_json::json!({"controller": {"table": {"num_sample": 10}}}),
+            serde_json::json!({"explore": {"noise": {"fractoin": 0.1}}}),
+        ] {
+            let e = problem(o.clone());
+            assert!(e.contains("unknown field"), "{o}: {e}");
+        }
+    }
+
+    #[test]
+    fn a_history_of_one_step_is_valid() {
+        assert_eq!(problem(serde_json::json!({"penn": {"history": 1}})), "");
     }
 }

@@ -39,6 +39,47 @@ pub struct Trial {
     pub ending: Ending,
 }
 
+impl Trial {
+    /// Whether the numbers are possible: progress in [0, 1] (1 when completed), a lap time
+    /// exactly when completed and then positive, costs and sideslip finite and ≥ 0.
+    fn problem(&self) -> Option<&'static str> {
+        let nonneg = |x: f64| x.is_finite() && x >= 0.0;
+        if !(0.0..=1.0).contains(&self.progress) {
+            return Some("progress must lie in [0, 1]");
+        }
+        if self.completed != self.lap_time.is_some() {
+            return Some("a lap time is recorded exactly when the lap is completed");
+        }
+        if self.lap_time.is_some_and(|t| !(t.is_finite() && t > 0.0)) {
+            return Some("the lap time must be positive");
+        }
+        if self.completed && self.progress != 1.0 {
+            return Some("a completed lap has progress 1");
+        }
+        if !(nonneg(self.speed_cost) && nonneg(self.speed_cost_ci95) && nonneg(self.max_abs_sideslip)) {
+            return Some("speed cost, its interval and |β| must be finite and ≥ 0");
+        }
+        if self.sideslip_violation != (self.max_abs_sideslip > 0.3) {
+            return Some("the |β| > 0.3 flag disagrees with the largest |β|");
+        }
+        None
+    }
+}
+
+/// Reads a trial file, checked ([`Trial`]'s numbers must be possible); `None` if absent.
+///
+/// # Errors
+/// An unreadable file or impossible values, naming the file.
+pub fn read_trial(path: &std::path::Path) -> Result<Option<Trial>> {
+    let Some(t) = read_json::<Trial>(path)? else {
+        return Ok(None);
+    };
+    if let Some(problem) = t.problem() {
+        anyhow::bail!("{} holds an impossible trial: {problem}", path.display());
+    }
+    Ok(Some(t))
+}
+
 /// The deploy cells in order: (method, iteration) for every method and deployed iteration.
 pub fn cells(cfg: &ExperimentConfig) -> Vec<(Exploration, usize)> {
     let iters: Vec<usize> = (1..=cfg.explore.iterations)
@@ -179,11 +220,11 @@ pub fn run_cells(
     resume: bool,
     bar: &ProgressBar,
 ) -> Result<()> {
-    let world = Arc::new(cfg.deploy.track.build());
+    let world = Arc::new(cfg.deploy.track.build()?);
     for &(_, method, iteration) in cells {
         bar.set_message(format!("{} model {iteration}", method.name()));
         let path = store.trial(method, iteration);
-        if resume && read_json::<Trial>(&path)?.is_some() {
+        if resume && read_trial(&path)?.is_some() {
             bar.inc(1);
             continue;
         }
@@ -203,7 +244,7 @@ pub fn run_showcase(cfg: &ExperimentConfig, store: &Store, resume: bool) -> Resu
         return Ok(Some(run));
     }
     let model = Penn::load(&store.model(Exploration::Ours, cfg.explore.iterations))?;
-    let world = Arc::new(cfg.deploy.track.build());
+    let world = Arc::new(cfg.deploy.track.build()?);
     let run = drive_track(
         cfg,
         &model,

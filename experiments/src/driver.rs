@@ -305,9 +305,9 @@ pub fn drive_policy(
 ) -> Run {
     let dt = cfg.controller.table.dt as f64;
     let periods = (dt / 0.01).round() as usize;
-    let h = cfg.penn.history;
-    // At rest: H − 1 past pairs of zeros.
-    let mut past: Vec<f32> = vec![0.0; (h - 1) * 5];
+    let (h, pair) = (cfg.penn.history, cfg.penn.pair_dim());
+    // At rest: H − 1 past pairs of zeros (none for H = 1).
+    let mut past: Vec<f32> = vec![0.0; (h - 1) * pair];
     let obs = |sim: &Sim| -> Sample {
         let s = sim.state();
         let v = s.x.velocity;
@@ -365,8 +365,10 @@ pub fn drive_policy(
             ..Sample::default()
         };
         // Slide the history: the pair just executed becomes the newest past pair.
-        past.drain(..5);
-        past.extend_from_slice(&[current.x[0], current.x[1], current.x[2], u[0], u[1]]);
+        if !past.is_empty() {
+            past.drain(..pair);
+            past.extend_from_slice(&[current.x[0], current.x[1], current.x[2], u[0], u[1]]);
+        }
         current = next;
         if let Some(e) = terminal {
             ending = Ending::Event(e);

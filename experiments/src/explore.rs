@@ -58,6 +58,63 @@ pub struct Progress {
     pub rows: Vec<IterationRow>,
 }
 
+/// Reads a method's `progress.json`, checked: it belongs to `cfg` (its configuration hash),
+/// and its rows are exactly iterations 1 … `finished`, no more than `cfg` runs. `None` if the
+/// method has not started.
+///
+/// # Errors
+/// An unreadable file, another configuration's progress, or rows that disagree with
+/// `finished` (each naming the file).
+pub fn read_progress(cfg: &ExperimentConfig, store: &Store, method: Exploration) -> Result<Option<Progress>> {
+    let path = store.progress(method);
+    let Some(p) = read_json::<Progress>(&path)? else {
+        return Ok(None);
+    };
+    if p.config_hash != cfg.hash() {
+        anyhow::bail!(
+            "{} was produced by another configuration (hash {} vs {}): its models do not belong to this run; use the run's own config.json or another --out",
+            path.display(),
+            p.config_hash,
+            cfg.hash()
+        );
+    }
+    let numbered = p.rows.iter().enumerate().all(|(k, r)| r.iteration == k + 1);
+    if p.rows.len() != p.finished || !numbered || p.finished > cfg.explore.iterations {
+        anyhow::bail!(
+            "{} is inconsistent: `finished` is {} but it holds {} rows{} (the configuration runs {} iterations)",
+            path.display(),
+            p.finished,
+            p.rows.len(),
+            if numbered { "" } else { " not numbered 1, 2, …" },
+            cfg.explore.iterations
+        );
+    }
+    Ok(Some(p))
+}
+
+/// Rewrites `iterations.csv` from the progress rows unless it already holds them (a damaged
+/// or deleted CSV is rebuilt by `report` and `--resume`). With `newer_ok` (a reader such as
+/// `report`, beside a writer that may have committed more iterations since) a CSV that holds
+/// these rows followed by more is left alone.
+///
+/// # Errors
+/// The write.
+pub fn write_iterations_csv(
+    store: &Store,
+    method: Exploration,
+    progress: &Progress,
+    newer_ok: bool,
+) -> Result<()> {
+    let path = store.explore_dir(method).join("iterations.csv");
+    let text = csv(&progress.rows);
+    let old = std::fs::read(&path).unwrap_or_default();
+    let fine = old == text.as_bytes() || (newer_ok && old.starts_with(text.as_bytes()));
+    if !fine {
+        write_bytes(&path, text.as_bytes())?;
+    }
+    Ok(())
+}
+
 /// β = −atan(v_y/|v_x|), the paper's sideslip.
 pub fn sideslip(vx: f32, vy: f32) -> f64 {
     -(vy as f64 / (vx.abs() as f64).max(1e-3)).atan()
@@ -76,15 +133,12 @@ pub fn run_method(
     let mi = method as u64;
     let hash = cfg.hash();
     let mut progress: Progress = if resume {
-        read_json(&store.progress(method))?.unwrap_or_default()
+        read_progress(cfg, store, method)?.unwrap_or_default()
     } else {
         Progress::default()
     };
-    if progress.finished > 0 && progress.config_hash != hash {
-        anyhow::bail!(
-            "{} was produced by another configuration; run without --resume or use another --out",
-            store.progress(method).display()
-        );
+    if progress.finished > 0 {
+        write_iterations_csv(store, method, &progress, false)?;
     }
     progress.config_hash = hash;
     let mut model = if progress.finished == 0 {
@@ -233,10 +287,7 @@ pub fn run_method(
         write_json(&store.run(method, i), &run)?;
         progress.finished = i;
         write_json(&store.progress(method), &progress)?;
-        write_bytes(
-            &store.explore_dir(method).join("iterations.csv"),
-            csv(&progress.rows).as_bytes(),
-        )?;
+        write_iterations_csv(store, method, &progress, false)?;
         bar.inc(1);
     }
     Ok(progress)

@@ -5,7 +5,8 @@
 use crate::deploy::Trial;
 use crate::driver::Run;
 use crate::explore::{Progress, sideslip};
-use anyhow::Result;
+use crate::store::write_bytes;
+use anyhow::{Context, Result};
 use mppi::strategy::Exploration;
 use plotters::prelude::*;
 use std::path::Path;
@@ -22,6 +23,12 @@ fn color(m: Exploration) -> RGBColor {
         Exploration::Jdrx => RGBColor(44, 160, 44),
         Exploration::Rn => RGBColor(255, 127, 14),
     }
+}
+
+/// Writes a drawn figure atomically (the file is the old one or the whole new one, never a
+/// torn or empty SVG), naming it in the error.
+fn save(path: &Path, svg: &str) -> Result<()> {
+    write_bytes(path, svg.as_bytes()).with_context(|| format!("writing figure {}", path.display()))
 }
 
 fn err<E: std::fmt::Display>(e: E) -> anyhow::Error {
@@ -42,113 +49,122 @@ fn legend<'a, CT: plotters::coord::CoordTranslate>(
 
 /// Fig. volume: hull volume against iteration, one line per method (log scale).
 pub fn hull_volume(path: &Path, runs: &[(Exploration, Progress)]) -> Result<()> {
-    let root = SVGBackend::new(path, (800, 500)).into_drawing_area();
-    root.fill(&WHITE).map_err(err)?;
-    let iters = runs
-        .iter()
-        .flat_map(|(_, p)| p.rows.iter().map(|r| r.iteration))
-        .max()
-        .unwrap_or(1);
-    let vols: Vec<f64> = runs
-        .iter()
-        .flat_map(|(_, p)| p.rows.iter().map(|r| r.hull_volume))
-        .filter(|v| *v > 0.0)
-        .collect();
-    let (lo, hi) = (
-        vols.iter().copied().fold(f64::INFINITY, f64::min).max(1e-9),
-        vols.iter().copied().fold(1e-9, f64::max),
-    );
-    let mut chart = ChartBuilder::on(&root)
-        .caption(
-            "Convex-hull volume of the collected (vx, vy, r, δ, v_des)",
-            ("sans-serif", 20),
-        )
-        .margin(15)
-        .x_label_area_size(45)
-        .y_label_area_size(80)
-        .build_cartesian_2d(0..iters + 1, (lo * 0.5..hi * 2.0).log_scale())
-        .map_err(err)?;
-    chart
-        .configure_mesh()
-        .x_desc("exploration iteration")
-        .y_desc("hull volume [(m/s)²·(rad/s)·rad·(m/s)]")
-        .draw()
-        .map_err(err)?;
-    for (m, p) in runs {
-        let c = color(*m);
+    let mut svg = String::new();
+    {
+        let root = SVGBackend::with_string(&mut svg, (800, 500)).into_drawing_area();
+        root.fill(&WHITE).map_err(err)?;
+        let iters = runs
+            .iter()
+            .flat_map(|(_, p)| p.rows.iter().map(|r| r.iteration))
+            .max()
+            .unwrap_or(1);
+        let vols: Vec<f64> = runs
+            .iter()
+            .flat_map(|(_, p)| p.rows.iter().map(|r| r.hull_volume))
+            .filter(|v| *v > 0.0)
+            .collect();
+        let (lo, hi) = (
+            vols.iter().copied().fold(f64::INFINITY, f64::min).max(1e-9),
+            vols.iter().copied().fold(1e-9, f64::max),
+        );
+        let mut chart = ChartBuilder::on(&root)
+            .caption(
+                "Convex-hull volume of the collected (vx, vy, r, δ, v_des)",
+                ("sans-serif", 20),
+            )
+            .margin(15)
+            .x_label_area_size(45)
+            .y_label_area_size(80)
+            .build_cartesian_2d(0..iters + 1, (lo * 0.5..hi * 2.0).log_scale())
+            .map_err(err)?;
         chart
-            .draw_series(LineSeries::new(
-                p.rows
-                    .iter()
-                    .filter(|r| r.hull_volume > 0.0)
-                    .map(|r| (r.iteration, r.hull_volume)),
-                c.stroke_width(2),
-            ))
-            .map_err(err)?
-            .label(m.name())
-            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2)));
+            .configure_mesh()
+            .x_desc("exploration iteration")
+            .y_desc("hull volume [(m/s)²·(rad/s)·rad·(m/s)]")
+            .draw()
+            .map_err(err)?;
+        for (m, p) in runs {
+            let c = color(*m);
+            chart
+                .draw_series(LineSeries::new(
+                    p.rows
+                        .iter()
+                        .filter(|r| r.hull_volume > 0.0)
+                        .map(|r| (r.iteration, r.hull_volume)),
+                    c.stroke_width(2),
+                ))
+                .map_err(err)?
+                .label(m.name())
+                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2)));
+        }
+        legend(&mut chart)?;
+        root.present().map_err(err)?;
     }
-    legend(&mut chart)?;
-    root.present().map_err(err)
+    save(path, &svg)
 }
 
 /// Fig. coverage: β–r scatter of all data collected up to each shown iteration, a row per
 /// method.
 pub fn coverage(path: &Path, data: &[(Exploration, Vec<Run>)], iterations: &[usize]) -> Result<()> {
     let (rows, cols) = (data.len().max(1), iterations.len().max(1));
-    let root = SVGBackend::new(path, (260 * cols as u32 + 40, 230 * rows as u32 + 40)).into_drawing_area();
-    root.fill(&WHITE).map_err(err)?;
-    let (bmax, rmax) = data
-        .iter()
-        .flat_map(|(_, runs)| runs.iter().flat_map(|r| r.samples.iter()))
-        .fold((0.35f64, 0.5f64), |(b, r), s| {
-            (
-                b.max(sideslip(s.truth[0], s.truth[1]).abs()),
-                r.max(s.truth[2].abs() as f64),
-            )
-        });
-    let (bmax, rmax) = (bmax.min(1.5), rmax.min(3.0));
-    let panels = root.split_evenly((rows, cols));
-    for (ri, (m, runs)) in data.iter().enumerate() {
-        for (ci, &it) in iterations.iter().enumerate() {
-            let area = &panels[ri * cols + ci];
-            let mut chart = ChartBuilder::on(area)
-                .caption(format!("{} · iteration {it}", m.name()), ("sans-serif", 14))
-                .margin(6)
-                .x_label_area_size(30)
-                .y_label_area_size(40)
-                .build_cartesian_2d(-bmax..bmax, -rmax..rmax)
-                .map_err(err)?;
-            chart
-                .configure_mesh()
-                .x_desc("β [rad]")
-                .y_desc("r [rad/s]")
-                .x_labels(5)
-                .y_labels(5)
-                .draw()
-                .map_err(err)?;
-            let c = color(*m);
-            // At most COVERAGE_POINTS per panel: an even stride keeps the file small and the
-            // shape of the cloud.
-            let n: usize = runs.iter().take(it).map(|r| r.samples.len()).sum();
-            let stride = n.div_ceil(COVERAGE_POINTS).max(1);
-            let pts = runs
-                .iter()
-                .take(it)
-                .flat_map(|r| r.samples.iter())
-                .step_by(stride)
-                .map(|s| {
-                    (
-                        sideslip(s.truth[0], s.truth[1]).clamp(-bmax, bmax),
-                        (s.truth[2] as f64).clamp(-rmax, rmax),
-                    )
-                });
-            chart
-                .draw_series(pts.map(|p| Circle::new(p, 1, c.mix(0.5).filled())))
-                .map_err(err)?;
+    let mut svg = String::new();
+    {
+        let root = SVGBackend::with_string(&mut svg, (260 * cols as u32 + 40, 230 * rows as u32 + 40))
+            .into_drawing_area();
+        root.fill(&WHITE).map_err(err)?;
+        let (bmax, rmax) = data
+            .iter()
+            .flat_map(|(_, runs)| runs.iter().flat_map(|r| r.samples.iter()))
+            .fold((0.35f64, 0.5f64), |(b, r), s| {
+                (
+                    b.max(sideslip(s.truth[0], s.truth[1]).abs()),
+                    r.max(s.truth[2].abs() as f64),
+                )
+            });
+        let (bmax, rmax) = (bmax.min(1.5), rmax.min(3.0));
+        let panels = root.split_evenly((rows, cols));
+        for (ri, (m, runs)) in data.iter().enumerate() {
+            for (ci, &it) in iterations.iter().enumerate() {
+                let area = &panels[ri * cols + ci];
+                let mut chart = ChartBuilder::on(area)
+                    .caption(format!("{} · iteration {it}", m.name()), ("sans-serif", 14))
+                    .margin(6)
+                    .x_label_area_size(30)
+                    .y_label_area_size(40)
+                    .build_cartesian_2d(-bmax..bmax, -rmax..rmax)
+                    .map_err(err)?;
+                chart
+                    .configure_mesh()
+                    .x_desc("β [rad]")
+                    .y_desc("r [rad/s]")
+                    .x_labels(5)
+                    .y_labels(5)
+                    .draw()
+                    .map_err(err)?;
+                let c = color(*m);
+                // At most COVERAGE_POINTS per panel: an even stride keeps the file small and the
+                // shape of the cloud.
+                let n: usize = runs.iter().take(it).map(|r| r.samples.len()).sum();
+                let stride = n.div_ceil(COVERAGE_POINTS).max(1);
+                let pts = runs
+                    .iter()
+                    .take(it)
+                    .flat_map(|r| r.samples.iter())
+                    .step_by(stride)
+                    .map(|s| {
+                        (
+                            sideslip(s.truth[0], s.truth[1]).clamp(-bmax, bmax),
+                            (s.truth[2] as f64).clamp(-rmax, rmax),
+                        )
+                    });
+                chart
+                    .draw_series(pts.map(|p| Circle::new(p, 1, c.mix(0.5).filled())))
+                    .map_err(err)?;
+            }
         }
+        root.present().map_err(err)?;
     }
-    root.present().map_err(err)
+    save(path, &svg)
 }
 
 /// Grouped bars per bin of `bin` iterations: `value(trials in bin)` per method.
@@ -161,51 +177,56 @@ fn binned_bars(
     iterations: usize,
     value: impl Fn(&[&Trial]) -> f64,
 ) -> Result<()> {
-    let root = SVGBackend::new(path, (800, 450)).into_drawing_area();
-    root.fill(&WHITE).map_err(err)?;
-    let bins = iterations.div_ceil(bin).max(1);
-    let values: Vec<Vec<f64>> = trials
-        .iter()
-        .map(|(_, ts)| {
-            (0..bins)
-                .map(|b| {
-                    let inside: Vec<&Trial> = ts.iter().filter(|t| (t.iteration - 1) / bin == b).collect();
-                    value(&inside)
-                })
-                .collect()
-        })
-        .collect();
-    let ymax = values.iter().flatten().copied().fold(1.0, f64::max) * 1.15;
-    let n = trials.len().max(1) as f64;
-    let mut chart = ChartBuilder::on(&root)
-        .caption(title, ("sans-serif", 20))
-        .margin(15)
-        .x_label_area_size(45)
-        .y_label_area_size(60)
-        .build_cartesian_2d(0.0..bins as f64, 0.0..ymax)
-        .map_err(err)?;
-    chart
-        .configure_mesh()
-        .x_desc(format!("exploration iterations (bins of {bin})"))
-        .y_desc(y_desc)
-        .x_labels(bins + 1)
-        .x_label_formatter(&|x| format!("{}", (*x as usize) * bin))
-        .draw()
-        .map_err(err)?;
-    for (mi, ((m, _), vals)) in trials.iter().zip(&values).enumerate() {
-        let c = color(*m);
-        let w = 0.8 / n;
+    let mut svg = String::new();
+    {
+        let root = SVGBackend::with_string(&mut svg, (800, 450)).into_drawing_area();
+        root.fill(&WHITE).map_err(err)?;
+        let bins = iterations.div_ceil(bin).max(1);
+        let values: Vec<Vec<f64>> = trials
+            .iter()
+            .map(|(_, ts)| {
+                (0..bins)
+                    .map(|b| {
+                        let inside: Vec<&Trial> =
+                            ts.iter().filter(|t| (t.iteration - 1) / bin == b).collect();
+                        value(&inside)
+                    })
+                    .collect()
+            })
+            .collect();
+        let ymax = values.iter().flatten().copied().fold(1.0, f64::max) * 1.15;
+        let n = trials.len().max(1) as f64;
+        let mut chart = ChartBuilder::on(&root)
+            .caption(title, ("sans-serif", 20))
+            .margin(15)
+            .x_label_area_size(45)
+            .y_label_area_size(60)
+            .build_cartesian_2d(0.0..bins as f64, 0.0..ymax)
+            .map_err(err)?;
         chart
-            .draw_series(vals.iter().enumerate().map(|(b, &v)| {
-                let x0 = b as f64 + 0.1 + mi as f64 * w;
-                Rectangle::new([(x0, 0.0), (x0 + w * 0.9, v)], c.filled())
-            }))
-            .map_err(err)?
-            .label(m.name())
-            .legend(move |(x, y)| Rectangle::new([(x, y - 5), (x + 15, y + 5)], c.filled()));
+            .configure_mesh()
+            .x_desc(format!("exploration iterations (bins of {bin})"))
+            .y_desc(y_desc)
+            .x_labels(bins + 1)
+            .x_label_formatter(&|x| format!("{}", (*x as usize) * bin))
+            .draw()
+            .map_err(err)?;
+        for (mi, ((m, _), vals)) in trials.iter().zip(&values).enumerate() {
+            let c = color(*m);
+            let w = 0.8 / n;
+            chart
+                .draw_series(vals.iter().enumerate().map(|(b, &v)| {
+                    let x0 = b as f64 + 0.1 + mi as f64 * w;
+                    Rectangle::new([(x0, 0.0), (x0 + w * 0.9, v)], c.filled())
+                }))
+                .map_err(err)?
+                .label(m.name())
+                .legend(move |(x, y)| Rectangle::new([(x, y - 5), (x + 15, y + 5)], c.filled()));
+        }
+        legend(&mut chart)?;
+        root.present().map_err(err)?;
     }
-    legend(&mut chart)?;
-    root.present().map_err(err)
+    save(path, &svg)
 }
 
 /// Fig. direct_inference (b): lap completions per bin.
@@ -246,134 +267,142 @@ pub fn sideslip_violations(
 
 /// Fig. direct_inference (c): mean speed cost per model with its 95 % CI band.
 pub fn speed_cost(path: &Path, trials: &[(Exploration, Vec<Trial>)], iterations: usize) -> Result<()> {
-    let root = SVGBackend::new(path, (800, 450)).into_drawing_area();
-    root.fill(&WHITE).map_err(err)?;
-    let ymax = trials
-        .iter()
-        .flat_map(|(_, ts)| ts.iter().map(|t| t.speed_cost + t.speed_cost_ci95))
-        .fold(1.0, f64::max)
-        * 1.1;
-    let mut chart = ChartBuilder::on(&root)
-        .caption(
-            "Speed cost per deployed model (mean ± 95 % CI)",
-            ("sans-serif", 20),
-        )
-        .margin(15)
-        .x_label_area_size(45)
-        .y_label_area_size(60)
-        .build_cartesian_2d(0.0..(iterations as f64 + 1.0), 0.0..ymax)
-        .map_err(err)?;
-    chart
-        .configure_mesh()
-        .x_desc("exploration iteration of the model")
-        .y_desc("speed cost [m²/s²]")
-        .draw()
-        .map_err(err)?;
-    for (m, ts) in trials {
-        let c = color(*m);
-        let mut band: Vec<(f64, f64)> = ts
+    let mut svg = String::new();
+    {
+        let root = SVGBackend::with_string(&mut svg, (800, 450)).into_drawing_area();
+        root.fill(&WHITE).map_err(err)?;
+        let ymax = trials
             .iter()
-            .map(|t| (t.iteration as f64, t.speed_cost + t.speed_cost_ci95))
-            .collect();
-        band.extend(
-            ts.iter()
-                .rev()
-                .map(|t| (t.iteration as f64, (t.speed_cost - t.speed_cost_ci95).max(0.0))),
-        );
-        if band.len() >= 3 {
-            chart
-                .draw_series(std::iter::once(Polygon::new(band, c.mix(0.2).filled())))
-                .map_err(err)?;
-        }
+            .flat_map(|(_, ts)| ts.iter().map(|t| t.speed_cost + t.speed_cost_ci95))
+            .fold(1.0, f64::max)
+            * 1.1;
+        let mut chart = ChartBuilder::on(&root)
+            .caption(
+                "Speed cost per deployed model (mean ± 95 % CI)",
+                ("sans-serif", 20),
+            )
+            .margin(15)
+            .x_label_area_size(45)
+            .y_label_area_size(60)
+            .build_cartesian_2d(0.0..(iterations as f64 + 1.0), 0.0..ymax)
+            .map_err(err)?;
         chart
-            .draw_series(LineSeries::new(
-                ts.iter().map(|t| (t.iteration as f64, t.speed_cost)),
-                c.stroke_width(2),
-            ))
-            .map_err(err)?
-            .label(m.name())
-            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2)));
+            .configure_mesh()
+            .x_desc("exploration iteration of the model")
+            .y_desc("speed cost [m²/s²]")
+            .draw()
+            .map_err(err)?;
+        for (m, ts) in trials {
+            let c = color(*m);
+            let mut band: Vec<(f64, f64)> = ts
+                .iter()
+                .map(|t| (t.iteration as f64, t.speed_cost + t.speed_cost_ci95))
+                .collect();
+            band.extend(
+                ts.iter()
+                    .rev()
+                    .map(|t| (t.iteration as f64, (t.speed_cost - t.speed_cost_ci95).max(0.0))),
+            );
+            if band.len() >= 3 {
+                chart
+                    .draw_series(std::iter::once(Polygon::new(band, c.mix(0.2).filled())))
+                    .map_err(err)?;
+            }
+            chart
+                .draw_series(LineSeries::new(
+                    ts.iter().map(|t| (t.iteration as f64, t.speed_cost)),
+                    c.stroke_width(2),
+                ))
+                .map_err(err)?
+                .label(m.name())
+                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2)));
+        }
+        legend(&mut chart)?;
+        root.present().map_err(err)?;
     }
-    legend(&mut chart)?;
-    root.present().map_err(err)
+    save(path, &svg)
 }
 
 /// Fig. direct_inference (a): the track and the showcase laps coloured by speed.
 pub fn showcase(path: &Path, world: &World, run: &Run, laps: usize) -> Result<()> {
-    let root = SVGBackend::new(path, (800, 700)).into_drawing_area();
-    root.fill(&WHITE).map_err(err)?;
-    let line = world.centreline.as_ref().expect("a track");
-    let half = match world.region {
-        vehicle_sim::world::Region::Track { half_width } => half_width,
-        _ => 0.0,
-    };
-    let (mut x0, mut y0, mut x1, mut y1) =
-        (f64::INFINITY, f64::INFINITY, f64::NEG_INFINITY, f64::NEG_INFINITY);
-    for &(x, y) in &line.points {
-        (x0, y0, x1, y1) = (x0.min(x), y0.min(y), x1.max(x), y1.max(y));
-    }
-    let pad = 2.0 * half + 5.0;
-    let span = (x1 - x0).max(y1 - y0) + 2.0 * pad;
-    let (cx, cy) = (0.5 * (x0 + x1), 0.5 * (y0 + y1));
-    let mut chart = ChartBuilder::on(&root)
-        .caption(
-            format!(
-                "Last Ours model, {} of {laps} laps counter-clockwise, coloured by speed",
-                run.laps.len()
-            ),
-            ("sans-serif", 18),
-        )
-        .margin(15)
-        .x_label_area_size(40)
-        .y_label_area_size(50)
-        .build_cartesian_2d(cx - span / 2.0..cx + span / 2.0, cy - span / 2.0..cy + span / 2.0)
-        .map_err(err)?;
-    chart
-        .configure_mesh()
-        .x_desc("x [m]")
-        .y_desc("y [m]")
-        .draw()
-        .map_err(err)?;
-    let edge = |side: f64| {
-        let n = line.points.len();
-        (0..=n)
-            .map(|i| {
-                let (x, y, h) = line.pose_at(line.s[i % n]);
-                (x - side * half * h.sin(), y + side * half * h.cos())
-            })
-            .collect::<Vec<_>>()
-    };
-    for side in [-1.0, 1.0] {
-        chart
-            .draw_series(LineSeries::new(edge(side), BLACK.stroke_width(1)))
+    let mut svg = String::new();
+    {
+        let root = SVGBackend::with_string(&mut svg, (800, 700)).into_drawing_area();
+        root.fill(&WHITE).map_err(err)?;
+        let line = world.centreline.as_ref().expect("a track");
+        let half = match world.region {
+            vehicle_sim::world::Region::Track { half_width } => half_width,
+            _ => 0.0,
+        };
+        let (mut x0, mut y0, mut x1, mut y1) =
+            (f64::INFINITY, f64::INFINITY, f64::NEG_INFINITY, f64::NEG_INFINITY);
+        for &(x, y) in &line.points {
+            (x0, y0, x1, y1) = (x0.min(x), y0.min(y), x1.max(x), y1.max(y));
+        }
+        let pad = 2.0 * half + 5.0;
+        let span = (x1 - x0).max(y1 - y0) + 2.0 * pad;
+        let (cx, cy) = (0.5 * (x0 + x1), 0.5 * (y0 + y1));
+        let mut chart = ChartBuilder::on(&root)
+            .caption(
+                format!(
+                    "Last Ours model, {} of {laps} laps counter-clockwise, coloured by speed",
+                    run.laps.len()
+                ),
+                ("sans-serif", 18),
+            )
+            .margin(15)
+            .x_label_area_size(40)
+            .y_label_area_size(50)
+            .build_cartesian_2d(cx - span / 2.0..cx + span / 2.0, cy - span / 2.0..cy + span / 2.0)
             .map_err(err)?;
-    }
-    let speeds: Vec<f64> = run
-        .samples
-        .iter()
-        .map(|s| (s.truth[0] as f64).hypot(s.truth[1] as f64))
-        .collect();
-    let vmax = speeds.iter().copied().fold(1.0, f64::max);
-    for (w, pair) in run.samples.windows(2).enumerate() {
-        let v = speeds[w] / vmax;
-        let c = HSLColor(0.66 * (1.0 - v), 0.9, 0.45);
         chart
-            .draw_series(std::iter::once(PathElement::new(
-                vec![
-                    (pair[0].p[0] as f64, pair[0].p[1] as f64),
-                    (pair[1].p[0] as f64, pair[1].p[1] as f64),
-                ],
-                c.stroke_width(2),
-            )))
+            .configure_mesh()
+            .x_desc("x [m]")
+            .y_desc("y [m]")
+            .draw()
             .map_err(err)?;
+        let edge = |side: f64| {
+            let n = line.points.len();
+            (0..=n)
+                .map(|i| {
+                    let (x, y, h) = line.pose_at(line.s[i % n]);
+                    (x - side * half * h.sin(), y + side * half * h.cos())
+                })
+                .collect::<Vec<_>>()
+        };
+        for side in [-1.0, 1.0] {
+            chart
+                .draw_series(LineSeries::new(edge(side), BLACK.stroke_width(1)))
+                .map_err(err)?;
+        }
+        let speeds: Vec<f64> = run
+            .samples
+            .iter()
+            .map(|s| (s.truth[0] as f64).hypot(s.truth[1] as f64))
+            .collect();
+        let vmax = speeds.iter().copied().fold(1.0, f64::max);
+        for (w, pair) in run.samples.windows(2).enumerate() {
+            let v = speeds[w] / vmax;
+            let c = HSLColor(0.66 * (1.0 - v), 0.9, 0.45);
+            chart
+                .draw_series(std::iter::once(PathElement::new(
+                    vec![
+                        (pair[0].p[0] as f64, pair[0].p[1] as f64),
+                        (pair[1].p[0] as f64, pair[1].p[1] as f64),
+                    ],
+                    c.stroke_width(2),
+                )))
+                .map_err(err)?;
+        }
+        root.draw(&Text::new(
+            format!("blue: 0 m/s … red: {vmax:.1} m/s"),
+            (60, 60),
+            ("sans-serif", 14),
+        ))
+        .map_err(err)?;
+        root.present().map_err(err)?;
     }
-    root.draw(&Text::new(
-        format!("blue: 0 m/s … red: {vmax:.1} m/s"),
-        (60, 60),
-        ("sans-serif", 14),
-    ))
-    .map_err(err)?;
-    root.present().map_err(err)
+    save(path, &svg)
 }
 
 /// `figures/deploy_speed.svg`: speed along the lap for each model of the deployment-at-speed
@@ -381,91 +410,95 @@ pub fn showcase(path: &Path, world: &World, run: &Run, laps: usize) -> Result<()
 /// (dashed); the target speed drawn, the sharp curves shaded.
 pub fn deploy_speed(path: &Path, study: &crate::speed::Study, target: f64) -> Result<()> {
     use crate::speed::{BEFORE, CHOSEN, ModelKind};
-    let root = SVGBackend::new(path, (900, 480)).into_drawing_area();
-    root.fill(&WHITE).map_err(err)?;
-    let vmax = study
-        .models
-        .iter()
-        .flat_map(|t| t.trace.iter().map(|p| p[1] as f64))
-        .fold(target, f64::max)
-        * 1.1;
-    let mut chart = ChartBuilder::on(&root)
-        .caption(
-            "Speed along the race track: SMPPI over three rollout models",
-            ("sans-serif", 20),
-        )
-        .margin(15)
-        .x_label_area_size(45)
-        .y_label_area_size(55)
-        .build_cartesian_2d(0.0..study.lap_length, 0.0..vmax)
-        .map_err(err)?;
-    chart
-        .configure_mesh()
-        .x_desc("distance along the lap [m]")
-        .y_desc("speed [m/s]")
-        .draw()
-        .map_err(err)?;
-    chart
-        .draw_series(study.sharp_curves.iter().map(|c| {
-            Rectangle::new(
-                [(c[0], 0.0), (c[1].min(study.lap_length), vmax)],
-                RGBColor(200, 200, 200).mix(0.4).filled(),
+    let mut svg = String::new();
+    {
+        let root = SVGBackend::with_string(&mut svg, (900, 480)).into_drawing_area();
+        root.fill(&WHITE).map_err(err)?;
+        let vmax = study
+            .models
+            .iter()
+            .flat_map(|t| t.trace.iter().map(|p| p[1] as f64))
+            .fold(target, f64::max)
+            * 1.1;
+        let mut chart = ChartBuilder::on(&root)
+            .caption(
+                "Speed along the race track: SMPPI over three rollout models",
+                ("sans-serif", 20),
             )
-        }))
-        .map_err(err)?
-        .label("sharp curves")
-        .legend(|(x, y)| Rectangle::new([(x, y - 5), (x + 20, y + 5)], RGBColor(200, 200, 200).filled()));
-    chart
-        .draw_series(LineSeries::new(
-            [(0.0, target), (study.lap_length, target)],
-            BLACK.stroke_width(1),
-        ))
-        .map_err(err)?
-        .label(format!("target {target:.1} m/s"))
-        .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLACK));
-    let colour = |k: ModelKind| match k {
-        ModelKind::Bicycle => RGBColor(44, 160, 44),
-        ModelKind::Pooled => RGBColor(31, 119, 180),
-        ModelKind::Scripted => RGBColor(214, 39, 40),
-    };
-    for kind in ModelKind::ALL {
-        for variant in [BEFORE.name, CHOSEN] {
-            let Some(t) = study
-                .models
-                .iter()
-                .find(|t| t.model == kind && t.variant == variant && t.index == 0)
-            else {
-                continue;
-            };
-            let c = colour(kind);
-            let pts: Vec<(f64, f64)> = t
-                .trace
-                .iter()
-                .map(|p| (p[0] as f64, p[1] as f64))
-                .filter(|p| p.0 >= 0.0 && p.0 <= study.lap_length)
-                .collect();
-            let label = format!("{} — {variant}", kind.label());
-            if variant == CHOSEN {
-                chart
-                    .draw_series(LineSeries::new(pts, c.stroke_width(2)))
-                    .map_err(err)?
-                    .label(label)
-                    .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2)));
-            } else {
-                chart
-                    .draw_series(DashedLineSeries::new(pts, 6, 4, c.mix(0.6).stroke_width(1)))
-                    .map_err(err)?
-                    .label(label)
-                    .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c.mix(0.6)));
+            .margin(15)
+            .x_label_area_size(45)
+            .y_label_area_size(55)
+            .build_cartesian_2d(0.0..study.lap_length, 0.0..vmax)
+            .map_err(err)?;
+        chart
+            .configure_mesh()
+            .x_desc("distance along the lap [m]")
+            .y_desc("speed [m/s]")
+            .draw()
+            .map_err(err)?;
+        chart
+            .draw_series(study.sharp_curves.iter().map(|c| {
+                Rectangle::new(
+                    [(c[0], 0.0), (c[1].min(study.lap_length), vmax)],
+                    RGBColor(200, 200, 200).mix(0.4).filled(),
+                )
+            }))
+            .map_err(err)?
+            .label("sharp curves")
+            .legend(|(x, y)| Rectangle::new([(x, y - 5), (x + 20, y + 5)], RGBColor(200, 200, 200).filled()));
+        chart
+            .draw_series(LineSeries::new(
+                [(0.0, target), (study.lap_length, target)],
+                BLACK.stroke_width(1),
+            ))
+            .map_err(err)?
+            .label(format!("target {target:.1} m/s"))
+            .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLACK));
+        let colour = |k: ModelKind| match k {
+            ModelKind::Bicycle => RGBColor(44, 160, 44),
+            ModelKind::Pooled => RGBColor(31, 119, 180),
+            ModelKind::Scripted => RGBColor(214, 39, 40),
+        };
+        for kind in ModelKind::ALL {
+            for variant in [BEFORE.name, CHOSEN] {
+                let Some(t) = study
+                    .models
+                    .iter()
+                    .find(|t| t.model == kind && t.variant == variant && t.index == 0)
+                else {
+                    continue;
+                };
+                let c = colour(kind);
+                let pts: Vec<(f64, f64)> = t
+                    .trace
+                    .iter()
+                    .map(|p| (p[0] as f64, p[1] as f64))
+                    .filter(|p| p.0 >= 0.0 && p.0 <= study.lap_length)
+                    .collect();
+                let label = format!("{} — {variant}", kind.label());
+                if variant == CHOSEN {
+                    chart
+                        .draw_series(LineSeries::new(pts, c.stroke_width(2)))
+                        .map_err(err)?
+                        .label(label)
+                        .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2)));
+                } else {
+                    chart
+                        .draw_series(DashedLineSeries::new(pts, 6, 4, c.mix(0.6).stroke_width(1)))
+                        .map_err(err)?
+                        .label(label)
+                        .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c.mix(0.6)));
+                }
             }
         }
+        chart
+            .configure_series_labels()
+            .position(SeriesLabelPosition::LowerRight)
+            .background_style(WHITE.mix(0.85))
+            .border_style(BLACK)
+            .draw()
+            .map_err(err)?;
+        root.present().map_err(err)?;
     }
-    chart
-        .configure_series_labels()
-        .position(SeriesLabelPosition::LowerRight)
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK)
-        .draw()
-        .map_err(err)?;
-    root.present().map_err(err)
+    save(path, &svg)
 }

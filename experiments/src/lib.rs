@@ -12,6 +12,7 @@ pub mod explore;
 pub mod figures;
 pub mod hull;
 pub mod identify;
+pub mod lock;
 pub mod report;
 pub mod scripted;
 pub mod speed;

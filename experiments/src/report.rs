@@ -41,7 +41,7 @@ pub fn collect(cfg: &ExperimentConfig, store: &Store) -> Result<Collected> {
         missing: Vec::new(),
     };
     for &m in &cfg.methods {
-        match read_json::<Progress>(&store.progress(m))? {
+        match crate::explore::read_progress(cfg, store, m)? {
             Some(p) => {
                 if p.finished < cfg.explore.iterations {
                     c.missing.push(format!(
@@ -69,7 +69,7 @@ pub fn collect(cfg: &ExperimentConfig, store: &Store) -> Result<Collected> {
     for &m in &cfg.methods {
         let mut ts = Vec::new();
         for (_, i) in cells(cfg).into_iter().filter(|&(cm, _)| cm == m) {
-            match read_json::<Trial>(&store.trial(m, i))? {
+            match crate::deploy::read_trial(&store.trial(m, i))? {
                 Some(t) => ts.push(t),
                 None => c.missing.push(format!("deploy {} model {i}", m.name())),
             }
@@ -398,11 +398,13 @@ pub fn trials_csv(c: &Collected) -> String {
 /// Unreadable cells or unwritable files.
 pub fn write(cfg: &ExperimentConfig, store: &Store) -> Result<Vec<Claim>> {
     let c = collect(cfg, store)?;
+    for (m, p) in &c.progress {
+        crate::explore::write_iterations_csv(store, *m, p, true)?;
+    }
     let s = summaries(&c);
     let claims = claims(cfg, &c, &s);
     let mut figs: Vec<(&str, &str)> = Vec::new();
     if !c.progress.is_empty() {
-        std::fs::create_dir_all(store.root.join("figures"))?;
         figures::hull_volume(&store.figure("hull_volume.svg"), &c.progress)?;
         let shown: Vec<usize> = cfg
             .explore
@@ -422,7 +424,6 @@ pub fn write(cfg: &ExperimentConfig, store: &Store) -> Result<Vec<Claim>> {
         ));
     }
     if !c.trials.is_empty() {
-        std::fs::create_dir_all(store.root.join("figures"))?;
         let (bin, n) = (cfg.deploy.bin_iterations, cfg.explore.iterations);
         figures::lap_completions(&store.figure("lap_completions.svg"), &c.trials, bin, n)?;
         figures::speed_cost(&store.figure("speed_cost.svg"), &c.trials, n)?;
@@ -445,7 +446,7 @@ pub fn write(cfg: &ExperimentConfig, store: &Store) -> Result<Vec<Claim>> {
         ));
     }
     if let Some(run) = &c.showcase {
-        let world = cfg.deploy.track.build();
+        let world = cfg.deploy.track.build()?;
         figures::showcase(
             &store.figure("showcase.svg"),
             &world,
@@ -459,7 +460,6 @@ pub fn write(cfg: &ExperimentConfig, store: &Store) -> Result<Vec<Claim>> {
     }
     let study: Option<crate::speed::Study> = read_json(&store.root.join("speed").join("study.json"))?;
     if let Some(st) = &study {
-        std::fs::create_dir_all(store.root.join("figures"))?;
         figures::deploy_speed(
             &store.figure("deploy_speed.svg"),
             st,

@@ -161,7 +161,7 @@ mod tests {
     #[test]
     fn scripted_driving_is_fast_varied_and_in_both_directions() {
         let cfg = ExperimentConfig::quick();
-        let world = Arc::new(cfg.deploy.track.build());
+        let world = Arc::new(cfg.deploy.track.build().unwrap());
         let sc = ScriptedConfig {
             minutes: 3.0,
             ..cfg.speed.scripted.clone()

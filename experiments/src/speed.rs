@@ -467,7 +467,7 @@ pub const LAG_STEP: (f32, f32, usize) = (6.0, 11.0, 30);
 pub fn lag_check(cfg: &ExperimentConfig, models: &[(ModelKind, &Model)]) -> Result<Vec<LagCheck>> {
     let (v0, v1, steps) = LAG_STEP;
     let vehicle = Arc::new(VehicleModel::new(VehicleParams::preset(&cfg.vehicle)?)?);
-    let world = Arc::new(cfg.deploy.track.build());
+    let world = Arc::new(cfg.deploy.track.build()?);
     let mut sim = Sim::new(
         vehicle,
         world,
@@ -660,7 +660,7 @@ pub fn run(
     resume: bool,
     bar: &indicatif::ProgressBar,
 ) -> Result<Study> {
-    let world = Arc::new(cfg.deploy.track.build());
+    let world = Arc::new(cfg.deploy.track.build()?);
     bar.set_message("identifying the bicycle");
     let id = bicycle_model(cfg, store)?;
     bar.set_message("training the pooled PENN");
@@ -724,7 +724,7 @@ pub fn run(
                 let vworld = if vcfg.deploy.track == cfg.deploy.track {
                     world.clone()
                 } else {
-                    Arc::new(vcfg.deploy.track.build())
+                    Arc::new(vcfg.deploy.track.build()?)
                 };
                 let t = trial(vcfg, *kind, model, name, *i, vworld)?;
                 write_json(&file, &t)?;

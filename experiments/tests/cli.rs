@@ -21,3 +21,85 @@ fn an_ordinary_error_prints_one_line_without_a_backtrace() {
     );
     assert!(!out.exists(), "nothing is written for a bad preset");
 }
+
+/// Two processes into one results folder: the second is refused with a message naming the
+/// folder and the first process; after the first is killed (`kill -9`), the lock is free again.
+#[test]
+fn a_second_writer_is_refused_and_a_killed_writer_leaves_no_lock() {
+    let dir = std::env::temp_dir().join(format!("experiments-cli-lock-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let cfg = dir.join("long.json");
+    // Long enough that the first process is still exploring when the second starts.
+    std::fs::write(
+        &cfg,
+        r#"{"explore": {"iterations": 500, "samples": 32, "episode_seconds": 5,
+                        "coverage_iterations": [1],
+                        "field": {"size": 16.0, "mu": 0.7, "map_cell": 0.5, "margin": 1.0, "ramp": 0.0}},
+            "train": {"epochs": 1}}"#,
+    )
+    .unwrap();
+    let out = dir.join("results");
+    let start = |seed: &str| {
+        Command::new(env!("CARGO_BIN_EXE_experiments"))
+            .args([
+                "explore",
+                "--quiet",
+                "--methods",
+                "Ours",
+                "--seed",
+                seed,
+                "--config",
+            ])
+            .arg(&cfg)
+            .arg("--out")
+            .arg(&out)
+            .stdout(std::process::Stdio::null())
+            .stderr(std::process::Stdio::piped())
+            .spawn()
+            .unwrap()
+    };
+    let mut first = start("1");
+    let lock = out.join(".writer-0-of-1.lock");
+    let t0 = std::time::Instant::now();
+    while std::fs::read_to_string(&lock).map_or(true, |s| s.is_empty()) {
+        assert!(t0.elapsed().as_secs() < 60, "the first run never took its lock");
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    }
+    for seed in ["1", "2"] {
+        let second = start(seed).wait_with_output().unwrap();
+        let stderr = String::from_utf8_lossy(&second.stderr);
+        assert_eq!(second.status.code(), Some(1), "{stderr}");
+        assert!(
+            stderr.contains("another process") && stderr.contains(&format!("pid {}", first.id())),
+            "{stderr}"
+        );
+        assert!(stderr.contains(out.to_str().unwrap()), "{stderr}");
+    }
+    first.kill().unwrap();
+    first.wait().unwrap();
+    // Released on the crash: a resumed run takes it.
+    let again = Command::new(env!("CARGO_BIN_EXE_experiments"))
+        .args([
+            "explore",
+            "--quiet",
+            "--methods",
+            "Ours",
+            "--seed",
+            "1",
+            "--resume",
+            "--budget",
+            "1",
+            "--config",
+        ])
+        .arg(&cfg)
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(
+        again.status.success(),
+        "{}",
+        String::from_utf8_lossy(&again.stderr)
+    );
+}

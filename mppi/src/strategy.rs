@@ -40,6 +40,7 @@ pub enum Deployment {
 
 /// Controller numbers shared by the presets (Table I).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct TableI {
     /// K = 5000.
     pub num_samples: usize,

@@ -12,6 +12,14 @@ pub enum SimError {
         /// What is wrong.
         problem: String,
     },
+    /// A world's settings are out of range, or the world cannot be built from them.
+    #[error("invalid world setting `{field}`: {problem}")]
+    InvalidWorld {
+        /// The offending field.
+        field: String,
+        /// What is wrong.
+        problem: String,
+    },
     /// A parameter file does not parse.
     #[error("vehicle parameter file does not parse: {0}")]
     ParameterFile(String),

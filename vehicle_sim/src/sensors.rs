@@ -17,6 +17,7 @@ use serde::{Deserialize, Serialize};
 
 /// Observation noise on (vx, vy, r).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct NoiseModel {
     /// Multiplicative standard deviation (paper: 0.10).
     pub fraction: f64,

@@ -72,7 +72,10 @@ fn data_files(root: &Path) -> Vec<(String, Vec<u8>)> {
                 if rel != "figures" {
                     walk(&p, root, out);
                 }
-            } else if !rel.starts_with("timing") && rel != "REPORT.md" {
+            } else if !rel.starts_with("timing")
+                && rel != "REPORT.md"
+                && !p.file_name().unwrap().to_string_lossy().starts_with('.')
+            {
                 out.push((rel, std::fs::read(&p).unwrap()));
             }
         }
@@ -334,6 +337,122 @@ fn untrained_iterations_leave_a_readable_folder() {
     experiments(&["report", "--out", out.to_str().unwrap()]).unwrap();
 }
 
+fn copy_dir(from: &Path, to: &Path) {
+    std::fs::create_dir_all(to).unwrap();
+    for e in std::fs::read_dir(from).unwrap() {
+        let p = e.unwrap().path();
+        let dst = to.join(p.file_name().unwrap());
+        if p.is_dir() {
+            copy_dir(&p, &dst);
+        } else {
+            std::fs::copy(&p, &dst).unwrap();
+        }
+    }
+}
+
+fn edit_json(path: &Path, f: impl FnOnce(&mut serde_json::Value)) {
+    let mut v: serde_json::Value = serde_json::from_slice(&std::fs::read(path).unwrap()).unwrap();
+    f(&mut v);
+    std::fs::write(path, serde_json::to_vec_pretty(&v).unwrap()).unwrap();
+}
+
+/// A one-step history (no past pairs) explores, trains and resumes like any other.
+#[test]
+fn a_history_of_one_step_runs() {
+    let d = fresh_dir("history1");
+    let mut cfg: serde_json::Value = serde_json::from_str(TINY).unwrap();
+    cfg["penn"] = serde_json::json!({"history": 1});
+    let path = d.join("h1.json");
+    std::fs::write(&path, cfg.to_string()).unwrap();
+    let out = d.join("results");
+    exec("explore", &out, &path, &["--methods", "Ours", "--budget", "2"]);
+    exec("explore", &out, &path, &["--methods", "Ours", "--resume"]);
+    let (_, rows) = csv(&out.join("explore/Ours/iterations.csv"));
+    assert_eq!(rows.len(), 3);
+}
+
+/// `progress.json`'s configuration hash, its rows, the trial files and `iterations.csv` are
+/// checked, not trusted; a resume does not rewrite an unchanged `config.json`; temporary files
+/// of killed saves are swept; a figure that cannot be written is named.
+#[test]
+fn artefacts_are_checked_not_trusted() {
+    let d = fresh_dir("artefacts");
+    let cfg = tiny_config(&d);
+    let out = d.join("results");
+    copy_dir(reference(), &out);
+    let o = out.to_str().unwrap();
+
+    // Resume of a finished run: config.json is the same file afterwards (not rewritten), and a
+    // temporary file of a dead writer on this host is gone.
+    let host = std::fs::read_to_string("/proc/sys/kernel/hostname")
+        .map(|h| h.trim().replace(['/', '.'], "_"))
+        .unwrap_or_else(|_| "host".into());
+    let stale = out.join("deploy").join(format!(".iter_0001.json.{host}-0.tmp"));
+    std::fs::write(&stale, b"half a file").unwrap();
+    use std::os::unix::fs::MetadataExt;
+    let inode = std::fs::metadata(out.join("config.json")).unwrap().ino();
+    exec("deploy", &out, &cfg, &["--resume"]);
+    assert_eq!(std::fs::metadata(out.join("config.json")).unwrap().ino(), inode);
+    assert!(!stale.exists(), "the stale temporary file is swept at start");
+
+    // A damaged iterations.csv is rebuilt by report.
+    let csv_path = out.join("explore/Ours/iterations.csv");
+    let good = std::fs::read(&csv_path).unwrap();
+    std::fs::write(&csv_path, &good[..good.len() / 2]).unwrap();
+    experiments(&["report", "--out", o]).unwrap();
+    assert_eq!(std::fs::read(&csv_path).unwrap(), good);
+
+    // A figure that cannot be written is named, and no empty SVG is left.
+    let fig = out.join("figures/hull_volume.svg");
+    std::fs::remove_file(&fig).unwrap();
+    std::fs::create_dir_all(fig.join("blocker")).unwrap();
+    let e = format!("{:#}", experiments(&["report", "--out", o]).unwrap_err());
+    assert!(e.contains("hull_volume.svg"), "{e}");
+    std::fs::remove_dir_all(&fig).unwrap();
+
+    // An impossible trial is a typed error.
+    let trial = out.join("deploy/Ours/iter_0001.json");
+    let kept = std::fs::read(&trial).unwrap();
+    edit_json(&trial, |v| v["progress"] = 1.5.into());
+    let e = format!("{:#}", experiments(&["report", "--out", o]).unwrap_err());
+    assert!(
+        e.contains("impossible trial") && e.contains("iter_0001.json"),
+        "{e}"
+    );
+    std::fs::write(&trial, kept).unwrap();
+
+    // Rows that disagree with `finished`.
+    let progress = out.join("explore/US/progress.json");
+    let kept = std::fs::read(&progress).unwrap();
+    edit_json(&progress, |v| v["finished"] = 2.into());
+    let e = format!("{:#}", experiments(&["report", "--out", o]).unwrap_err());
+    assert!(e.contains("inconsistent") && e.contains("progress.json"), "{e}");
+    std::fs::write(&progress, kept).unwrap();
+
+    // config.json deleted, then deploy under another configuration: refused by the progress
+    // files' hash, before any trial is driven.
+    std::fs::remove_file(out.join("config.json")).unwrap();
+    let e = format!(
+        "{:#}",
+        experiments(&[
+            "deploy",
+            "--preset",
+            "quick",
+            "--config",
+            cfg.to_str().unwrap(),
+            "--seed",
+            "5",
+            "--out",
+            o,
+            "--quiet"
+        ])
+        .unwrap_err()
+    );
+    assert!(e.contains("another configuration"), "{e}");
+    assert!(!out.join("config.json").exists());
+    experiments(&["report", "--out", o]).unwrap_err();
+}
+
 #[test]
 fn a_bad_config_value_is_rejected_before_any_work() {
     let d = fresh_dir("bad");
@@ -383,7 +502,7 @@ fn deployment_holds_speed_over_the_fitted_bicycle() {
     let id =
         experiments::identify::identify(&cfg.vehicle, cfg.deploy.track.mu, cfg.controller.table.dt as f64)
             .unwrap();
-    let world = Arc::new(cfg.deploy.track.build());
+    let world = Arc::new(cfg.deploy.track.build().unwrap());
     let mean_speed = |patch: serde_json::Value| {
         let c = cfg.with_overrides(&patch).unwrap();
         let bike = mppi::DynamicBicycle::new(id.params.clone());

@@ -181,7 +181,7 @@ fn model_files_of_another_version_or_shape_are_rejected() {
 
     // The config says 5 members, a tensor says 4.
     let mut bad = json.clone();
-    bad["config"]["hidden"][0] = serde_json::json!(41);
+    bad["model"]["config"]["hidden"][0] = serde_json::json!(41);
     let p = temp_path("dims.json");
     std::fs::write(&p, serde_json::to_vec(&bad).unwrap()).unwrap();
     match Penn::load(&p) {
@@ -195,11 +195,51 @@ fn model_files_of_another_version_or_shape_are_rejected() {
     assert!(matches!(Penn::load(&p), Err(PennError::Corrupt { .. })));
 
     let mut nan = json;
-    nan["tensors"][0]["tensor"]["data"][0] = serde_json::json!(1e300);
+    nan["model"]["tensors"][0]["tensor"]["data"][0] = serde_json::json!(1e300);
     let p = temp_path("inf.json");
     std::fs::write(&p, serde_json::to_vec(&nan).unwrap()).unwrap();
     assert!(matches!(
         Penn::load(&p),
         Err(PennError::NonFiniteWeights { .. }) | Err(PennError::Corrupt { .. })
     ));
+}
+
+/// A weight edited by one digit, a tensor whose data does not fill its shape, and a
+/// normalizer with a zero standard deviation: each a typed error on load, never a different
+/// model or a panic later.
+#[test]
+fn edited_or_damaged_model_files_are_refused_on_load() {
+    let model = Penn::new(PennConfig::paper(), 11).unwrap();
+    let path = temp_path("checked.json");
+    model.save(&path).unwrap();
+    let text = std::fs::read_to_string(&path).unwrap();
+    let json: serde_json::Value = serde_json::from_str(&text).unwrap();
+    let load = |v: &serde_json::Value, name: &str| {
+        let p = temp_path(name);
+        std::fs::write(&p, serde_json::to_vec(v).unwrap()).unwrap();
+        Penn::load(&p).err().map(|e| e.to_string()).unwrap_or_default()
+    };
+
+    let mut edited = json.clone();
+    let w = edited["model"]["tensors"][0]["tensor"]["data"][0]
+        .as_f64()
+        .unwrap();
+    edited["model"]["tensors"][0]["tensor"]["data"][0] = serde_json::json!(w + 0.1);
+    let e = load(&edited, "edited.json");
+    assert!(e.contains("checksum"), "{e}");
+
+    let mut short = json.clone();
+    short["model"]["tensors"][0]["tensor"]["data"]
+        .as_array_mut()
+        .unwrap()
+        .pop();
+    let e = load(&short, "short.json");
+    assert!(e.contains("elements"), "{e}");
+
+    let mut flat = json;
+    flat["model"]["normalizer"]["pair_std"][0] = serde_json::json!(0.0);
+    let e = load(&flat, "flat.json");
+    assert!(e.contains("standard deviation"), "{e}");
+    // The untouched file still loads.
+    assert!(Penn::load(&path).is_ok());
 }

@@ -623,7 +623,7 @@ mod worlds_and_events {
     #[test]
     fn a_lap_of_the_race_track_is_counted() {
         let model = defender();
-        let world = Arc::new(TrackConfig::race(3).build());
+        let world = Arc::new(TrackConfig::race(3).build().unwrap());
         let length = world.centreline.as_ref().unwrap().length;
         let mut sim = Sim::new(
             model.clone(),
@@ -919,7 +919,7 @@ mod worlds_and_events {
     #[test]
     fn the_robot_drives_its_scaled_race_track() {
         let model = Arc::new(VehicleModel::new(VehicleParams::autorally()).unwrap());
-        let world = Arc::new(TrackConfig::race(3).scaled(0.2).build());
+        let world = Arc::new(TrackConfig::race(3).scaled(0.2).build().unwrap());
         let mut sim = Sim::new(
             model.clone(),
             world,

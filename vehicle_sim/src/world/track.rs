@@ -9,6 +9,7 @@
 //! are rejected and re-drawn from the seeded stream.
 
 use super::{Centreline, OccupancyMap, Pose2, Region, World};
+use crate::SimError;
 use crate::obstacles::Obstacles;
 use crate::terrain::Terrain;
 use rand::{RngExt, SeedableRng};
@@ -122,8 +123,58 @@ impl TrackConfig {
         }
     }
 
+    /// Checks every setting.
+    ///
+    /// # Errors
+    /// [`SimError::InvalidWorld`] naming the first bad field.
+    pub fn validate(&self) -> Result<(), SimError> {
+        let bad = |field: &str, problem: &str| {
+            Err(SimError::InvalidWorld {
+                field: field.into(),
+                problem: problem.into(),
+            })
+        };
+        let pos = |x: f64| x.is_finite() && x > 0.0;
+        let nonneg = |x: f64| x.is_finite() && x >= 0.0;
+        if !(pos(self.scale) && self.scale <= 100.0) {
+            return bad("scale", "must be positive and at most 100");
+        }
+        if !(pos(self.width) && nonneg(self.margin) && self.width > 2.0 * self.margin) {
+            return bad(
+                "width",
+                "needs a positive width, a margin ≥ 0 and width > 2·margin",
+            );
+        }
+        if !nonneg(self.ramp) {
+            return bad("ramp", "must be ≥ 0");
+        }
+        if !(pos(self.mu) && self.mu <= 3.0) {
+            return bad("mu", "must be positive and at most 3");
+        }
+        if !(0.0..=0.5).contains(&self.jitter) {
+            return bad(
+                "jitter",
+                "must lie in [0, 0.5] (relative change of radii and straights)",
+            );
+        }
+        if self.target_length.is_some_and(|l| !(pos(l) && l <= 1e5)) {
+            return bad("target_length", "must be positive and at most 100 km");
+        }
+        // A cell small enough that the map would not fit in memory is rejected by the
+        // caller's memory estimate; here only its sign and finiteness.
+        if !pos(self.map_cell) {
+            return bad("map_cell", "must be positive");
+        }
+        Ok(())
+    }
+
     /// Generates the centreline (sampled every ~0.5 m at full scale).
-    pub fn centreline(&self) -> Centreline {
+    ///
+    /// # Errors
+    /// [`SimError::InvalidWorld`] for invalid settings or a layout that 200 draws of the jitter
+    /// could not close without overlap.
+    pub fn centreline(&self) -> Result<Centreline, SimError> {
+        self.validate()?;
         let (curves, straights) = self.design();
         let mut rng = ChaCha8Rng::seed_from_u64(self.seed);
         for _attempt in 0..200 {
@@ -137,13 +188,16 @@ impl TrackConfig {
                 .collect();
             let angles: Vec<f64> = curves.iter().map(|&(a, _)| a.to_radians()).collect();
             if let Some(line) = self.close(&angles, &radii, &mut lens) {
-                return line;
+                return Ok(line);
             }
         }
-        panic!(
-            "track layout {:?} could not be closed without overlap; relax the jitter",
-            self.layout
-        );
+        Err(SimError::InvalidWorld {
+            field: "jitter".into(),
+            problem: format!(
+                "the {:?} layout could not be closed without overlap in 200 draws of jitter {}; use a smaller jitter or another seed",
+                self.layout, self.jitter
+            ),
+        })
     }
 
     /// Solves two straights so the loop closes, samples the curve, checks overlap.
@@ -254,8 +308,11 @@ impl TrackConfig {
     }
 
     /// Builds the world: flat ground, the track region, M, spawn at the start line.
-    pub fn build(&self) -> World {
-        let line = self.centreline();
+    ///
+    /// # Errors
+    /// As [`TrackConfig::centreline`].
+    pub fn build(&self) -> Result<World, SimError> {
+        let line = self.centreline()?;
         let half = 0.5 * self.width;
         let (mut x0, mut y0, mut x1, mut y1) =
             (f64::INFINITY, f64::INFINITY, f64::NEG_INFINITY, f64::NEG_INFINITY);
@@ -279,7 +336,7 @@ impl TrackConfig {
             s += stride;
         }
         let (sx, sy, yaw) = line.pose_at(0.0);
-        World {
+        Ok(World {
             name: match self.layout {
                 TrackLayout::Race => "race_track".into(),
                 TrackLayout::Appendix => "appendix_track".into(),
@@ -291,7 +348,7 @@ impl TrackConfig {
             centreline: Some(line),
             elevation: None,
             spawn: Pose2 { x: sx, y: sy, yaw },
-        }
+        })
     }
 }
 
@@ -361,7 +418,7 @@ mod tests {
     fn race_track_has_three_moderate_and_five_sharp_curves_counter_clockwise() {
         for seed in 0..5 {
             let cfg = TrackConfig::race(seed);
-            let line = cfg.centreline();
+            let line = cfg.centreline().unwrap();
             assert_eq!(count_curves(&line, 1.0), (3, 5), "seed {seed}");
             // Closed: the last point is one sample from the first.
             let (a, b) = (line.points[0], *line.points.last().unwrap());
@@ -380,14 +437,14 @@ mod tests {
 
     #[test]
     fn appendix_track_is_1016_m_with_two_moderate_and_four_sharp_curves() {
-        let line = TrackConfig::appendix(1).centreline();
+        let line = TrackConfig::appendix(1).centreline().unwrap();
         assert!((line.length - 1016.0).abs() < 1.0, "{}", line.length);
         assert_eq!(count_curves(&line, 1.0), (2, 4));
     }
 
     #[test]
     fn map_is_free_on_the_centreline_and_forbidden_off_track() {
-        let w = TrackConfig::race(2).build();
+        let w = TrackConfig::race(2).build().unwrap();
         let line = w.centreline.as_ref().unwrap();
         for k in 0..100 {
             let (x, y, h) = line.pose_at(k as f64 * line.length / 100.0);
@@ -400,7 +457,8 @@ mod tests {
             ramp: 1.5,
             ..TrackConfig::race(2)
         }
-        .build();
+        .build()
+        .unwrap();
         let (x, y, h) = line.pose_at(100.0);
         let at = |d: f64| ramped.map.value(x - d * h.sin(), y + d * h.cos());
         assert_eq!(at(0.0), 0.0);
@@ -408,7 +466,7 @@ mod tests {
         // quantization either way).
         assert!((at(2.35) - 0.5).abs() < 0.2, "{}", at(2.35));
         assert!(at(1.0) == 0.0 && at(6.0) == 1.0);
-        let small = TrackConfig::race(2).scaled(0.2).centreline();
+        let small = TrackConfig::race(2).scaled(0.2).centreline().unwrap();
         assert!((small.length / line.length - 0.2).abs() < 1e-9);
     }
 }

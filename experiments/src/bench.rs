@@ -124,6 +124,19 @@ pub fn run(args: &BenchArgs) -> Result<()> {
         json!(2.0 * macs * 35.0 / (peak * 1e9) * 1e3),
     );
 
+    // Q3: one SMPPI step of the terrain-aware PENN, built as `safe` builds it.
+    let (safe_ms, patch_ms, safe_macs) = safe_step(args.repeats)?;
+    out.insert("safe_step_ms".into(), json!(safe_ms));
+    out.insert("safe_patches_ms".into(), json!(patch_ms));
+    out.insert(
+        "safe_step_pct_roofline".into(),
+        json!(100.0 * (2.0 * safe_macs / (safe_ms * 1e-3) / 1e9) / peak),
+    );
+    out.insert(
+        "safe_step_floor_ms".into(),
+        json!(2.0 * safe_macs / (peak * 1e9) * 1e3),
+    );
+
     // Simulator real-time factors, one vehicle on one thread.
     let (rtf_flat, rtf_offroad, patch_us) = simulator(args.repeats);
     out.insert("sim_rtf_flat".into(), json!(rtf_flat));
@@ -154,6 +167,10 @@ pub fn run(args: &BenchArgs) -> Result<()> {
         println!(
             "SMPPI deploy step   {deploy_ms:>9.1} ms      K=5000 T=35 B=5, uncertainty sampling; {:.1} % of the FLOP roofline (target ≤ 420 ms)",
             roofline(deploy_ms, 35.0)
+        );
+        println!(
+            "Q3 SMPPI step       {safe_ms:>9.1} ms      K=5000 T=35 B=5, encoder + patches + MLP + costs; {:.1} % of the FLOP roofline, patches {patch_ms:.1} ms (target ≤ 1000 ms)",
+            100.0 * (2.0 * safe_macs / (safe_ms * 1e-3) / 1e9) / peak
         );
         println!(
             "simulator, flat     {rtf_flat:>9.0} × real time, Defender slalom at 15 m/s, 1 thread (target ≥ 300×)"
@@ -268,6 +285,58 @@ fn controllers(repeats: usize) -> (f64, f64) {
         deploy.advance();
     });
     (e * 1e3, d * 1e3)
+}
+
+/// One SMPPI step of Q3 at the paper's K = 5000, T = 35 (Hybrid, uncertainty sampling) on the
+/// off-road course, the controller and dynamics built by `safe`'s own builders; the time of
+/// the step's K × T patches alone (filled as the adapter fills them); and the step's
+/// multiply-adds (encoder + MLP, all members).
+fn safe_step(repeats: usize) -> Result<(f64, f64, f64)> {
+    use crate::config::ExperimentConfig;
+    use crate::driver::smooth_controller_for;
+    use crate::safe::{self, ElevationPatches, terrain_config};
+    use mppi::{PatchSource, Situated};
+    use std::sync::Arc;
+    let cfg = ExperimentConfig::paper();
+    let model = Penn::new(terrain_config(&cfg), 6)?;
+    let world = Arc::new(cfg.safe.course.build());
+    let hybrid = cfg
+        .safe
+        .methods
+        .iter()
+        .find(|m| m.method == mppi::strategy::Deployment::Hybrid)
+        .cloned()
+        .unwrap_or_else(|| cfg.safe.methods[0].clone());
+    let mut d = safe::dynamics(&cfg, &model, world.clone(), &hybrid)?;
+    let past: Vec<f32> = (0..cfg.penn.history - 1)
+        .flat_map(|_| [8.0f32, 0.1, 0.02, 0.3, 8.3])
+        .collect();
+    d.set_context(&past, [8.0, 0.1, 0.02], [world.spawn.x as f32 + 20.0, 0.0, 0.0]);
+    let mut ctl = smooth_controller_for(&cfg, &safe::task(&cfg, &hybrid), d, world.clone(), 3);
+    let step = best_of(repeats, || {
+        black_box(ctl.command().0[0]);
+    });
+    let (k, t) = (cfg.safe.samples, cfg.controller.table.smppi_horizon);
+    let source = ElevationPatches::new(world, &cfg.safe.encoder)?;
+    let p = cfg.safe.encoder.patch_len();
+    let mut buf = vec![0.0f32; k * p];
+    let patches = best_of(repeats, || {
+        for step in 0..t {
+            buf.par_chunks_mut(64 * p).enumerate().for_each(|(c, out)| {
+                for (i, o) in out.chunks_exact_mut(p).enumerate() {
+                    let s = (c * 64 + i) as f32 * 0.002 + step as f32 * 0.8;
+                    source.fill(25.0 + s, (s * 0.7).sin() * 5.0, s * 0.1, o);
+                }
+            });
+        }
+        black_box(buf[0]);
+    });
+    let e = &cfg.safe.encoder;
+    let (s1, s2) = (e.conv1_side(), e.conv2_side());
+    let encoder = s1 * s1 * e.conv1_channels * 9 + s2 * s2 * e.conv2_channels * 9 * e.conv1_channels;
+    let engine = InferenceEngine::new(&model);
+    let macs = (engine.members() * k * t * (encoder + engine.mlp_macs())) as f64;
+    Ok((step * 1e3, patches * 1e3, macs))
 }
 
 /// Real-time factors of the Defender on flat ground and off-road, and the cost of one 32×32

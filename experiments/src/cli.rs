@@ -1,9 +1,9 @@
-//! The command line: `experiments explore|deploy|speed|all|report|bench`.
+//! The command line: `experiments explore|deploy|speed|safe|all|report|bench`.
 
 use crate::bench::{self, BenchArgs};
 use crate::config::ExperimentConfig;
 use crate::store::{Shard, Store, read_json, write_json};
-use crate::{deploy, explore, lock, report, speed};
+use crate::{deploy, explore, lock, report, safe, speed};
 use anyhow::{Context, Result, bail};
 use clap::{Args, Parser, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
@@ -32,7 +32,11 @@ pub enum Command {
     /// on the run's pooled exploration data, (c) a PENN on scripted high-speed driving, and
     /// the ablation of the controller's settings (needs `explore` first).
     Speed(RunArgs),
-    /// explore, then deploy, then the speed study, then report.
+    /// Q3: the terrain-aware PENN (trained on Ours' exploration data with noise patches)
+    /// deploys with UN, NP, Hybrid and Conservative on the off-road course (needs `explore` of
+    /// Ours first, here or in `--from DIR`).
+    Safe(RunArgs),
+    /// explore, then deploy, then the speed study, then safe, then report.
     All(RunArgs),
     /// Merge whatever cells a results folder holds into figures and REPORT.md.
     Report(ReportArgs),
@@ -73,6 +77,9 @@ pub struct RunArgs {
     /// No progress bars.
     #[arg(long)]
     pub quiet: bool,
+    /// `safe`: take Ours' exploration data from this results folder (default: `--out`).
+    #[arg(long)]
+    pub from: Option<PathBuf>,
 }
 
 /// Options of `report`.
@@ -111,6 +118,7 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Explore(args) => experiment(&args, Phases::EXPLORE),
         Command::Deploy(args) => experiment(&args, Phases::DEPLOY),
         Command::Speed(args) => experiment(&args, Phases::SPEED),
+        Command::Safe(args) => experiment(&args, Phases::SAFE),
         Command::All(args) => experiment(&args, Phases::ALL),
     }
 }
@@ -176,28 +184,37 @@ struct Phases {
     explore: bool,
     deploy: bool,
     speed: bool,
+    safe: bool,
 }
 
 impl Phases {
+    const NONE: Phases = Phases {
+        explore: false,
+        deploy: false,
+        speed: false,
+        safe: false,
+    };
     const EXPLORE: Phases = Phases {
         explore: true,
-        deploy: false,
-        speed: false,
+        ..Self::NONE
     };
     const DEPLOY: Phases = Phases {
-        explore: false,
         deploy: true,
-        speed: false,
+        ..Self::NONE
     };
     const SPEED: Phases = Phases {
-        explore: false,
-        deploy: false,
         speed: true,
+        ..Self::NONE
+    };
+    const SAFE: Phases = Phases {
+        safe: true,
+        ..Self::NONE
     };
     const ALL: Phases = Phases {
         explore: true,
         deploy: true,
         speed: true,
+        safe: true,
     };
 }
 
@@ -251,6 +268,18 @@ fn experiment(args: &RunArgs, phases: Phases) -> Result<()> {
                 missing.join(", ")
             );
         }
+    }
+    let source = args.from.clone().unwrap_or_else(|| args.out.clone());
+    if phases.safe && args.from.is_some() && do_explore {
+        bail!("`all` explores into --out itself: --from is for `safe` alone");
+    }
+    if phases.safe && !do_explore {
+        // The data source and the course, checked before anything is written (unless every
+        // trial or the trained model already exists).
+        if !store.root.join("safe").join("model.json").exists() {
+            safe::source_episodes(&cfg, &source).map(|_| ())?;
+        }
+        safe::course(&cfg)?;
     }
     // One writer per shard of the folder, for the whole run (released on exit, however it ends).
     let _writer = lock::writer(&store.root, args.shard)?;
@@ -345,6 +374,26 @@ fn experiment(args: &RunArgs, phases: Phases) -> Result<()> {
             eprintln!(
                 "speed: {} lap(s) in {:.0} s",
                 study.models.len() + study.ablation.len(),
+                t0.elapsed().as_secs_f64()
+            );
+        }
+    }
+    if phases.safe && explore_done {
+        let t0 = Instant::now();
+        let mine: Vec<(usize, usize)> = safe::cells(&cfg)
+            .into_iter()
+            .enumerate()
+            .filter(|(c, _)| args.shard.has(*c))
+            .map(|(_, c)| c)
+            .collect();
+        let b = bar(args, mine.len(), "safe");
+        safe::run_cells(&cfg, &store, &source, &mine, args.resume, &b)?;
+        b.finish_and_clear();
+        timing.insert("safe_s".into(), t0.elapsed().as_secs_f64().into());
+        if !args.quiet {
+            eprintln!(
+                "safe: {} trial(s) in {:.0} s",
+                mine.len(),
                 t0.elapsed().as_secs_f64()
             );
         }

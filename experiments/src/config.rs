@@ -4,6 +4,7 @@
 //! Every number an experiment uses is here, resolved and written to `config.json` before any
 //! work starts.
 
+use crate::safe::SafeConfig;
 use crate::speed::{ModelKind, SpeedConfig};
 use mppi::MemberChoice;
 use mppi::strategy::{Exploration, TableI};
@@ -148,6 +149,8 @@ pub struct ExperimentConfig {
     pub deploy: DeployConfig,
     /// The deployment-at-speed study (controller or model?).
     pub speed: SpeedConfig,
+    /// Q3, uncertainty-aware deployment off-road.
+    pub safe: SafeConfig,
 }
 
 impl ExperimentConfig {
@@ -199,12 +202,14 @@ impl ExperimentConfig {
                 speed_weight: 1.0,
             },
             speed: SpeedConfig::paper(),
+            safe: SafeConfig::paper(),
         }
     }
 
     /// Every code path at a reduced scale: 30 iterations, K = 800 (explore) / 600 (deploy),
-    /// every 5th model deployed on the full track, 2 showcase laps (about 10 minutes on 2
-    /// cores).
+    /// every 5th model deployed on the full track, 2 showcase laps, the speed study on 15
+    /// minutes of scripted driving, Q3 with K = 400 and 3 trials per method on a 100 m course
+    /// (about 20 minutes on 2 cores).
     pub fn quick() -> Self {
         let mut c = Self::paper();
         c.preset = "quick".into();
@@ -221,6 +226,14 @@ impl ExperimentConfig {
         c.speed.trials = 2;
         c.speed.ablation_trials = 1;
         c.speed.ablation_models = vec![ModelKind::Pooled];
+        // Q3 on a 100 m course with the paper's density of bumps and obstacles, K = 400.
+        c.safe.samples = 400;
+        c.safe.trials = 3;
+        c.safe.train_epochs = 20;
+        c.safe.course.length = 100.0;
+        c.safe.course.bumps = 16;
+        c.safe.course.rough_patches = 5;
+        c.safe.course.obstacles = (17, 10, 8);
         c
     }
 
@@ -432,6 +445,19 @@ impl ExperimentConfig {
                 "needs a positive braking deceleration and noise levels ≥ 0",
             );
         }
+        self.safe
+            .validate()
+            .map_err(|(field, problem)| ConfigError::Invalid { field, problem })?;
+        if self.safe.encoder.patch_cells < 7
+            || self.safe.encoder.conv1_channels == 0
+            || self.safe.encoder.conv2_channels == 0
+            || !positive(self.safe.encoder.cell_size)
+        {
+            return bad(
+                "safe.encoder",
+                "needs patches of at least 7 cells, positive channel counts and cell size",
+            );
+        }
         // The track must close (the jitter's draws), before its map size can be estimated.
         let line = d.track.centreline().map_err(|e| prefixed("deploy.track", e))?;
         let (need, field) = self.memory_estimate(&line);
@@ -456,10 +482,15 @@ impl ExperimentConfig {
     /// and the scripted driving set.
     pub fn memory_estimate(&self, track: &vehicle_sim::world::Centreline) -> (f64, &'static str) {
         let t = &self.controller.table;
-        let k = [t.num_samples, self.explore.samples, self.deploy.samples]
-            .into_iter()
-            .max()
-            .unwrap_or(0) as f64;
+        let k = [
+            t.num_samples,
+            self.explore.samples,
+            self.deploy.samples,
+            self.safe.samples,
+        ]
+        .into_iter()
+        .max()
+        .unwrap_or(0) as f64;
         let horizon = t.mppi_horizon.max(t.smppi_horizon) as f64;
         let widest = self.penn.hidden.iter().copied().max().unwrap_or(0) as f64;
         let inputs = self.penn.history as f64 * self.penn.pair_dim() as f64;
@@ -482,8 +513,17 @@ impl ExperimentConfig {
         let pad = 2.0 * self.deploy.track.width;
         let cell = self.deploy.track.map_cell;
         let track_cells = ((x1 - x0 + pad) / cell) * ((y1 - y0 + pad) / cell);
+        let patch = (self.safe.encoder.patch_cells as f64).powi(2);
+        let course = &self.safe.course;
+        let course_cells = (course.length * course.scale / course.grid_cell + 200.0)
+            * (course.width * course.scale / course.grid_cell + 200.0);
         let parts = [
             (k * horizon * 16.0 * f32b, "controller.table.num_samples"),
+            (
+                self.safe.samples as f64 * patch * (1.0 + members) * f32b * 2.0,
+                "safe.samples",
+            ),
+            (course_cells * 8.0 * 2.0, "safe.course.grid_cell"),
             (
                 k * members * widest * 2.0 * f32b + k * inputs * f32b,
                 "penn.members",

@@ -72,6 +72,8 @@ pub enum Ending {
     Laps,
     /// A terminal event (rollover, out of bounds, collision, stuck).
     Event(String),
+    /// The watcher of [`drive_watched`] saw the goal reached (the off-road course's end).
+    Goal,
 }
 
 /// A recorded run.
@@ -112,14 +114,14 @@ pub enum Controller<D = PennDynamics> {
 }
 
 impl<D: Situated> Controller<D> {
-    fn dynamics(&mut self) -> &mut D {
+    pub(crate) fn dynamics(&mut self) -> &mut D {
         match self {
             Controller::Mppi(c) => &mut c.dynamics,
             Controller::Smooth(c) => &mut c.dynamics,
         }
     }
 
-    fn command(&mut self) -> ([f32; 2], mppi::StepInfo) {
+    pub(crate) fn command(&mut self) -> ([f32; 2], mppi::StepInfo) {
         let (u, info) = match self {
             Controller::Mppi(c) => {
                 let (u, info) = c.command();
@@ -215,6 +217,29 @@ pub fn deployment_controller(
     smooth_controller(cfg, dynamics, world, seed)
 }
 
+/// What a deployment controller is asked to do: the samples K and the task cost (Q2's race
+/// track or Q3's off-road course).
+#[derive(Clone, Debug, PartialEq)]
+pub struct DeployTask {
+    /// Sampled sequences K.
+    pub samples: usize,
+    /// The cost: Track + Speed + Stable and the uncertainty term.
+    pub cost: TaskCostConfig,
+}
+
+impl DeployTask {
+    /// Q2: the race track at `deploy.target_speed`, no uncertainty term.
+    pub fn race(cfg: &ExperimentConfig) -> Self {
+        DeployTask {
+            samples: cfg.deploy.samples,
+            cost: TaskCostConfig {
+                speed_weight: cfg.deploy.speed_weight,
+                ..TaskCostConfig::deployment(cfg.deploy.target_speed, mppi::UncertaintyTerm::None)
+            },
+        }
+    }
+}
+
 /// The deployment controller of [`deployment_controller`] over any rollout dynamics (the PENN,
 /// or a reference model when probing the controller itself).
 pub fn smooth_controller<D: Situated>(
@@ -223,16 +248,22 @@ pub fn smooth_controller<D: Situated>(
     world: Arc<World>,
     seed: u64,
 ) -> Controller<D> {
+    smooth_controller_for(cfg, &DeployTask::race(cfg), dynamics, world, seed)
+}
+
+/// SMPPI with Table I's Σ and ω, T = 35 and the controller settings of `cfg`, for `task` over
+/// the world's M: the one builder of every deployment controller (Q2, Q3, the speed study and
+/// the bench).
+pub fn smooth_controller_for<D: Situated>(
+    cfg: &ExperimentConfig,
+    task: &DeployTask,
+    dynamics: D,
+    world: Arc<World>,
+    seed: u64,
+) -> Controller<D> {
     let t = &cfg.controller.table;
-    let k = cfg.deploy.samples;
-    let cost = TaskCost::new(
-        TaskCostConfig {
-            speed_weight: cfg.deploy.speed_weight,
-            ..TaskCostConfig::deployment(cfg.deploy.target_speed, mppi::UncertaintyTerm::None)
-        },
-        WorldMap(world),
-        t.smppi_horizon,
-    );
+    let k = task.samples;
+    let cost = TaskCost::new(task.cost.clone(), WorldMap(world), t.smppi_horizon);
     let r = cfg.controller.smppi_rate_bounds();
     let sampler = SmoothSampler::new(SmoothConfig {
         horizon: t.smppi_horizon,
@@ -301,7 +332,21 @@ pub fn drive_policy(
     sim: &mut Sim,
     seconds: f64,
     laps: Option<usize>,
+    policy: impl FnMut(&[f32], &Sample, f32) -> ([f32; 2], mppi::StepInfo),
+) -> Run {
+    drive_watched(cfg, sim, seconds, laps, policy, |_| false)
+}
+
+/// [`drive_policy`] with a watcher called after every simulator step (10 ms) with the
+/// simulator: it records what it needs, and returning true ends the run with
+/// [`Ending::Goal`] at the end of that control period.
+pub fn drive_watched(
+    cfg: &ExperimentConfig,
+    sim: &mut Sim,
+    seconds: f64,
+    laps: Option<usize>,
     mut policy: impl FnMut(&[f32], &Sample, f32) -> ([f32; 2], mppi::StepInfo),
+    mut watch: impl FnMut(&Sim) -> bool,
 ) -> Run {
     let dt = cfg.controller.table.dt as f64;
     let periods = (dt / 0.01).round() as usize;
@@ -333,11 +378,13 @@ pub fn drive_policy(
         samples.push(current);
         let mut terminal = None;
         let mut last_obs = None;
+        let mut goal = false;
         for _ in 0..periods {
             let r = sim.step(Action::SteerSpeed {
                 steer: u[0] as f64,
                 speed: u[1] as f64,
             });
+            goal |= watch(sim);
             for e in &r.events {
                 if let Event::LapCompleted { time, .. } = e {
                     lap_times.push(*time);
@@ -381,6 +428,10 @@ pub fn drive_policy(
         }
         if laps.is_some_and(|n| lap_times.len() >= n) {
             ending = Ending::Laps;
+            break;
+        }
+        if goal {
+            ending = Ending::Goal;
             break;
         }
     }

@@ -402,7 +402,9 @@ pub fn write(cfg: &ExperimentConfig, store: &Store) -> Result<Vec<Claim>> {
         crate::explore::write_iterations_csv(store, *m, p, true)?;
     }
     let s = summaries(&c);
-    let claims = claims(cfg, &c, &s);
+    let mut claims = claims(cfg, &c, &s);
+    let (safe_trials, safe_missing) = crate::safe::collect(cfg, store)?;
+    let safe_summary = crate::safe::summarize(cfg, &safe_trials);
     let mut figs: Vec<(&str, &str)> = Vec::new();
     if !c.progress.is_empty() {
         figures::hull_volume(&store.figure("hull_volume.svg"), &c.progress)?;
@@ -470,6 +472,31 @@ pub fn write(cfg: &ExperimentConfig, store: &Store) -> Result<Vec<Claim>> {
             "Deployment at speed: speed along the lap with each rollout model, chosen settings vs before",
         ));
     }
+    let mut missing = c.missing.clone();
+    let mut safe_text = String::new();
+    if !safe_trials.is_empty() {
+        crate::safe::write_outputs(store, &safe_summary)?;
+        claims.extend(crate::safe::claims(&safe_summary));
+        let mech: Option<crate::safe::Mechanism> =
+            read_json(&store.root.join("safe").join("mechanism.json"))?;
+        safe_text = crate::safe::markdown(cfg, &safe_summary, mech.as_ref());
+        let world = crate::safe::course(cfg)?;
+        figures::safe_paths(&store.figure("safe.svg"), cfg, &world, &safe_trials)?;
+        figs.push((
+            "safe.svg",
+            "Fig. safe: each method's trials on the off-road course, coloured by roll² + pitch² rate (max over 3 s, normalized by the maximum of all trials)",
+        ));
+        figures::safe_uncertainty(&store.figure("safe_uncertainty.svg"), &safe_trials)?;
+        figs.push((
+            "safe_uncertainty.svg",
+            "𝔘 of the executed action along the course, per method (mean over trials in 2 m bins)",
+        ));
+        missing.extend(safe_missing);
+    } else if let Some(why) = read_json::<String>(&store.root.join("safe").join("skipped.json"))? {
+        missing.push(format!("safe: not run — {why}"));
+    } else {
+        missing.push("safe: no trials yet".into());
+    }
     let speed_summary = study.as_ref().map(|st| {
         serde_json::json!({
             "models": crate::speed::summarize(&st.models),
@@ -478,10 +505,10 @@ pub fn write(cfg: &ExperimentConfig, store: &Store) -> Result<Vec<Claim>> {
     });
     write_json(
         &store.root.join("summary.json"),
-        &serde_json::json!({ "config_hash": cfg.hash(), "methods": s, "claims": claims, "missing": c.missing, "speed": speed_summary }),
+        &serde_json::json!({ "config_hash": cfg.hash(), "methods": s, "claims": claims, "missing": missing, "speed": speed_summary, "safe": safe_summary }),
     )?;
-    let speed = study.as_ref().map_or(String::new(), |st| speed_markdown(cfg, st));
-    let text = markdown(cfg, store, &s, &claims, &c.missing, &figs, &speed);
+    let speed = study.as_ref().map_or(String::new(), |st| speed_markdown(cfg, st)) + &safe_text;
+    let text = markdown(cfg, store, &s, &claims, &missing, &figs, &speed);
     write_bytes(&store.root.join("REPORT.md"), text.as_bytes())?;
     Ok(claims)
 }

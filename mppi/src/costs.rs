@@ -95,6 +95,11 @@ pub struct TaskCostConfig {
     pub sideslip_limit: f32,
     /// The uncertainty term.
     pub uncertainty: UncertaintyTerm,
+    /// Penalty per step while the heading points backwards along the course (cos ψ < 0, the
+    /// course running toward +x). Not one of the paper's terms: its tracks forbid turning
+    /// round by their width, our off-road course is an open corridor; 0 switches it off.
+    #[serde(default)]
+    pub wrong_way_penalty: f32,
 }
 
 impl TaskCostConfig {
@@ -110,6 +115,7 @@ impl TaskCostConfig {
             stable_penalty: 10_000.0,
             sideslip_limit: 0.3,
             uncertainty,
+            wrong_way_penalty: 0.0,
         }
     }
 
@@ -164,6 +170,9 @@ impl<M: CostMap> TaskCost<M> {
             if beta.abs() > c.sideslip_limit {
                 q += c.stable_weight * c.stable_penalty;
             }
+        }
+        if c.wrong_way_penalty != 0.0 && s[state::YAW].cos() < 0.0 {
+            q += c.wrong_way_penalty;
         }
         q + match c.uncertainty {
             UncertaintyTerm::None => 0.0,

@@ -24,6 +24,6 @@ pub use bicycle::KinematicBicycle;
 pub use controller::{Mppi, MppiConfig, StepInfo, softmin_weights};
 pub use costs::{CostMap, NoMap, TaskCost, TaskCostConfig, UncertaintyTerm};
 pub use dynamic_bicycle::{DynamicBicycle, DynamicBicycleParams};
-pub use penn_dynamics::{AdapterError, MemberChoice, PennDynamics, UncertaintyKind};
+pub use penn_dynamics::{AdapterError, MemberChoice, PatchSource, PennDynamics, UncertaintyKind};
 pub use sampler::{Bounds, GaussianConfig, GaussianSampler, SmoothConfig, SmoothSampler};
 pub use traits::{Cost, Dynamics, Sampler, Situated};

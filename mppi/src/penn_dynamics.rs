@@ -8,6 +8,19 @@
 //! Each sample keeps its own history window of the last H (x, u) pairs, oldest first; the first
 //! step's window is the real history with the sample's first action as the newest action. All
 //! buffers are allocated at construction.
+//!
+//! A terrain-aware PENN (one with a map encoder, Q3) also needs, at every step of every sample,
+//! the heading-aligned elevation patch under the sample's predicted pose (x, y, ψ) *before* the
+//! step — the terrain the transition (x_t, u_t) → x_{t+1} is driven over. A [`PatchSource`]
+//! fills it; this crate knows nothing of where the heights come from (the experiments implement
+//! it over the simulator's elevation map).
+
+/// Fills robot-centred, heading-aligned elevation patches: the one extractor the rollouts use.
+pub trait PatchSource: Send + Sync {
+    /// Writes the `cells × cells` patch at pose (x, y, ψ) into `out` (row r forward, column q
+    /// to the left, heights relative to the height under (x, y), as the training data).
+    fn fill(&self, x: f32, y: f32, yaw: f32, out: &mut [f32]);
+}
 
 use crate::costs::state;
 use crate::noise::mix;
@@ -15,7 +28,13 @@ use crate::traits::{Dynamics, Situated};
 use penn::{InferenceEngine, Penn, Uncertainty, Workspace};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
+use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
+use std::sync::Arc;
+
+/// Samples per parallel task of the patch extraction (fixed, so results do not depend on the
+/// number of threads — each patch is a pure function of its pose anyway).
+const PATCH_CHUNK: usize = 64;
 
 /// Which member propagates a sample.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -43,11 +62,14 @@ pub enum UncertaintyKind {
 #[derive(Debug, thiserror::Error)]
 #[non_exhaustive]
 pub enum AdapterError {
-    /// The model needs elevation patches, which this adapter does not supply.
+    /// The model needs elevation patches and no patch source was given.
     #[error(
-        "the PENN has a map encoder; rollouts over elevation patches need a patch source this adapter does not provide"
+        "the PENN has a map encoder: its rollouts need elevation patches (build the adapter with a patch source)"
     )]
     NeedsMaps,
+    /// A patch source was given for a model without a map encoder.
+    #[error("a patch source was given, but the PENN has no map encoder to read the patches")]
+    NoEncoder,
     /// The model is not the paper's (x = (v_x, v_y, r), u = (δ, v_des)) shape.
     #[error("the PENN predicts {state} states from {action} actions; the rollout adapter needs 3 and 2")]
     WrongShape {
@@ -76,10 +98,13 @@ pub struct PennDynamics {
     rng: ChaCha8Rng,
     seed: u64,
     samples: usize,
+    /// The patch source and the patches of the current step `[K][P²]` (empty without a map).
+    patches: Option<Arc<dyn PatchSource>>,
+    maps: Vec<f32>,
 }
 
 impl PennDynamics {
-    /// An adapter for up to `capacity` samples.
+    /// An adapter for up to `capacity` samples of a model without a map encoder.
     ///
     /// # Errors
     /// [`AdapterError`] if the model has a map encoder or not the paper's dimensions.
@@ -89,9 +114,36 @@ impl PennDynamics {
         uncertainty: UncertaintyKind,
         choice: MemberChoice,
     ) -> Result<Self, AdapterError> {
+        Self::build(model, capacity, uncertainty, choice, None)
+    }
+
+    /// An adapter for a terrain-aware model: every step fills each sample's patch from
+    /// `patches` at its pose before the step.
+    ///
+    /// # Errors
+    /// [`AdapterError`] if the model has no map encoder or not the paper's dimensions.
+    pub fn with_patches(
+        model: &Penn,
+        capacity: usize,
+        uncertainty: UncertaintyKind,
+        choice: MemberChoice,
+        patches: Arc<dyn PatchSource>,
+    ) -> Result<Self, AdapterError> {
+        Self::build(model, capacity, uncertainty, choice, Some(patches))
+    }
+
+    fn build(
+        model: &Penn,
+        capacity: usize,
+        uncertainty: UncertaintyKind,
+        choice: MemberChoice,
+        patches: Option<Arc<dyn PatchSource>>,
+    ) -> Result<Self, AdapterError> {
         let c = model.config();
-        if c.map_encoder.is_some() {
-            return Err(AdapterError::NeedsMaps);
+        match (&c.map_encoder, &patches) {
+            (Some(_), None) => return Err(AdapterError::NeedsMaps),
+            (None, Some(_)) => return Err(AdapterError::NoEncoder),
+            _ => {}
         }
         if c.state_dim != 3 || c.action_dim != 2 {
             return Err(AdapterError::WrongShape {
@@ -117,8 +169,22 @@ impl PennDynamics {
             rng: ChaCha8Rng::seed_from_u64(0),
             seed: 0,
             samples: 0,
+            maps: vec![
+                0.0;
+                if patches.is_some() {
+                    capacity * engine.patch_len()
+                } else {
+                    0
+                }
+            ],
+            patches,
             engine,
         })
+    }
+
+    /// The patches of the last step, `[K][P²]` (empty for a model without a map encoder).
+    pub fn last_patches(&self) -> &[f32] {
+        &self.maps[..self.samples * self.engine.patch_len()]
     }
 
     /// Replaces the model (after retraining), keeping the buffers.
@@ -204,9 +270,25 @@ impl Dynamics for PennDynamics {
                 seed: mix(self.seed, t as u64 + 1),
             },
         };
+        let maps = match &self.patches {
+            Some(source) => {
+                let p = self.engine.patch_len();
+                let poses = &self.poses[..k_len];
+                self.maps[..k_len * p]
+                    .par_chunks_mut(PATCH_CHUNK * p)
+                    .zip(poses.par_chunks(PATCH_CHUNK))
+                    .for_each(|(out, poses)| {
+                        for (out, pose) in out.chunks_exact_mut(p).zip(poses) {
+                            source.fill(pose[0], pose[1], pose[2], out);
+                        }
+                    });
+                Some(&self.maps[..k_len * p])
+            }
+            None => None,
+        };
         let pred = self
             .engine
-            .predict(&self.inputs[..k_len * f], None, mode, &mut self.workspace);
+            .predict(&self.inputs[..k_len * f], maps, mode, &mut self.workspace);
         let b = self.engine.members();
         for k in 0..k_len {
             let member = match self.choice {

@@ -232,6 +232,30 @@ impl Sim {
         &self.world
     }
 
+    /// The elevation sensor: the heading-aligned `cells × cells` patch at `spacing` [m] under the
+    /// vehicle's centre of gravity (its planar position and yaw), heights relative to the ground
+    /// under it, from the world's perception map ([`crate::world::ElevationMap::patch`]).
+    /// Returns false (and leaves `out` alone) when the world has no elevation map.
+    ///
+    /// # Panics
+    /// If `out.len() != cells²`.
+    pub fn elevation_patch(&self, cells: usize, spacing: f32, out: &mut [f32]) -> bool {
+        let Some(map) = &self.world.elevation else {
+            return false;
+        };
+        let x = &self.state.x;
+        let (_, _, yaw) = x.orientation.to_euler();
+        map.patch(
+            x.position.x as f32,
+            x.position.y as f32,
+            yaw as f32,
+            cells,
+            spacing,
+            out,
+        );
+        true
+    }
+
     /// Diagnostics of the last physics step.
     pub fn diagnostics(&self) -> &Diagnostics {
         &self.last

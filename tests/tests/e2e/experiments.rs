@@ -1,7 +1,7 @@
 //! The `experiments` pipeline end to end at a tiny scale: explore + deploy + the speed study
 //! write valid files, an interrupted run resumed equals an uninterrupted one, shards merge to
-//! the unsharded run, a bad config value is rejected before any work, and the deployment holds
-//! speed over the fitted bicycle.
+//! the unsharded run, a bad config value is rejected before any work, the deployment holds
+//! speed over the fitted bicycle, and Q3's patches, mechanism and cells.
 
 use clap::Parser;
 use experiments::cli::{Cli, run};
@@ -17,7 +17,10 @@ const TINY: &str = r#"{
   "deploy": {"samples": 48, "every": 1, "bin_iterations": 2, "showcase_laps": 1, "time_limit_factor": 1.0,
              "track": {"scale": 0.25, "width": 8.0, "margin": 0.9, "map_cell": 0.25}},
   "train": {"epochs": 3},
-  "speed": {"scripted": {"minutes": 0.5}, "train_epochs": 2, "trials": 1, "ablation_trials": 0}
+  "speed": {"scripted": {"minutes": 0.5}, "train_epochs": 2, "trials": 1, "ablation_trials": 0},
+  "safe": {"samples": 32, "trials": 1, "train_epochs": 2, "goal_margin": 8.0,
+           "course": {"length": 36.0, "width": 16.0, "grid_cell": 0.1, "bumps": 4, "rough_patches": 1,
+                      "obstacles": [2, 2, 1]}}
 }"#;
 
 fn fresh_dir(name: &str) -> PathBuf {
@@ -298,6 +301,9 @@ fn two_shards_merged_equal_one_unsharded_run() {
         }
     }
     exec("speed", &out, &cfg, &[]);
+    for shard in ["1/2", "0/2"] {
+        exec("safe", &out, &cfg, &["--shard", shard]);
+    }
     experiments(&["report", "--out", out.to_str().unwrap()]).unwrap();
     assert_same_results(reference(), &out);
     assert!(out.join("timing_shard_0_of_2.json").exists() && out.join("timing_shard_1_of_2.json").exists());
@@ -526,4 +532,226 @@ fn deployment_holds_speed_over_the_fitted_bicycle() {
     let (v, _) = mean_speed(serde_json::json!({"controller": {"rate_limits": [10.2, 5.0]}}));
     println!("v_des rate 5 m/s²: {v:.2} m/s");
     assert!(v < THRESHOLD, "with the v_des rate bound at 5 m/s²: {v:.2} m/s");
+}
+
+mod safe {
+    use super::*;
+    use experiments::config::ExperimentConfig;
+    use experiments::safe::{ElevationPatches, terrain_config};
+    use mppi::{Dynamics, MemberChoice, PatchSource, PennDynamics, Situated, UncertaintyKind};
+    use penn::{Episode, Penn, TrainConfig, TransitionDataset};
+    use rand::{RngExt, SeedableRng};
+    use std::sync::Arc;
+    use vehicle_sim::{Action, Sim, SimConfig, VehicleModel, VehicleParams};
+
+    fn tiny_cfg() -> ExperimentConfig {
+        ExperimentConfig::resolve("quick", Some(&serde_json::from_str(TINY).unwrap())).unwrap()
+    }
+
+    /// The simulator's elevation sensor, the rollouts' patch source, and the patches the PENN
+    /// adapter hands the model at the first rollout step are the same numbers for one pose.
+    #[test]
+    fn the_patch_sensor_equals_the_rollout_patches() {
+        let cfg = tiny_cfg();
+        let world = experiments::safe::course(&cfg).unwrap();
+        let vehicle = Arc::new(VehicleModel::new(VehicleParams::defender110()).unwrap());
+        let mut sim = Sim::new(
+            vehicle,
+            world.clone(),
+            SimConfig::offroad(),
+            cfg.explore.noise,
+            1,
+            4.0,
+        );
+        for _ in 0..150 {
+            sim.step(Action::SteerSpeed {
+                steer: 2.0,
+                speed: 6.0,
+            });
+        }
+        let cells = cfg.safe.encoder.patch_cells;
+        let mut sensed = vec![0.0f32; cells * cells];
+        assert!(sim.elevation_patch(cells, cfg.safe.encoder.cell_size as f32, &mut sensed));
+        assert!(
+            sensed.iter().any(|v| v.abs() > 1e-4),
+            "the course is not flat here"
+        );
+        let s = sim.state();
+        let (_, _, yaw) = s.x.orientation.to_euler();
+        let pose = [s.x.position.x as f32, s.x.position.y as f32, yaw as f32];
+        let source = ElevationPatches::new(world.clone(), &cfg.safe.encoder).unwrap();
+        let mut filled = vec![0.0f32; cells * cells];
+        source.fill(pose[0], pose[1], pose[2], &mut filled);
+        assert_eq!(sensed, filled);
+        let model = Penn::new(terrain_config(&cfg), 3).unwrap();
+        let mut d = PennDynamics::with_patches(
+            &model,
+            8,
+            UncertaintyKind::Sampling,
+            MemberChoice::PerStep,
+            Arc::new(source),
+        )
+        .unwrap();
+        d.set_context(&vec![0.0; (cfg.penn.history - 1) * 5], [5.0, 0.0, 0.0], pose);
+        d.begin(8, 1);
+        let (mut states, mut u) = (vec![0.0; 8 * 6], vec![0.0; 8]);
+        d.step(0, &[0.0, 5.0].repeat(8), &mut states, &mut u);
+        for k in 0..8 {
+            assert_eq!(
+                &d.last_patches()[k * cells * cells..][..cells * cells],
+                &filled[..]
+            );
+        }
+        // A model with an encoder needs a source, one without refuses it.
+        assert!(PennDynamics::new(&model, 8, UncertaintyKind::None, MemberChoice::PerStep).is_err());
+    }
+
+    /// After training on noise patches only, the terrain-aware PENN's members disagree more over
+    /// the course's bumps than on flat ground: the mechanism Q3 rests on.
+    #[test]
+    fn training_on_noise_patches_leaves_the_model_uncertain_over_bumps() {
+        let cfg = ExperimentConfig::quick();
+        let pc = terrain_config(&cfg);
+        let patch = cfg.safe.encoder.patch_len();
+        // Bicycle-like transitions at 3–12 m/s with random steering.
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(4);
+        let mut episodes = Vec::new();
+        for _ in 0..12 {
+            let mut e = Episode::default();
+            let mut x = [rng.random_range(3.0..12.0f32), 0.0, 0.0];
+            for _ in 0..250 {
+                let u = [rng.random_range(-4.0..4.0f32), rng.random_range(3.0..12.0f32)];
+                e.states.extend_from_slice(&x);
+                e.actions.extend_from_slice(&u);
+                let dx = [
+                    0.5 * (u[1] - x[0]),
+                    0.05 * u[0] * x[0] - x[1],
+                    0.02 * u[0] * x[0] - 0.5 * x[2],
+                ];
+                for d in 0..3 {
+                    x[d] += 0.1 * dx[d] + 0.02 * rng.random_range(-1.0..1.0f32);
+                }
+            }
+            e.maps = Some(vec![0.0; 250 * patch]);
+            episodes.push(e);
+        }
+        let data = TransitionDataset::from_episodes(&pc, &episodes).unwrap();
+        let mut model = Penn::new(pc, 5).unwrap();
+        let train = TrainConfig {
+            epochs: 15,
+            map_noise_std: Some(cfg.safe.map_noise_std),
+            ..TrainConfig::default()
+        };
+        penn::train(&mut model, &data, &train, |_| {}).unwrap();
+        let world = experiments::safe::course(&cfg).unwrap();
+        let m = experiments::safe::mechanism(&cfg, &model, world).unwrap();
+        // The members' disagreement rises over the bumps (uncertainty sampling also carries
+        // the aleatoric variance, which is not tied to the patch: see the REPORT's mechanism).
+        assert!(m.bumps_epistemic > 2.0 * m.flat_epistemic, "{m:?}");
+    }
+
+    /// `safe` cells: shards merged and an interrupted run resumed equal one uninterrupted,
+    /// unsharded run.
+    #[test]
+    fn safe_shards_and_resume_equal_one_run() {
+        let reference = super::reference();
+        let d = fresh_dir("safe-shards");
+        let cfg = tiny_config(&d);
+        let out = d.join("results");
+        // The exploration from the reference, then the safe cells in two shards.
+        copy_dir(&reference.join("explore"), &out.join("explore"));
+        std::fs::copy(reference.join("config.json"), out.join("config.json")).unwrap();
+        exec("safe", &out, &cfg, &["--shard", "0/2"]);
+        exec("safe", &out, &cfg, &["--shard", "1/2"]);
+        experiments(&["report", "--out", out.to_str().unwrap()]).unwrap();
+        let files = |root: &Path| -> Vec<(String, Vec<u8>)> {
+            data_files(root)
+                .into_iter()
+                .filter(|(n, _)| n.starts_with("safe/"))
+                .collect()
+        };
+        let (a, b) = (files(reference), files(&out));
+        assert!(a.len() >= 6, "{:?}", a.iter().map(|f| &f.0).collect::<Vec<_>>());
+        assert_eq!(a, b, "sharded safe differs from the reference");
+        // Interrupted: one trial lost, resumed.
+        std::fs::remove_file(out.join("safe/Hybrid/trial_00.json")).unwrap();
+        exec("safe", &out, &cfg, &["--resume"]);
+        assert_eq!(files(reference), files(&out));
+        let report = std::fs::read_to_string(reference.join("REPORT.md")).unwrap();
+        assert!(
+            report.contains("## Q3: uncertainty-aware deployment off-road"),
+            "{report}"
+        );
+        assert!(reference.join("figures/safe.svg").exists());
+        assert!(reference.join("safe/table.csv").exists());
+    }
+
+    /// No Ours data, a cached model without the encoder or of another patch size, and a start
+    /// inside M: each a typed error naming the thing, before any trial.
+    #[test]
+    fn bad_q3_input_is_named_before_any_work() {
+        let d = fresh_dir("safe-bad");
+        let cfg = tiny_config(&d);
+        let (o, c) = (d.join("results"), cfg.to_str().unwrap().to_string());
+        let run = |out: &Path, extra: &[&str]| {
+            let mut args = vec![
+                "safe",
+                "--preset",
+                "quick",
+                "--config",
+                &c,
+                "--out",
+                out.to_str().unwrap(),
+                "--quiet",
+            ];
+            args.extend_from_slice(extra);
+            experiments(&args).map_err(|e| format!("{e:#}"))
+        };
+        // A folder without Ours data (only US explored).
+        let src = d.join("us-only");
+        exec("explore", &src, &cfg, &["--methods", "US", "--budget", "1"]);
+        let e = run(&o, &["--from", src.to_str().unwrap()]).unwrap_err();
+        assert!(e.contains("no exploration data of Ours"), "{e}");
+        assert!(!o.join("safe").exists());
+        // A cached model without an encoder.
+        copy_dir(&super::reference().join("explore"), &o.join("explore"));
+        std::fs::copy(super::reference().join("config.json"), o.join("config.json")).unwrap();
+        std::fs::create_dir_all(o.join("safe")).unwrap();
+        std::fs::copy(
+            o.join("explore/Ours/models/iter_0001.json"),
+            o.join("safe/model.json"),
+        )
+        .unwrap();
+        let e = run(&o, &[]).unwrap_err();
+        assert!(e.contains("no map encoder"), "{e}");
+        // A cached model of another patch size.
+        let mut other = tiny_cfg();
+        other.safe.encoder.patch_cells = 16;
+        Penn::new(terrain_config(&other), 1)
+            .unwrap()
+            .save(&o.join("safe/model.json"))
+            .unwrap();
+        let e = run(&o, &[]).unwrap_err();
+        assert!(e.contains("16²"), "{e}");
+        // A start inside M.
+        let mut v: serde_json::Value = serde_json::from_str(TINY).unwrap();
+        v["safe"]["course"]["margin"] = 3.5.into();
+        let bad = d.join("inside.json");
+        std::fs::write(&bad, v.to_string()).unwrap();
+        let e = experiments(&[
+            "safe",
+            "--preset",
+            "quick",
+            "--config",
+            bad.to_str().unwrap(),
+            "--out",
+            d.join("r2").to_str().unwrap(),
+            "--from",
+            super::reference().to_str().unwrap(),
+            "--quiet",
+        ])
+        .map_err(|e| format!("{e:#}"))
+        .unwrap_err();
+        assert!(e.contains("safe.course") && e.contains("start"), "{e}");
+    }
 }

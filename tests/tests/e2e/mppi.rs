@@ -431,6 +431,34 @@ impl Dynamics for Barrier {
     }
 }
 
+/// The same controller and seed as the Hybrid test, uncertainty-neutral: it drives straight
+/// through the uncertain patch, so what keeps the Hybrid run out is the uncertainty term.
+#[test]
+fn without_the_uncertainty_term_the_same_controller_drives_through_the_uncertain_patch() {
+    let mut car = bicycle([0.0, 0.0, 0.0, 6.0]);
+    let cost = TaskCost::new(TaskCostConfig::deployment(6.0, UncertaintyTerm::None), NoMap, 20);
+    let mut ctl = Mppi::new(
+        config(2000, 9),
+        Barrier { car: car.clone() },
+        cost,
+        mppi_sampler(20),
+    );
+    let mut x = car.initial;
+    let mut entered = false;
+    for _ in 0..80 {
+        ctl.dynamics.car.initial = x;
+        let (u, _) = ctl.command();
+        x = car.advance(x, u[0], u[1]);
+        car.initial = x;
+        ctl.advance();
+        entered |= barrier_uncertainty(x[0], x[1]) > 0.0;
+    }
+    assert!(
+        entered,
+        "never entered the patch: nothing for the Hybrid term to change"
+    );
+}
+
 #[test]
 fn hybrid_cost_never_crosses_the_threshold_when_a_safe_way_exists() {
     let mut car = bicycle([0.0, 0.0, 0.0, 6.0]);

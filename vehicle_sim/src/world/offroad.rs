@@ -41,8 +41,12 @@ pub struct OffroadConfig {
     pub scale: f64,
     /// Cell of the map M.
     pub map_cell: f64,
-    /// Inflation of obstacles and margin at the corridor edge in M (≈ half the vehicle width).
+    /// Margin at the corridor edge in M (≈ half the vehicle width).
     pub margin: f64,
+    /// Inflation of the obstacles in M (M is read at the centre of gravity): half the
+    /// Defender's width (0.9 m) plus room for its corners to swing past while it steers round
+    /// — 1.6 m; with 0.9 m the body's front corners clip trunks the centre of gravity clears.
+    pub obstacle_margin: f64,
     /// Seed.
     pub seed: u64,
 }
@@ -64,6 +68,7 @@ impl Default for OffroadConfig {
             scale: 1.0,
             map_cell: 0.25,
             margin: 0.9,
+            obstacle_margin: 1.6,
             seed: 0,
         }
     }
@@ -77,23 +82,30 @@ impl OffroadConfig {
             grid_cell: (self.grid_cell * factor).min(0.025),
             map_cell: self.map_cell * factor,
             margin: self.margin * factor,
+            obstacle_margin: self.obstacle_margin * factor,
             ..self.clone()
         }
     }
 
-    /// Generates the course; the vehicle starts at the left end heading +x.
-    pub fn build(&self) -> World {
+    /// The large bumps of the course (positions, radii, heights in metres at its scale), as
+    /// [`OffroadConfig::build`] places them.
+    pub fn bumps(&self) -> Vec<Bump> {
+        let mut rng = ChaCha8Rng::seed_from_u64(self.seed);
+        self.draw_relief(&mut rng).1
+    }
+
+    /// The course's first random draws: the undulation's waves, then the large bumps.
+    fn draw_relief(&self, rng: &mut ChaCha8Rng) -> (Vec<Wave>, Vec<Bump>) {
         let s = self.scale;
         let (len, wid) = (self.length * s, self.width * s);
-        let mut rng = ChaCha8Rng::seed_from_u64(self.seed);
         let r = |rng: &mut ChaCha8Rng, (a, b): (f64, f64)| rng.random_range(a..=b);
         // Smooth undulation: waves of 2–10 m wavelength.
         let waves: Vec<Wave> = (0..6)
             .map(|_| {
-                let lambda = r(&mut rng, (2.0, 10.0)) * s;
+                let lambda = r(rng, (2.0, 10.0)) * s;
                 let dir = rng.random_range(0.0..std::f64::consts::TAU);
                 Wave {
-                    amplitude: r(&mut rng, self.undulation) * s / 3.0,
+                    amplitude: r(rng, self.undulation) * s / 3.0,
                     kx: std::f64::consts::TAU / lambda * dir.cos(),
                     ky: std::f64::consts::TAU / lambda * dir.sin(),
                     phase: rng.random_range(0.0..std::f64::consts::TAU),
@@ -105,11 +117,21 @@ impl OffroadConfig {
             .map(|_| Bump {
                 x: rng.random_range(0.12 * len..0.97 * len),
                 y: rng.random_range(-0.45 * wid..0.45 * wid),
-                radius: r(&mut rng, self.bump_radius) * s,
-                height: r(&mut rng, self.bump_height) * s,
+                radius: r(rng, self.bump_radius) * s,
+                height: r(rng, self.bump_height) * s,
                 stretch: rng.random_range(0.7..1.6),
             })
             .collect();
+        (waves, bumps)
+    }
+
+    /// Generates the course; the vehicle starts at the left end heading +x.
+    pub fn build(&self) -> World {
+        let s = self.scale;
+        let (len, wid) = (self.length * s, self.width * s);
+        let mut rng = ChaCha8Rng::seed_from_u64(self.seed);
+        let r = |rng: &mut ChaCha8Rng, (a, b): (f64, f64)| rng.random_range(a..=b);
+        let (waves, bumps) = self.draw_relief(&mut rng);
         // Rough patches: small waves (0.1–0.3 m) inside rectangles, tapered to 0 at their edges.
         let patches: Vec<(f64, f64, f64, f64, f64, Vec<Wave>)> = (0..self.rough_patches)
             .map(|_| {
@@ -201,7 +223,7 @@ impl OffroadConfig {
             }
         }
         for c in &obstacles.cylinders {
-            map.stamp_disc(c.x, c.y, c.radius + self.margin, 1.0);
+            map.stamp_disc(c.x, c.y, c.radius + self.obstacle_margin, 1.0);
         }
         let mut world = World {
             name: "offroad_course".into(),

@@ -1,0 +1,1319 @@
+//! Q3, uncertainty-aware deployment off-road (Experiments C, eq. 14–16, Fig. safe, Table safe).
+//!
+//! The exploration data were collected on a flat field, so a terrain-aware PENN trained on them
+//! has never seen a bump. It is the paper's MLP with the elevation-patch encoder (conv 1→8,
+//! 8→4, kernel 3, stride 2, ReLU) concatenated to the history features, trained on the
+//! transitions Ours collected with every patch replaced by N(0, σ²) noise, σ = 0.2 m (the
+//! paper's N(0, 0.2) read as a standard deviation: heights are lengths, and 0.2 m is the scale
+//! of the course's rough terrain, so the noise spans the relief the encoder must learn to
+//! ignore; a variance of 0.2 would be σ = 0.45 m, more than most bumps). On the off-road course
+//! the real patches lie outside that distribution, the members disagree there, and the
+//! uncertainty terms steer around the bumps. Nothing in the cost marks a bump: M holds only the
+//! corridor's edges and the obstacles.
+//!
+//! Each method drives SMPPI (T = 35, the deployment controller of Q2 built by
+//! [`smooth_controller_for`]) from the course's start to its end at 30 km/h with
+//! Track + Speed + Stable and its uncertainty term:
+//! UN none, NP w₁·𝔘 (eq. 14), Hybrid and Conservative w₁·𝔘 + w₂·I(𝔘 > ξ) (eq. 15).
+//! 𝔘 is uncertainty sampling, eq. (5): per sample and rollout step, one draw x̃_b ~ N(μ_b, σ_b²)
+//! of ẋ from each of the B members' Gaussians (in the standardized output space of the model,
+//! ẋ divided by its training standard deviation per component), the unbiased variance of the B
+//! draws per component, summed over (v̇_x, v̇_y, ṙ) — [`penn::uncertainty::uncertainty_sampling`].
+//!
+//! Every trial records, at the simulator's 100 Hz, the true vertical velocity (world frame) and
+//! acceleration, roll and pitch rates (body frame) and their accelerations (finite differences
+//! over 10 ms), and at 10 Hz the path, the speed, the rotational impact p² + q² (the maximum over
+//! the control period) and 𝔘 of the executed action at the vehicle's real patch.
+
+use crate::config::ExperimentConfig;
+use crate::driver::{DeployTask, Ending, Run, drive_watched, seed_for, smooth_controller_for};
+use crate::report::Claim;
+use crate::store::{Store, read_json, write_bytes, write_json};
+use anyhow::{Context, Result, bail};
+use indicatif::ProgressBar;
+use mppi::strategy::{Deployment, Exploration};
+use mppi::{PatchSource, PennDynamics, Situated, TaskCostConfig, UncertaintyKind, UncertaintyTerm};
+use penn::{
+    Episode, InferenceEngine, MapEncoderConfig, Penn, PennConfig, TrainConfig, TransitionDataset, Uncertainty,
+};
+use serde::{Deserialize, Serialize};
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use vehicle_sim::terrain::Bump;
+use vehicle_sim::world::{ElevationMap, OffroadConfig};
+use vehicle_sim::{Sim, SimConfig, VehicleModel, VehicleParams, World};
+
+/// One method of Q3: its name and its uncertainty term (the numbers of eq. 14–15).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SafeMethod {
+    /// UN, NP, Hybrid or Conservative.
+    pub method: Deployment,
+    /// The cost's uncertainty term.
+    pub term: UncertaintyTerm,
+}
+
+/// Settings of Q3.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SafeConfig {
+    /// The off-road course.
+    pub course: OffroadConfig,
+    /// v_target [m/s]. Paper: 30 km/h.
+    pub target_speed: f32,
+    /// Sampled sequences K. Paper: 5000.
+    pub samples: usize,
+    /// Trials per method (each with its own seeds).
+    pub trials: usize,
+    /// The map encoder of the terrain-aware PENN.
+    pub encoder: MapEncoderConfig,
+    /// σ [m] of the N(0, σ²) noise that replaces every patch in training (see the module docs).
+    pub map_noise_std: f32,
+    /// Training epochs of the terrain-aware PENN (the best test-NLL epoch is kept).
+    pub train_epochs: usize,
+    /// A trial ends after this multiple of course length / target speed.
+    pub time_limit_factor: f64,
+    /// The goal line lies this far before the course's end [m, full scale]: reaching it
+    /// completes the trial.
+    pub goal_margin: f64,
+    /// Penalty while heading backwards along the course (see `TaskCostConfig`).
+    pub wrong_way_penalty: f32,
+    /// The methods and their terms.
+    pub methods: Vec<SafeMethod>,
+    /// Bumps at least this high [m, full scale] are "large" in the claims.
+    pub large_bump: f64,
+    /// What 𝔘 is in the rollouts of the methods with an uncertainty term: `Sampling` (the
+    /// paper's eq. 5), or `Jrd` / `MixtureVariance` to try other measures.
+    pub uncertainty: UncertaintyKind,
+}
+
+impl SafeConfig {
+    /// The paper's numbers: 30 km/h, K = 5000, 10 trials per method, the four methods of eq.
+    /// (14)–(15) with the paper's weights.
+    pub fn paper() -> Self {
+        SafeConfig {
+            course: OffroadConfig::default(),
+            target_speed: 30.0 / 3.6,
+            samples: 5000,
+            trials: 10,
+            encoder: MapEncoderConfig::default(),
+            map_noise_std: 0.2,
+            train_epochs: 50,
+            time_limit_factor: 2.5,
+            goal_margin: 10.0,
+            wrong_way_penalty: 10_000.0,
+            methods: Deployment::ALL
+                .iter()
+                .map(|&method| SafeMethod {
+                    method,
+                    term: method.preset().0,
+                })
+                .collect(),
+            large_bump: 0.6,
+            uncertainty: UncertaintyKind::Sampling,
+        }
+    }
+
+    /// Checks every value, naming the first bad one.
+    ///
+    /// # Errors
+    /// The field and what is wrong.
+    pub fn validate(&self) -> std::result::Result<(), (String, String)> {
+        let bad = |f: &str, p: &str| Err((format!("safe.{f}"), p.to_string()));
+        let pos = |x: f64| x.is_finite() && x > 0.0;
+        if self.samples == 0 || self.trials == 0 || self.train_epochs == 0 {
+            return bad("samples", "samples, trials and train_epochs must be positive");
+        }
+        if !pos(self.target_speed as f64) {
+            return bad("target_speed", "must be positive");
+        }
+        if !(pos(self.map_noise_std as f64)) {
+            return bad("map_noise_std", "must be positive");
+        }
+        if !(self.time_limit_factor.is_finite() && self.time_limit_factor >= 1.0) {
+            return bad("time_limit_factor", "must be at least 1");
+        }
+        if !(self.goal_margin.is_finite()
+            && self.goal_margin >= 0.0
+            && self.goal_margin < 0.8 * self.course.length)
+        {
+            return bad("goal_margin", "must be ≥ 0 and well inside the course");
+        }
+        if !(self.wrong_way_penalty.is_finite() && self.wrong_way_penalty >= 0.0) {
+            return bad("wrong_way_penalty", "must be ≥ 0");
+        }
+        if self.methods.is_empty() {
+            return bad("methods", "needs at least one method");
+        }
+        for (i, m) in self.methods.iter().enumerate() {
+            if self.methods[..i].iter().any(|o| o.method == m.method) {
+                return bad("methods", &format!("{} is listed twice", m.method.name()));
+            }
+            let ok = match m.term {
+                UncertaintyTerm::None => true,
+                UncertaintyTerm::Naive { weight } => weight.is_finite() && weight >= 0.0,
+                UncertaintyTerm::Hybrid {
+                    weight,
+                    hard_weight,
+                    threshold,
+                } => [weight, hard_weight, threshold]
+                    .iter()
+                    .all(|v| v.is_finite() && *v >= 0.0),
+                UncertaintyTerm::InfoGain { .. } => false,
+            };
+            if !ok {
+                return bad(
+                    "methods",
+                    &format!(
+                        "{}: the term must be None, Naive or Hybrid with finite weights ≥ 0",
+                        m.method.name()
+                    ),
+                );
+            }
+        }
+        let c = &self.course;
+        let sizes = [c.length, c.width, c.grid_cell, c.scale, c.map_cell, c.mu];
+        let margins = [c.margin, c.obstacle_margin];
+        if !sizes.iter().all(|&v| pos(v)) || !margins.iter().all(|m| m.is_finite() && *m >= 0.0) {
+            return bad(
+                "course",
+                "lengths, cells, scale and friction must be positive, margin ≥ 0",
+            );
+        }
+        if c.length < 20.0 || c.width < 4.0 * c.margin + 2.0 {
+            return bad(
+                "course",
+                "needs a length of at least 20 m and room inside the margins",
+            );
+        }
+        if !(pos(self.large_bump)) {
+            return bad("large_bump", "must be positive");
+        }
+        Ok(())
+    }
+}
+
+/// One trial's recorded path, at the control rate.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct PathPoint {
+    /// Time [s].
+    pub t: f64,
+    /// Position [m].
+    pub x: f32,
+    /// Position [m].
+    pub y: f32,
+    /// True speed [m/s].
+    pub speed: f32,
+    /// Largest p² + q² over the control period [rad²/s²].
+    pub impact: f32,
+    /// 𝔘 of the executed action at the vehicle's real patch (uncertainty sampling).
+    pub uncertainty: f32,
+}
+
+/// Mean of |·| and max of |·| of one motion.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Motion {
+    /// Σ|v| over the samples.
+    pub sum: f64,
+    /// max |v|.
+    pub max: f64,
+    /// Samples.
+    pub count: u64,
+}
+
+impl Motion {
+    fn add(&mut self, v: f64) {
+        self.sum += v.abs();
+        self.max = self.max.max(v.abs());
+        self.count += 1;
+    }
+
+    /// Mean |v| (0 without samples).
+    pub fn mean(&self) -> f64 {
+        if self.count == 0 {
+            0.0
+        } else {
+            self.sum / self.count as f64
+        }
+    }
+
+    fn merge(&mut self, o: &Motion) {
+        self.sum += o.sum;
+        self.max = self.max.max(o.max);
+        self.count += o.count;
+    }
+}
+
+/// Names of the six motions of Table safe, in its order.
+pub const MOTIONS: [&str; 6] = [
+    "vertical velocity [m/s]",
+    "vertical acceleration [m/s²]",
+    "roll rate [rad/s]",
+    "pitch rate [rad/s]",
+    "roll acceleration [rad/s²]",
+    "pitch acceleration [rad/s²]",
+];
+
+/// The paper's Table safe: (mean, max) of the six motions for UN, NP, Hybrid, Conservative.
+pub const PAPER_TABLE: [(&str, [(f64, f64); 6]); 4] = [
+    (
+        "UN",
+        [
+            (2.07, 28.23),
+            (0.13, 1.09),
+            (0.28, 2.46),
+            (0.43, 1.10),
+            (2.22, 30.67),
+            (1.64, 12.78),
+        ],
+    ),
+    (
+        "NP",
+        [
+            (1.97, 23.30),
+            (0.05, 0.38),
+            (0.33, 2.06),
+            (0.44, 2.22),
+            (2.73, 33.97),
+            (1.80, 8.02),
+        ],
+    ),
+    (
+        "Hybrid",
+        [
+            (1.42, 9.37),
+            (0.04, 0.20),
+            (0.21, 1.56),
+            (0.39, 1.15),
+            (1.85, 18.37),
+            (1.28, 5.91),
+        ],
+    ),
+    (
+        "Conservative",
+        [
+            (1.40, 10.60),
+            (0.04, 0.22),
+            (0.14, 1.60),
+            (0.42, 1.11),
+            (1.16, 22.23),
+            (1.46, 6.93),
+        ],
+    ),
+];
+
+/// One trial of one method.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct SafeTrial {
+    /// The method.
+    pub method: Deployment,
+    /// Trial index (0-based).
+    pub trial: usize,
+    /// The goal line was reached.
+    pub completed: bool,
+    /// How it ended.
+    pub ending: Ending,
+    /// Duration [s].
+    pub time: f64,
+    /// Mean true speed [m/s].
+    pub mean_speed: f64,
+    /// Distance driven [m].
+    pub distance: f64,
+    /// Progress along the course (x of the end over x of the goal line), in [0, 1].
+    pub progress: f64,
+    /// The six motions of Table safe, in [`MOTIONS`] order.
+    pub motions: [Motion; 6],
+    /// Indices into the course's bumps whose upper half (within half its radius of the top)
+    /// the centre of gravity crossed.
+    pub bumps_crossed: Vec<usize>,
+    /// The path at 10 Hz.
+    pub path: Vec<PathPoint>,
+}
+
+impl SafeTrial {
+    /// Rolled over.
+    pub fn rollover(&self) -> bool {
+        matches!(&self.ending, Ending::Event(e) if e.starts_with("Rollover"))
+    }
+
+    /// Hit an obstacle.
+    pub fn collision(&self) -> bool {
+        matches!(&self.ending, Ending::Event(e) if e.starts_with("Collision"))
+    }
+
+    fn problem(&self) -> Option<&'static str> {
+        let fine = |x: f64| x.is_finite() && x >= 0.0;
+        if !(0.0..=1.0).contains(&self.progress) {
+            return Some("progress must lie in [0, 1]");
+        }
+        if !(fine(self.time) && fine(self.mean_speed) && fine(self.distance)) {
+            return Some("time, speed and distance must be finite and ≥ 0");
+        }
+        if self.motions.iter().any(|m| !(fine(m.sum) && fine(m.max))) {
+            return Some("motion statistics must be finite and ≥ 0");
+        }
+        if self.completed != (self.ending == Ending::Goal) {
+            return Some("a trial is completed exactly when it ended at the goal");
+        }
+        None
+    }
+}
+
+/// The heading-aligned patches of a world's elevation map: the rollouts' patch source, the
+/// same function as the simulator's elevation sensor ([`Sim::elevation_patch`]).
+pub struct ElevationPatches {
+    world: Arc<World>,
+    cells: usize,
+    spacing: f32,
+}
+
+impl ElevationPatches {
+    /// Patches of `encoder`'s size from `world`'s elevation map.
+    ///
+    /// # Errors
+    /// The world has no elevation map.
+    pub fn new(world: Arc<World>, encoder: &MapEncoderConfig) -> Result<Self> {
+        anyhow::ensure!(
+            world.elevation.is_some(),
+            "world `{}` has no elevation map: the terrain-aware PENN needs one",
+            world.name
+        );
+        Ok(ElevationPatches {
+            world,
+            cells: encoder.patch_cells,
+            spacing: encoder.cell_size as f32,
+        })
+    }
+
+    fn map(&self) -> &ElevationMap {
+        self.world.elevation.as_ref().expect("checked in new")
+    }
+}
+
+impl PatchSource for ElevationPatches {
+    fn fill(&self, x: f32, y: f32, yaw: f32, out: &mut [f32]) {
+        self.map().patch(x, y, yaw, self.cells, self.spacing, out);
+    }
+}
+
+/// The terrain-aware PENN's configuration: the run's PENN with the map encoder.
+pub fn terrain_config(cfg: &ExperimentConfig) -> PennConfig {
+    PennConfig {
+        map_encoder: Some(cfg.safe.encoder.clone()),
+        ..cfg.penn.clone()
+    }
+}
+
+fn dir(store: &Store) -> PathBuf {
+    store.root.join("safe")
+}
+
+/// The trial file of (method, trial).
+pub fn trial_path(store: &Store, m: Deployment, trial: usize) -> PathBuf {
+    dir(store).join(m.name()).join(format!("trial_{trial:02}.json"))
+}
+
+/// The cells of Q3 in order: (method index, trial).
+pub fn cells(cfg: &ExperimentConfig) -> Vec<(usize, usize)> {
+    (0..cfg.safe.methods.len())
+        .flat_map(|m| (0..cfg.safe.trials).map(move |t| (m, t)))
+        .collect()
+}
+
+/// Ours' exploration episodes from `source` (a results folder; its own `config.json` says how
+/// many iterations it ran), as training episodes of the terrain-aware model: the field is flat,
+/// so each step's patch is zeros (training replaces it by noise anyway).
+///
+/// # Errors
+/// No configuration or no Ours data in `source`, or a PENN layout other than this run's.
+pub fn source_episodes(cfg: &ExperimentConfig, source: &Path) -> Result<Vec<Episode>> {
+    let src = Store::new(source);
+    let src_cfg: ExperimentConfig = read_json(&src.config())?
+        .with_context(|| format!("{} has no config.json: not a results folder", source.display()))?;
+    if (
+        src_cfg.penn.history,
+        src_cfg.penn.dt,
+        src_cfg.penn.state_dim,
+        src_cfg.penn.action_dim,
+    ) != (
+        cfg.penn.history,
+        cfg.penn.dt,
+        cfg.penn.state_dim,
+        cfg.penn.action_dim,
+    ) {
+        bail!(
+            "{} was explored with another history window or control period (H = {}, Δt = {} vs H = {}, Δt = {})",
+            source.display(),
+            src_cfg.penn.history,
+            src_cfg.penn.dt,
+            cfg.penn.history,
+            cfg.penn.dt
+        );
+    }
+    let progress = crate::explore::read_progress(&src_cfg, &src, Exploration::Ours)?
+        .filter(|p| p.finished > 0)
+        .with_context(|| {
+            format!(
+                "{} holds no exploration data of Ours (run `explore --methods Ours` there, or pass --from with a folder that has it)",
+                source.display()
+            )
+        })?;
+    let patch = cfg.safe.encoder.patch_len();
+    let mut episodes = Vec::with_capacity(progress.finished);
+    for i in 1..=progress.finished {
+        let run: Run = read_json(&src.run(Exploration::Ours, i))?.with_context(|| {
+            format!(
+                "{}: Ours iteration {i} is listed but its episode is missing",
+                source.display()
+            )
+        })?;
+        let mut e = run.episode();
+        let steps = e.len(cfg.penn.state_dim);
+        e.maps = Some(vec![0.0; steps * patch]);
+        episodes.push(e);
+    }
+    Ok(episodes)
+}
+
+/// The terrain-aware PENN, trained on Ours' episodes of `source` with noise patches (cached in
+/// `safe/model.json`; a cached model must carry this run's encoder). `Ok(Err(why))` when the
+/// data cannot train a model (too few transitions for the split).
+///
+/// # Errors
+/// As [`source_episodes`]; a cached model without the encoder or of another patch size;
+/// diverged training.
+pub fn terrain_model(cfg: &ExperimentConfig, store: &Store, source: &Path) -> Result<Result<Penn, String>> {
+    let path = dir(store).join("model.json");
+    let want = terrain_config(cfg);
+    if path.exists() {
+        let model = Penn::load(&path)?;
+        match &model.config().map_encoder {
+            None => bail!(
+                "{} has no map encoder: Q3 needs the terrain-aware PENN (delete the file to retrain)",
+                path.display()
+            ),
+            Some(e) if *e != cfg.safe.encoder => bail!(
+                "{}: its encoder reads {}² patches of {} m, the configuration {}² of {} m (delete the file to retrain)",
+                path.display(),
+                e.patch_cells,
+                e.cell_size,
+                cfg.safe.encoder.patch_cells,
+                cfg.safe.encoder.cell_size
+            ),
+            Some(_) if *model.config() != want => bail!(
+                "{} was trained with another PENN configuration (delete the file to retrain)",
+                path.display()
+            ),
+            Some(_) => return Ok(Ok(model)),
+        }
+    }
+    let episodes = source_episodes(cfg, source)?;
+    let data = TransitionDataset::from_episodes(&want, &episodes)?;
+    let seed = seed_for(cfg.seed, "safe-model", 0, 0);
+    let mut model = Penn::new(want, seed)?;
+    let train = TrainConfig {
+        epochs: cfg.safe.train_epochs,
+        map_noise_std: Some(cfg.safe.map_noise_std),
+        seed,
+        ..cfg.train.clone()
+    };
+    match penn::train(&mut model, &data, &train, |_| {}) {
+        Ok(_) => {}
+        Err(e @ penn::PennError::NotEnoughData(_)) => {
+            return Ok(Err(format!(
+                "the terrain-aware PENN cannot be trained on {} transitions: {e}",
+                data.len()
+            )));
+        }
+        Err(e) => {
+            return Err(anyhow::Error::from(e))
+                .with_context(|| format!("training the terrain-aware PENN on {} transitions", data.len()));
+        }
+    }
+    std::fs::create_dir_all(dir(store)).with_context(|| format!("creating {}", dir(store).display()))?;
+    model.save(&path)?;
+    Ok(Ok(model))
+}
+
+/// The course world of `cfg`, checked: the start must be free (M = 0, no obstacle within the
+/// vehicle's reach).
+///
+/// # Errors
+/// The start lies in M or inside an obstacle.
+pub fn course(cfg: &ExperimentConfig) -> Result<Arc<World>> {
+    let world = cfg.safe.course.build();
+    let (sx, sy) = (world.spawn.x, world.spawn.y);
+    if world.map.value(sx, sy) != 0.0 {
+        bail!(
+            "safe.course: the start ({sx:.1}, {sy:.1}) lies where M forbids driving (an obstacle or the margin); change the course's seed, margin or obstacles"
+        );
+    }
+    let reach = 2.5 * cfg.safe.course.scale;
+    if let Some(c) = world
+        .obstacles
+        .cylinders
+        .iter()
+        .find(|c| (c.x - sx).hypot(c.y - sy) < c.radius + reach)
+    {
+        bail!(
+            "safe.course: a {:?} at ({:.1}, {:.1}) stands on the start ({sx:.1}, {sy:.1}); change the course's seed or obstacles",
+            c.kind,
+            c.x,
+            c.y
+        );
+    }
+    Ok(Arc::new(world))
+}
+
+/// x of the goal line [m].
+fn goal_x(cfg: &ExperimentConfig) -> f64 {
+    let c = &cfg.safe.course;
+    (c.length - cfg.safe.goal_margin) * c.scale
+}
+
+/// The deployment task of a method: Track + Speed + Stable at 30 km/h and its term.
+pub fn task(cfg: &ExperimentConfig, m: &SafeMethod) -> DeployTask {
+    DeployTask {
+        samples: cfg.safe.samples,
+        cost: TaskCostConfig {
+            speed_weight: cfg.deploy.speed_weight,
+            wrong_way_penalty: cfg.safe.wrong_way_penalty,
+            ..TaskCostConfig::deployment(cfg.safe.target_speed, m.term)
+        },
+    }
+}
+
+/// The rollout dynamics of a method: the terrain-aware PENN over the course's patches,
+/// computing uncertainty sampling when the method's term reads it.
+///
+/// # Errors
+/// The model has no encoder, or the world no elevation map.
+pub fn dynamics(
+    cfg: &ExperimentConfig,
+    model: &Penn,
+    world: Arc<World>,
+    m: &SafeMethod,
+) -> Result<PennDynamics> {
+    let kind = match m.term {
+        UncertaintyTerm::None => UncertaintyKind::None,
+        _ => cfg.safe.uncertainty,
+    };
+    let patches = Arc::new(ElevationPatches::new(world, &cfg.safe.encoder)?);
+    Ok(PennDynamics::with_patches(
+        model,
+        cfg.safe.samples,
+        kind,
+        cfg.controller.smppi_members,
+        patches,
+    )?)
+}
+
+/// Drives one trial of `m` from the course's start toward its end.
+///
+/// # Errors
+/// An invalid vehicle preset, a model without an encoder.
+pub fn run_trial(
+    cfg: &ExperimentConfig,
+    model: &Penn,
+    world: Arc<World>,
+    m: &SafeMethod,
+    trial: usize,
+) -> Result<SafeTrial> {
+    let mi = cfg.safe.methods.iter().position(|x| x == m).unwrap_or(0) as u64;
+    let seed = seed_for(cfg.seed, "safe", mi, trial as u64);
+    let vehicle = Arc::new(VehicleModel::new(VehicleParams::preset(&cfg.vehicle)?)?);
+    let dyn_ = dynamics(cfg, model, world.clone(), m)?;
+    let mut controller = smooth_controller_for(
+        cfg,
+        &task(cfg, m),
+        dyn_,
+        world.clone(),
+        seed_for(seed, "mppi", 0, 0),
+    );
+    let mut sim = Sim::new(
+        vehicle,
+        world.clone(),
+        SimConfig::offroad(),
+        cfg.explore.noise,
+        seed_for(seed, "sim", 0, 0),
+        0.0,
+    );
+    // 𝔘 of the executed action at the real patch, for the path figure.
+    let engine = InferenceEngine::new(model);
+    let mut ws = engine.workspace(1);
+    let patches = ElevationPatches::new(world.clone(), &cfg.safe.encoder)?;
+    let mut patch = vec![0.0f32; engine.patch_len()];
+    let mut window = vec![0.0f32; engine.input_dim()];
+    let mut on_path: Vec<f32> = Vec::new();
+    // The 100 Hz motions and the per-period impact.
+    let mut motions = [Motion::default(); 6];
+    let mut previous: Option<(f64, f64, f64)> = None;
+    let mut impact = 0.0f32;
+    let mut impacts: Vec<f32> = Vec::new();
+    let goal = goal_x(cfg);
+    let seconds = cfg.safe.time_limit_factor * goal / cfg.safe.target_speed as f64;
+    let period_steps = (cfg.controller.table.dt as f64 / 0.01).round() as usize;
+    let mut sub = 0usize;
+    let run = drive_watched(
+        cfg,
+        &mut sim,
+        seconds,
+        None,
+        |past, current, yaw| {
+            controller
+                .dynamics()
+                .set_context(past, current.x, [current.p[0], current.p[1], yaw]);
+            let (u, info) = controller.command();
+            let f = window.len();
+            window[..past.len()].copy_from_slice(past);
+            window[f - 5..f - 2].copy_from_slice(&current.x);
+            window[f - 2..].copy_from_slice(&u);
+            patches.fill(current.p[0], current.p[1], yaw, &mut patch);
+            let mode = Uncertainty::Sampling {
+                seed: seed_for(seed, "path-u", on_path.len() as u64, 0),
+            };
+            on_path.push(engine.predict(&window, Some(&patch), mode, &mut ws).uncertainty[0]);
+            (u, info)
+        },
+        |sim| {
+            let s = &sim.state().x;
+            let vz = s.orientation.to_matrix().mul_vec(s.velocity).z;
+            let (p, q) = (s.angular_velocity.x, s.angular_velocity.y);
+            motions[0].add(vz);
+            motions[2].add(p);
+            motions[3].add(q);
+            if let Some((vz0, p0, q0)) = previous {
+                motions[1].add((vz - vz0) / 0.01);
+                motions[4].add((p - p0) / 0.01);
+                motions[5].add((q - q0) / 0.01);
+            }
+            previous = Some((vz, p, q));
+            impact = impact.max((p * p + q * q) as f32);
+            sub += 1;
+            if sub.is_multiple_of(period_steps) {
+                impacts.push(impact);
+                impact = 0.0;
+            }
+            s.position.x >= goal
+        },
+    );
+    if !sub.is_multiple_of(period_steps) {
+        impacts.push(impact);
+    }
+    let path: Vec<PathPoint> = run
+        .samples
+        .iter()
+        .enumerate()
+        .map(|(k, s)| PathPoint {
+            t: s.t,
+            x: s.p[0],
+            y: s.p[1],
+            speed: (s.truth[0]).hypot(s.truth[1]),
+            impact: impacts.get(k).copied().unwrap_or(0.0),
+            uncertainty: on_path.get(k).copied().unwrap_or(0.0),
+        })
+        .collect();
+    let distance: f64 = path
+        .windows(2)
+        .map(|w| ((w[1].x - w[0].x) as f64).hypot((w[1].y - w[0].y) as f64))
+        .sum();
+    let end_x = run.last.p[0] as f64;
+    let bumps = cfg.safe.course.bumps();
+    let bumps_crossed = crossed(&bumps, &path);
+    let n = path.len().max(1) as f64;
+    Ok(SafeTrial {
+        method: m.method,
+        trial,
+        completed: run.ending == Ending::Goal,
+        ending: run.ending.clone(),
+        time: run.last.t,
+        mean_speed: path.iter().map(|p| p.speed as f64).sum::<f64>() / n,
+        distance,
+        progress: (end_x / goal).clamp(0.0, 1.0),
+        motions,
+        bumps_crossed,
+        path,
+    })
+}
+
+/// Bumps whose upper half the path crossed: within half the radius of the top (in the bump's
+/// own elliptic distance).
+fn crossed(bumps: &[Bump], path: &[PathPoint]) -> Vec<usize> {
+    bumps
+        .iter()
+        .enumerate()
+        .filter(|(_, b)| {
+            path.iter().any(|p| {
+                let dx = (p.x as f64 - b.x) / (b.radius * b.stretch);
+                let dy = (p.y as f64 - b.y) / b.radius;
+                dx * dx + dy * dy < 0.25
+            })
+        })
+        .map(|(i, _)| i)
+        .collect()
+}
+
+/// The mechanism of Q3, measured on the trained model: 𝔘 (the mean of 64 uncertainty-sampling
+/// draws) and its epistemic part (the variance of the members' means, standardized, summed
+/// over components) for a vehicle driving straight at the target speed over flat ground, over a
+/// patch of training noise, and over the course's bumps (at the top and half a radius before
+/// it, heading +x).
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Mechanism {
+    /// 𝔘 on flat ground.
+    pub flat: f64,
+    /// 𝔘 on a N(0, σ²) training-noise patch.
+    pub noise: f64,
+    /// Mean 𝔘 over the bump patches.
+    pub bumps: f64,
+    /// Mean 𝔘 over the patches of the large bumps.
+    pub large_bumps: f64,
+    /// Largest 𝔘 over the bump patches.
+    pub bumps_max: f64,
+    /// Epistemic part on flat ground.
+    pub flat_epistemic: f64,
+    /// Mean epistemic part over the bump patches.
+    pub bumps_epistemic: f64,
+}
+
+/// Measures [`Mechanism`] for `model` on `world` (the course).
+///
+/// # Errors
+/// The model has no encoder or the world no elevation map.
+pub fn mechanism(cfg: &ExperimentConfig, model: &Penn, world: Arc<World>) -> Result<Mechanism> {
+    use rand::SeedableRng;
+    use rand_distr::Distribution;
+    let engine = InferenceEngine::new(model);
+    anyhow::ensure!(engine.patch_len() > 0, "the model has no map encoder");
+    let patches = ElevationPatches::new(world, &cfg.safe.encoder)?;
+    let mut ws = engine.workspace(1);
+    let (f, n, b) = (engine.input_dim(), engine.state_dim(), engine.members());
+    let v = cfg.safe.target_speed;
+    let mut window = vec![0.0f32; f];
+    for pair in window.chunks_exact_mut(cfg.penn.pair_dim()) {
+        pair.copy_from_slice(&[v, 0.0, 0.0, 0.0, v]);
+    }
+    let std = model.normalizer().target_std.clone();
+    let mut eval = |patch: &[f32]| -> (f64, f64) {
+        let draws = 64;
+        let mut u = 0.0;
+        for seed in 0..draws {
+            u += engine
+                .predict(&window, Some(patch), Uncertainty::Sampling { seed }, &mut ws)
+                .uncertainty[0] as f64;
+        }
+        let p = engine.predict(&window, Some(patch), Uncertainty::None, &mut ws);
+        let mut epi = 0.0;
+        for d in 0..n {
+            let x: Vec<f64> = (0..b).map(|m| p.member_mean(0, m)[d] as f64 / std[d]).collect();
+            let mean = x.iter().sum::<f64>() / b as f64;
+            epi += x.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (b as f64 - 1.0).max(1.0);
+        }
+        (u / draws as f64, epi)
+    };
+    let flat = vec![0.0f32; engine.patch_len()];
+    let (u_flat, e_flat) = eval(&flat);
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed_for(cfg.seed, "safe-noise", 0, 0));
+    let normal = rand_distr::Normal::new(0.0f32, cfg.safe.map_noise_std).expect("validated");
+    let noise: Vec<f32> = (0..engine.patch_len()).map(|_| normal.sample(&mut rng)).collect();
+    let (u_noise, _) = eval(&noise);
+    let large = cfg.safe.large_bump * cfg.safe.course.scale;
+    let mut patch = vec![0.0f32; engine.patch_len()];
+    let (mut all, mut big, mut epi) = (Vec::new(), Vec::new(), Vec::new());
+    for bump in cfg.safe.course.bumps() {
+        for offset in [-0.5, 0.0] {
+            let x = bump.x + offset * bump.radius * bump.stretch;
+            patches.fill(x as f32, bump.y as f32, 0.0, &mut patch);
+            let (u, e) = eval(&patch);
+            all.push(u);
+            epi.push(e);
+            if bump.height >= large {
+                big.push(u);
+            }
+        }
+    }
+    let mean = |v: &[f64]| {
+        if v.is_empty() {
+            0.0
+        } else {
+            v.iter().sum::<f64>() / v.len() as f64
+        }
+    };
+    Ok(Mechanism {
+        flat: u_flat,
+        noise: u_noise,
+        bumps: mean(&all),
+        large_bumps: mean(&big),
+        bumps_max: all.iter().copied().fold(0.0, f64::max),
+        flat_epistemic: e_flat,
+        bumps_epistemic: mean(&epi),
+    })
+}
+
+/// Reads a trial file, checked; `None` if absent.
+///
+/// # Errors
+/// An unreadable file or impossible values, naming the file.
+pub fn read_trial(path: &Path) -> Result<Option<SafeTrial>> {
+    let Some(t) = read_json::<SafeTrial>(path)? else {
+        return Ok(None);
+    };
+    if let Some(p) = t.problem() {
+        bail!("{} holds an impossible trial: {p}", path.display());
+    }
+    Ok(Some(t))
+}
+
+/// Runs the given cells (skipping finished ones when resuming): trains or loads the
+/// terrain-aware PENN first.
+///
+/// # Errors
+/// See [`terrain_model`], [`course`], [`run_trial`]; failed writes.
+pub fn run_cells(
+    cfg: &ExperimentConfig,
+    store: &Store,
+    source: &Path,
+    mine: &[(usize, usize)],
+    resume: bool,
+    bar: &ProgressBar,
+) -> Result<()> {
+    let world = course(cfg)?;
+    let todo: Vec<(usize, usize)> = mine
+        .iter()
+        .copied()
+        .filter(|&(m, t)| !(resume && trial_path(store, cfg.safe.methods[m].method, t).exists()))
+        .collect();
+    for &(m, t) in mine {
+        if !todo.contains(&(m, t)) {
+            read_trial(&trial_path(store, cfg.safe.methods[m].method, t))?;
+            bar.inc(1);
+        }
+    }
+    if todo.is_empty() {
+        return Ok(());
+    }
+    bar.set_message("training the terrain-aware PENN");
+    let model = match terrain_model(cfg, store, source)? {
+        Ok(m) => m,
+        Err(why) => {
+            write_json(&dir(store).join("skipped.json"), &why)?;
+            return Ok(());
+        }
+    };
+    let _ = std::fs::remove_file(dir(store).join("skipped.json"));
+    write_json(
+        &dir(store).join("mechanism.json"),
+        &mechanism(cfg, &model, world.clone())?,
+    )?;
+    for (m, t) in todo {
+        let method = &cfg.safe.methods[m];
+        bar.set_message(format!("{} trial {}", method.method.name(), t + 1));
+        let trial = run_trial(cfg, &model, world.clone(), method, t)?;
+        write_json(&trial_path(store, method.method, t), &trial)?;
+        bar.inc(1);
+    }
+    Ok(())
+}
+
+/// Per-method numbers of Q3.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct SafeSummary {
+    /// Method name.
+    pub method: String,
+    /// Trials found.
+    pub trials: usize,
+    /// Trials that reached the goal.
+    pub completed: usize,
+    /// Rollovers.
+    pub rollovers: usize,
+    /// Collisions.
+    pub collisions: usize,
+    /// Other terminal events (stuck, out of bounds).
+    pub other_events: usize,
+    /// Mean speed over all trials [m/s].
+    pub mean_speed: f64,
+    /// (mean, max) of the six motions over every 100 Hz sample of every trial.
+    pub motions: [(f64, f64); 6],
+    /// Mean of p² + q² over every control step of every trial [rad²/s²].
+    pub mean_impact: f64,
+    /// Large bumps crossed per trial.
+    pub large_bumps_per_trial: f64,
+    /// Moderate (not large) bumps crossed per trial.
+    pub moderate_bumps_per_trial: f64,
+    /// Path length over course progress (1: straight down the course).
+    pub detour: f64,
+    /// Mean 𝔘 along the path.
+    pub mean_uncertainty: f64,
+    /// Share of the path's steps whose 𝔘 exceeds each threshold ξ of the configuration's
+    /// methods: (ξ, share).
+    pub share_above: Vec<(f32, f64)>,
+}
+
+/// The trials of each method, in the configuration's order of methods.
+pub type MethodTrials = Vec<(Deployment, Vec<SafeTrial>)>;
+
+/// Summaries of the trials per method, in the configuration's order.
+pub fn summarize(cfg: &ExperimentConfig, trials: &[(Deployment, Vec<SafeTrial>)]) -> Vec<SafeSummary> {
+    let bumps = cfg.safe.course.bumps();
+    let mut thresholds: Vec<f32> = cfg
+        .safe
+        .methods
+        .iter()
+        .filter_map(|m| match m.term {
+            UncertaintyTerm::Hybrid { threshold, .. } => Some(threshold),
+            _ => None,
+        })
+        .collect();
+    thresholds.sort_by(f32::total_cmp);
+    thresholds.dedup();
+    let large = cfg.safe.large_bump * cfg.safe.course.scale;
+    trials
+        .iter()
+        .map(|(m, ts)| {
+            let n = ts.len().max(1) as f64;
+            let mut motions = [Motion::default(); 6];
+            for t in ts {
+                for (a, b) in motions.iter_mut().zip(&t.motions) {
+                    a.merge(b);
+                }
+            }
+            let points: Vec<&PathPoint> = ts.iter().flat_map(|t| &t.path).collect();
+            let np = points.len().max(1) as f64;
+            let (mut large_n, mut moderate_n) = (0usize, 0usize);
+            for t in ts {
+                for &b in &t.bumps_crossed {
+                    if bumps.get(b).is_some_and(|b| b.height >= large) {
+                        large_n += 1;
+                    } else {
+                        moderate_n += 1;
+                    }
+                }
+            }
+            let progress_m: f64 = ts
+                .iter()
+                .map(|t| {
+                    t.path.last().map_or(0.0, |p| p.x as f64) - t.path.first().map_or(0.0, |p| p.x as f64)
+                })
+                .sum();
+            SafeSummary {
+                method: m.name().to_string(),
+                trials: ts.len(),
+                completed: ts.iter().filter(|t| t.completed).count(),
+                rollovers: ts.iter().filter(|t| t.rollover()).count(),
+                collisions: ts.iter().filter(|t| t.collision()).count(),
+                other_events: ts
+                    .iter()
+                    .filter(|t| matches!(t.ending, Ending::Event(_)) && !t.rollover() && !t.collision())
+                    .count(),
+                mean_speed: points.iter().map(|p| p.speed as f64).sum::<f64>() / np,
+                motions: motions.map(|m| (m.mean(), m.max)),
+                mean_impact: points.iter().map(|p| p.impact as f64).sum::<f64>() / np,
+                large_bumps_per_trial: large_n as f64 / n,
+                moderate_bumps_per_trial: moderate_n as f64 / n,
+                detour: ts.iter().map(|t| t.distance).sum::<f64>() / progress_m.max(1e-9),
+                mean_uncertainty: points.iter().map(|p| p.uncertainty as f64).sum::<f64>() / np,
+                share_above: thresholds
+                    .iter()
+                    .map(|&xi| {
+                        (
+                            xi,
+                            points.iter().filter(|p| p.uncertainty > xi).count() as f64 / np,
+                        )
+                    })
+                    .collect(),
+            }
+        })
+        .collect()
+}
+
+/// Every trial file of `cfg` found in `store`, per method, and the cells missing.
+///
+/// # Errors
+/// A trial file that cannot be read or holds impossible values.
+pub fn collect(cfg: &ExperimentConfig, store: &Store) -> Result<(MethodTrials, Vec<String>)> {
+    let mut out = Vec::new();
+    let mut missing = Vec::new();
+    for m in &cfg.safe.methods {
+        let mut ts = Vec::new();
+        for t in 0..cfg.safe.trials {
+            match read_trial(&trial_path(store, m.method, t))? {
+                Some(x) => ts.push(x),
+                None => missing.push(format!("safe {} trial {}", m.method.name(), t + 1)),
+            }
+        }
+        if !ts.is_empty() {
+            out.push((m.method, ts));
+        }
+    }
+    Ok((out, missing))
+}
+
+/// Table safe as CSV: per method the mean and max of each motion, events, speed, ours and the
+/// paper's.
+pub fn table_csv(s: &[SafeSummary]) -> String {
+    let mut c = String::from("source,method,trials,completed,rollovers,collisions,other_events,mean_speed");
+    for name in ["vz", "az", "roll_rate", "pitch_rate", "roll_acc", "pitch_acc"] {
+        let _ = write!(c, ",{name}_mean,{name}_max");
+    }
+    c.push('\n');
+    for x in s {
+        let _ = write!(
+            c,
+            "ours,{},{},{},{},{},{},{:.4}",
+            x.method, x.trials, x.completed, x.rollovers, x.collisions, x.other_events, x.mean_speed
+        );
+        for (mean, max) in x.motions {
+            let _ = write!(c, ",{mean:.5},{max:.5}");
+        }
+        c.push('\n');
+    }
+    for (name, row) in PAPER_TABLE {
+        let _ = write!(c, "paper,{name},,,,,,");
+        for (mean, max) in row {
+            let _ = write!(c, ",{mean},{max}");
+        }
+        c.push('\n');
+    }
+    c
+}
+
+/// The claims of Q3 with our numbers.
+pub fn claims(s: &[SafeSummary]) -> Vec<Claim> {
+    let get = |n: &str| s.iter().find(|x| x.method == n && x.trials > 0);
+    let claim = |claim: &str, ours: String, supported: Option<bool>| Claim {
+        experiment: "Q3".into(),
+        claim: claim.into(),
+        ours,
+        supported,
+    };
+    let mut out = Vec::new();
+    let (un, np, hy, co) = (get("UN"), get("NP"), get("Hybrid"), get("Conservative"));
+    // 1. Hybrid and Conservative below UN and NP: each of the 12 statistics (mean and max of
+    //    six motions) compared for the four pairs; supported if at least 10 of 12 hold per pair.
+    out.push(match (un, np, hy, co) {
+        (Some(un), Some(np), Some(hy), Some(co)) => {
+            let lower = |a: &SafeSummary, b: &SafeSummary| {
+                a.motions
+                    .iter()
+                    .zip(&b.motions)
+                    .map(|(x, y)| (x.0 < y.0) as usize + (x.1 < y.1) as usize)
+                    .sum::<usize>()
+            };
+            let pairs = [
+                ("Hybrid<UN", lower(hy, un)),
+                ("Hybrid<NP", lower(hy, np)),
+                ("Cons.<UN", lower(co, un)),
+                ("Cons.<NP", lower(co, np)),
+            ];
+            let ours = pairs
+                .iter()
+                .map(|(n, k)| format!("{n} in {k}/12"))
+                .collect::<Vec<_>>()
+                .join(", ");
+            claim(
+                "Hybrid and Conservative have lower vertical and angular motion than UN and NP (mean and max; ≥ 10 of 12 statistics per pair)",
+                ours,
+                Some(pairs.iter().all(|(_, k)| *k >= 10)),
+            )
+        }
+        _ => claim(
+            "Hybrid and Conservative have lower vertical and angular motion than UN and NP",
+            "needs all four methods".into(),
+            None,
+        ),
+    });
+    // 2. UN drives over the large bumps (the paper: and overturns).
+    out.push(match (un, hy) {
+        (Some(un), Some(hy)) => claim(
+            "UN drives over the large bumps (more large bumps crossed per trial than Hybrid)",
+            format!(
+                "UN {:.2} vs Hybrid {:.2} large bumps per trial; UN rollovers {}/{}",
+                un.large_bumps_per_trial, hy.large_bumps_per_trial, un.rollovers, un.trials
+            ),
+            Some(un.large_bumps_per_trial > 0.0 && un.large_bumps_per_trial > hy.large_bumps_per_trial),
+        ),
+        _ => claim(
+            "UN drives over the large bumps",
+            "needs UN and Hybrid".into(),
+            None,
+        ),
+    });
+    // 3. NP avoids moderate bumps but not the largest.
+    out.push(match (un, np) {
+        (Some(un), Some(np)) => claim(
+            "NP avoids moderate bumps (fewer than UN) but not the largest (crosses some)",
+            format!(
+                "moderate per trial NP {:.2} vs UN {:.2}; large per trial NP {:.2}",
+                np.moderate_bumps_per_trial, un.moderate_bumps_per_trial, np.large_bumps_per_trial
+            ),
+            Some(np.moderate_bumps_per_trial < un.moderate_bumps_per_trial && np.large_bumps_per_trial > 0.0),
+        ),
+        _ => claim(
+            "NP avoids moderate bumps but not the largest",
+            "needs UN and NP".into(),
+            None,
+        ),
+    });
+    // 4. Hybrid slows before bumps and detours.
+    out.push(match (un, hy) {
+        (Some(un), Some(hy)) => claim(
+            "Hybrid slows down and detours (lower mean speed and a longer path per metre of course than UN)",
+            format!(
+                "mean speed Hybrid {:.2} vs UN {:.2} m/s; path per metre {:.3} vs {:.3}",
+                hy.mean_speed, un.mean_speed, hy.detour, un.detour
+            ),
+            Some(hy.mean_speed < un.mean_speed && hy.detour > un.detour),
+        ),
+        _ => claim(
+            "Hybrid slows before bumps and detours",
+            "needs UN and Hybrid".into(),
+            None,
+        ),
+    });
+    // 5. Conservative is the smoothest.
+    let all: Vec<&SafeSummary> = [un, np, hy, co].into_iter().flatten().collect();
+    out.push(match co {
+        Some(co) if all.len() == 4 => {
+            let smoothest = all
+                .iter()
+                .min_by(|a, b| a.mean_impact.total_cmp(&b.mean_impact))
+                .map_or("", |x| x.method.as_str());
+            claim(
+                "Conservative is the smoothest (lowest mean roll² + pitch² rate)",
+                all.iter()
+                    .map(|x| format!("{} {:.4}", x.method, x.mean_impact))
+                    .collect::<Vec<_>>()
+                    .join(", "),
+                Some(smoothest == co.method),
+            )
+        }
+        _ => claim(
+            "Conservative is the smoothest",
+            "needs all four methods".into(),
+            None,
+        ),
+    });
+    out
+}
+
+/// The Q3 section of REPORT.md (with the mechanism's numbers when they were measured).
+pub fn markdown(cfg: &ExperimentConfig, s: &[SafeSummary], mech: Option<&Mechanism>) -> String {
+    let mut m = String::new();
+    let sc = &cfg.safe;
+    let _ = writeln!(
+        m,
+        "\n## Q3: uncertainty-aware deployment off-road\n\n\
+         The terrain-aware PENN (the run's MLP with a {p}×{p} patch encoder, conv 1→{c1}→{c2}, kernel 3, stride 2) was \
+         trained for {e} epochs on Ours' exploration transitions with every patch replaced by N(0, {sd}²) noise; SMPPI, \
+         T = {t}, K = {k}, target {v:.1} km/h, {n} trial(s) per method on a {len:.0} m × {wid:.0} m course ({b} bumps, \
+         obstacles in M). 𝔘 is uncertainty sampling (eq. 5) in the model's standardized output space.\n",
+        p = sc.encoder.patch_cells,
+        c1 = sc.encoder.conv1_channels,
+        c2 = sc.encoder.conv2_channels,
+        e = sc.train_epochs,
+        sd = sc.map_noise_std,
+        t = cfg.controller.table.smppi_horizon,
+        k = sc.samples,
+        v = sc.target_speed * 3.6,
+        n = sc.trials,
+        len = sc.course.length * sc.course.scale,
+        wid = sc.course.width * sc.course.scale,
+        b = sc.course.bumps,
+    );
+    let _ = writeln!(
+        m,
+        "Mean / max over every 10 ms sample of every trial (paper's Table safe in brackets):\n"
+    );
+    let _ = write!(
+        m,
+        "| Method | Reached the end | Rollovers | Collisions | Mean speed [m/s] |"
+    );
+    for name in MOTIONS {
+        let _ = write!(m, " {name} mean / max |");
+    }
+    let _ = writeln!(m, "\n|---|---|---|---|---|---|---|---|---|---|---|");
+    for x in s {
+        let paper = PAPER_TABLE.iter().find(|(n, _)| *n == x.method).map(|p| p.1);
+        let _ = write!(
+            m,
+            "| {} | {}/{} | {} | {} | {:.2} |",
+            x.method, x.completed, x.trials, x.rollovers, x.collisions, x.mean_speed
+        );
+        for (i, (mean, max)) in x.motions.iter().enumerate() {
+            let p = paper.map_or(String::new(), |p| format!(" ({} / {})", p[i].0, p[i].1));
+            let _ = write!(m, " {mean:.3} / {max:.2}{p} |");
+        }
+        let _ = writeln!(m);
+    }
+    let _ = writeln!(
+        m,
+        "\n| Method | Large bumps crossed / trial | Moderate bumps / trial | Path per metre of course | Mean roll²+pitch² rate | Mean 𝔘 on the path |\n|---|---|---|---|---|---|"
+    );
+    for x in s {
+        let shares = x
+            .share_above
+            .iter()
+            .map(|(xi, f)| format!("𝔘 > {xi}: {:.0} %", 100.0 * f))
+            .collect::<Vec<_>>()
+            .join(", ");
+        let _ = writeln!(
+            m,
+            "| {} | {:.2} | {:.2} | {:.3} | {:.4} | {:.3} ({shares}) |",
+            x.method,
+            x.large_bumps_per_trial,
+            x.moderate_bumps_per_trial,
+            x.detour,
+            x.mean_impact,
+            x.mean_uncertainty
+        );
+    }
+    if let Some(k) = mech {
+        let _ = write!(
+            m,
+            "\n**The mechanism.** Driving straight at {:.1} m/s, the trained model's 𝔘 (mean of 64 draws) is {:.3} on flat \
+             ground, {:.3} on a patch of training noise, {:.3} on the course's bumps on average ({:.3} on the large ones, \
+             at most {:.3}); its epistemic part (the members' disagreement) is {:.4} on flat ground and {:.4} on the bumps.",
+            sc.target_speed,
+            k.flat,
+            k.noise,
+            k.bumps,
+            k.large_bumps,
+            k.bumps_max,
+            k.flat_epistemic,
+            k.bumps_epistemic
+        );
+        for sm in &sc.methods {
+            if let UncertaintyTerm::Hybrid { threshold, .. } = sm.term {
+                let xi = threshold as f64;
+                let what = if xi < k.flat {
+                    "lies below 𝔘 on flat ground: the hard term is on nearly everywhere and penalizes every sample alike"
+                } else if xi < k.bumps {
+                    "lies between flat ground and the average bump: the hard term separates them"
+                } else if xi < k.bumps_max {
+                    "is exceeded only on the roughest bump patches"
+                } else {
+                    "is above 𝔘 on every bump patch: the hard term never fires on the bumps"
+                };
+                let _ = write!(m, " {}'s ξ = {threshold} {what}.", sm.method.name());
+            }
+        }
+        let _ = writeln!(m);
+    }
+    let _ = writeln!(
+        m,
+        "\nA bump is crossed when the centre of gravity passes within half its radius of its top; large: at least {:.2} m \
+         high. Data: `safe/table.csv`, per trial `safe/<method>/trial_NN.json`.",
+        sc.large_bump * sc.course.scale
+    );
+    m
+}
+
+/// Writes `safe/table.csv` and `safe/summary.json` for what exists.
+///
+/// # Errors
+/// Failed writes.
+pub fn write_outputs(store: &Store, s: &[SafeSummary]) -> Result<()> {
+    write_bytes(&dir(store).join("table.csv"), table_csv(s).as_bytes())?;
+    write_json(&dir(store).join("summary.json"), &s)
+}

@@ -203,86 +203,61 @@ fn hull_100k(repeats: usize) -> f64 {
 /// Σ) and one SMPPI deployment step (K = 5000, T = 35, uncertainty sampling, Hybrid cost) with
 /// the paper's PENN.
 fn controllers(repeats: usize) -> (f64, f64) {
-    use mppi::strategy::TableI;
+    use crate::config::ExperimentConfig;
+    use crate::driver::{DeployTask, exploration_controller, smooth_controller_for};
     use mppi::*;
-    let table = TableI::default();
-    let model = Penn::new(PennConfig::paper(), 5).expect("paper config is valid");
-    let k = table.num_samples;
-    let past: Vec<f32> = (0..3).flat_map(|_| [10.0f32, 0.2, 0.05, 0.5, 12.0]).collect();
-    let bounds = Bounds {
-        lower: vec![-8.84, 0.0],
-        upper: vec![8.84, 25.0],
-    };
-    let mut explore = {
-        let mut d =
-            PennDynamics::new(&model, k, UncertaintyKind::Jrd, MemberChoice::PerStep).expect("paper PENN");
-        d.set_context(&past, [10.0, 0.2, 0.05], [0.0; 3]);
-        let cost = TaskCost::new(
-            TaskCostConfig::exploration(UncertaintyTerm::InfoGain { weight: 100.0 }),
-            NoMap,
-            10,
-        );
-        let sampler = GaussianSampler::new(GaussianConfig {
-            horizon: table.mppi_horizon,
-            std: table.mppi_variance.iter().map(|v| v.sqrt()).collect(),
-            bounds: bounds.clone(),
-            control_weight: vec![0.0, 0.0],
-            control_cost_fraction: 0.01,
-            initial: vec![0.0, 12.0],
-        });
-        Mppi::new(
-            MppiConfig {
-                num_samples: k,
-                temperature: table.temperature,
-                seed: 1,
+    use std::sync::Arc;
+    // The paper's configuration, the controllers built as `explore` and `deploy` build them, on
+    // a field large enough that M is 0 wherever the samples go.
+    let cfg = ExperimentConfig::paper();
+    let model = Penn::new(cfg.penn.clone(), 5).expect("paper config is valid");
+    let world = Arc::new(
+        vehicle_sim::world::FieldConfig {
+            size: 2000.0,
+            map_cell: 10.0,
+            ..vehicle_sim::world::FieldConfig::default()
+        }
+        .build(),
+    );
+    let past: Vec<f32> = (0..cfg.penn.history - 1)
+        .flat_map(|_| [10.0f32, 0.2, 0.05, 0.5, 12.0])
+        .collect();
+    let ours = mppi::strategy::Exploration::Ours.preset(&cfg.controller.table);
+    let mut explore = exploration_controller(
+        &cfg,
+        &model,
+        world.clone(),
+        ours.horizon,
+        ours.term,
+        ours.uncertainty,
+        1,
+    );
+    // Deployment with the uncertainty-sampling Hybrid term (Q3's costliest controller without
+    // patches).
+    let task = DeployTask {
+        samples: cfg.deploy.samples,
+        cost: TaskCostConfig::deployment(
+            cfg.deploy.target_speed,
+            UncertaintyTerm::Hybrid {
+                weight: 1000.0,
+                hard_weight: 10_000.0,
+                threshold: 0.15,
             },
-            d,
-            cost,
-            sampler,
-        )
+        ),
     };
-    let mut deploy = {
-        let mut d = PennDynamics::new(&model, k, UncertaintyKind::Sampling, MemberChoice::PerStep)
-            .expect("paper PENN");
-        d.set_context(&past, [10.0, 0.2, 0.05], [0.0; 3]);
-        let term = UncertaintyTerm::Hybrid {
-            weight: 1000.0,
-            hard_weight: 10_000.0,
-            threshold: 0.15,
-        };
-        let cost = TaskCost::new(TaskCostConfig::deployment(12.5, term), NoMap, 35);
-        let sampler = SmoothSampler::new(SmoothConfig {
-            horizon: table.smppi_horizon,
-            std: table.smppi_variance.iter().map(|v| v.sqrt()).collect(),
-            bounds,
-            rate_bounds: Bounds {
-                lower: vec![-10.0, -5.0],
-                upper: vec![10.0, 5.0],
-            },
-            integration_step: table.dt,
-            smoothing: table.smoothing.to_vec(),
-            control_weight: vec![0.0, 0.0],
-            control_cost_fraction: 1.0,
-            initial: vec![0.0, 12.0],
-        });
-        Mppi::new(
-            MppiConfig {
-                num_samples: k,
-                temperature: table.temperature,
-                seed: 2,
-            },
-            d,
-            cost,
-            sampler,
-        )
-    };
+    let d = PennDynamics::new(
+        &model,
+        cfg.deploy.samples,
+        UncertaintyKind::Sampling,
+        cfg.controller.smppi_members,
+    )
+    .expect("paper PENN");
+    let mut deploy = smooth_controller_for(&cfg, &task, d, world, 2);
     let e = best_of(repeats, || {
-        black_box(explore.command().0[0]);
-        explore.advance();
+        black_box(explore.step_for_bench(&past, [10.0, 0.2, 0.05], [0.0; 3]));
     });
     let d = best_of(repeats, || {
-        black_box(deploy.command().0[0]);
-        deploy.advance();
+        black_box(deploy.step_for_bench(&past, [10.0, 0.2, 0.05], [0.0; 3]));
     });
     (e * 1e3, d * 1e3)
 }
@@ -295,7 +270,7 @@ fn safe_step(repeats: usize) -> Result<(f64, f64, f64)> {
     use crate::config::ExperimentConfig;
     use crate::driver::smooth_controller_for;
     use crate::safe::{self, ElevationPatches, terrain_config};
-    use mppi::{PatchSource, Situated};
+    use mppi::PatchSource;
     use std::sync::Arc;
     let cfg = ExperimentConfig::paper();
     let model = Penn::new(terrain_config(&cfg), 6)?;
@@ -307,14 +282,13 @@ fn safe_step(repeats: usize) -> Result<(f64, f64, f64)> {
         .find(|m| m.method == mppi::strategy::Deployment::Hybrid)
         .cloned()
         .unwrap_or_else(|| cfg.safe.methods[0].clone());
-    let mut d = safe::dynamics(&cfg, &model, world.clone(), &hybrid)?;
+    let d = safe::dynamics(&cfg, &model, world.clone(), &hybrid)?;
     let past: Vec<f32> = (0..cfg.penn.history - 1)
         .flat_map(|_| [8.0f32, 0.1, 0.02, 0.3, 8.3])
         .collect();
-    d.set_context(&past, [8.0, 0.1, 0.02], [world.spawn.x as f32 + 20.0, 0.0, 0.0]);
     let mut ctl = smooth_controller_for(&cfg, &safe::task(&cfg, &hybrid), d, world.clone(), 3);
     let step = best_of(repeats, || {
-        black_box(ctl.command().0[0]);
+        black_box(ctl.step_for_bench(&past, [8.0, 0.1, 0.02], [world.spawn.x as f32 + 20.0, 0.0, 0.0]));
     });
     let (k, t) = (cfg.safe.samples, cfg.controller.table.smppi_horizon);
     let source = ElevationPatches::new(world, &cfg.safe.encoder)?;

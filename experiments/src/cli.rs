@@ -1,4 +1,4 @@
-//! The command line: `experiments explore|deploy|speed|safe|all|report|bench`.
+//! The command line: `experiments explore|deploy|speed|safe|wheeled|all|report|bench`.
 
 use crate::bench::{self, BenchArgs};
 use crate::config::ExperimentConfig;
@@ -36,7 +36,10 @@ pub enum Command {
     /// deploys with UN, NP, Hybrid and Conservative on the off-road course (needs `explore` of
     /// Ours first, here or in `--from DIR`).
     Safe(RunArgs),
-    /// explore, then deploy, then the speed study, then safe, then report.
+    /// Q4: Ours explores and its models deploy on the 1:5 robot in two simulator domains
+    /// (`--domain coulomb|mf|both`), target 15 km/h, worlds scaled by 0.2.
+    Wheeled(RunArgs),
+    /// explore, then deploy, then the speed study, then safe, then wheeled, then report.
     All(RunArgs),
     /// Merge whatever cells a results folder holds into figures and REPORT.md.
     Report(ReportArgs),
@@ -80,6 +83,10 @@ pub struct RunArgs {
     /// `safe`: take Ours' exploration data from this results folder (default: `--out`).
     #[arg(long)]
     pub from: Option<PathBuf>,
+    /// `wheeled`: the simulator domains, `coulomb`, `mf` or `both` (default: the
+    /// configuration's).
+    #[arg(long)]
+    pub domain: Option<String>,
 }
 
 /// Options of `report`.
@@ -119,6 +126,7 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Deploy(args) => experiment(&args, Phases::DEPLOY),
         Command::Speed(args) => experiment(&args, Phases::SPEED),
         Command::Safe(args) => experiment(&args, Phases::SAFE),
+        Command::Wheeled(args) => experiment(&args, Phases::WHEELED),
         Command::All(args) => experiment(&args, Phases::ALL),
     }
 }
@@ -160,6 +168,15 @@ pub fn resolve(args: &RunArgs) -> Result<ExperimentConfig> {
         }
         o.insert("methods".into(), serde_json::to_value(methods)?);
     }
+    if let Some(d) = &args.domain {
+        let domains = crate::wheeled::Domain::parse_list(d)?;
+        let w = o
+            .entry("wheeled")
+            .or_insert_with(|| Value::Object(Default::default()));
+        if let Some(w) = w.as_object_mut() {
+            w.insert("domains".into(), serde_json::to_value(domains)?);
+        }
+    }
     Ok(ExperimentConfig::resolve(&args.preset, Some(&overrides))?)
 }
 
@@ -185,6 +202,7 @@ struct Phases {
     deploy: bool,
     speed: bool,
     safe: bool,
+    wheeled: bool,
 }
 
 impl Phases {
@@ -193,6 +211,7 @@ impl Phases {
         deploy: false,
         speed: false,
         safe: false,
+        wheeled: false,
     };
     const EXPLORE: Phases = Phases {
         explore: true,
@@ -210,11 +229,16 @@ impl Phases {
         safe: true,
         ..Self::NONE
     };
+    const WHEELED: Phases = Phases {
+        wheeled: true,
+        ..Self::NONE
+    };
     const ALL: Phases = Phases {
         explore: true,
         deploy: true,
         speed: true,
         safe: true,
+        wheeled: true,
     };
 }
 
@@ -393,6 +417,30 @@ fn experiment(args: &RunArgs, phases: Phases) -> Result<()> {
         if !args.quiet {
             eprintln!(
                 "safe: {} trial(s) in {:.0} s",
+                mine.len(),
+                t0.elapsed().as_secs_f64()
+            );
+        }
+    }
+    if phases.wheeled && explore_done {
+        let t0 = Instant::now();
+        let mine: Vec<crate::wheeled::Domain> = cfg
+            .wheeled
+            .domains
+            .iter()
+            .enumerate()
+            .filter(|(c, _)| args.shard.has(*c))
+            .map(|(_, &d)| d)
+            .collect();
+        let b = bar(args, mine.len(), "wheeled");
+        for d in &mine {
+            crate::wheeled::run_domain(&cfg, &store, *d, args.resume, &b)?;
+        }
+        b.finish_and_clear();
+        timing.insert("wheeled_s".into(), t0.elapsed().as_secs_f64().into());
+        if !args.quiet {
+            eprintln!(
+                "wheeled: {} domain(s) in {:.0} s",
                 mine.len(),
                 t0.elapsed().as_secs_f64()
             );

@@ -6,6 +6,7 @@
 
 use crate::safe::SafeConfig;
 use crate::speed::{ModelKind, SpeedConfig};
+use crate::wheeled::WheeledConfig;
 use mppi::MemberChoice;
 use mppi::strategy::{Exploration, TableI};
 use penn::{PennConfig, TrainConfig};
@@ -151,6 +152,8 @@ pub struct ExperimentConfig {
     pub speed: SpeedConfig,
     /// Q3, uncertainty-aware deployment off-road.
     pub safe: SafeConfig,
+    /// Q4, the 1:5 wheeled robot.
+    pub wheeled: WheeledConfig,
 }
 
 impl ExperimentConfig {
@@ -203,6 +206,7 @@ impl ExperimentConfig {
             },
             speed: SpeedConfig::paper(),
             safe: SafeConfig::paper(),
+            wheeled: WheeledConfig::paper(),
         }
     }
 
@@ -234,6 +238,9 @@ impl ExperimentConfig {
         c.safe.course.bumps = 16;
         c.safe.course.rough_patches = 5;
         c.safe.course.obstacles = (17, 10, 8);
+        // Q4: 15 iterations per domain, two laps of the last model.
+        c.wheeled.iterations = 15;
+        c.wheeled.showcase_laps = 2;
         c
     }
 
@@ -446,6 +453,9 @@ impl ExperimentConfig {
             );
         }
         self.safe
+            .validate()
+            .map_err(|(field, problem)| ConfigError::Invalid { field, problem })?;
+        self.wheeled
             .validate()
             .map_err(|(field, problem)| ConfigError::Invalid { field, problem })?;
         if self.safe.encoder.patch_cells < 7

@@ -139,6 +139,13 @@ impl<D: Situated> Controller<D> {
         (u, info)
     }
 
+    /// One control step from the given situation (the bench's unit of work): sets the context,
+    /// optimizes, returns the first action's steering.
+    pub fn step_for_bench(&mut self, past: &[f32], current: [f32; 3], pose: [f32; 3]) -> f32 {
+        self.dynamics().set_context(past, current, pose);
+        self.command().0[0]
+    }
+
     /// The current nominal action sequence (for inspection).
     pub fn nominal(&self) -> &[f32] {
         match self {

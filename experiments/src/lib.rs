@@ -18,3 +18,4 @@ pub mod safe;
 pub mod scripted;
 pub mod speed;
 pub mod store;
+pub mod wheeled;

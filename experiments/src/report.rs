@@ -497,6 +497,45 @@ pub fn write(cfg: &ExperimentConfig, store: &Store) -> Result<Vec<Claim>> {
     } else {
         missing.push("safe: no trials yet".into());
     }
+    let (wheeled, wheeled_missing) = crate::wheeled::collect(cfg, store)?;
+    let mut wheeled_text = String::new();
+    if !wheeled.is_empty() {
+        let sums: Vec<crate::wheeled::DomainSummary> = wheeled.iter().map(|w| w.0.clone()).collect();
+        claims.extend(crate::wheeled::claims(&sums));
+        wheeled_text = crate::wheeled::markdown(cfg, &sums);
+        for (sum, progress, run) in &wheeled {
+            let name = sum.domain.name();
+            let dc = crate::wheeled::domain_config(cfg, sum.domain)?;
+            figures::hull_volume(
+                &store.figure(&format!("wheeled_{name}_hull.svg")),
+                &[(Exploration::Ours, progress.clone())],
+            )?;
+            if let Some(run) = run {
+                let world = dc.deploy.track.build()?;
+                figures::showcase(
+                    &store.figure(&format!("wheeled_{name}.svg")),
+                    &world,
+                    run,
+                    dc.deploy.showcase_laps,
+                )?;
+                figs.push((
+                    match sum.domain {
+                        crate::wheeled::Domain::Coulomb => "wheeled_coulomb.svg",
+                        crate::wheeled::Domain::Mf => "wheeled_mf.svg",
+                    },
+                    match sum.domain {
+                        crate::wheeled::Domain::Coulomb => {
+                            "Fig. wheeled (c): the 1:5 robot's last model on the scaled track, Coulomb domain"
+                        }
+                        crate::wheeled::Domain::Mf => {
+                            "Fig. wheeled (f): the 1:5 robot's last model on the scaled track, Magic-Formula domain"
+                        }
+                    },
+                ));
+            }
+        }
+    }
+    missing.extend(wheeled_missing);
     let speed_summary = study.as_ref().map(|st| {
         serde_json::json!({
             "models": crate::speed::summarize(&st.models),
@@ -507,7 +546,8 @@ pub fn write(cfg: &ExperimentConfig, store: &Store) -> Result<Vec<Claim>> {
         &store.root.join("summary.json"),
         &serde_json::json!({ "config_hash": cfg.hash(), "methods": s, "claims": claims, "missing": missing, "speed": speed_summary, "safe": safe_summary }),
     )?;
-    let speed = study.as_ref().map_or(String::new(), |st| speed_markdown(cfg, st)) + &safe_text;
+    let speed =
+        study.as_ref().map_or(String::new(), |st| speed_markdown(cfg, st)) + &safe_text + &wheeled_text;
     let text = markdown(cfg, store, &s, &claims, &missing, &figs, &speed);
     write_bytes(&store.root.join("REPORT.md"), text.as_bytes())?;
     Ok(claims)

@@ -887,7 +887,17 @@ impl VehicleParams {
         self
     }
 
-    /// A preset by name: `defender110`, `autorally`, `commonroad1` … `commonroad3`.
+    /// The 1:5 robot with regularized Coulomb tyre contact (v_ε = 0.05 m/s) in place of the Magic
+    /// Formula: what rigid-contact simulators such as Gazebo/ODE do at a wheel.
+    pub fn autorally_coulomb() -> Self {
+        let mut p = Self::autorally();
+        p.name = "autorally-coulomb".into();
+        p.tire.model = TireModel::Coulomb { slip_speed: 0.05 };
+        p
+    }
+
+    /// A preset by name: `defender110`, `autorally`, `autorally-coulomb`, `commonroad1` …
+    /// `commonroad3`.
     ///
     /// # Errors
     /// [`SimError::InvalidParameter`] naming the unknown preset.
@@ -895,12 +905,15 @@ impl VehicleParams {
         match name {
             "defender110" => Ok(Self::defender110()),
             "autorally" => Ok(Self::autorally()),
+            "autorally-coulomb" => Ok(Self::autorally_coulomb()),
             "commonroad1" => Self::commonroad(1),
             "commonroad2" => Self::commonroad(2),
             "commonroad3" => Self::commonroad(3),
             _ => Err(SimError::InvalidParameter {
                 field: "preset".into(),
-                problem: format!("unknown vehicle `{name}` (known: defender110, autorally, commonroad1..3)"),
+                problem: format!(
+                    "unknown vehicle `{name}` (known: defender110, autorally, autorally-coulomb, commonroad1..3)"
+                ),
             }),
         }
     }

@@ -20,7 +20,8 @@ const TINY: &str = r#"{
   "speed": {"scripted": {"minutes": 0.5}, "train_epochs": 2, "trials": 1, "ablation_trials": 0},
   "safe": {"samples": 32, "trials": 1, "train_epochs": 2, "goal_margin": 8.0,
            "course": {"length": 36.0, "width": 16.0, "grid_cell": 0.1, "bumps": 4, "rough_patches": 1,
-                      "obstacles": [2, 2, 1]}}
+                      "obstacles": [2, 2, 1]}},
+  "wheeled": {"iterations": 2, "showcase_laps": 1, "scale": 0.7}
 }"#;
 
 fn fresh_dir(name: &str) -> PathBuf {
@@ -303,6 +304,7 @@ fn two_shards_merged_equal_one_unsharded_run() {
     exec("speed", &out, &cfg, &[]);
     for shard in ["1/2", "0/2"] {
         exec("safe", &out, &cfg, &["--shard", shard]);
+        exec("wheeled", &out, &cfg, &["--shard", shard]);
     }
     experiments(&["report", "--out", out.to_str().unwrap()]).unwrap();
     assert_same_results(reference(), &out);
@@ -753,5 +755,63 @@ mod safe {
         .map_err(|e| format!("{e:#}"))
         .unwrap_err();
         assert!(e.contains("safe.course") && e.contains("start"), "{e}");
+    }
+}
+
+mod wheeled {
+    use super::*;
+
+    /// Both domains of the reference run wrote their exploration, deployment, laps, figures and
+    /// REPORT section; an unknown domain, worlds scaled below what they allow, and one domain's
+    /// models in the other's folder are typed errors naming the thing.
+    #[test]
+    fn q4_runs_both_domains_and_refuses_bad_input() {
+        let r = super::reference();
+        for d in ["coulomb", "mf"] {
+            let (_, rows) = csv(&r.join(format!("wheeled/{d}/explore/Ours/iterations.csv")));
+            assert_eq!(rows.len(), 2);
+            assert!(r.join(format!("wheeled/{d}/deploy/showcase.json")).exists());
+            assert!(r.join(format!("figures/wheeled_{d}.svg")).exists());
+        }
+        let report = std::fs::read_to_string(r.join("REPORT.md")).unwrap();
+        assert!(report.contains("## Q4: the 1:5 wheeled robot"));
+        let d = fresh_dir("wheeled-bad");
+        let cfg = tiny_config(&d);
+        let out = d.join("results");
+        let o = out.to_str().unwrap();
+        let c = cfg.to_str().unwrap();
+        let e = experiments(&[
+            "wheeled", "--preset", "quick", "--config", c, "--out", o, "--domain", "ode", "--quiet",
+        ])
+        .unwrap_err();
+        assert!(format!("{e:#}").contains("unknown domain `ode`"), "{e:#}");
+        let mut v: serde_json::Value = serde_json::from_str(TINY).unwrap();
+        v["wheeled"]["scale"] = 0.1.into();
+        let small = d.join("small.json");
+        std::fs::write(&small, v.to_string()).unwrap();
+        let e = experiments(&[
+            "wheeled",
+            "--preset",
+            "quick",
+            "--config",
+            small.to_str().unwrap(),
+            "--out",
+            o,
+            "--quiet",
+        ])
+        .unwrap_err();
+        let e = format!("{e:#}");
+        assert!(
+            e.contains("scaled by 0.1") && e.contains("explore.field.size"),
+            "{e}"
+        );
+        // The Coulomb domain's folder copied over the MF one: refused, not deployed.
+        copy_dir(&r.join("wheeled/coulomb"), &out.join("wheeled/mf"));
+        std::fs::remove_file(out.join("wheeled/mf/config.json")).unwrap();
+        let e = experiments(&[
+            "wheeled", "--preset", "quick", "--config", c, "--out", o, "--domain", "mf", "--quiet",
+        ])
+        .unwrap_err();
+        assert!(format!("{e:#}").contains("another configuration"), "{e:#}");
     }
 }

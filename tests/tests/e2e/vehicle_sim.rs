@@ -1066,3 +1066,75 @@ mod commonroad_mode {
         );
     }
 }
+
+/// The 1:5 robot of Q4 in both domains, checked before it is trusted.
+mod robot {
+    use super::*;
+    use vehicle_sim::tire::{TireInput, forces};
+
+    /// At 15 km/h and a road-wheel angle δ = 0.05 rad (a_y ≈ 0.15 g), the robot circles on the
+    /// radius the steady-state bicycle predicts, R = (L + K v²)/δ, within 10 % — K from the
+    /// Magic Formula's cornering stiffness at the static loads (MF), 0 for the Coulomb contact
+    /// whose lateral force is stiff below v_ε.
+    #[test]
+    fn the_robot_circles_on_the_steady_state_bicycle_radius_in_both_domains() {
+        let world = flat_world(0.9);
+        let v = 15.0 / 3.6;
+        let delta = 0.05;
+        for params in [VehicleParams::autorally(), VehicleParams::autorally_coulomb()] {
+            let model = VehicleModel::new(params.clone()).unwrap();
+            let l = params.geometry.wheelbase;
+            let k = match &params.tire.model {
+                TireModel::MagicFormula(mf) => {
+                    let loads = model.static_wheel_loads();
+                    let (a, _) = params.total_cg();
+                    let cf = 2.0 * cornering_stiffness(mf, loads[0]);
+                    let cr = 2.0 * cornering_stiffness(mf, loads[2]);
+                    model.total_mass() / l * ((l - a) / cf - a / cr)
+                }
+                TireModel::Coulomb { .. } => 0.0,
+            };
+            let predicted = (l + k * v * v) / delta;
+            let r = steady_yaw_rate(&model, &world, delta, v);
+            let radius = v / r;
+            assert!(
+                (radius / predicted - 1.0).abs() < 0.10,
+                "{}: circle radius {radius:.2} m, bicycle {predicted:.2} m",
+                params.name
+            );
+        }
+    }
+
+    /// The Coulomb contact's force never exceeds μ·F_z and reaches it once the patch slides
+    /// faster than v_ε, whatever the direction of the slide.
+    #[test]
+    fn the_coulomb_domain_saturates_lateral_force_at_mu_fz() {
+        let p = VehicleParams::autorally_coulomb().tire;
+        let (fz, mu) = (55.0, 0.9);
+        for vy in [0.01, 0.05, 0.2, 1.0, 5.0] {
+            let (fx, fy) = forces(
+                &p,
+                &TireInput {
+                    fz,
+                    mu,
+                    slip_velocity_x: 0.0,
+                    slip_velocity_y: vy,
+                    speed: 4.0,
+                    ..Default::default()
+                },
+            );
+            let f = fx.hypot(fy);
+            assert!(f <= mu * fz * (1.0 + 1e-9), "vy {vy}: {f} > μF_z");
+            if vy >= 0.05 {
+                assert!(
+                    (fy.abs() - mu * fz).abs() < 1e-6 * mu * fz,
+                    "vy {vy}: |F_y| {} vs μF_z {}",
+                    fy.abs(),
+                    mu * fz
+                );
+            } else {
+                assert!(fy.abs() < mu * fz, "below v_ε the force is not yet saturated");
+            }
+        }
+    }
+}

@@ -1227,18 +1227,19 @@ pub fn markdown(cfg: &ExperimentConfig, s: &[SafeSummary], mech: Option<&Mechani
     );
     let _ = write!(
         m,
-        "| Method | Reached the end | Rollovers | Collisions | Mean speed [m/s] |"
+        "| Method | Reached the end | Rollovers | Collisions | Other events (stuck, out of bounds) | Time up | Mean speed [m/s] |"
     );
     for name in MOTIONS {
         let _ = write!(m, " {name} mean / max |");
     }
-    let _ = writeln!(m, "\n|---|---|---|---|---|---|---|---|---|---|---|");
+    let _ = writeln!(m, "\n|---|---|---|---|---|---|---|---|---|---|---|---|---|");
     for x in s {
         let paper = PAPER_TABLE.iter().find(|(n, _)| *n == x.method).map(|p| p.1);
+        let time_up = x.trials - x.completed - x.rollovers - x.collisions - x.other_events;
         let _ = write!(
             m,
-            "| {} | {}/{} | {} | {} | {:.2} |",
-            x.method, x.completed, x.trials, x.rollovers, x.collisions, x.mean_speed
+            "| {} | {}/{} | {} | {} | {} | {time_up} | {:.2} |",
+            x.method, x.completed, x.trials, x.rollovers, x.collisions, x.other_events, x.mean_speed
         );
         for (i, (mean, max)) in x.motions.iter().enumerate() {
             let p = paper.map_or(String::new(), |p| format!(" ({} / {})", p[i].0, p[i].1));
@@ -1266,6 +1267,15 @@ pub fn markdown(cfg: &ExperimentConfig, s: &[SafeSummary], mech: Option<&Mechani
             x.detour,
             x.mean_impact,
             x.mean_uncertainty
+        );
+    }
+    let reached: usize = s.iter().map(|x| x.completed).sum();
+    let trials: usize = s.iter().map(|x| x.trials).sum();
+    if reached < trials {
+        let _ = writeln!(
+            m,
+            "\n{reached} of {trials} trials reached the end of the course; the others ended as the first table says, so \
+             the motion statistics and the claims compare the stretches each method drove, not the whole course."
         );
     }
     if let Some(k) = mech {

@@ -305,6 +305,12 @@ fn experiment(args: &RunArgs, phases: Phases) -> Result<()> {
         }
         safe::course(&cfg)?;
     }
+    if phases.wheeled {
+        // Each domain's derived configuration (the scaled worlds) is valid, before any work.
+        for &d in &cfg.wheeled.domains {
+            crate::wheeled::domain_config(&cfg, d)?;
+        }
+    }
     // One writer per shard of the folder, for the whole run (released on exit, however it ends).
     let _writer = lock::writer(&store.root, args.shard)?;
     let swept = penn::persist::sweep_stale_temps(&store.root)

@@ -230,8 +230,14 @@ pub fn collect(cfg: &ExperimentConfig, root: &Store) -> Result<(Vec<DomainResult
     let mut out = Vec::new();
     let mut missing = Vec::new();
     for &d in &cfg.wheeled.domains {
-        let dc = domain_config(cfg, d)?;
         let st = store(root, d);
+        if !st.progress(Exploration::Ours).exists() {
+            // Not run: its derived configuration is not even checked (a run that never asks
+            // for Q4 may use worlds too small to scale).
+            missing.push(format!("wheeled {}: not started", d.name()));
+            continue;
+        }
+        let dc = domain_config(cfg, d)?;
         let Some(p) = explore::read_progress(&dc, &st, Exploration::Ours)? else {
             missing.push(format!("wheeled {}: not started", d.name()));
             continue;

@@ -357,9 +357,9 @@ pub fn drive_watched(
 ) -> Run {
     let dt = cfg.controller.table.dt as f64;
     let periods = (dt / 0.01).round() as usize;
-    let (h, pair) = (cfg.penn.history, cfg.penn.pair_dim());
+    let layout = cfg.penn.layout();
     // At rest: H − 1 past pairs of zeros (none for H = 1).
-    let mut past: Vec<f32> = vec![0.0; (h - 1) * pair];
+    let mut past: Vec<f32> = vec![0.0; layout.past()];
     let obs = |sim: &Sim| -> Sample {
         let s = sim.state();
         let v = s.x.velocity;
@@ -419,10 +419,7 @@ pub fn drive_watched(
             ..Sample::default()
         };
         // Slide the history: the pair just executed becomes the newest past pair.
-        if !past.is_empty() {
-            past.drain(..pair);
-            past.extend_from_slice(&[current.x[0], current.x[1], current.x[2], u[0], u[1]]);
-        }
+        layout.push_past(&mut past, &current.x, &u);
         current = next;
         if let Some(e) = terminal {
             ending = Ending::Event(e);

@@ -644,7 +644,8 @@ pub fn run_trial(
     let mut ws = engine.workspace(1);
     let patches = ElevationPatches::new(world.clone(), &cfg.safe.encoder)?;
     let mut patch = vec![0.0f32; engine.patch_len()];
-    let mut window = vec![0.0f32; engine.input_dim()];
+    let layout = cfg.penn.layout();
+    let mut window = vec![0.0f32; layout.window()];
     let mut on_path: Vec<f32> = Vec::new();
     // The 100 Hz motions and the per-period impact.
     let mut motions = [Motion::default(); 6];
@@ -665,10 +666,7 @@ pub fn run_trial(
                 .dynamics()
                 .set_context(past, current.x, [current.p[0], current.p[1], yaw]);
             let (u, info) = controller.command();
-            let f = window.len();
-            window[..past.len()].copy_from_slice(past);
-            window[f - 5..f - 2].copy_from_slice(&current.x);
-            window[f - 2..].copy_from_slice(&u);
+            layout.fill(&mut window, past, &current.x, &u);
             patches.fill(current.p[0], current.p[1], yaw, &mut patch);
             let mode = Uncertainty::Sampling {
                 seed: seed_for(seed, "path-u", on_path.len() as u64, 0),

@@ -25,7 +25,7 @@ pub trait PatchSource: Send + Sync {
 use crate::costs::state;
 use crate::noise::mix;
 use crate::traits::{Dynamics, Situated};
-use penn::{InferenceEngine, Penn, Uncertainty, Workspace};
+use penn::{InferenceEngine, InputLayout, Penn, Uncertainty, Workspace};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
@@ -87,7 +87,7 @@ pub struct PennDynamics {
     uncertainty: UncertaintyKind,
     choice: MemberChoice,
     dt: f32,
-    history: usize,
+    layout: InputLayout,
     /// The real history: H − 1 past pairs, then the current state x₀ (its action slot unused).
     context: Vec<f32>,
     pose: [f32; 3],
@@ -159,7 +159,7 @@ impl PennDynamics {
             uncertainty,
             choice,
             dt: c.dt as f32,
-            history: c.history,
+            layout: c.layout(),
             context: vec![0.0; f],
             pose: [0.0; 3],
             inputs: vec![0.0; capacity * f],
@@ -209,22 +209,22 @@ impl PennDynamics {
 
 impl Situated for PennDynamics {
     /// The situation rollouts start from: the past H − 1 (x, u) pairs, oldest first
-    /// (`(H−1)·5` values), the current observed state x₀ = (v_x, v_y, r), and the pose
-    /// (x, y, ψ).
+    /// (`InputLayout::past` values), the current observed state x₀ = (v_x, v_y, r), and the
+    /// pose (x, y, ψ).
     ///
     /// # Panics
     /// If `past` has the wrong length.
     fn set_context(&mut self, past: &[f32], current: [f32; 3], pose: [f32; 3]) {
-        let p = 5;
+        let l = self.layout;
         assert_eq!(
             past.len(),
-            (self.history - 1) * p,
+            l.past(),
             "set_context: {} past values for H = {}",
             past.len(),
-            self.history
+            l.history
         );
-        self.context[..past.len()].copy_from_slice(past);
-        self.context[past.len()..past.len() + 3].copy_from_slice(&current);
+        self.context[..l.past()].copy_from_slice(past);
+        self.context[l.newest_state()].copy_from_slice(&current);
         self.pose = pose;
     }
 }
@@ -244,7 +244,12 @@ impl Dynamics for PennDynamics {
         self.samples = samples;
         self.seed = seed;
         self.rng = ChaCha8Rng::seed_from_u64(seed);
-        let current = [self.context[f - 5], self.context[f - 4], self.context[f - 3]];
+        let s = self.layout.newest_state();
+        let current = [
+            self.context[s.start],
+            self.context[s.start + 1],
+            self.context[s.start + 2],
+        ];
         let b = self.engine.members();
         for k in 0..samples {
             self.inputs[k * f..][..f].copy_from_slice(&self.context);
@@ -255,12 +260,12 @@ impl Dynamics for PennDynamics {
     }
 
     fn step(&mut self, t: usize, actions: &[f32], states: &mut [f32], uncertainty: &mut [f32]) {
-        let (k_len, f, dt) = (self.samples, self.engine.input_dim(), self.dt);
+        let (k_len, f, dt, l) = (self.samples, self.engine.input_dim(), self.dt, self.layout);
         // The newest pair of every window: (x_t, u_t).
         for k in 0..k_len {
             let w = &mut self.inputs[k * f..][..f];
-            w[f - 5..f - 2].copy_from_slice(&self.velocity[k]);
-            w[f - 2..].copy_from_slice(&actions[k * 2..][..2]);
+            w[l.newest_state()].copy_from_slice(&self.velocity[k]);
+            w[l.newest_action()].copy_from_slice(&actions[k * 2..][..2]);
         }
         let mode = match self.uncertainty {
             UncertaintyKind::None => Uncertainty::None,
@@ -308,7 +313,7 @@ impl Dynamics for PennDynamics {
             states[k * state::DIM..][..state::DIM].copy_from_slice(&[p[0], p[1], p[2], v[0], v[1], v[2]]);
             uncertainty[k] = pred.uncertainty[k];
             // Slide the window: drop the oldest pair.
-            self.inputs[k * f..][..f].copy_within(5.., 0);
+            l.shift(&mut self.inputs[k * f..][..f]);
         }
     }
 }

@@ -62,7 +62,7 @@ pub trait Sampler {
 /// Dynamics whose rollouts start from the observed situation of the real system.
 pub trait Situated: Dynamics {
     /// The situation the next rollouts start from: the past H − 1 (x, u) pairs, oldest first
-    /// (`(H−1)·5` values; models without history ignore them), the current observed state
+    /// (`penn::InputLayout::past` values; models without history ignore them), the current observed state
     /// x₀ = (v_x, v_y, r), and the pose (x, y, ψ).
     fn set_context(&mut self, past: &[f32], current: [f32; 3], pose: [f32; 3]);
 }

@@ -145,6 +145,16 @@ impl PennConfig {
         self.history * self.pair_dim()
     }
 
+    /// The layout of an input window (the one owner of the blocks' offsets).
+    pub fn layout(&self) -> crate::InputLayout {
+        crate::InputLayout {
+            state_dim: self.state_dim,
+            action_dim: self.action_dim,
+            history: self.history,
+            map_features: self.map_encoder.as_ref().map_or(0, |m| m.features()),
+        }
+    }
+
     /// Width of the first MLP layer's input: history features plus map features.
     pub fn mlp_input_dim(&self) -> usize {
         self.history_dim() + self.map_encoder.as_ref().map_or(0, |m| m.features())

@@ -100,6 +100,8 @@ impl Sensors {
     }
 
     /// The observation after a control period; `before` is the body velocity at its start.
+    // The period's state, world, diagnostics and noise stream are read together once per period.
+    #[allow(clippy::too_many_arguments)]
     pub(crate) fn observe<R: Rng>(
         &mut self,
         model: &VehicleModel,

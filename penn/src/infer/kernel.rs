@@ -250,6 +250,9 @@ impl PackedConv {
     }
 }
 
+// The register block's operands (input tile, gather indices, weights, bias, output slot and
+// geometry) are separate slices of different lifetimes; a struct would only rename them.
+#[allow(clippy::too_many_arguments)]
 #[inline(always)]
 fn dispatch_conv<V: Lanes, const NR: usize>(
     mr: usize,
@@ -265,6 +268,8 @@ fn dispatch_conv<V: Lanes, const NR: usize>(
     by_width!(mr, conv_block, input, idx, w, b, out, o0, pixels, p)
 }
 
+// As `dispatch_conv`: the block's operands, one per argument.
+#[allow(clippy::too_many_arguments)]
 #[inline(always)]
 fn conv_block<V: Lanes, const MR_: usize, const NR: usize>(
     input: &[[Row; NR]],

@@ -204,9 +204,10 @@ impl<T: Float> Graph<T> {
         }
     }
 
-    /// Forgets every node but keeps their memory for reuse: a training loop builds its graph,
-    /// steps, and resets it, allocating nothing in steady state. Vars of earlier passes become
-    /// invalid.
+    /// Forgets every node but keeps their tensor buffers for reuse: a training loop builds its
+    /// graph, steps, and resets it, and in steady state every value and gradient buffer comes
+    /// from the pool; each recorded op still allocates its small backward record (a boxed
+    /// closure and its parent list). Vars of earlier passes become invalid.
     pub fn reset(&mut self) {
         let pool = self.pool.get_mut();
         for node in self.nodes.drain(..) {

@@ -1,9 +1,11 @@
 //! The paper's methods as named presets, with the values of Table I and Experiments A–C.
 //!
-//! Every number is declared here with its source; λ = 10 is the SMPPI reference
-//! implementation's example temperature, and the information-theoretic noise cross-term
-//! λ uᵀΣ⁻¹ε is the only control cost unless R is set (the reference leaves the explicit
-//! quadratic action cost at 0).
+//! Table I's numbers and the methods' weights are declared here with their source (the
+//! experiments copy them into their configuration, which also holds the controller settings
+//! beyond Table I: the deployment temperature, the cross-term fractions, the rate bounds);
+//! λ = 10 is the SMPPI reference implementation's example temperature, and the
+//! information-theoretic noise cross-term λ uᵀΣ⁻¹ε is the only control cost unless R is set
+//! (the reference leaves the explicit quadratic action cost at 0).
 
 use crate::costs::UncertaintyTerm;
 use crate::penn_dynamics::UncertaintyKind;

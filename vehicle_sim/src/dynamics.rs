@@ -15,9 +15,11 @@
 //! orientation, trigonometric axle roll); the wheels' spin is a separate DOF each (gyroscopic
 //! coupling neglected, ≈0.1 % of the chassis moments).
 //!
-//! Pipeline of one evaluation, as named below: `steering`, `unsprung_kinematics`,
-//! `tire_contact`, `suspension_forces`, `assemble`, `solve`, then the wheel spin and actuator lags
-//! (in `powertrain`).
+//! One evaluation, all in `derivatives` today except where a helper is named: the road-wheel
+//! angles (`steering`), the unsprung bodies' kinematics (`unsprung_kinematics`), tyre contact and
+//! forces, body contact, suspension and stop forces (`stop_force`), the mass matrix and its
+//! Schur-complement solve (`cholesky_solve` on the 6×6 block), then the wheel spin and the
+//! actuator lags (with `powertrain`).
 
 use crate::fastmath;
 use crate::math::{Mat3, Vec3};

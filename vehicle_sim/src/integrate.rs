@@ -46,9 +46,8 @@ impl Default for SimConfig {
 }
 
 impl SimConfig {
-    /// The off-road setting: envelope contact with 21 samples on the tread centre line (three
-    /// lateral slices cost 2.5× the lookups for a 0.235 m tread; the grid convergence test passes
-    /// with one).
+    /// The off-road setting: envelope contact with 21 samples along the tread in each of 3
+    /// lateral slices across it (a ridge narrower than the tread loads one side of the tyre).
     pub fn offroad() -> Self {
         SimConfig {
             contact: ContactMode::Envelope {

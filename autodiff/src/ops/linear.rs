@@ -288,8 +288,9 @@ mod tests {
     fn ensemble_linear_matches_finite_differences() {
         for (k, (b, n, i, o)) in CASES.into_iter().enumerate() {
             let seed = 70 + 10 * k as u64;
-            // Pre-activations are bounded away from 0 with high probability via a large bias
-            // spread; entries near the ReLU kink would make central differences meaningless.
+            // Central differences across the ReLU kink are meaningless, so this check holds only
+            // while no pre-activation lies within the finite-difference step of 0: with these
+            // seeds none does.
             let x = uniform(&[b, n, i], -1.0, 1.0, seed);
             let shared = uniform(&[n, i], -1.0, 1.0, seed + 1);
             let w = uniform(&[b, i, o], -1.0, 1.0, seed + 2);

@@ -9,7 +9,8 @@ use crate::{Float, Graph, Tensor, Var};
 /// `l₁ = max − softplus(max − raw)`, then `l = min + softplus(l₁ − min)`.
 ///
 /// Smooth and monotone in `raw`; `l → raw` well inside the bounds, `l → max` above and
-/// `l → min` below. Shared by training ([`Graph::gaussian_nll`]) and fast inference.
+/// `l → min` below. Used by training ([`Graph::gaussian_nll`]); `penn`'s fast inference
+/// evaluates the same formula in SIMD lanes in its own epilogue.
 #[inline]
 pub fn bounded_log_variance<T: Float>(raw: T, max: T, min: T) -> T {
     let upper = max - softplus(max - raw);

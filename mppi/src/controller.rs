@@ -34,8 +34,8 @@ pub struct StepInfo {
 
 /// Model predictive path integral control over `D`, `C`, `S`.
 pub struct Mppi<D, C, S> {
-    /// Settings.
-    pub config: MppiConfig,
+    /// Settings (read-only after [`Mppi::new`]: K sizes the buffers).
+    config: MppiConfig,
     /// The rollout model.
     pub dynamics: D,
     /// The trajectory cost.
@@ -47,7 +47,8 @@ pub struct Mppi<D, C, S> {
     uncertainty: Vec<f32>,
     costs: Vec<f32>,
     weights: Vec<f32>,
-    /// Per step of the last rollout: states `[T][K][S]`, kept for inspection.
+    /// Per step of the last rollout: states `[T][K][S]`, kept for inspection only after
+    /// [`Mppi::record_trajectories`] (empty otherwise: copying them costs every control step).
     trajectories: Vec<f32>,
     step: u64,
 }
@@ -67,7 +68,7 @@ impl<D: Dynamics, C: Cost, S: Sampler> Mppi<D, C, S> {
             uncertainty: vec![0.0; k],
             costs: vec![0.0; k],
             weights: vec![0.0; k],
-            trajectories: vec![0.0; t * k * s],
+            trajectories: Vec::new(),
             step: 0,
             config,
             dynamics,
@@ -97,12 +98,26 @@ impl<D: Dynamics, C: Cost, S: Sampler> Mppi<D, C, S> {
                 .step(t, a, &mut self.step_states, &mut self.uncertainty);
             self.cost
                 .running(t, &self.step_states, a, &self.uncertainty, &mut self.costs);
-            self.trajectories[t * k * s..][..k * s].copy_from_slice(&self.step_states);
+            if !self.trajectories.is_empty() {
+                self.trajectories[t * k * s..][..k * s].copy_from_slice(&self.step_states);
+            }
         }
         self.cost.terminal(&self.step_states, &mut self.costs);
         let info = softmin_weights(&self.costs, self.config.temperature, &mut self.weights);
         self.sampler.update(&self.weights);
         (self.sampler.current(), info)
+    }
+
+    /// The settings.
+    pub fn config(&self) -> &MppiConfig {
+        &self.config
+    }
+
+    /// Keeps every rollout's states of each optimization for [`Mppi::trajectories`] from now on
+    /// (allocates the `[T][K][S]` buffer once).
+    pub fn record_trajectories(&mut self) {
+        let n = self.sampler.horizon() * self.config.num_samples * self.dynamics.state_dim();
+        self.trajectories = vec![0.0; n];
     }
 
     /// Warm start for the next control step (shift the nominal sequence).
@@ -126,7 +141,8 @@ impl<D: Dynamics, C: Cost, S: Sampler> Mppi<D, C, S> {
         &self.actions
     }
 
-    /// The rollout states of the last optimization `[T][K][S]`.
+    /// The rollout states of the last optimization `[T][K][S]` (empty unless
+    /// [`Mppi::record_trajectories`] was called).
     pub fn trajectories(&self) -> &[f32] {
         &self.trajectories
     }

@@ -47,6 +47,8 @@ pub struct GaussianConfig {
 /// MPPI's sampler.
 pub struct GaussianSampler {
     config: GaussianConfig,
+    /// Σ⁻¹'s diagonal, 1/σ² per component.
+    inv_var: Vec<f32>,
     nominal: Vec<f32>,
     /// Effective perturbations `[T][K][m]`.
     noise: Vec<f32>,
@@ -75,6 +77,7 @@ impl GaussianSampler {
             .take(config.horizon * m)
             .collect();
         GaussianSampler {
+            inv_var: config.std.iter().map(|s| 1.0 / (s * s)).collect(),
             nominal,
             noise: Vec::new(),
             samples: 0,
@@ -114,7 +117,7 @@ impl Sampler for GaussianSampler {
     fn perturbation_cost(&self, temperature: f32, actions: &[f32], cost: &mut [f32]) {
         let (t_len, m, k_len) = (self.config.horizon, self.action_dim(), self.samples);
         let gamma = temperature * self.config.control_cost_fraction;
-        let inv_var: Vec<f32> = self.config.std.iter().map(|s| 1.0 / (s * s)).collect();
+        let inv_var = &self.inv_var;
         for t in 0..t_len {
             let u = &self.nominal[t * m..][..m];
             for k in 0..k_len {
@@ -213,6 +216,8 @@ pub struct SmoothConfig {
 /// Smooth MPPI's sampler.
 pub struct SmoothSampler {
     config: SmoothConfig,
+    /// Σ⁻¹'s diagonal of the derivative noise, 1/σ² per component.
+    inv_var: Vec<f32>,
     /// U `[T][m]`.
     actions: Vec<f32>,
     /// U̇ `[T][m]`.
@@ -255,6 +260,7 @@ impl SmoothSampler {
             .take(config.horizon * m)
             .collect();
         SmoothSampler {
+            inv_var: config.std.iter().map(|s| 1.0 / (s * s)).collect(),
             rates: vec![0.0; config.horizon * m],
             actions,
             noise: Vec::new(),
@@ -303,7 +309,7 @@ impl Sampler for SmoothSampler {
     fn perturbation_cost(&self, temperature: f32, actions: &[f32], cost: &mut [f32]) {
         let (t_len, m, k_len) = (self.config.horizon, self.action_dim(), self.samples);
         let gamma = temperature * self.config.control_cost_fraction;
-        let inv_var: Vec<f32> = self.config.std.iter().map(|s| 1.0 / (s * s)).collect();
+        let inv_var = &self.inv_var;
         for t in 0..t_len {
             let r = &self.rates[t * m..][..m];
             for k in 0..k_len {

@@ -212,22 +212,48 @@ impl Penn {
     /// Every trainable tensor with its name, in a fixed order (the order of persistence and of
     /// the optimizer).
     pub fn parameters(&self) -> Vec<(String, &Tensor<f32>)> {
-        let mut p = Vec::new();
-        for (l, layer) in self.layers.iter().enumerate() {
-            p.push((format!("layers.{l}.weight"), &layer.weight));
-            p.push((format!("layers.{l}.bias"), &layer.bias));
+        self.parameter_names().into_iter().zip(self.tensors()).collect()
+    }
+
+    /// The trainable tensors in [`Penn::parameters`] order, without their names (no
+    /// formatting: the training loop's per-minibatch view).
+    pub fn tensors(&self) -> Vec<&Tensor<f32>> {
+        let mut p = Vec::with_capacity(2 * self.layers.len() + 4 * self.config.members + 3);
+        for layer in &self.layers {
+            p.push(&layer.weight);
+            p.push(&layer.bias);
         }
         if let Some(e) = &self.encoder {
             for b in 0..self.config.members {
-                p.push((format!("encoder.{b}.conv1_weight"), &e.conv1_weight[b]));
-                p.push((format!("encoder.{b}.conv1_bias"), &e.conv1_bias[b]));
-                p.push((format!("encoder.{b}.conv2_weight"), &e.conv2_weight[b]));
-                p.push((format!("encoder.{b}.conv2_bias"), &e.conv2_bias[b]));
+                p.push(&e.conv1_weight[b]);
+                p.push(&e.conv1_bias[b]);
+                p.push(&e.conv2_weight[b]);
+                p.push(&e.conv2_bias[b]);
             }
-            p.push(("encoder.map_weight".to_string(), &e.map_weight));
+            p.push(&e.map_weight);
         }
-        p.push(("max_logvar".to_string(), &self.max_logvar));
-        p.push(("min_logvar".to_string(), &self.min_logvar));
+        p.push(&self.max_logvar);
+        p.push(&self.min_logvar);
+        p
+    }
+
+    /// The names of [`Penn::tensors`], in order (the keys of a model file).
+    fn parameter_names(&self) -> Vec<String> {
+        let mut p = Vec::new();
+        for l in 0..self.layers.len() {
+            p.push(format!("layers.{l}.weight"));
+            p.push(format!("layers.{l}.bias"));
+        }
+        if self.encoder.is_some() {
+            for b in 0..self.config.members {
+                for n in ["conv1_weight", "conv1_bias", "conv2_weight", "conv2_bias"] {
+                    p.push(format!("encoder.{b}.{n}"));
+                }
+            }
+            p.push("encoder.map_weight".to_string());
+        }
+        p.push("max_logvar".to_string());
+        p.push("min_logvar".to_string());
         p
     }
 
@@ -265,9 +291,9 @@ impl Penn {
     /// converted to `T` (f64 for reference computations).
     pub fn param_vars<T: Float>(&self, g: &mut Graph<T>, trainable: bool) -> ParamVars {
         ParamVars(
-            self.parameters()
+            self.tensors()
                 .into_iter()
-                .map(|(_, t)| {
+                .map(|t| {
                     let t = t.cast::<T>();
                     if trainable { g.param(t) } else { g.constant(t) }
                 })
@@ -337,7 +363,7 @@ impl Penn {
 
     /// Index of `max_logvar` and `min_logvar` in [`Penn::parameters`].
     pub(crate) fn bound_indices(&self) -> (usize, usize) {
-        let n = self.parameters().len();
+        let n = self.tensors().len();
         (n - 2, n - 1)
     }
 }

@@ -224,7 +224,7 @@ fn run<F: FnMut(&EpochReport)>(
         bound_penalty: config.bound_penalty,
     };
     let (max_i, min_i) = model.bound_indices();
-    let initial: Vec<Tensor<f32>> = model.parameters().into_iter().map(|(_, t)| t.clone()).collect();
+    let initial: Vec<Tensor<f32>> = model.tensors().into_iter().cloned().collect();
     let mut best: Option<(f64, usize, Vec<Tensor<f32>>)> = None;
     let mut reports = Vec::new();
     let mut orders: Vec<Vec<usize>> = (0..b).map(|_| (0..train.len).collect()).collect();
@@ -241,11 +241,7 @@ fn run<F: FnMut(&EpochReport)>(
             let lo = step * config.batch_size;
             let rows = config.batch_size.min(train.len - lo);
             g.reset();
-            let vars: Vec<Var> = model
-                .parameters()
-                .into_iter()
-                .map(|(_, t)| g.param_copy(t))
-                .collect();
+            let vars: Vec<Var> = model.tensors().into_iter().map(|t| g.param_copy(t)).collect();
             // Member m's minibatch is rows lo..lo+rows of its own shuffle, copied into pooled
             // graph memory.
             let mut x = g.alloc_any(&[b, rows, hist]);
@@ -322,11 +318,7 @@ fn run<F: FnMut(&EpochReport)>(
             });
         }
         if best.as_ref().is_none_or(|(score, _, _)| test_nll < *score) {
-            best = Some((
-                test_nll,
-                epoch,
-                model.parameters().into_iter().map(|(_, t)| t.clone()).collect(),
-            ));
+            best = Some((test_nll, epoch, model.tensors().into_iter().cloned().collect()));
         }
         progress(&report);
         reports.push(report);

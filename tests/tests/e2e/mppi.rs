@@ -215,10 +215,17 @@ fn mppi_update_is_the_weighted_mean_of_the_perturbations() {
             assert!((after[t * 2 + d] as f64 - before[t * 2 + d] as f64 - brute).abs() < 1e-4);
         }
     }
-    // The weights are the softmin of the costs.
-    let mut brute = vec![0.0f32; 7];
-    softmin_weights(ctl.costs(), 10.0, &mut brute);
-    assert_eq!(brute, w);
+    // The weights are the softmin of the costs, computed here independently in f64 (no shift
+    // by the minimum, which the implementation uses against underflow).
+    let e: Vec<f64> = ctl.costs().iter().map(|&c| (-(c as f64) / 10.0).exp()).collect();
+    let z: f64 = e.iter().sum();
+    for (k, (&wk, ek)) in w.iter().zip(&e).enumerate() {
+        assert!(
+            (wk as f64 - ek / z).abs() < 1e-6,
+            "weight {k}: {wk} vs {}",
+            ek / z
+        );
+    }
 }
 
 #[test]

@@ -86,9 +86,36 @@ fn training_recovers_the_mean_and_the_injected_noise_variance() {
             "dimension {d}: predicted variance {mean_var}, injected {injected}"
         );
     }
-    // The best epoch is the one kept, and the metadata records it.
+    // The weights kept are the best epoch's: the test NLL recomputed from the returned model
+    // through the tape-free inference (standardized as in training: Σ (μ − y)²/σ² + ln σ² per
+    // member and element) equals the reported best, which is the lowest of all epochs.
     assert_eq!(model.meta().best_epoch, Some(report.best_epoch));
     assert!(report.epochs.iter().all(|e| e.test_nll >= best.test_nll));
+    let (_, test_idx) = data.split(train.train_fraction, train.seed).unwrap();
+    let engine = penn::InferenceEngine::new(&model);
+    let norm = model.normalizer();
+    let mut ws = engine.workspace(test_idx.len());
+    let inputs: Vec<f32> = test_idx.iter().flat_map(|&i| data.input(i).to_vec()).collect();
+    let p = engine.predict(&inputs, None, penn::Uncertainty::None, &mut ws);
+    let mut nll = 0.0f64;
+    for (k, &i) in test_idx.iter().enumerate() {
+        let y = data.target(i);
+        for b in 0..5 {
+            for d in 0..3 {
+                let s = norm.target_std[d];
+                let mu = (p.member_mean(k, b)[d] as f64 - norm.target_mean[d]) / s;
+                let var = p.member_variance(k, b)[d] as f64 / (s * s);
+                let z = (y[d] as f64 - norm.target_mean[d]) / s;
+                nll += (mu - z).powi(2) / var + var.ln();
+            }
+        }
+    }
+    let nll = nll / (test_idx.len() * 15) as f64;
+    assert!(
+        (nll - best.test_nll).abs() < 1e-3 * best.test_nll.abs().max(1.0),
+        "kept model's test NLL {nll} vs best epoch's {}",
+        best.test_nll
+    );
 }
 
 #[test]

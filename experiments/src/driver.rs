@@ -35,9 +35,7 @@ pub fn seed_for(seed: u64, label: &str, a: u64, b: u64) -> u64 {
             .wrapping_add(0x9E37_79B9_7F4A_7C15)
             .wrapping_add(z << 6)
             .wrapping_add(z >> 2);
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^= z >> 31;
+        z = penn::seed::finalize(z);
     }
     z
 }

@@ -9,13 +9,7 @@ use rayon::prelude::*;
 /// Values per independently seeded chunk.
 const CHUNK: usize = 4096;
 
-/// SplitMix64 of two words: decorrelates the streams of neighbouring chunks and calls.
-pub(crate) fn mix(a: u64, b: u64) -> u64 {
-    let mut z = a ^ b.wrapping_mul(0x9E37_79B9_7F4A_7C15);
-    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-    z ^ (z >> 31)
-}
+pub(crate) use penn::seed::mix;
 
 /// Fills `out` with N(0, std[i % m]²) draws, where m = `std.len()`.
 pub(crate) fn gaussian(out: &mut [f32], std: &[f32], seed: u64) {

@@ -24,6 +24,7 @@ mod layout;
 mod model;
 mod normalize;
 pub mod persist;
+pub mod seed;
 mod train;
 pub mod uncertainty;
 

@@ -496,10 +496,7 @@ fn transpose_into(src: &[f32], width: usize, len: usize, dst: &mut [[Row; NR]]) 
 
 /// Seed of chunk `c`'s random stream for a call seeded `seed` (SplitMix64 of both).
 fn chunk_seed(seed: u64, c: usize) -> u64 {
-    let mut z = seed ^ (c as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15);
-    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-    z ^ (z >> 31)
+    crate::seed::mix(seed, c as u64)
 }
 
 #[cfg(test)]

@@ -438,42 +438,10 @@ impl Dynamics for Barrier {
     }
 }
 
-/// The same controller and seed as the Hybrid test, uncertainty-neutral: it drives straight
-/// through the uncertain patch, so what keeps the Hybrid run out is the uncertainty term.
-#[test]
-fn without_the_uncertainty_term_the_same_controller_drives_through_the_uncertain_patch() {
+/// 80 closed-loop steps of MPPI (K = 2000, T = 20, seed 9) toward +x at 6 m/s past the
+/// uncertain patch, with `term` in the cost: the executed states.
+fn drive_past_the_patch(term: UncertaintyTerm) -> Vec<[f32; 4]> {
     let mut car = bicycle([0.0, 0.0, 0.0, 6.0]);
-    let cost = TaskCost::new(TaskCostConfig::deployment(6.0, UncertaintyTerm::None), NoMap, 20);
-    let mut ctl = Mppi::new(
-        config(2000, 9),
-        Barrier { car: car.clone() },
-        cost,
-        mppi_sampler(20),
-    );
-    let mut x = car.initial;
-    let mut entered = false;
-    for _ in 0..80 {
-        ctl.dynamics.car.initial = x;
-        let (u, _) = ctl.command();
-        x = car.advance(x, u[0], u[1]);
-        car.initial = x;
-        ctl.advance();
-        entered |= barrier_uncertainty(x[0], x[1]) > 0.0;
-    }
-    assert!(
-        entered,
-        "never entered the patch: nothing for the Hybrid term to change"
-    );
-}
-
-#[test]
-fn hybrid_cost_never_crosses_the_threshold_when_a_safe_way_exists() {
-    let mut car = bicycle([0.0, 0.0, 0.0, 6.0]);
-    let term = UncertaintyTerm::Hybrid {
-        weight: 1000.0,
-        hard_weight: 10_000.0,
-        threshold: 0.15,
-    };
     let cost = TaskCost::new(TaskCostConfig::deployment(6.0, term), NoMap, 20);
     let mut ctl = Mppi::new(
         config(2000, 9),
@@ -482,12 +450,37 @@ fn hybrid_cost_never_crosses_the_threshold_when_a_safe_way_exists() {
         mppi_sampler(20),
     );
     let mut x = car.initial;
-    for step in 0..80 {
+    let mut path = Vec::new();
+    for _ in 0..80 {
         ctl.dynamics.car.initial = x;
         let (u, _) = ctl.command();
         x = car.advance(x, u[0], u[1]);
         car.initial = x;
         ctl.advance();
+        path.push(x);
+    }
+    path
+}
+
+/// The same controller and seed as the Hybrid test, uncertainty-neutral: it drives straight
+/// through the uncertain patch, so what keeps the Hybrid run out is the uncertainty term.
+#[test]
+fn without_the_uncertainty_term_the_same_controller_drives_through_the_uncertain_patch() {
+    let path = drive_past_the_patch(UncertaintyTerm::None);
+    assert!(
+        path.iter().any(|x| barrier_uncertainty(x[0], x[1]) > 0.0),
+        "never entered the patch: nothing for the Hybrid term to change"
+    );
+}
+
+#[test]
+fn hybrid_cost_never_crosses_the_threshold_when_a_safe_way_exists() {
+    let path = drive_past_the_patch(UncertaintyTerm::Hybrid {
+        weight: 1000.0,
+        hard_weight: 10_000.0,
+        threshold: 0.15,
+    });
+    for (step, x) in path.iter().enumerate() {
         assert_eq!(
             barrier_uncertainty(x[0], x[1]),
             0.0,
@@ -496,6 +489,7 @@ fn hybrid_cost_never_crosses_the_threshold_when_a_safe_way_exists() {
             x[1]
         );
     }
+    let x = path.last().unwrap();
     assert!(x[0] > 30.0, "passed the barrier (x = {:.1})", x[0]);
 }
 

@@ -40,17 +40,12 @@ fn a_second_writer_is_refused_and_a_killed_writer_leaves_no_lock() {
     )
     .unwrap();
     let out = dir.join("results");
-    let start = |seed: &str| {
+    // `explore` of Ours into `out` with `seed` and `extra` arguments, stderr captured.
+    let start = |seed: &str, extra: &[&str]| {
         Command::new(env!("CARGO_BIN_EXE_experiments"))
-            .args([
-                "explore",
-                "--quiet",
-                "--methods",
-                "Ours",
-                "--seed",
-                seed,
-                "--config",
-            ])
+            .args(["explore", "--quiet", "--methods", "Ours", "--seed", seed])
+            .args(extra)
+            .arg("--config")
             .arg(&cfg)
             .arg("--out")
             .arg(&out)
@@ -59,7 +54,7 @@ fn a_second_writer_is_refused_and_a_killed_writer_leaves_no_lock() {
             .spawn()
             .unwrap()
     };
-    let mut first = start("1");
+    let mut first = start("1", &[]);
     let lock = out.join(".writer-0-of-1.lock");
     let t0 = std::time::Instant::now();
     while std::fs::read_to_string(&lock).map_or(true, |s| s.is_empty()) {
@@ -67,7 +62,7 @@ fn a_second_writer_is_refused_and_a_killed_writer_leaves_no_lock() {
         std::thread::sleep(std::time::Duration::from_millis(50));
     }
     for seed in ["1", "2"] {
-        let second = start(seed).wait_with_output().unwrap();
+        let second = start(seed, &[]).wait_with_output().unwrap();
         let stderr = String::from_utf8_lossy(&second.stderr);
         assert_eq!(second.status.code(), Some(1), "{stderr}");
         assert!(
@@ -79,23 +74,8 @@ fn a_second_writer_is_refused_and_a_killed_writer_leaves_no_lock() {
     first.kill().unwrap();
     first.wait().unwrap();
     // Released on the crash: a resumed run takes it.
-    let again = Command::new(env!("CARGO_BIN_EXE_experiments"))
-        .args([
-            "explore",
-            "--quiet",
-            "--methods",
-            "Ours",
-            "--seed",
-            "1",
-            "--resume",
-            "--budget",
-            "1",
-            "--config",
-        ])
-        .arg(&cfg)
-        .arg("--out")
-        .arg(&out)
-        .output()
+    let again = start("1", &["--resume", "--budget", "1"])
+        .wait_with_output()
         .unwrap();
     assert!(
         again.status.success(),

@@ -15,11 +15,13 @@
 //! orientation, trigonometric axle roll); the wheels' spin is a separate DOF each (gyroscopic
 //! coupling neglected, ≈0.1 % of the chassis moments).
 //!
-//! One evaluation, all in `derivatives` today except where a helper is named: the road-wheel
-//! angles (`steering`), the unsprung bodies' kinematics (`unsprung_kinematics`), tyre contact and
-//! forces, body contact, suspension and stop forces (`stop_force`), the mass matrix and its
-//! Schur-complement solve (`cholesky_solve` on the 6×6 block), then the wheel spin and the
-//! actuator lags (with `powertrain`).
+//! One evaluation (`derivatives`) runs these stages in order: the steering actuator
+//! (`steering_rate`) and the road-wheel angles (`steering`); the unsprung bodies' kinematics and
+//! suspension forces (`unsprung_kinematics`, with `stop_force`); the mass matrix and the
+//! non-contact generalized forces (`inertia_and_body_forces`); tyre contact geometry and loads
+//! (`tire_contacts`), the tyre forces and their application (`apply_tire_forces`); body–ground
+//! contact (`body_contact`); the Schur-complement solve (`schur_solve`, `cholesky_solve` on the
+//! 6×6 block); then the wheel spin and the actuator lags (`powertrain::wheel_dynamics`).
 
 use crate::fastmath;
 use crate::math::{Mat3, Vec3};
@@ -34,6 +36,18 @@ const BODY_STIFFNESS: f64 = 2.0e5;
 const BODY_DAMPING: f64 = 1.0e4;
 /// Their friction coefficient.
 const BODY_FRICTION: f64 = 0.5;
+/// Sliding speed [m/s] below which body–ground friction is scaled down linearly (the Coulomb
+/// force's regularization through zero sliding speed).
+const BODY_FRICTION_REGULARIZATION_SPEED: f64 = 0.1;
+/// Rate [1/s] at which an airborne or flat-lying wheel's slips relax to zero (a 0.1 s time
+/// constant).
+const AIRBORNE_SLIP_DECAY_RATE: f64 = 10.0;
+/// Wheel spin [rad/s] over which rolling resistance ramps up to its full value: the torque is
+/// F_z r c_rr · ω/(ω₀ + |ω|) with ω₀ this value, smooth through standstill.
+const ROLLING_RESISTANCE_SMOOTHING_SPIN: f64 = 0.5;
+/// The effective rolling radius is r_e = r − δ/3 for a tyre deflection δ (the usual
+/// approximation for a radial tyre, between the loaded radius r − δ and the free radius r).
+const ROLLING_RADIUS_DEFLECTION_DIVISOR: f64 = 3.0;
 
 /// The local contact plane of a wheel for one step: a point on the surface and the normal
 /// (world frame), and the friction there.
@@ -290,59 +304,75 @@ fn contact_point(plane: &ContactPlane, hub_w: Vec3, axis_w: Vec3, radius: f64) -
     Some((b, n.dot(plane.point - b)))
 }
 
-/// The derivative of the continuous state.
-pub(crate) fn derivatives(
-    m: &VehicleModel,
-    env: &Env<'_>,
-    x: &Continuous,
-    d: &Discrete,
-    out: &mut Continuous,
-    diag: &mut Diagnostics,
-) {
-    let p = &m.params;
-    let rot = x.orientation.to_matrix();
-    let (v, w) = (x.velocity, x.angular_velocity);
-    let g_c = rot.tmul_vec(env.gravity);
-
-    // Steering actuator.
+/// The steering actuator's rate: the commanded rate, or a first-order lag toward the commanded
+/// angle, limited to the maximum rate and stopped at the angle limits.
+#[inline]
+fn steering_rate(p: &crate::params::VehicleParams, x: &Continuous, d: &Discrete) -> f64 {
     let st = &p.steering;
-    let track_f = p.geometry.track_front;
-    let steer = steering(x.steer, p.geometry.wheelbase, track_f, st.ackermann);
-    let mut steer_rate = match d.steer_rate_command {
+    let rate = match d.steer_rate_command {
         Some(r) => r.clamp(-st.max_rate, st.max_rate),
         None => ((d.steer_command - x.steer) / st.time_constant).clamp(-st.max_rate, st.max_rate),
     };
-    if (x.steer >= st.max_angle && steer_rate > 0.0) || (x.steer <= -st.max_angle && steer_rate < 0.0) {
-        steer_rate = 0.0;
+    if (x.steer >= st.max_angle && rate > 0.0) || (x.steer <= -st.max_angle && rate < 0.0) {
+        0.0
+    } else {
+        rate
     }
-    out.steer = steer_rate;
+}
 
-    let mut kin = [BodyKin::default(); 4];
-    let nb = unsprung_kinematics(m, x, steer, &mut kin);
+/// The mass matrix M in the blocks the Schur solve uses: the 6×6 chassis block
+/// [[M_vv I, M_vω], [M_vωᵀ, M_ωω]], per unsprung body its coupling columns M_ck and its own
+/// block M_kk.
+struct MassMatrix {
+    mvv: f64,
+    /// M_vω = −Σ m_k [r_k]×.
+    mvw: Mat3,
+    mww: Mat3,
+    /// Per body and suspension DOF: the column of M_ck (v part, ω part).
+    mck: [[(Vec3, Vec3); 2]; 4],
+    mkk: [[[f64; 2]; 2]; 4],
+}
 
-    // Composite mass matrix of the sprung mass and the 6×6 chassis block, generalized forces.
+/// The generalized forces f: on the chassis's v and ω, and on each body's suspension DOFs.
+struct GeneralizedForces {
+    fv: Vec3,
+    fw: Vec3,
+    fk: [[f64; 2]; 4],
+}
+
+/// Mass matrix and generalized forces of the sprung mass (gravity, aerodynamic drag, the
+/// velocity-product terms) and of the unsprung bodies (gravity, bias accelerations, suspension
+/// forces), before any contact force.
+fn inertia_and_body_forces(
+    p: &crate::params::VehicleParams,
+    x: &Continuous,
+    g_c: Vec3,
+    kin: &[BodyKin],
+) -> (MassMatrix, GeneralizedForces) {
+    let (v, w) = (x.velocity, x.angular_velocity);
     let ms = p.mass.sprung;
     let is = Mat3::diag(Vec3::new(
         p.mass.sprung_inertia[0],
         p.mass.sprung_inertia[1],
         p.mass.sprung_inertia[2],
     ));
-    let mut mvv = ms;
-    let mut mvw = Mat3::default(); // M_vω = −Σ m_k [r_k]×
-    let mut mww = is;
+    let mut mm = MassMatrix {
+        mvv: ms,
+        mvw: Mat3::default(),
+        mww: is,
+        mck: [[(Vec3::ZERO, Vec3::ZERO); 2]; 4],
+        mkk: [[[0.0; 2]; 2]; 4],
+    };
     let aero = {
         let sp = v.norm();
         v * (-0.5 * p.aero.air_density * p.aero.drag_area * sp)
     };
-    let mut fv = g_c * ms - w.cross(v) * ms + aero;
-    let mut fw = -w.cross(is.mul_vec(w));
-    // Per unsprung body: M_ck columns (v part, ω part), M_kk, f_k.
-    let mut mck = [[(Vec3::ZERO, Vec3::ZERO); 2]; 4];
-    let mut mkk = [[[0.0; 2]; 2]; 4];
-    let mut fk = [[0.0; 2]; 4];
-
-    for k in 0..nb {
-        let b = &kin[k];
+    let mut f = GeneralizedForces {
+        fv: g_c * ms - w.cross(v) * ms + aero,
+        fw: -w.cross(is.mul_vec(w)),
+        fk: [[0.0; 2]; 4],
+    };
+    for (k, b) in kin.iter().enumerate() {
         let qd = b.rates(x);
         let rel_v = b.jq[0] * qd[0] + b.jq[1] * qd[1];
         let rel_w = b.rot[0] * qd[0] + b.rot[1] * qd[1];
@@ -352,38 +382,47 @@ pub(crate) fn derivatives(
         let alpha_bias = w.cross(rel_w);
         let gk = g_c * b.mass - a_bias * b.mass;
         let hk = -(b.inertia.mul_vec(alpha_bias)) - omega.cross(b.inertia.mul_vec(omega));
-        fv += gk;
-        fw += b.r.cross(gk) + hk;
-        mvv += b.mass;
+        f.fv += gk;
+        f.fw += b.r.cross(gk) + hk;
+        mm.mvv += b.mass;
         let sk = Mat3::skew(b.r);
-        mvw = mvw + Mat3::skew(b.r * -b.mass);
+        mm.mvw = mm.mvw + Mat3::skew(b.r * -b.mass);
         // [r]×ᵀ[r]× = |r|² I − r rᵀ
         let rr = Mat3([
             [b.r.y * b.r.y + b.r.z * b.r.z, -b.r.x * b.r.y, -b.r.x * b.r.z],
             [-b.r.x * b.r.y, b.r.x * b.r.x + b.r.z * b.r.z, -b.r.y * b.r.z],
             [-b.r.x * b.r.z, -b.r.y * b.r.z, b.r.x * b.r.x + b.r.y * b.r.y],
         ]);
-        mww = mww + b.inertia + rr * b.mass;
+        mm.mww = mm.mww + b.inertia + rr * b.mass;
         for i in 0..b.nd {
-            mck[k][i] = (
+            mm.mck[k][i] = (
                 b.jq[i] * b.mass,
                 sk.mul_vec(b.jq[i]) * b.mass + b.inertia.mul_vec(b.rot[i]),
             );
-            fk[k][i] = b.jq[i].dot(gk) + b.rot[i].dot(hk) + b.q_force[i];
+            f.fk[k][i] = b.jq[i].dot(gk) + b.rot[i].dot(hk) + b.q_force[i];
             for j in 0..b.nd {
-                mkk[k][i][j] = b.mass * b.jq[i].dot(b.jq[j]) + b.rot[i].dot(b.inertia.mul_vec(b.rot[j]));
+                mm.mkk[k][i][j] = b.mass * b.jq[i].dot(b.jq[j]) + b.rot[i].dot(b.inertia.mul_vec(b.rot[j]));
             }
         }
     }
+    (mm, f)
+}
 
-    // Tyres: contact geometry per wheel, then the forces of all four at once, then their
-    // application at the material contact points, slip relaxation and spin loads.
-    let t = &p.tire;
-    let mut load_torque = [0.0; WHEELS];
-    let mut inputs = [TireInput::default(); WHEELS];
-    let mut geo = [WheelGeo::default(); WHEELS];
-    for k in 0..nb {
-        let b = &kin[k];
+/// Tyre contact: per wheel its contact geometry on its plane (the material point's velocity,
+/// the contact frame, the deflection) and the tyre model's input, the normal load from the
+/// vertical stiffness and damping.
+fn tire_contacts(
+    m: &VehicleModel,
+    env: &Env<'_>,
+    x: &Continuous,
+    rot: &Mat3,
+    kin: &[BodyKin],
+    geo: &mut [WheelGeo; WHEELS],
+    inputs: &mut [TireInput; WHEELS],
+) {
+    let t = &m.params.tire;
+    let (v, w) = (x.velocity, x.angular_velocity);
+    for (k, b) in kin.iter().enumerate() {
         let qd = b.rates(x);
         for h in 0..b.n_hubs {
             let wi = b.hub_wheel[h];
@@ -407,7 +446,7 @@ pub(crate) fn derivatives(
             let vb_w = rot.mul_vec(vb);
             let n = plane.normal;
             let defl = depth.clamp(0.0, t.radius);
-            g.r_e = t.radius - defl / 3.0;
+            g.r_e = t.radius - defl / ROLLING_RADIUS_DEFLECTION_DIVISOR;
             g.ex = axis_w.cross(n).normalized();
             g.ey = n.cross(g.ex);
             g.n = n;
@@ -432,89 +471,122 @@ pub(crate) fn derivatives(
             };
         }
     }
-    let forces = tire::forces4(t, &inputs);
+}
+
+/// Applies the four tyres' forces at their material contact points (chassis and suspension
+/// generalized forces), and gives the slips' relaxation rates and each wheel's load torque.
+#[allow(clippy::too_many_arguments)] // the stage's inputs and its three outputs, each distinct
+fn apply_tire_forces(
+    m: &VehicleModel,
+    x: &Continuous,
+    rot: &Mat3,
+    kin: &[BodyKin],
+    geo: &[WheelGeo; WHEELS],
+    inputs: &[TireInput; WHEELS],
+    f: &mut GeneralizedForces,
+    load_torque: &mut [f64; WHEELS],
+    out: &mut Continuous,
+    diag: &mut Diagnostics,
+) {
+    let t = &m.params.tire;
+    let forces = tire::forces4(t, inputs);
     for wi in 0..WHEELS {
         let g = &geo[wi];
         if !g.in_contact {
             diag.wheel_load[wi] = 0.0;
             diag.tire_force[wi] = (0.0, 0.0);
             diag.tire_deflection[wi] = 0.0;
-            // A wheel lying flat: its slips relax with a 0.1 s time constant.
-            out.slip[wi] = -x.slip[wi] * 10.0;
-            out.slip_angle[wi] = -x.slip_angle[wi] * 10.0;
+            out.slip[wi] = -x.slip[wi] * AIRBORNE_SLIP_DECAY_RATE;
+            out.slip_angle[wi] = -x.slip_angle[wi] * AIRBORNE_SLIP_DECAY_RATE;
             continue;
         }
         let (fx, fy) = forces[wi];
         let fz = inputs[wi].fz;
         let f_c = rot.tmul_vec(g.ex * fx + g.ey * fy + g.n * fz);
-        fv += f_c;
-        fw += g.bc.cross(f_c);
+        f.fv += f_c;
+        f.fw += g.bc.cross(f_c);
         for i in 0..kin[g.body].nd {
-            fk[g.body][i] += g.cols[i].dot(f_c);
+            f.fk[g.body][i] += g.cols[i].dot(f_c);
         }
         // Slip relaxation (Pacejka's contact-patch model).
         out.slip[wi] = (inputs[wi].slip_velocity_x - g.vcx.abs() * x.slip[wi]) / t.relaxation_longitudinal;
         out.slip_angle[wi] = (g.vcy - g.vcx.abs() * x.slip_angle[wi]) / t.relaxation_lateral;
         // Rolling resistance opposes the spin, smoothed through zero.
-        let om = x.wheel_speed[wi] / 0.5;
+        let om = x.wheel_speed[wi] / ROLLING_RESISTANCE_SMOOTHING_SPIN;
         let rolling = fz * t.radius * t.rolling_resistance * om / (1.0 + om.abs());
         load_torque[wi] = fx * g.r_e + rolling;
         diag.wheel_load[wi] = fz;
         diag.tire_force[wi] = (fx, fy);
         diag.tire_deflection[wi] = g.deflection;
     }
+}
 
-    // Body–ground contact (only evaluated when the body is near the ground this step).
-    diag.body_contact_force = 0.0;
-    diag.roof_contact = false;
-    if d.body_contact_active {
-        for &(pc, roof) in env.body_points {
-            let pw = x.position + rot.mul_vec(pc);
-            let (h, gx, gy) = env.terrain.height_grad(pw.x, pw.y);
-            let pen = h - pw.z;
-            if pen <= 0.0 {
-                continue;
-            }
-            let n = Vec3::new(-gx, -gy, 1.0).normalized();
-            let vp = rot.mul_vec(v + w.cross(pc));
-            let vn = n.dot(vp);
-            let fn_ = (BODY_STIFFNESS * pen - BODY_DAMPING * vn).max(0.0);
-            let vt = vp - n * vn;
-            let ft = vt * (-BODY_FRICTION * fn_ / vt.norm().max(0.1));
-            let f_c = rot.tmul_vec(n * fn_ + ft);
-            fv += f_c;
-            fw += pc.cross(f_c);
-            diag.body_contact_force += fn_;
-            diag.roof_contact |= roof;
+/// Body–ground contact: penalty normal force and regularized Coulomb friction at every body
+/// sample point below the terrain, added to the chassis forces.
+fn body_contact(
+    env: &Env<'_>,
+    x: &Continuous,
+    rot: &Mat3,
+    f: &mut GeneralizedForces,
+    diag: &mut Diagnostics,
+) {
+    let (v, w) = (x.velocity, x.angular_velocity);
+    for &(pc, roof) in env.body_points {
+        let pw = x.position + rot.mul_vec(pc);
+        let (h, gx, gy) = env.terrain.height_grad(pw.x, pw.y);
+        let pen = h - pw.z;
+        if pen <= 0.0 {
+            continue;
         }
+        let n = Vec3::new(-gx, -gy, 1.0).normalized();
+        let vp = rot.mul_vec(v + w.cross(pc));
+        let vn = n.dot(vp);
+        let fn_ = (BODY_STIFFNESS * pen - BODY_DAMPING * vn).max(0.0);
+        let vt = vp - n * vn;
+        let ft = vt * (-BODY_FRICTION * fn_ / vt.norm().max(BODY_FRICTION_REGULARIZATION_SPEED));
+        let f_c = rot.tmul_vec(n * fn_ + ft);
+        f.fv += f_c;
+        f.fw += pc.cross(f_c);
+        diag.body_contact_force += fn_;
+        diag.roof_contact |= roof;
     }
+}
 
-    // Solve M u̇ = f by the Schur complement on the 6 chassis speeds.
+/// Solves M u̇ = f by the Schur complement on the 6 chassis speeds: eliminates each unsprung
+/// body's 1×1/2×2 block, solves the 6×6 SPD system by Cholesky, then back-substitutes the
+/// suspension accelerations (written to `out.suspension_rate`). Returns (v̇, ω̇).
+fn schur_solve(
+    mm: &MassMatrix,
+    f: &GeneralizedForces,
+    kin: &[BodyKin],
+    out: &mut Continuous,
+) -> (Vec3, Vec3) {
     let mut s = [[0.0; 6]; 6];
     for i in 0..3 {
-        s[i][i] = mvv;
+        s[i][i] = mm.mvv;
         for j in 0..3 {
-            s[i][3 + j] = mvw.0[i][j];
-            s[3 + j][i] = mvw.0[i][j];
-            s[3 + i][3 + j] = mww.0[i][j];
+            s[i][3 + j] = mm.mvw.0[i][j];
+            s[3 + j][i] = mm.mvw.0[i][j];
+            s[3 + i][3 + j] = mm.mww.0[i][j];
         }
     }
+    let (fv, fw) = (f.fv, f.fw);
     let mut g = [fv.x, fv.y, fv.z, fw.x, fw.y, fw.z];
     let mut inv = [[[0.0; 2]; 2]; 4];
-    for k in 0..nb {
-        let nd = kin[k].nd;
+    for (k, b) in kin.iter().enumerate() {
+        let (nd, mkk) = (b.nd, &mm.mkk[k]);
         inv[k] = if nd == 1 {
-            [[1.0 / mkk[k][0][0], 0.0], [0.0, 0.0]]
+            [[1.0 / mkk[0][0], 0.0], [0.0, 0.0]]
         } else {
-            let det = mkk[k][0][0] * mkk[k][1][1] - mkk[k][0][1] * mkk[k][1][0];
+            let det = mkk[0][0] * mkk[1][1] - mkk[0][1] * mkk[1][0];
             [
-                [mkk[k][1][1] / det, -mkk[k][0][1] / det],
-                [-mkk[k][1][0] / det, mkk[k][0][0] / det],
+                [mkk[1][1] / det, -mkk[0][1] / det],
+                [-mkk[1][0] / det, mkk[0][0] / det],
             ]
         };
         // Columns of M_ck as 6-vectors.
         let col = |i: usize| -> [f64; 6] {
-            let (a, b) = mck[k][i];
+            let (a, b) = mm.mck[k][i];
             [a.x, a.y, a.z, b.x, b.y, b.z]
         };
         let c = [col(0), col(1)];
@@ -527,7 +599,7 @@ pub(crate) fn derivatives(
                 for q in 0..6 {
                     wrow[i][q] += mij * c[j][q];
                 }
-                finv[i] += mij * fk[k][j];
+                finv[i] += mij * f.fk[k][j];
             }
         }
         for i in 0..nd {
@@ -549,21 +621,78 @@ pub(crate) fn derivatives(
     let uc = cholesky_solve(s, g);
     let vdot = Vec3::new(uc[0], uc[1], uc[2]);
     let wdot = Vec3::new(uc[3], uc[4], uc[5]);
-    for k in 0..nb {
-        let b = &kin[k];
+    for (k, b) in kin.iter().enumerate() {
         let mut rhs = [0.0; 2];
         for i in 0..b.nd {
-            let (cv, cw) = mck[k][i];
-            rhs[i] = fk[k][i] - cv.dot(vdot) - cw.dot(wdot);
+            let (cv, cw) = mm.mck[k][i];
+            rhs[i] = f.fk[k][i] - cv.dot(vdot) - cw.dot(wdot);
         }
         for i in 0..b.nd {
             let acc: f64 = (0..b.nd).map(|j| inv[k][i][j] * rhs[j]).sum();
             out.suspension_rate[b.dof + i] = acc;
+        }
+    }
+    (vdot, wdot)
+}
+
+/// The derivative of the continuous state, in the stages of the module doc.
+pub(crate) fn derivatives(
+    m: &VehicleModel,
+    env: &Env<'_>,
+    x: &Continuous,
+    d: &Discrete,
+    out: &mut Continuous,
+    diag: &mut Diagnostics,
+) {
+    let p = &m.params;
+    let rot = x.orientation.to_matrix();
+    let g_c = rot.tmul_vec(env.gravity);
+
+    out.steer = steering_rate(p, x, d);
+    let steer = steering(
+        x.steer,
+        p.geometry.wheelbase,
+        p.geometry.track_front,
+        p.steering.ackermann,
+    );
+    let mut kin_buf = [BodyKin::default(); 4];
+    let nb = unsprung_kinematics(m, x, steer, &mut kin_buf);
+    let kin = &kin_buf[..nb];
+
+    let (mm, mut f) = inertia_and_body_forces(p, x, g_c, kin);
+
+    let mut geo = [WheelGeo::default(); WHEELS];
+    let mut inputs = [TireInput::default(); WHEELS];
+    tire_contacts(m, env, x, &rot, kin, &mut geo, &mut inputs);
+    let mut load_torque = [0.0; WHEELS];
+    apply_tire_forces(
+        m,
+        x,
+        &rot,
+        kin,
+        &geo,
+        &inputs,
+        &mut f,
+        &mut load_torque,
+        out,
+        diag,
+    );
+
+    // Body–ground contact is only evaluated when the body is near the ground this step.
+    diag.body_contact_force = 0.0;
+    diag.roof_contact = false;
+    if d.body_contact_active {
+        body_contact(env, x, &rot, &mut f, diag);
+    }
+
+    let (vdot, wdot) = schur_solve(&mm, &f, kin, out);
+    for b in kin {
+        for i in 0..b.nd {
             out.suspension[b.dof + i] = x.suspension_rate[b.dof + i];
         }
     }
-    out.position = rot.mul_vec(v);
-    out.orientation = x.orientation.derivative(w);
+    out.position = rot.mul_vec(x.velocity);
+    out.orientation = x.orientation.derivative(x.angular_velocity);
     out.velocity = vdot;
     out.angular_velocity = wdot;
     diag.velocity_rate = vdot;

@@ -218,4 +218,69 @@ mod tests {
         softmin_weights(&[1.0, f32::NAN, f32::INFINITY], 1.0, &mut w3);
         assert_eq!(w3, [1.0, 0.0, 0.0]);
     }
+
+    /// Random cost vectors with some non-finite entries, over several orders of magnitude.
+    fn random_costs(rng: &mut rand_chacha::ChaCha8Rng) -> (Vec<f32>, f32) {
+        use rand::RngExt;
+        let k = rng.random_range(1..300);
+        let scale = 10f32.powf(rng.random_range(-2.0..5.0));
+        let costs = (0..k)
+            .map(|_| match rng.random_range(0..40) {
+                0 => f32::NAN,
+                1 => f32::INFINITY,
+                _ => rng.random_range(0.0..1.0f32) * scale,
+            })
+            .collect();
+        (costs, 10f32.powf(rng.random_range(-1.0..3.0)))
+    }
+
+    #[test]
+    fn weights_are_a_normalized_order_reversing_distribution() {
+        use rand::SeedableRng;
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+        for case in 0..500 {
+            let (costs, lambda) = random_costs(&mut rng);
+            let mut w = vec![0.0f32; costs.len()];
+            let info = softmin_weights(&costs, lambda, &mut w);
+            let sum: f64 = w.iter().map(|&v| v as f64).sum();
+            assert!((sum - 1.0).abs() < 1e-5, "case {case}: Σw = {sum}");
+            assert!(w.iter().all(|&v| (0.0..=1.0).contains(&v)), "case {case}");
+            // Lower cost never gets less weight; non-finite costs get none (unless all are).
+            let any_finite = costs.iter().any(|c| c.is_finite());
+            for i in 0..costs.len() {
+                if !costs[i].is_finite() && any_finite {
+                    assert_eq!(w[i], 0.0, "case {case}");
+                }
+                for j in 0..costs.len() {
+                    if costs[i].is_finite() && costs[j].is_finite() && costs[i] < costs[j] {
+                        assert!(
+                            w[i] >= w[j],
+                            "case {case}: {} < {} but w {} < {}",
+                            costs[i],
+                            costs[j],
+                            w[i],
+                            w[j]
+                        );
+                    }
+                }
+            }
+            let n = costs.len() as f32;
+            assert!(
+                info.effective_samples >= 1.0 - 1e-4 && info.effective_samples <= n * (1.0 + 1e-4),
+                "case {case}"
+            );
+            // Shifting every cost leaves the weights unchanged.
+            if any_finite {
+                let shift = 1000.0 * lambda;
+                let shifted: Vec<f32> = costs.iter().map(|c| c + shift).collect();
+                let mut w2 = vec![0.0f32; costs.len()];
+                softmin_weights(&shifted, lambda, &mut w2);
+                for (a, b) in w.iter().zip(&w2) {
+                    // The shift rounds the costs by up to ½ ulp of `shift`, i.e. exp(±ulp/λ).
+                    let tol = 1e-5 + 2.0 * a * (shift * f32::EPSILON / lambda);
+                    assert!((a - b).abs() <= tol, "case {case}: {a} vs {b}");
+                }
+            }
+        }
+    }
 }

@@ -243,4 +243,73 @@ mod tests {
         let s = [0.0, 0.0, 0.0, 50.0 / 3.6, 0.0, 0.0];
         assert!((explore.state_cost(0, &s, 0.5) + 50.0).abs() < 1e-3);
     }
+
+    #[test]
+    fn every_term_grows_with_what_it_penalizes() {
+        use rand::{RngExt, SeedableRng};
+        struct Ramp;
+        impl CostMap for Ramp {
+            fn value(&self, x: f32, _y: f32) -> f32 {
+                (x / 10.0).clamp(0.0, 1.0)
+            }
+        }
+        let hybrid = UncertaintyTerm::Hybrid {
+            weight: 1000.0,
+            hard_weight: 10_000.0,
+            threshold: 0.15,
+        };
+        let cost = TaskCost::new(TaskCostConfig::deployment(12.5, hybrid), Ramp, 35);
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+        for case in 0..2000 {
+            let t = rng.random_range(0..35);
+            let s: [f32; 6] = [
+                rng.random_range(-5.0..15.0),
+                rng.random_range(-5.0..5.0),
+                rng.random_range(-1.5..1.5),
+                rng.random_range(0.5..25.0),
+                rng.random_range(-4.0..4.0),
+                rng.random_range(-1.0..1.0),
+            ];
+            let u = rng.random_range(0.0..0.5f32);
+            let q = cost.state_cost(t, &s, u);
+            // Track: further into the forbidden ramp costs more.
+            let mut deeper = s;
+            deeper[state::X] += rng.random_range(0.0..5.0);
+            assert!(cost.state_cost(t, &deeper, u) >= q - 1e-2, "case {case}: track");
+            // Track is discounted: the same state later in the horizon costs no more.
+            assert!(cost.state_cost(t + 1, &s, u) <= q + 1e-2, "case {case}: discount");
+            // Speed: further from the target speed (same direction of travel, same β) costs
+            // more.
+            let (vx, vy) = (s[state::VX], s[state::VY]);
+            let err = (vx * vx + vy * vy).sqrt() - 12.5;
+            let mut further = s;
+            let stretch = 1.0 + rng.random_range(0.0..0.5) * err.signum() / (err.abs() + 12.5) * 12.5;
+            if stretch > 0.0 {
+                further[state::VX] *= stretch;
+                further[state::VY] *= stretch;
+                assert!(cost.state_cost(t, &further, u) >= q - 1e-2, "case {case}: speed");
+            }
+            // Stable: more lateral velocity at the same v_x never costs less in that term, and
+            // the 10000 appears exactly past |β| = 0.3.
+            let beta = -(vy / vx).atan();
+            let sliding = beta.abs() > 0.3;
+            let no_speed = TaskCost::new(
+                TaskCostConfig {
+                    speed_weight: 0.0,
+                    track_weight: 0.0,
+                    ..TaskCostConfig::deployment(12.5, UncertaintyTerm::None)
+                },
+                NoMap,
+                35,
+            );
+            assert_eq!(
+                no_speed.state_cost(t, &s, u),
+                if sliding { 10_000.0 } else { 0.0 },
+                "case {case}: stable"
+            );
+            // Uncertainty: a larger 𝔘 costs more.
+            let v = u + rng.random_range(0.0..0.5f32);
+            assert!(cost.state_cost(t, &s, v) >= q - 1e-2, "case {case}: uncertainty");
+        }
+    }
 }

@@ -367,3 +367,100 @@ impl Sampler for SmoothSampler {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn smooth(horizon: usize, wide: bool) -> SmoothSampler {
+        let (lo, hi) = if wide { (-1e6, 1e6) } else { (-0.5, 0.5) };
+        SmoothSampler::new(SmoothConfig {
+            horizon,
+            std: vec![1.6, 0.4],
+            bounds: Bounds {
+                lower: vec![lo, 0.0],
+                upper: vec![hi, 1e6],
+            },
+            rate_bounds: Bounds {
+                lower: vec![if wide { -1e6 } else { -2.0 }; 2],
+                upper: vec![if wide { 1e6 } else { 2.0 }; 2],
+            },
+            integration_step: 0.1,
+            smoothing: vec![0.4, 0.1],
+            control_weight: vec![0.0; 2],
+            control_cost_fraction: 0.0,
+            initial: vec![0.1, 5.0],
+        })
+    }
+
+    #[test]
+    fn smooth_samples_integrate_bounded_rates_and_the_update_follows_a_chosen_sample() {
+        let (t_len, k_len, m) = (12, 64, 2);
+        for seed in 0..20u64 {
+            // Bounded: every action and every rate that produced it stay within their bounds.
+            let mut sm = smooth(t_len, false);
+            let mut a = vec![0.0; t_len * k_len * m];
+            sm.sample(k_len, seed, &mut a);
+            let u = sm.nominal().to_vec();
+            for t in 0..t_len {
+                for k in 0..k_len {
+                    let v = &a[(t * k_len + k) * m..][..m];
+                    assert!((-0.5..=0.5).contains(&v[0]) && v[1] >= 0.0, "seed {seed}");
+                    let rate = (v[0] - u[t * m]) / 0.1;
+                    assert!(rate.abs() <= 2.0 + 1e-3, "seed {seed}: rate {rate}");
+                }
+            }
+            // Unbounded: all weight on sample k makes the nominal that sample's sequence, the
+            // derivative perturbation integrated by Δi (eq. 13's U ← U + Δi·U̇).
+            let mut sm = smooth(t_len, true);
+            sm.sample(k_len, seed, &mut a);
+            let k = (seed as usize * 7) % k_len;
+            let mut w = vec![0.0; k_len];
+            w[k] = 1.0;
+            sm.update(&w);
+            for t in 0..t_len {
+                for d in 0..m {
+                    let want = a[(t * k_len + k) * m + d];
+                    let got = sm.nominal()[t * m + d];
+                    assert!(
+                        (got - want).abs() <= 1e-5 * want.abs().max(1.0),
+                        "seed {seed} t {t}: {got} vs {want}"
+                    );
+                }
+            }
+            // The rates are what was integrated: U̇ = (U − U_before)/Δi.
+            for i in 0..t_len * m {
+                let want = (sm.nominal()[i] - u[i]) / 0.1;
+                assert!(
+                    (sm.rates()[i] - want).abs() <= 1e-3 * want.abs().max(1.0),
+                    "seed {seed}"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn the_smoothing_cost_is_omega_of_the_sampled_actions() {
+        let (t_len, k_len, m) = (8, 16, 2);
+        let mut sm = smooth(t_len, true);
+        let mut a = vec![0.0; t_len * k_len * m];
+        sm.sample(k_len, 5, &mut a);
+        let mut cost = vec![0.0f32; k_len];
+        sm.perturbation_cost(10.0, &a, &mut cost);
+        for k in 0..k_len {
+            // Ω = Σ_{t≥1} Σ_d ω_d (v_t,d − v_{t−1},d)², recomputed in f64.
+            let mut want = 0.0f64;
+            for t in 1..t_len {
+                for (d, w) in [0.4f64, 0.1].iter().enumerate() {
+                    let dv = a[(t * k_len + k) * m + d] as f64 - a[((t - 1) * k_len + k) * m + d] as f64;
+                    want += w * dv * dv;
+                }
+            }
+            assert!(
+                (cost[k] as f64 - want).abs() <= 1e-4 * want.max(1.0),
+                "{k}: {} vs {want}",
+                cost[k]
+            );
+        }
+    }
+}

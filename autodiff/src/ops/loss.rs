@@ -1,7 +1,6 @@
 //! Losses: mean squared error and the fused Gaussian negative log-likelihood of eq. (2) with
 //! PETS-style soft bounds on the log-variance.
 
-use crate::scalar::softplus;
 use crate::tape::{Backward, BackwardCtx};
 use crate::{Float, Graph, Tensor, Var};
 
@@ -13,8 +12,7 @@ use crate::{Float, Graph, Tensor, Var};
 /// evaluates the same formula in SIMD lanes in its own epilogue.
 #[inline]
 pub fn bounded_log_variance<T: Float>(raw: T, max: T, min: T) -> T {
-    let upper = max - softplus(max - raw);
-    min + softplus(upper - min)
+    bounded_with_slopes(raw, max, min).0
 }
 
 /// softplus(z) and σ(z) from one exponential, e = e^{−|z|}:

@@ -8,10 +8,10 @@
 //! and per-block weight-gradient partials are summed in block order, so results are
 //! bit-identical with 1 or many threads.
 
+use super::blocks::{PAR_MIN_MACS, for_each_chunk, gemm, rm, rm_mut};
 use crate::tape::{Backward, BackwardCtx};
 use crate::{Float, Graph, Var};
-use faer::{Accum, MatMut, MatRef, Par};
-use rayon::prelude::*;
+use faer::Accum;
 
 /// Activation applied by [`Graph::ensemble_linear`].
 #[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
@@ -25,18 +25,6 @@ pub enum Activation {
 /// Rows per task: members are split into row blocks of this size so 2 cores stay balanced with
 /// B = 5 members (10 tasks instead of 5).
 const BLOCK_ROWS: usize = 128;
-/// Below this many multiply-adds the layer runs on the calling thread.
-const PAR_MIN_MACS: usize = 1 << 16;
-
-#[inline]
-fn rm<T: Float>(data: &[T], rows: usize, cols: usize) -> MatRef<'_, T> {
-    MatRef::from_row_major_slice(data, rows, cols)
-}
-
-#[inline]
-fn rm_mut<T: Float>(data: &mut [T], rows: usize, cols: usize) -> MatMut<'_, T> {
-    MatMut::from_row_major_slice_mut(data, rows, cols)
-}
 
 /// Layer dimensions: `members` B, `rows` N, `inputs` I, `outputs` O.
 #[derive(Clone, Copy)]
@@ -63,20 +51,6 @@ impl Dims {
             b * self.rows * self.inputs
         };
         &x[base + r0 * self.inputs..][..len * self.inputs]
-    }
-}
-
-/// Runs `f(task, chunk)` over fixed chunks of `data`, in parallel when worthwhile.
-fn for_each_chunk<T: Send>(
-    data: &mut [T],
-    chunk: usize,
-    parallel: bool,
-    f: impl Fn(usize, &mut [T]) + Sync + Send,
-) {
-    if parallel {
-        data.par_chunks_mut(chunk).enumerate().for_each(|(i, c)| f(i, c));
-    } else {
-        data.chunks_mut(chunk).enumerate().for_each(|(i, c)| f(i, c));
     }
 }
 
@@ -139,13 +113,11 @@ impl<T: Float> Backward<T> for EnsembleLinearBackward {
                 let (pw, pb) = out.split_at_mut(ni * no);
                 pb.fill(T::ZERO);
                 let xb = rm(d.x_block(x, b, r0, len), len, ni);
-                faer::linalg::matmul::matmul(
+                gemm(
                     rm_mut(pw, ni, no),
                     Accum::Replace,
                     xb.transpose(),
                     rm(gb, len, no),
-                    T::ONE,
-                    Par::Seq,
                 );
                 for row in gb.chunks_exact(no) {
                     for (p, &v) in pb.iter_mut().zip(row) {
@@ -183,14 +155,7 @@ impl<T: Float> Backward<T> for EnsembleLinearBackward {
                         let gb = rm(&masked[(b * d.rows + r0) * no..][..len * no], len, no);
                         let wb = rm(&w[b * ni * no..][..ni * no], ni, no);
                         let accum = if b == 0 { first } else { Accum::Add };
-                        faer::linalg::matmul::matmul(
-                            dst.as_mut(),
-                            accum,
-                            gb,
-                            wb.transpose(),
-                            T::ONE,
-                            Par::Seq,
-                        );
+                        gemm(dst.as_mut(), accum, gb, wb.transpose());
                     }
                 });
             } else {
@@ -198,14 +163,7 @@ impl<T: Float> Backward<T> for EnsembleLinearBackward {
                     let len = dst.len() / ni;
                     let gb = rm(&masked[(b * d.rows + r0) * no..][..len * no], len, no);
                     let wb = rm(&w[b * ni * no..][..ni * no], ni, no);
-                    faer::linalg::matmul::matmul(
-                        rm_mut(dst, len, ni),
-                        first,
-                        gb,
-                        wb.transpose(),
-                        T::ONE,
-                        Par::Seq,
-                    );
+                    gemm(rm_mut(dst, len, ni), first, gb, wb.transpose());
                 });
             }
         }
@@ -260,7 +218,7 @@ impl<T: Float> Graph<T> {
                 let len = dst.len() / no;
                 let wb = rm(&wd[b * ni * no..][..ni * no], ni, no);
                 let xb = rm(dims.x_block(xd, b, r0, len), len, ni);
-                faer::linalg::matmul::matmul(rm_mut(dst, len, no), Accum::Replace, xb, wb, T::ONE, Par::Seq);
+                gemm(rm_mut(dst, len, no), Accum::Replace, xb, wb);
                 for row in dst.chunks_exact_mut(no) {
                     for (v, &c) in row.iter_mut().zip(&bd[b * no..][..no]) {
                         let s = *v + c;

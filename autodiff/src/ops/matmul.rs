@@ -5,32 +5,14 @@
 //! tasks run by rayon, each a sequential faer product. The split never depends on the thread
 //! count, so results are bit-identical with 1 or many threads.
 
+use super::blocks::{PAR_MIN_MACS, for_each_chunk, gemm, rm, rm_mut};
 use crate::tape::{Backward, BackwardCtx};
 use crate::{Float, Graph, Tensor, Var};
+use faer::Accum;
 use faer::reborrow::ReborrowMut;
-use faer::{Accum, MatMut, MatRef, Par};
-use rayon::prelude::*;
 
-/// Below this many multiply-adds a batched product runs on the calling thread.
-const PAR_MIN_MACS: usize = 1 << 16;
 /// Row blocks per member when parallel (fixed, independent of the thread count).
 const ROW_BLOCKS: usize = 2;
-
-#[inline]
-fn rm<T: Float>(data: &[T], rows: usize, cols: usize) -> MatRef<'_, T> {
-    MatRef::from_row_major_slice(data, rows, cols)
-}
-
-#[inline]
-fn rm_mut<T: Float>(data: &mut [T], rows: usize, cols: usize) -> MatMut<'_, T> {
-    MatMut::from_row_major_slice_mut(data, rows, cols)
-}
-
-/// dst (+)= lhs · rhs, sequential.
-#[inline]
-fn gemm<T: Float>(dst: MatMut<'_, T>, accum: Accum, lhs: MatRef<'_, T>, rhs: MatRef<'_, T>) {
-    faer::linalg::matmul::matmul(dst, accum, lhs, rhs, T::ONE, Par::Seq);
-}
 
 /// Rows per block when splitting `n` rows of a member into [`ROW_BLOCKS`] blocks.
 fn block_rows(n: usize) -> usize {
@@ -91,7 +73,7 @@ impl<T: Float> Backward<T> for BmmBackward {
             let rows = block_rows(n);
             if self.shared_input {
                 // ∂L/∂X = Σ_b G_b W_bᵀ, summed over members in a fixed order per row block.
-                let task = |(blk, dst): (usize, &mut [T])| {
+                let task = |blk: usize, dst: &mut [T]| {
                     let r0 = blk * rows;
                     let len = dst.len() / ni;
                     let mut dst = rm_mut(dst, len, ni);
@@ -101,14 +83,10 @@ impl<T: Float> Backward<T> for BmmBackward {
                         gemm(dst.rb_mut(), Accum::Add, gb, wb.transpose());
                     }
                 };
-                if parallel {
-                    gx.par_chunks_mut(rows * ni).enumerate().for_each(task);
-                } else {
-                    gx.chunks_mut(rows * ni).enumerate().for_each(task);
-                }
+                for_each_chunk(gx, rows * ni, parallel, task);
             } else {
                 // ∂L/∂X_b = G_b W_bᵀ
-                let task = |(b, gxb): (usize, &mut [T])| {
+                let task = |b: usize, gxb: &mut [T]| {
                     let wb = rm(&wd[b * ni * no..][..ni * no], ni, no);
                     for (blk, dst) in gxb.chunks_mut(rows * ni).enumerate() {
                         let len = dst.len() / ni;
@@ -116,27 +94,19 @@ impl<T: Float> Backward<T> for BmmBackward {
                         gemm(rm_mut(dst, len, ni), Accum::Add, gb, wb.transpose());
                     }
                 };
-                if parallel {
-                    gx.par_chunks_mut(n * ni).enumerate().for_each(task);
-                } else {
-                    gx.chunks_mut(n * ni).enumerate().for_each(task);
-                }
+                for_each_chunk(gx, n * ni, parallel, task);
             }
         }
         if ctx.wants_grad(1) {
             // ∂L/∂W_b = X_bᵀ G_b
             let gw = ctx.grad_mut(1).data_mut();
             let shared = self.shared_input;
-            let task = |(b, gwb): (usize, &mut [T])| {
+            let task = |b: usize, gwb: &mut [T]| {
                 let xb = if shared { xd } else { &xd[b * n * ni..][..n * ni] };
                 let gb = rm(&gd[b * n * no..][..n * no], n, no);
                 gemm(rm_mut(gwb, ni, no), Accum::Add, rm(xb, n, ni).transpose(), gb);
             };
-            if parallel {
-                gw.par_chunks_mut(ni * no).enumerate().for_each(task);
-            } else {
-                gw.chunks_mut(ni * no).enumerate().for_each(task);
-            }
+            for_each_chunk(gw, ni * no, parallel, task);
         }
     }
 }
@@ -191,7 +161,7 @@ impl<T: Float> Graph<T> {
         let mut out = Tensor::zeros(&[nb, n, no]);
         let (xd, wd) = (self.value(x).data(), self.value(w).data());
         let rows = block_rows(n);
-        let task = |(b, ob): (usize, &mut [T])| {
+        let task = |b: usize, ob: &mut [T]| {
             let xb = if shared_input {
                 xd
             } else {
@@ -204,11 +174,7 @@ impl<T: Float> Graph<T> {
                 gemm(rm_mut(dst, len, no), Accum::Replace, xr, wb);
             }
         };
-        if nb * n * ni * no >= PAR_MIN_MACS {
-            out.data_mut().par_chunks_mut(n * no).enumerate().for_each(task);
-        } else {
-            out.data_mut().chunks_mut(n * no).enumerate().for_each(task);
-        }
+        for_each_chunk(out.data_mut(), n * no, nb * n * ni * no >= PAR_MIN_MACS, task);
         self.push_op(out, &[x, w], BmmBackward { shared_input })
     }
 }

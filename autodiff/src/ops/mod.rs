@@ -10,6 +10,7 @@
 //! | [`conv`] | conv2d |
 //! | [`loss`] | mse, gaussian_nll (eq. 2, PETS bounds) |
 
+mod blocks;
 mod broadcast;
 pub mod conv;
 pub mod elementwise;

@@ -1,9 +1,9 @@
 //! `experiments bench`: the performance figures the issues ask for, each measured in the same run
 //! as the machine's FMA peak (the roofline), best of several repetitions.
 
+use crate::roofline::{PROBE_FMAS_PER_ITER, fma_peak_probe};
 use anyhow::Result;
-use penn::infer::kernel::{PROBE_FMAS_PER_ITER, fma_peak_probe};
-use penn::infer::lanes::{ISA, Vf};
+use penn::ISA;
 use penn::{Episode, InferenceEngine, Penn, PennConfig, TrainConfig, TransitionDataset, Uncertainty};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -44,7 +44,7 @@ fn fma_peak(threads: usize, repeats: usize) -> f64 {
     let secs = pool.install(|| {
         best_of(repeats, || {
             (0..threads).into_par_iter().for_each(|t| {
-                black_box(fma_peak_probe::<Vf>(black_box(ITERS), t as f32));
+                black_box(fma_peak_probe(black_box(ITERS), t as f32));
             });
         })
     });

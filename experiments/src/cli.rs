@@ -313,7 +313,7 @@ fn experiment(args: &RunArgs, phases: Phases) -> Result<()> {
     }
     // One writer per shard of the folder, for the whole run (released on exit, however it ends).
     let _writer = lock::writer(&store.root, args.shard)?;
-    let swept = penn::persist::sweep_stale_temps(&store.root)
+    let swept = crate::store::sweep_stale_temps(&store.root)
         .with_context(|| format!("sweeping temporary files of {}", store.root.display()))?;
     if swept > 0 && !args.quiet {
         eprintln!("removed {swept} temporary file(s) left by interrupted saves");

@@ -181,7 +181,7 @@ pub fn run_method(
         );
         // Each episode starts at the centre with its own heading (the supervisors' reset).
         let yaw = (seed_for(cfg.seed, "spawn", mi, it) % 3600) as f64 / 3600.0 * std::f64::consts::TAU;
-        sim.state_mut().x.orientation = vehicle_sim::math::Quat::from_euler(0.0, 0.0, yaw);
+        sim.state_mut().x.orientation = vehicle_sim::Quat::from_euler(0.0, 0.0, yaw);
         let run = drive(
             cfg,
             &mut sim,
@@ -280,10 +280,7 @@ pub fn run_method(
             test_rmse,
         });
         // Commit: model and episode first, then the progress that points at them.
-        let path = store.model(method, i);
-        std::fs::create_dir_all(path.parent().expect("a folder"))
-            .with_context(|| format!("creating the folder of {}", path.display()))?;
-        model.save(&path).map_err(anyhow::Error::from)?;
+        write_bytes(&store.model(method, i), &model.to_json())?;
         write_json(&store.run(method, i), &run)?;
         progress.finished = i;
         write_json(&store.progress(method), &progress)?;

@@ -14,6 +14,7 @@ pub mod hull;
 pub mod identify;
 pub mod lock;
 pub mod report;
+pub mod roofline;
 pub mod safe;
 pub mod scripted;
 pub mod speed;

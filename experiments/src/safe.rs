@@ -531,8 +531,7 @@ pub fn terrain_model(cfg: &ExperimentConfig, store: &Store, source: &Path) -> Re
                 .with_context(|| format!("training the terrain-aware PENN on {} transitions", data.len()));
         }
     }
-    std::fs::create_dir_all(dir(store)).with_context(|| format!("creating {}", dir(store).display()))?;
-    model.save(&path)?;
+    write_bytes(&path, &model.to_json())?;
     Ok(Ok(model))
 }
 

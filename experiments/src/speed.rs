@@ -287,7 +287,7 @@ pub fn pooled_model(cfg: &ExperimentConfig, store: &Store) -> Result<Penn> {
         store.root.display()
     );
     let model = train_model(cfg, &data, seed_for(cfg.seed, "pooled", 0, 0))?;
-    model.save(&p)?;
+    write_bytes(&p, &model.to_json())?;
     Ok(model)
 }
 
@@ -308,7 +308,7 @@ pub fn scripted_model(cfg: &ExperimentConfig, store: &Store, world: Arc<World>) 
         data.push_episode(&cfg.penn, &run.episode())?;
     }
     let model = train_model(cfg, &data, seed_for(cfg.seed, "scripted-train", 0, 0))?;
-    model.save(&p)?;
+    write_bytes(&p, &model.to_json())?;
     Ok(model)
 }
 

@@ -31,6 +31,7 @@ pub mod uncertainty;
 pub use config::{MapEncoderConfig, PennConfig, PhysicalScales};
 pub use data::{Episode, TransitionDataset};
 pub use error::PennError;
+pub use infer::lanes::ISA;
 pub use infer::{InferenceEngine, Prediction, Uncertainty, Workspace};
 pub use layout::InputLayout;
 pub use model::{EnsembleLinear, ForwardInput, MapEncoder, ParamVars, Penn, TrainingMeta};

@@ -153,7 +153,7 @@ fn drive(reference: &Reference, mu_scale: f64) -> Vec<Row> {
         let (ch, sh) = (yaw.cos(), yaw.sin());
         // Velocity and kinematic acceleration a = v̇ + ω × v of the sprung CG in the heading
         // frame (MB's frame: yaw only).
-        let heading = |v: vehicle_sim::math::Vec3| {
+        let heading = |v: vehicle_sim::Vec3| {
             let w = rot.mul_vec(v);
             (ch * w.x + sh * w.y, -sh * w.x + ch * w.y, w.z)
         };

@@ -11,7 +11,10 @@
 //! <out>/figures/*.svg, <out>/REPORT.md, <out>/timing.json
 //! ```
 
+mod atomic;
+
 use anyhow::{Context, Result};
+pub use atomic::sweep_stale_temps;
 use mppi::strategy::Exploration;
 use serde::Serialize;
 use serde::de::DeserializeOwned;
@@ -89,7 +92,7 @@ pub fn write_bytes(path: &Path, bytes: &[u8]) -> Result<()> {
     if let Some(dir) = path.parent() {
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     }
-    penn::persist::write_atomic(path, bytes).with_context(|| format!("writing {}", path.display()))
+    atomic::write_atomic(path, bytes).with_context(|| format!("writing {}", path.display()))
 }
 
 /// Reads JSON from `path`, or `None` if the file does not exist.

@@ -166,8 +166,6 @@ fn dense_block<V: Lanes, const MR_: usize, const NR: usize>(
 /// register-blocked kernel streaming each output pixel's gathered input rows.
 #[derive(Clone, Debug)]
 pub struct PackedConv {
-    /// Input channels.
-    pub c_in: usize,
     /// Output channels.
     pub c_out: usize,
     /// Output side (square).
@@ -219,7 +217,6 @@ impl PackedConv {
             }
         }
         PackedConv {
-            c_in,
             c_out,
             side_out,
             taps,
@@ -284,31 +281,4 @@ fn conv_block<V: Lanes, const MR_: usize, const NR: usize>(
     let (w, _) = w.as_chunks::<MR_>();
     let acc = block::<V, MR_, NR>(idx.iter().map(|&i| &input[i]), w, b);
     store::<V, MR_, NR>(acc, true, out, |r| (o0 + r) * pixels + p);
-}
-
-/// Fused multiply-adds executed per call of [`fma_peak_probe`].
-pub const PROBE_FMAS_PER_ITER: usize = 24 * LANES;
-
-/// The roofline probe: 24 independent accumulator vectors updated by fused multiply-adds in a
-/// loop, entirely in registers (no loads or stores), so its rate is the core's f32 FMA peak for
-/// the same instruction set the kernels use. Returns a value derived from the accumulators so
-/// the work cannot be optimized away; each iteration performs [`PROBE_FMAS_PER_ITER`] FMAs
-/// (2 flops each).
-#[inline(never)]
-pub fn fma_peak_probe<V: Lanes>(iterations: u64, seed: f32) -> f32 {
-    let mut acc = [V::splat(0.0); 24];
-    for (i, a) in acc.iter_mut().enumerate() {
-        *a = V::splat(seed + i as f32);
-    }
-    let (m, c) = (V::splat(0.999_999), V::splat(1e-7));
-    for _ in 0..iterations {
-        for a in acc.iter_mut() {
-            *a = c.mul_add(*a, m);
-        }
-    }
-    let mut s = V::splat(0.0);
-    for a in acc {
-        s = s.add(a);
-    }
-    s.to_array().iter().sum()
 }

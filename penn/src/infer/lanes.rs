@@ -277,9 +277,11 @@ pub type Vf = avx512::F32x16;
 pub type Vf = portable::Array16;
 
 /// The portable lane vector, available in every build (tests compare it with [`Vf`]).
+#[cfg(test)]
 pub type Portable = portable::Array16;
 
-/// Name of the instruction set behind [`Vf`], for reports.
+/// Name of the instruction set the inference kernels were built for (behind their lane
+/// vector), for reports.
 pub const ISA: &str = if cfg!(all(target_arch = "x86_64", target_feature = "avx512f")) {
     "avx512f"
 } else if cfg!(target_feature = "avx2") {

@@ -14,8 +14,8 @@
 //! which each tile overwrites before reading; so results are bit-identical whatever the thread
 //! count.
 
-pub mod kernel;
-pub mod lanes;
+pub(crate) mod kernel;
+pub(crate) mod lanes;
 
 use crate::uncertainty::{jrd_lanes, mixture_variance_lanes, sampling_variance_lanes};
 use crate::{MapEncoderConfig, Penn};

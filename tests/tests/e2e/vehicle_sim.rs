@@ -3,9 +3,9 @@
 //! speed, gear shifts, the robot's speed loop, determinism and parameter validation.
 
 use std::sync::Arc;
+use vehicle_sim::Vec3;
 use vehicle_sim::dynamics::{ContactPlane, mechanical_energy};
 use vehicle_sim::integrate::physics_step;
-use vehicle_sim::math::Vec3;
 use vehicle_sim::params::{SuspensionKind, TireModel};
 use vehicle_sim::sim::control_step;
 use vehicle_sim::terrain::{Bump, HeightGrid, Layer, Terrain};
@@ -318,7 +318,7 @@ fn brakes_hold_the_vehicle_on_a_20_percent_grade() {
         });
         let pitch = -grade.atan() * if facing == 0.0 { 1.0 } else { -1.0 };
         let mut s = VehicleState::at_rest(&model, 0.0, 0.0, 0.0, facing, 0.0);
-        s.x.orientation = vehicle_sim::math::Quat::from_euler(0.0, pitch, facing);
+        s.x.orientation = vehicle_sim::Quat::from_euler(0.0, pitch, facing);
         s.x.position.z += 0.02;
         settle(&model, &world, &mut s, 5.0, 1.0);
         let start = s.x.position;
@@ -722,7 +722,7 @@ mod worlds_and_events {
             1,
             0.0,
         );
-        sim.state_mut().x.orientation = vehicle_sim::math::Quat::from_euler(1.5, 0.0, 0.0);
+        sim.state_mut().x.orientation = vehicle_sim::Quat::from_euler(1.5, 0.0, 0.0);
         let r = sim.step(Action::SteerPedals {
             steer: 0.0,
             throttle: 0.0,

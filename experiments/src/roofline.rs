@@ -1,0 +1,91 @@
+//! The roofline probe of `experiments bench`: the core's f32 fused-multiply-add peak for the
+//! instruction set the inference kernels were built for ([`penn::ISA`]), against which every
+//! speed figure is reported.
+//!
+//! 24 independent accumulator vectors of 16 lanes are updated by fused multiply-adds in a loop,
+//! entirely in registers (no loads or stores): one `__m512` each when the build enables AVX-512F
+//! (as the kernels then do), otherwise `[f32; 16]` arrays whose loops the compiler vectorizes
+//! for the CPU, as the kernels' portable lane type is.
+
+/// Independent accumulators (enough to cover the FMA latency on two FMA pipes).
+const ACCUMULATORS: usize = 24;
+/// f32 lanes per accumulator.
+const LANES: usize = 16;
+
+/// Fused multiply-adds executed per iteration of [`fma_peak_probe`] (2 flops each).
+pub const PROBE_FMAS_PER_ITER: usize = ACCUMULATORS * LANES;
+
+/// Runs `iterations` probe iterations and returns a value derived from the accumulators, so the
+/// work cannot be optimized away.
+#[cfg(all(target_arch = "x86_64", target_feature = "avx512f"))]
+#[inline(never)]
+pub fn fma_peak_probe(iterations: u64, seed: f32) -> f32 {
+    use std::arch::x86_64::{_mm512_add_ps, _mm512_fmadd_ps, _mm512_reduce_add_ps, _mm512_set1_ps};
+    // SAFETY: this function is compiled only when the build enables AVX-512F for the whole crate
+    // (`cfg(target_feature = "avx512f")`), so the intrinsics exist wherever it runs; they touch
+    // registers only.
+    unsafe {
+        let mut acc = [_mm512_set1_ps(0.0); ACCUMULATORS];
+        for (i, a) in acc.iter_mut().enumerate() {
+            *a = _mm512_set1_ps(seed + i as f32);
+        }
+        let (m, c) = (_mm512_set1_ps(0.999_999), _mm512_set1_ps(1e-7));
+        for _ in 0..iterations {
+            for a in acc.iter_mut() {
+                *a = _mm512_fmadd_ps(*a, m, c);
+            }
+        }
+        let mut s = _mm512_set1_ps(0.0);
+        for a in acc {
+            s = _mm512_add_ps(s, a);
+        }
+        _mm512_reduce_add_ps(s)
+    }
+}
+
+/// Runs `iterations` probe iterations and returns a value derived from the accumulators, so the
+/// work cannot be optimized away.
+#[cfg(not(all(target_arch = "x86_64", target_feature = "avx512f")))]
+#[inline(never)]
+pub fn fma_peak_probe(iterations: u64, seed: f32) -> f32 {
+    let mut acc = [[0.0f32; LANES]; ACCUMULATORS];
+    for (i, a) in acc.iter_mut().enumerate() {
+        *a = [seed + i as f32; LANES];
+    }
+    let (m, c) = (0.999_999f32, 1e-7f32);
+    for _ in 0..iterations {
+        for a in acc.iter_mut() {
+            for x in a.iter_mut() {
+                // A true fused multiply-add only when the CPU has one, as in the kernels.
+                *x = if cfg!(target_feature = "fma") {
+                    x.mul_add(m, c)
+                } else {
+                    *x * m + c
+                };
+            }
+        }
+    }
+    acc.iter().flatten().sum()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_probe_computes_its_recurrence() {
+        // Each lane runs x ← 0.999999·x + 1e-7 from its accumulator's seed; compare with f64.
+        let n = 1000;
+        let want: f64 = (0..ACCUMULATORS)
+            .map(|i| {
+                let mut x = i as f64 + 0.5;
+                for _ in 0..n {
+                    x = 0.999_999 * x + 1e-7;
+                }
+                x * LANES as f64
+            })
+            .sum();
+        let got = fma_peak_probe(n, 0.5) as f64;
+        assert!((got / want - 1.0).abs() < 1e-4, "{got} vs {want}");
+    }
+}

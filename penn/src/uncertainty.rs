@@ -28,7 +28,8 @@
 use crate::infer::lanes::{self, Lanes};
 
 /// Closed-form α = 2 Jensen-Rényi divergence of B diagonal Gaussians with means `mean` and
-/// log-variances `logvar`, both `[B][n]` row-major. See the module docs.
+/// log-variances `logvar`, both `[B][n]` row-major: the f64 reference, evaluated directly from
+/// the formula of the module docs. See [`jrd_lanes`] for the fast f32 form.
 ///
 /// ```
 /// // Two members that agree: D = 0. Moving them apart raises D.
@@ -36,12 +37,12 @@ use crate::infer::lanes::{self, Lanes};
 /// let apart = penn::uncertainty::jrd(&[0.0, 1.0, 3.0, 1.0], &[0.0; 4], 2, 2);
 /// assert!(same.abs() < 1e-12 && apart > 0.5);
 /// ```
-pub fn jrd(mean: &[f32], logvar: &[f32], members: usize, n: usize) -> f64 {
+pub fn jrd(mean: &[f64], logvar: &[f64], members: usize, n: usize) -> f64 {
     let log_overlap = |i: usize, j: usize| -> f64 {
         (0..n)
             .map(|d| {
-                let phi = (logvar[i * n + d] as f64).exp() + (logvar[j * n + d] as f64).exp();
-                let delta = mean[i * n + d] as f64 - mean[j * n + d] as f64;
+                let phi = logvar[i * n + d].exp() + logvar[j * n + d].exp();
+                let delta = mean[i * n + d] - mean[j * n + d];
                 -0.5 * (phi.ln() + delta * delta / phi)
             })
             .sum()
@@ -91,50 +92,69 @@ pub fn mixture_variance(mean: &[f32], logvar: &[f32], members: usize, n: usize) 
         .sum()
 }
 
-/// [`jrd`] for 16 samples at once; `mu`, `lv` hold one lane vector per (member, component).
+/// [`jrd`] for 16 samples at once in f32; `mu`, `lv` hold one lane vector per (member,
+/// component).
 ///
-/// Uses that the largest overlap term is on the diagonal (𝔇_ij ≤ √(𝔇_ii 𝔇_jj) by
-/// Cauchy–Schwarz), so the log-sum-exp needs no separate pass for its maximum.
+/// The overlap terms are formed relative to the diagonal ones, so nothing large cancels. With
+/// d_i = ln 𝔇_ii = −½ Σ_d (ln 2 + l_id) and l = ln v,
+///
+/// `ln 𝔇_ij = ½ (d_i + d_j) − ½ q_ij`, `q_ij = Σ_d [ln cosh((l_id − l_jd)/2) + Δ_d²/φ_d] ≥ 0`,
+///
+/// (since (v_i + v_j)/(2√(v_i v_j)) = cosh(Δl/2)), and with m = max_i d_i,
+///
+/// `D = (1/B) Σ_i (d_i − m) − ln[(1/B²) (Σ_i e^{d_i − m} + 2 Σ_{i<j} e^{½(d_i − m) + ½(d_j − m) − ½ q_ij})]`.
+///
+/// The log-sum-exp needs no pass for its maximum: every off-diagonal term is at most the larger
+/// diagonal one (q_ij ≥ 0, which the computation keeps by clamping ln cosh at 0). Identical
+/// members give exactly 0 (every difference is 0, the sum is B² exactly); members sharing a
+/// covariance give d_i = m and every term ≤ 1, so D ≥ 0 up to the rounding of the last ln.
 #[inline]
 pub(crate) fn jrd_lanes<V: Lanes>(mu: &[V], lv: &[V], members: usize, n: usize) -> V {
-    let half = V::splat(-0.5);
-    let ln2 = V::splat(std::f32::consts::LN_2);
-    let mut var = [V::splat(0.0); 64];
+    let (zero, one, half) = (V::splat(0.0), V::splat(1.0), V::splat(0.5));
+    let ln_two = lanes::ln(V::splat(2.0));
+    let mut var = [zero; 64];
     for (v, &l) in var.iter_mut().zip(lv) {
         *v = lanes::exp(l);
     }
-    // ln 𝔇_ii = −½ Σ_d ln(2 v_id).
-    let mut diag = [V::splat(0.0); 16];
+    // d_i = −½ Σ_d (ln 2 + l_id), then relative to their maximum.
+    let mut rel = [zero; 16];
     let mut max = V::splat(f32::NEG_INFINITY);
-    let mut self_sum = V::splat(0.0);
     for i in 0..members {
-        let mut a = V::splat(0.0);
+        let mut a = zero;
         for d in 0..n {
-            a = a.add(ln2.add(lv[i * n + d]));
+            a = a.add(ln_two.add(lv[i * n + d]));
         }
-        diag[i] = a.mul(half);
-        max = max.max(diag[i]);
-        self_sum = self_sum.add(diag[i]);
+        rel[i] = a.mul(V::splat(-0.5));
+        max = max.max(rel[i]);
     }
-    let mut sum = V::splat(0.0);
+    let mut self_sum = zero;
+    for r in &mut rel[..members] {
+        *r = r.sub(max);
+        self_sum = self_sum.add(*r);
+    }
+    let mut sum = zero;
     for i in 0..members {
-        sum = sum.add(lanes::exp(diag[i].sub(max)));
+        sum = sum.add(lanes::exp(rel[i]));
         for j in i + 1..members {
-            let mut a = V::splat(0.0);
+            let mut q = zero;
             for d in 0..n {
+                // ln cosh(a) = a + ln(1 + e^{−2a}) − ln 2 for a = |Δl|/2 ≥ 0; exactly 0 at a = 0.
+                let a = lv[i * n + d].sub(lv[j * n + d]).mul(half).abs();
+                let e = lanes::exp(zero.sub(a.add(a)));
+                let ln_cosh = a.add(lanes::ln(one.add(e))).sub(ln_two).max(zero);
                 let phi = var[i * n + d].add(var[j * n + d]);
                 let delta = mu[i * n + d].sub(mu[j * n + d]);
-                a = a.add(lanes::ln(phi)).add(delta.mul(delta).div(phi));
+                q = q.add(ln_cosh).add(delta.mul(delta).div(phi));
             }
-            // Off-diagonal terms appear twice (i, j) and (j, i).
-            sum = sum.add(V::splat(2.0).mul(lanes::exp(a.mul(half).sub(max))));
+            // Off-diagonal terms appear twice, (i, j) and (j, i).
+            let log_term = rel[i].add(rel[j]).sub(q).mul(half);
+            sum = sum.add(V::splat(2.0).mul(lanes::exp(log_term)));
         }
     }
     let b = members as f32;
-    let lse = max.add(lanes::ln(sum));
-    V::splat((b * b).ln())
-        .sub(lse)
-        .add(self_sum.mul(V::splat(1.0 / b)))
+    self_sum
+        .mul(V::splat(1.0 / b))
+        .sub(lanes::ln(sum.div(V::splat(b * b))))
 }
 
 /// [`uncertainty_sampling`] for 16 samples at once.
@@ -194,6 +214,87 @@ mod tests {
     use rand_chacha::ChaCha8Rng;
     use rand_distr::{Distribution, StandardNormal};
 
+    fn f64s(x: &[f32]) -> Vec<f64> {
+        x.iter().map(|&v| v as f64).collect()
+    }
+
+    /// The fast JRD of 16 ensembles (one per lane), `[16][B·n]` each.
+    fn jrd_fast<V: Lanes>(means: &[Vec<f32>], lvs: &[Vec<f32>], b: usize, n: usize) -> [f32; 16] {
+        let gather = |xs: &[Vec<f32>], i: usize| {
+            let mut a = [0.0f32; 16];
+            for (l, x) in xs.iter().enumerate() {
+                a[l] = x[i];
+            }
+            V::load(&a)
+        };
+        let mu: Vec<V> = (0..b * n).map(|i| gather(means, i)).collect();
+        let lv: Vec<V> = (0..b * n).map(|i| gather(lvs, i)).collect();
+        jrd_lanes(&mu, &lv, b, n).to_array()
+    }
+
+    fn check_fast_jrd<V: Lanes>() {
+        let mut rng = ChaCha8Rng::seed_from_u64(11);
+        let mut worst_shared = f32::INFINITY;
+        for round in 0..2000 {
+            // Wide log-variances (−12 … 2, as a confident model's) make the log-overlap terms
+            // of size 15–30 that cancelled in the direct form.
+            let mut wide = |shared: bool| {
+                let (m, _) = random_ensemble(&mut rng, 5, 3, false);
+                let per_dim: Vec<f32> = (0..3).map(|_| rng.random_range(-12.0..2.0)).collect();
+                let lv: Vec<f32> = if shared {
+                    (0..15).map(|i| per_dim[i % 3]).collect()
+                } else {
+                    (0..15).map(|_| rng.random_range(-12.0..2.0)).collect()
+                };
+                (m, lv)
+            };
+            let (mut ms, mut ls) = (Vec::new(), Vec::new());
+            for _ in 0..16 {
+                let (m, l) = wide(true);
+                ms.push(m);
+                ls.push(l);
+            }
+            // Shared covariance: never below −1e-7.
+            for (l, &d) in jrd_fast::<V>(&ms, &ls, 5, 3).iter().enumerate() {
+                worst_shared = worst_shared.min(d);
+                assert!(d >= -1e-7, "round {round} lane {l}: {d}");
+            }
+            // Identical members: exactly 0.
+            let ident_m: Vec<Vec<f32>> = ms.iter().map(|m| m[..3].repeat(5)).collect();
+            let ident_l: Vec<Vec<f32>> = ls.iter().map(|l| l[..3].repeat(5)).collect();
+            assert_eq!(
+                jrd_fast::<V>(&ident_m, &ident_l, 5, 3),
+                [0.0; 16],
+                "round {round}"
+            );
+            // General ensembles: the f64 reference to f32 accuracy of the terms.
+            if round % 10 == 0 {
+                let (mut ms, mut ls) = (Vec::new(), Vec::new());
+                for _ in 0..16 {
+                    let (m, l) = wide(false);
+                    ms.push(m);
+                    ls.push(l);
+                }
+                let fast = jrd_fast::<V>(&ms, &ls, 5, 3);
+                for l in 0..16 {
+                    let want = jrd(&f64s(&ms[l]), &f64s(&ls[l]), 5, 3);
+                    assert!(
+                        (fast[l] as f64 - want).abs() < 2e-5 * want.abs().max(1.0),
+                        "round {round} lane {l}: {} vs {want}",
+                        fast[l]
+                    );
+                }
+            }
+        }
+        assert!(worst_shared >= -1e-7, "{worst_shared}");
+    }
+
+    #[test]
+    fn fast_jrd_is_exact_at_zero_never_negative_for_a_shared_covariance_and_matches_f64() {
+        check_fast_jrd::<lanes::Vf>();
+        check_fast_jrd::<lanes::Portable>();
+    }
+
     fn random_ensemble(rng: &mut ChaCha8Rng, b: usize, n: usize, shared_var: bool) -> (Vec<f32>, Vec<f32>) {
         let mean: Vec<f32> = (0..b * n).map(|_| rng.random_range(-2.0..2.0)).collect();
         let lv: Vec<f32> = if shared_var {
@@ -212,7 +313,7 @@ mod tests {
             let (m, lv) = random_ensemble(&mut rng, 1, 3, false);
             let mean: Vec<f32> = m.iter().cycle().take(15).copied().collect();
             let logvar: Vec<f32> = lv.iter().cycle().take(15).copied().collect();
-            assert!(jrd(&mean, &logvar, 5, 3).abs() < 1e-12);
+            assert!(jrd(&f64s(&mean), &f64s(&logvar), 5, 3).abs() < 1e-12);
         }
     }
 
@@ -221,7 +322,7 @@ mod tests {
         let mut rng = ChaCha8Rng::seed_from_u64(2);
         for _ in 0..2000 {
             let (m, lv) = random_ensemble(&mut rng, 5, 3, true);
-            assert!(jrd(&m, &lv, 5, 3) >= -1e-12);
+            assert!(jrd(&f64s(&m), &f64s(&lv), 5, 3) >= -1e-12);
         }
     }
 
@@ -230,7 +331,7 @@ mod tests {
         // Same mean, σ = 0.01 vs σ = 1 (1-D): H₂ of the mixture exceeds the mean of the members'
         // H₂ by ≈ 0.95 nats, so D ≈ −0.95. Documented, not a bug: Rényi entropies of order > 1
         // are not concave.
-        let d = jrd(&[0.0, 0.0], &[2.0 * 0.01f32.ln(), 0.0], 2, 1);
+        let d = jrd(&[0.0, 0.0], &[2.0 * 0.01f64.ln(), 0.0], 2, 1);
         assert!((d + 0.95).abs() < 0.01, "{d}");
     }
 
@@ -238,11 +339,11 @@ mod tests {
     fn jrd_is_invariant_to_member_order() {
         let mut rng = ChaCha8Rng::seed_from_u64(3);
         let (m, lv) = random_ensemble(&mut rng, 5, 3, false);
-        let d = jrd(&m, &lv, 5, 3);
+        let d = jrd(&f64s(&m), &f64s(&lv), 5, 3);
         let perm = [3, 0, 4, 1, 2];
         let pm: Vec<f32> = perm.iter().flat_map(|&b| m[b * 3..][..3].to_vec()).collect();
         let pl: Vec<f32> = perm.iter().flat_map(|&b| lv[b * 3..][..3].to_vec()).collect();
-        assert!((jrd(&pm, &pl, 5, 3) - d).abs() < 1e-12);
+        assert!((jrd(&f64s(&pm), &f64s(&pl), 5, 3) - d).abs() < 1e-12);
     }
 
     /// Monte-Carlo estimate of H₂(mixture) − mean H₂(member), with H₂(p) = −ln E_p[p(x)], and its
@@ -302,7 +403,7 @@ mod tests {
         let mut rng = ChaCha8Rng::seed_from_u64(4);
         for case in 0..4 {
             let (m, lv) = random_ensemble(&mut rng, 5, 3, case % 2 == 0);
-            let closed = jrd(&m, &lv, 5, 3);
+            let closed = jrd(&f64s(&m), &f64s(&lv), 5, 3);
             let (mc, se) = jrd_monte_carlo(&m, &lv, 5, 3, 200_000, &mut rng);
             assert!(
                 (closed - mc).abs() < 3.0 * se,

@@ -168,6 +168,8 @@ mod avx512 {
     }
 }
 
+// Compiled where it is the lane vector, and in tests (which compare it with the AVX-512 one).
+#[cfg(any(test, not(all(target_arch = "x86_64", target_feature = "avx512f"))))]
 mod portable {
     use super::{LANES, Lanes};
 

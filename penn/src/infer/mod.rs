@@ -592,7 +592,8 @@ mod tests {
         assert_close(p.mean, &mean, "mean");
         assert_close(p.variance, &var, "variance");
         for s in 0..k {
-            let jrd = uncertainty::jrd(&sm[s * 15..][..15], &sl[s * 15..][..15], 5, 3);
+            let f64s = |x: &[f32]| x.iter().map(|&v| v as f64).collect::<Vec<f64>>();
+            let jrd = uncertainty::jrd(&f64s(&sm[s * 15..][..15]), &f64s(&sl[s * 15..][..15]), 5, 3);
             assert!(
                 (p.uncertainty[s] as f64 - jrd).abs() < 1e-4 * jrd.abs().max(1.0),
                 "JRD of sample {s}: {} vs {jrd}",

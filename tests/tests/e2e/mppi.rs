@@ -360,7 +360,10 @@ impl Dynamics for SyntheticEnsemble {
         for (u, s) in uncertainty.iter_mut().zip(states.chunks_exact(state::DIM)) {
             let (m, lv) = Self::members(s[0], s[1]);
             *u = match self.kind {
-                UncertaintyKind::Jrd => penn::uncertainty::jrd(&m, &lv, 5, 3) as f32,
+                UncertaintyKind::Jrd => {
+                    let f64s = |x: &[f32]| x.iter().map(|&v| v as f64).collect::<Vec<f64>>();
+                    penn::uncertainty::jrd(&f64s(&m), &f64s(&lv), 5, 3) as f32
+                }
                 _ => {
                     let eps: Vec<f32> = (0..15).map(|_| StandardNormal.sample(&mut self.rng)).collect();
                     penn::uncertainty::uncertainty_sampling(&m, &lv, &eps, 5, 3) as f32

@@ -42,6 +42,7 @@ pub use error::Error;
 pub use gradcheck::{GradcheckOptions, GradcheckReport, gradcheck};
 pub use ops::linear::Activation;
 pub use ops::loss::{GaussianNllOptions, bounded_log_variance};
+pub use ops::recurrent::CellWeights;
 pub use optim::{Adam, AdamConfig, Sgd};
 pub use scalar::{Float, sigmoid, softplus};
 pub use tape::{Backward, BackwardCtx, Gradients, Graph, Var};

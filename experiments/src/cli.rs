@@ -1,4 +1,4 @@
-//! The command line: `experiments explore|deploy|speed|safe|wheeled|all|report|bench`.
+//! The command line: `experiments explore|deploy|speed|safe|wheeled|ablate|all|report|bench`.
 
 use crate::bench::{self, BenchArgs};
 use crate::config::ExperimentConfig;
@@ -39,7 +39,11 @@ pub enum Command {
     /// Q4: Ours explores and its models deploy on the 1:5 robot in two simulator domains
     /// (`--domain coulomb|mf|both`), target 15 km/h, worlds scaled by 0.2.
     Wheeled(RunArgs),
-    /// explore, then deploy, then the speed study, then safe, then wheeled, then report.
+    /// Appendix: a scripted driving dataset on the appendix track, then MLP vs GRU vs LSTM
+    /// (deterministic, L2) and the PENN with history lengths H = 1 … 10.
+    Ablate(RunArgs),
+    /// explore, then deploy, then the speed study, then safe, then wheeled, then ablate, then
+    /// report.
     All(RunArgs),
     /// Merge whatever cells a results folder holds into figures and REPORT.md.
     Report(ReportArgs),
@@ -127,6 +131,7 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Speed(args) => experiment(&args, Phases::SPEED),
         Command::Safe(args) => experiment(&args, Phases::SAFE),
         Command::Wheeled(args) => experiment(&args, Phases::WHEELED),
+        Command::Ablate(args) => experiment(&args, Phases::ABLATE),
         Command::All(args) => experiment(&args, Phases::ALL),
     }
 }
@@ -203,6 +208,7 @@ struct Phases {
     speed: bool,
     safe: bool,
     wheeled: bool,
+    ablate: bool,
 }
 
 impl Phases {
@@ -212,6 +218,7 @@ impl Phases {
         speed: false,
         safe: false,
         wheeled: false,
+        ablate: false,
     };
     const EXPLORE: Phases = Phases {
         explore: true,
@@ -233,12 +240,17 @@ impl Phases {
         wheeled: true,
         ..Self::NONE
     };
+    const ABLATE: Phases = Phases {
+        ablate: true,
+        ..Self::NONE
+    };
     const ALL: Phases = Phases {
         explore: true,
         deploy: true,
         speed: true,
         safe: true,
         wheeled: true,
+        ablate: true,
     };
 }
 
@@ -447,6 +459,23 @@ fn experiment(args: &RunArgs, phases: Phases) -> Result<()> {
         if !args.quiet {
             eprintln!(
                 "wheeled: {} domain(s) in {:.0} s",
+                mine.len(),
+                t0.elapsed().as_secs_f64()
+            );
+        }
+    }
+    if phases.ablate && explore_done {
+        let t0 = Instant::now();
+        let mine: Vec<usize> = (0..crate::ablate::cells(&cfg).len())
+            .filter(|c| args.shard.has(*c))
+            .collect();
+        let b = bar(args, mine.len(), "ablate");
+        crate::ablate::run_cells(&cfg, &store, &mine, args.resume, &b)?;
+        b.finish_and_clear();
+        timing.insert("ablate_s".into(), t0.elapsed().as_secs_f64().into());
+        if !args.quiet {
+            eprintln!(
+                "ablate: {} model(s) in {:.0} s",
                 mine.len(),
                 t0.elapsed().as_secs_f64()
             );

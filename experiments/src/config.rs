@@ -4,6 +4,7 @@
 //! Every number an experiment uses is here, resolved and written to `config.json` before any
 //! work starts.
 
+use crate::ablate::AblateConfig;
 use crate::safe::SafeConfig;
 use crate::speed::{ModelKind, SpeedConfig};
 use crate::wheeled::WheeledConfig;
@@ -154,6 +155,8 @@ pub struct ExperimentConfig {
     pub safe: SafeConfig,
     /// Q4, the 1:5 wheeled robot.
     pub wheeled: WheeledConfig,
+    /// The appendix's ablations of the learned dynamics.
+    pub ablate: AblateConfig,
 }
 
 impl ExperimentConfig {
@@ -207,6 +210,7 @@ impl ExperimentConfig {
             speed: SpeedConfig::paper(),
             safe: SafeConfig::paper(),
             wheeled: WheeledConfig::paper(),
+            ablate: AblateConfig::paper(),
         }
     }
 
@@ -241,6 +245,7 @@ impl ExperimentConfig {
         // Q4: 15 iterations per domain, two laps of the last model.
         c.wheeled.iterations = 15;
         c.wheeled.showcase_laps = 2;
+        c.ablate = AblateConfig::quick();
         c
     }
 
@@ -317,6 +322,12 @@ impl ExperimentConfig {
             return bad(
                 "penn",
                 "exploration and deployment need the paper's (vx, vy, r) / (δ, v_des) model without a map encoder",
+            );
+        }
+        if !self.penn.first_layer.is_dense() || !self.train.loss.is_gaussian() {
+            return bad(
+                "penn.first_layer",
+                "the experiments' PENN is the paper's MLP trained by Gaussian NLL (recurrent cells and L2 are `ablate`'s own models)",
             );
         }
         let t = &self.controller.table;
@@ -428,30 +439,13 @@ impl ExperimentConfig {
         if sp.train_epochs == 0 || sp.trials == 0 {
             return bad("speed", "train_epochs and trials must be positive");
         }
-        let sc = &sp.scripted;
-        if !(positive(sc.minutes) && sc.episode_seconds.is_finite() && sc.episode_seconds >= 1.0) {
-            return bad(
-                "speed.scripted",
-                "needs positive minutes and episodes of at least 1 s",
-            );
-        }
-        let ranges = [sc.top_speed, sc.grip_factor, sc.weave];
-        if ranges
-            .iter()
-            .any(|r| !(non_negative(r[0]) && r[1].is_finite() && r[1] >= r[0]))
-            || !(0.0..=1.0).contains(&sc.clockwise)
-        {
-            return bad(
-                "speed.scripted",
-                "ranges need 0 ≤ low ≤ high and clockwise a fraction in [0, 1]",
-            );
-        }
-        if !(positive(sc.braking) && non_negative(sc.steer_noise) && non_negative(sc.speed_noise)) {
-            return bad(
-                "speed.scripted",
-                "needs a positive braking deceleration and noise levels ≥ 0",
-            );
-        }
+        sp.scripted.validate().map_err(|problem| ConfigError::Invalid {
+            field: "speed.scripted".into(),
+            problem,
+        })?;
+        self.ablate
+            .validate()
+            .map_err(|(field, problem)| ConfigError::Invalid { field, problem })?;
         self.safe
             .validate()
             .map_err(|(field, problem)| ConfigError::Invalid { field, problem })?;
@@ -566,12 +560,12 @@ impl ExperimentConfig {
 }
 
 /// `x` finite and > 0 (false for NaN and ∞).
-fn positive(x: f64) -> bool {
+pub(crate) fn positive(x: f64) -> bool {
     x.is_finite() && x > 0.0
 }
 
 /// `x` finite and ≥ 0.
-fn non_negative(x: f64) -> bool {
+pub(crate) fn non_negative(x: f64) -> bool {
     x.is_finite() && x >= 0.0
 }
 

@@ -3,6 +3,7 @@
 //! ([`deploy`]), their presets ([`config`]), the results folder ([`store`]), the 5-D hull of
 //! Fig. volume ([`hull`]), the figures and REPORT.md ([`figures`], [`report`]) and `bench`.
 
+pub mod ablate;
 pub mod bench;
 pub mod cli;
 pub mod config;

@@ -536,6 +536,14 @@ pub fn write(cfg: &ExperimentConfig, store: &Store) -> Result<Vec<Claim>> {
         }
     }
     missing.extend(wheeled_missing);
+    let (ablated, ablate_missing) = crate::ablate::collect(cfg, store)?;
+    let mut ablate_text = String::new();
+    if !ablated.is_empty() {
+        crate::ablate::write_outputs(store, &ablated)?;
+        claims.extend(crate::ablate::claims(&ablated));
+        ablate_text = crate::ablate::markdown(cfg, store, &ablated);
+    }
+    missing.extend(ablate_missing);
     let speed_summary = study.as_ref().map(|st| {
         serde_json::json!({
             "models": crate::speed::summarize(&st.models),
@@ -544,10 +552,12 @@ pub fn write(cfg: &ExperimentConfig, store: &Store) -> Result<Vec<Claim>> {
     });
     write_json(
         &store.root.join("summary.json"),
-        &serde_json::json!({ "config_hash": cfg.hash(), "methods": s, "claims": claims, "missing": missing, "speed": speed_summary, "safe": safe_summary }),
+        &serde_json::json!({ "config_hash": cfg.hash(), "methods": s, "claims": claims, "missing": missing, "speed": speed_summary, "safe": safe_summary, "ablate": ablated }),
     )?;
-    let speed =
-        study.as_ref().map_or(String::new(), |st| speed_markdown(cfg, st)) + &safe_text + &wheeled_text;
+    let speed = study.as_ref().map_or(String::new(), |st| speed_markdown(cfg, st))
+        + &safe_text
+        + &wheeled_text
+        + &ablate_text;
     let text = markdown(cfg, store, &s, &claims, &missing, &figs, &speed);
     write_bytes(&store.root.join("REPORT.md"), text.as_bytes())?;
     Ok(claims)

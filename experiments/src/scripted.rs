@@ -60,6 +60,31 @@ impl ScriptedConfig {
     }
 }
 
+impl ScriptedConfig {
+    /// Checks every value.
+    ///
+    /// # Errors
+    /// What is wrong, in words.
+    pub fn validate(&self) -> Result<(), String> {
+        use crate::config::{non_negative, positive};
+        if !(positive(self.minutes) && self.episode_seconds.is_finite() && self.episode_seconds >= 1.0) {
+            return Err("needs positive minutes and episodes of at least 1 s".into());
+        }
+        let ranges = [self.top_speed, self.grip_factor, self.weave];
+        if ranges
+            .iter()
+            .any(|r| !(non_negative(r[0]) && r[1].is_finite() && r[1] >= r[0]))
+            || !(0.0..=1.0).contains(&self.clockwise)
+        {
+            return Err("ranges need 0 ≤ low ≤ high and clockwise a fraction in [0, 1]".into());
+        }
+        if !(positive(self.braking) && non_negative(self.steer_noise) && non_negative(self.speed_noise)) {
+            return Err("needs a positive braking deceleration and noise levels ≥ 0".into());
+        }
+        Ok(())
+    }
+}
+
 /// Arc-length index into a centreline's samples.
 fn index_at(line: &Centreline, s: f64) -> usize {
     let s = s.rem_euclid(line.length);

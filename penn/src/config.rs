@@ -26,6 +26,10 @@ pub struct PennConfig {
     pub dt: f64,
     /// Optional elevation-map encoder (the terrain-aware model of Q3).
     pub map_encoder: Option<MapEncoderConfig>,
+    /// The first layer: dense (the paper's MLP) or a recurrent cell of the same width run over
+    /// the H history steps (the appendix's model ablation). Left out of files when dense.
+    #[serde(default, skip_serializing_if = "FirstLayer::is_dense")]
+    pub first_layer: FirstLayer,
     /// Initial upper bound of the log-variance (PETS: 0.5), in standardized output units.
     pub init_max_logvar: f32,
     /// Initial lower bound of the log-variance (PETS: −10).
@@ -33,6 +37,44 @@ pub struct PennConfig {
     /// Scales used to standardize inputs and targets before any data exist (the first
     /// exploration iteration drives an untrained model).
     pub fallback_scales: PhysicalScales,
+}
+
+/// What the first hidden layer is.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub enum FirstLayer {
+    /// Dense + ReLU over the whole window (the paper's MLP).
+    #[default]
+    Dense,
+    /// A GRU cell of width `hidden[0]` run over the H (x, u) pairs, oldest first, from h₀ = 0;
+    /// its last hidden state feeds the second layer ([`autodiff::Graph::gru_cell`]).
+    Gru,
+    /// The same with an LSTM cell, h₀ = c₀ = 0 ([`autodiff::Graph::lstm_cell`]).
+    Lstm,
+}
+
+impl FirstLayer {
+    /// Whether this is the dense layer.
+    pub fn is_dense(&self) -> bool {
+        *self == FirstLayer::Dense
+    }
+
+    /// Gates of the recurrent cell (0 for the dense layer).
+    pub fn gates(&self) -> usize {
+        match self {
+            FirstLayer::Dense => 0,
+            FirstLayer::Gru => 3,
+            FirstLayer::Lstm => 4,
+        }
+    }
+
+    /// Its name in tables: MLP, GRU, LSTM.
+    pub fn name(&self) -> &'static str {
+        match self {
+            FirstLayer::Dense => "MLP",
+            FirstLayer::Gru => "GRU",
+            FirstLayer::Lstm => "LSTM",
+        }
+    }
 }
 
 /// The elevation-patch encoder of Q3: conv 1→c₁, kernel 3, stride 2, ReLU; conv c₁→c₂,
@@ -117,6 +159,7 @@ impl PennConfig {
             history: 4,
             dt: 0.1,
             map_encoder: None,
+            first_layer: FirstLayer::Dense,
             init_max_logvar: 0.5,
             init_min_logvar: -10.0,
             fallback_scales: PhysicalScales {
@@ -173,9 +216,16 @@ impl PennConfig {
         s
     }
 
-    /// Multiply-adds of one member's MLP on one input, Σ in·out (excluding the encoder).
+    /// Multiply-adds of one member's network on one input (excluding the encoder): Σ in·out
+    /// over the layers, and for a recurrent first layer its H steps of both gate products.
     pub fn mlp_macs(&self) -> usize {
-        self.layer_sizes().windows(2).map(|w| w[0] * w[1]).sum()
+        let s = self.layer_sizes();
+        let rest: usize = s[1..].windows(2).map(|w| w[0] * w[1]).sum();
+        let first = match self.first_layer {
+            FirstLayer::Dense => s[0] * s[1],
+            cell => self.history * (self.pair_dim() + s[1]) * cell.gates() * s[1],
+        };
+        first + rest
     }
 
     /// Checks every value.
@@ -224,6 +274,9 @@ impl PennConfig {
             .any(|&v| !(v.is_finite() && v > 0.0))
         {
             return bad("fallback_scales", "must all be positive");
+        }
+        if !self.first_layer.is_dense() && self.map_encoder.is_some() {
+            return bad("first_layer", "a recurrent first layer takes no map encoder");
         }
         if let Some(m) = &self.map_encoder {
             if m.patch_cells < 7 {

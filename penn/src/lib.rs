@@ -28,7 +28,7 @@ pub mod seed;
 mod train;
 pub mod uncertainty;
 
-pub use config::{MapEncoderConfig, PennConfig, PhysicalScales};
+pub use config::{FirstLayer, MapEncoderConfig, PennConfig, PhysicalScales};
 pub use data::{Episode, TransitionDataset};
 pub use error::PennError;
 pub use infer::lanes::ISA;
@@ -36,4 +36,4 @@ pub use infer::{InferenceEngine, Prediction, Uncertainty, Workspace};
 pub use layout::InputLayout;
 pub use model::{EnsembleLinear, ForwardInput, MapEncoder, ParamVars, Penn, TrainingMeta};
 pub use normalize::Normalizer;
-pub use train::{EpochReport, TrainConfig, TrainReport, train};
+pub use train::{EpochReport, Loss, TrainConfig, TrainReport, train, train_on_split};

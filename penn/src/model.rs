@@ -1,8 +1,8 @@
 //! The ensemble layers and the PENN model as an `autodiff` graph (used for training and as the
 //! reference for the fast inference path).
 
-use crate::{MapEncoderConfig, Normalizer, PennConfig, PennError};
-use autodiff::{Activation, Float, Graph, Tensor, Var, init::uniform_fan_in};
+use crate::{FirstLayer, MapEncoderConfig, Normalizer, PennConfig, PennError};
+use autodiff::{Activation, CellWeights, Float, Graph, Tensor, Var, init::uniform_fan_in};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
@@ -103,6 +103,9 @@ pub struct TrainingMeta {
 pub struct Penn {
     pub(crate) config: PennConfig,
     pub(crate) layers: Vec<EnsembleLinear>,
+    /// The hidden-to-gates side of a recurrent first layer (whose input-to-gates side is
+    /// `layers[0]`).
+    pub(crate) recurrent: Option<EnsembleLinear>,
     pub(crate) encoder: Option<MapEncoder>,
     /// Learnable upper bound of the standardized log-variance, `[n]`, shared by members (PETS).
     pub(crate) max_logvar: Tensor<f32>,
@@ -143,12 +146,22 @@ impl Penn {
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         let sizes = config.layer_sizes();
         let mut layers = Vec::new();
+        let gates = config.first_layer.gates();
         for (l, w) in sizes.windows(2).enumerate() {
+            if l == 0 && gates > 0 {
+                // A recurrent cell's gates, input side; fan-in its width, as PyTorch initializes.
+                let cell =
+                    EnsembleLinear::new(config.members, config.pair_dim(), gates * w[1], w[1], &mut rng);
+                layers.push(cell);
+                continue;
+            }
             // The first layer's history part has only the history inputs, but its fan-in is the
             // full input width (the map part is the same layer).
             let inputs = if l == 0 { config.history_dim() } else { w[0] };
             layers.push(EnsembleLinear::new(config.members, inputs, w[1], w[0], &mut rng));
         }
+        let d = config.hidden[0];
+        let recurrent = (gates > 0).then(|| EnsembleLinear::new(config.members, d, gates * d, d, &mut rng));
         let encoder = config
             .map_encoder
             .as_ref()
@@ -160,6 +173,7 @@ impl Penn {
             normalizer: Normalizer::fallback(&config),
             meta: TrainingMeta::default(),
             layers,
+            recurrent,
             encoder,
             config,
         })
@@ -223,6 +237,10 @@ impl Penn {
             p.push(&layer.weight);
             p.push(&layer.bias);
         }
+        if let Some(r) = &self.recurrent {
+            p.push(&r.weight);
+            p.push(&r.bias);
+        }
         if let Some(e) = &self.encoder {
             for b in 0..self.config.members {
                 p.push(&e.conv1_weight[b]);
@@ -244,6 +262,10 @@ impl Penn {
             p.push(format!("layers.{l}.weight"));
             p.push(format!("layers.{l}.bias"));
         }
+        if self.recurrent.is_some() {
+            p.push("recurrent.weight".to_string());
+            p.push("recurrent.bias".to_string());
+        }
         if self.encoder.is_some() {
             for b in 0..self.config.members {
                 for n in ["conv1_weight", "conv1_bias", "conv2_weight", "conv2_bias"] {
@@ -263,6 +285,10 @@ impl Penn {
         for layer in &mut self.layers {
             p.push(&mut layer.weight);
             p.push(&mut layer.bias);
+        }
+        if let Some(r) = &mut self.recurrent {
+            p.push(&mut r.weight);
+            p.push(&mut r.bias);
         }
         if let Some(e) = &mut self.encoder {
             let MapEncoder {
@@ -313,6 +339,7 @@ impl Penn {
             ForwardInput::Shared { inputs, .. } | ForwardInput::PerMember { inputs, .. } => *inputs,
         };
         let mut h = match &self.encoder {
+            None if self.recurrent.is_some() => self.recurrent_layer(g, p, inputs),
             None => g.ensemble_linear(inputs, p[0], p[1], Activation::Relu),
             Some(_) => {
                 let hist = g.ensemble_linear(inputs, p[0], p[1], Activation::Identity);
@@ -338,10 +365,36 @@ impl Penn {
         (mean, raw_logvar)
     }
 
+    /// A recurrent first layer over the H pairs of the window, oldest first, from zero state:
+    /// the last hidden state `[B, N, D]`.
+    fn recurrent_layer<T: Float>(&self, g: &mut Graph<T>, p: &[Var], inputs: Var) -> Var {
+        let shape = g.shape(inputs);
+        let rows = shape.dim(shape.rank() - 2);
+        let (b, d, pair) = (self.config.members, self.config.hidden[0], self.config.pair_dim());
+        let base = 2 * self.layers.len();
+        let w = CellWeights {
+            w_x: p[0],
+            b_x: p[1],
+            w_h: p[base],
+            b_h: p[base + 1],
+        };
+        let mut h = g.constant(Tensor::zeros(&[b, rows, d]));
+        let mut c = g.constant(Tensor::zeros(&[b, rows, d]));
+        for t in 0..self.config.history {
+            let x = g.slice_last(inputs, t * pair, (t + 1) * pair);
+            match self.config.first_layer {
+                FirstLayer::Gru => h = g.gru_cell(x, h, &w),
+                FirstLayer::Lstm => (h, c) = g.lstm_cell(x, h, c, &w),
+                FirstLayer::Dense => unreachable!("a dense first layer has no recurrent part"),
+            }
+        }
+        h
+    }
+
     /// Encoder features `[B, N, c₂·side²]` of the map patches.
     fn encode_maps<T: Float>(&self, g: &mut Graph<T>, p: &[Var], input: &ForwardInput) -> Var {
         let m = self.config.map_encoder.as_ref().expect("map encoder present");
-        let base = 2 * self.layers.len();
+        let base = 2 * self.layers.len() + if self.recurrent.is_some() { 2 } else { 0 };
         let (stride, feats) = (MapEncoderConfig::STRIDE, m.features());
         let per_member: Vec<Var> = (0..self.config.members)
             .map(|b| {
@@ -373,10 +426,20 @@ pub(crate) fn expected_shapes(config: &PennConfig) -> Vec<(String, Vec<usize>)> 
     let b = config.members;
     let sizes = config.layer_sizes();
     let mut s = Vec::new();
+    let gates = config.first_layer.gates();
     for (l, w) in sizes.windows(2).enumerate() {
-        let inputs = if l == 0 { config.history_dim() } else { w[0] };
-        s.push((format!("layers.{l}.weight"), vec![b, inputs, w[1]]));
-        s.push((format!("layers.{l}.bias"), vec![b, w[1]]));
+        let (inputs, outputs) = match l {
+            0 if gates > 0 => (config.pair_dim(), gates * w[1]),
+            0 => (config.history_dim(), w[1]),
+            _ => (w[0], w[1]),
+        };
+        s.push((format!("layers.{l}.weight"), vec![b, inputs, outputs]));
+        s.push((format!("layers.{l}.bias"), vec![b, outputs]));
+    }
+    if gates > 0 {
+        let d = config.hidden[0];
+        s.push(("recurrent.weight".to_string(), vec![b, d, gates * d]));
+        s.push(("recurrent.bias".to_string(), vec![b, gates * d]));
     }
     if let Some(m) = &config.map_encoder {
         let (k, c1, c2) = (MapEncoderConfig::KERNEL, m.conv1_channels, m.conv2_channels);

@@ -33,6 +33,28 @@ pub struct TrainConfig {
     pub map_noise_std: Option<f32>,
     /// Seed of the split, the shuffles and the map noise.
     pub seed: u64,
+    /// The training loss: the Gaussian NLL of eq. (2) (default), or L2 on the mean for the
+    /// deterministic models of the appendix's ablation. Left out of files when Gaussian.
+    #[serde(default, skip_serializing_if = "Loss::is_gaussian")]
+    pub loss: Loss,
+}
+
+/// What training minimizes.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Loss {
+    /// Gaussian NLL with bounded log-variance, eq. (2); the best epoch has the lowest test NLL.
+    #[default]
+    GaussianNll,
+    /// Mean squared error of the predicted mean (the variance head is left untrained); the best
+    /// epoch has the lowest test MSE.
+    L2,
+}
+
+impl Loss {
+    /// Whether this is the Gaussian NLL.
+    pub fn is_gaussian(&self) -> bool {
+        *self == Loss::GaussianNll
+    }
 }
 
 impl Default for TrainConfig {
@@ -46,6 +68,7 @@ impl Default for TrainConfig {
             bound_penalty: 0.01,
             map_noise_std: None,
             seed: 0,
+            loss: Loss::GaussianNll,
         }
     }
 }
@@ -95,7 +118,9 @@ pub struct EpochReport {
     /// Mean training loss over the epoch's minibatches (per member, standardized units,
     /// including the bound penalty).
     pub train_loss: f64,
-    /// Test NLL per member and element, standardized units, constants dropped as in training.
+    /// Test NLL per member and element, standardized units, constants dropped as in training;
+    /// for [`Loss::L2`] the test mean squared error per member and element, standardized. The
+    /// best epoch is the one with the lowest value.
     pub test_nll: f64,
     /// Test RMSE of the ensemble-mean ẋ per state component, physical units (m/s², rad/s²).
     /// Multiply by Δt for the RMSE of the predicted next state.
@@ -171,6 +196,35 @@ where
     F: FnMut(&EpochReport) + Send,
 {
     config.validate()?;
+    let (train_idx, test_idx) = data.split(config.train_fraction, config.seed)?;
+    train_on_split(model, data, &train_idx, &test_idx, config, progress)
+}
+
+/// [`train`] on a given split of `data` (row indices), for callers that keep one split across
+/// models whose datasets line up row for row (the appendix's history sweep);
+/// `config.train_fraction` is not used.
+///
+/// # Errors
+/// As [`train`], and [`PennError::NotEnoughData`] for an empty side or an index out of range.
+pub fn train_on_split<F>(
+    model: &mut Penn,
+    data: &TransitionDataset,
+    train_idx: &[usize],
+    test_idx: &[usize],
+    config: &TrainConfig,
+    progress: F,
+) -> Result<TrainReport, PennError>
+where
+    F: FnMut(&EpochReport) + Send,
+{
+    config.validate()?;
+    if train_idx.is_empty() || test_idx.is_empty() {
+        return Err(PennError::NotEnoughData(format!(
+            "a split of {} training and {} test transitions: both must be non-empty",
+            train_idx.len(),
+            test_idx.len()
+        )));
+    }
     if data.input_dim() != model.config.history_dim()
         || data.patch_len() != model.config.map_encoder.as_ref().map_or(0, |m| m.patch_len())
     {
@@ -180,10 +234,15 @@ where
             found: format!("{} inputs", data.input_dim()),
         });
     }
-    let (train_idx, test_idx) = data.split(config.train_fraction, config.seed)?;
+    if let Some(&i) = train_idx.iter().chain(test_idx).find(|&&i| i >= data.len()) {
+        return Err(PennError::NotEnoughData(format!(
+            "split index {i} beyond the {} transitions",
+            data.len()
+        )));
+    }
     let mut result = None;
     rayon::scope(|s| {
-        s.spawn(|_| result = Some(run(model, data, &train_idx, &test_idx, config, progress)));
+        s.spawn(|_| result = Some(run(model, data, train_idx, test_idx, config, progress)));
     });
     result.expect("the training job ran")
 }
@@ -274,7 +333,15 @@ fn run<F: FnMut(&EpochReport)>(
             let targets = g.constant(y);
             let pv = crate::model::ParamVars(vars);
             let (mean, raw) = model.forward(&mut g, &pv, &ForwardInput::PerMember { inputs, maps });
-            let loss = g.gaussian_nll(mean, raw, targets, pv.0[max_i], pv.0[min_i], nll);
+            let loss = match config.loss {
+                Loss::GaussianNll => g.gaussian_nll(mean, raw, targets, pv.0[max_i], pv.0[min_i], nll),
+                // The mean over members and elements, times B: each member's own mean loss, as
+                // the NLL is per member.
+                Loss::L2 => {
+                    let mse = g.mse(mean, targets);
+                    g.mul_scalar(mse, b as f32)
+                }
+            };
             let loss_value = g.value(loss).item() as f64;
             let mut grads = match g.backward(loss) {
                 Ok(grads) => grads,
@@ -288,9 +355,10 @@ fn run<F: FnMut(&EpochReport)>(
                     });
                 }
             };
+            // Under L2 the log-variance bounds are not in the graph: their gradient is 0.
             let grads: Vec<Tensor<f32>> =
                 pv.0.iter()
-                    .map(|&v| grads.take(v).expect("every parameter is used"))
+                    .map(|&v| grads.take(v).unwrap_or_else(|| Tensor::zeros(g.value(v).dims())))
                     .collect();
             let mut params = model.parameters_mut();
             adam.step(&mut params, &grads.iter().collect::<Vec<_>>());
@@ -300,7 +368,11 @@ fn run<F: FnMut(&EpochReport)>(
             loss_sum += loss_value / b as f64;
         }
         let train_seconds = start.elapsed().as_secs_f64();
-        let (test_nll, test_rmse) = evaluate(model, &test, &norm, noise.as_ref(), &mut rng);
+        let (nll, mse, test_rmse) = evaluate(model, &test, &norm, noise.as_ref(), &mut rng);
+        let test_nll = match config.loss {
+            Loss::GaussianNll => nll,
+            Loss::L2 => mse,
+        };
         let report = EpochReport {
             epoch,
             train_loss: loss_sum / steps as f64,
@@ -361,14 +433,15 @@ fn restore(
 /// Rows per evaluation chunk.
 const EVAL_CHUNK: usize = 4096;
 
-/// Test NLL (per member and element, standardized) and ensemble-mean RMSE of ẋ (physical).
+/// Test NLL and MSE (per member and element, standardized) and ensemble-mean RMSE of ẋ
+/// (physical).
 fn evaluate<R: Rng>(
     model: &Penn,
     test: &Split,
     norm: &Normalizer,
     noise: Option<&Normal<f32>>,
     rng: &mut R,
-) -> (f64, Vec<f64>) {
+) -> (f64, f64, Vec<f64>) {
     let (b, n, hist) = (
         model.config.members,
         model.config.state_dim,
@@ -380,7 +453,7 @@ fn evaluate<R: Rng>(
         .as_ref()
         .map(|m| (m.patch_cells, m.patch_len()));
     let (hi, lo) = (model.max_logvar.data(), model.min_logvar.data());
-    let mut nll_sum = 0.0;
+    let (mut nll_sum, mut mse_sum) = (0.0, 0.0);
     let mut sq = vec![0.0f64; n];
     let mut g = Graph::<f32>::untracked();
     for start in (0..test.len).step_by(EVAL_CHUNK) {
@@ -409,6 +482,7 @@ fn evaluate<R: Rng>(
                     let lv = bounded_log_variance(raw[i], hi[d], lo[d]) as f64;
                     let err = (mean[i] - y[d]) as f64;
                     nll_sum += err * err * (-lv).exp() + lv;
+                    mse_sum += err * err;
                     ens += mean[i] as f64;
                 }
                 // Ensemble mean and target back in physical units: v = z·std + mean.
@@ -417,9 +491,10 @@ fn evaluate<R: Rng>(
             }
         }
     }
-    let nll = nll_sum / (test.len * n * b) as f64;
+    let per = (test.len * n * b) as f64;
     (
-        nll,
+        nll_sum / per,
+        mse_sum / per,
         sq.into_iter().map(|s| (s / test.len as f64).sqrt()).collect(),
     )
 }

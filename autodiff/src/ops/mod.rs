@@ -7,6 +7,7 @@
 //! | [`shape`] | reshape, concat, slice_last, stack, gather_rows |
 //! | [`matmul`] | matmul, ensemble_matmul (eq. 19) |
 //! | [`linear`] | ensemble_linear: fused product + per-member bias + activation (eq. 18–19) |
+//! | [`recurrent`] | gru_cell, lstm_cell (composed from ensemble_linear and element-wise ops) |
 //! | [`conv`] | conv2d |
 //! | [`loss`] | mse, gaussian_nll (eq. 2, PETS bounds) |
 
@@ -17,5 +18,6 @@ pub mod elementwise;
 pub mod linear;
 pub mod loss;
 pub mod matmul;
+pub mod recurrent;
 pub mod reduce;
 pub mod shape;

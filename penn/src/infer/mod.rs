@@ -139,9 +139,15 @@ impl InferenceEngine {
     ///
     /// # Panics
     /// If B exceeds 16 or B·n exceeds 64 (the epilogue keeps one lane vector per member and
-    /// dimension on the stack).
+    /// dimension on the stack), or if the model's first layer is recurrent (the appendix's
+    /// ablation models run through the graph forward only).
     pub fn new(model: &Penn) -> Self {
         let c = &model.config;
+        assert!(
+            c.first_layer.is_dense(),
+            "fast inference runs dense first layers only, not {}",
+            c.first_layer.name()
+        );
         assert!(
             c.members <= 16 && c.members * c.state_dim <= MAX_MEMBER_DIMS,
             "fast inference supports B·n ≤ {MAX_MEMBER_DIMS}, got {}·{}",

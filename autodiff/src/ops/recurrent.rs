@@ -1,0 +1,286 @@
+//! Recurrent cells for every ensemble member at once: the GRU and LSTM cells that the appendix's
+//! model ablation puts in place of the PENN's first layer.
+//!
+//! Each cell is composed from ops that are gradient-checked on their own: two fused ensemble
+//! linear layers give all gate pre-activations (`x W_x + b_x` and `h W_h + b_h`, the gates side by
+//! side in the last axis), then sigmoid, tanh and element-wise products form the gates. The
+//! backward of a cell is therefore the chain of those ops' backwards, with no hand-written
+//! gradient of its own. Composition was chosen over one fused op by measurement: the two products
+//! are the bulk of a cell's work, and the `experiments bench` epoch of the recurrent models stays
+//! within 2–3× of the MLP's (`gru_train_epoch_s`, `lstm_train_epoch_s` beside
+//! `mlp_l2_train_epoch_s`), the extra time being the H products of the hidden state that an MLP
+//! does not have.
+//!
+//! Shapes: `x` is `[B,N,I]` (or `[N,I]`, shared by the members), `h` and `c` are `[B,N,D]`,
+//! `w_x` is `[B,I,G·D]`, `w_h` is `[B,D,G·D]`, `b_x`, `b_h` are `[B,G·D]`, with G = 3 gates for
+//! the GRU and 4 for the LSTM.
+
+use super::linear::Activation;
+use crate::{Float, Graph, Var};
+
+/// The weights of one recurrent cell, as graph variables (see the module docs for shapes).
+#[derive(Clone, Copy, Debug)]
+pub struct CellWeights {
+    /// Input-to-gates weights `[B,I,G·D]`.
+    pub w_x: Var,
+    /// Input-side gate biases `[B,G·D]`.
+    pub b_x: Var,
+    /// Hidden-to-gates weights `[B,D,G·D]`.
+    pub w_h: Var,
+    /// Hidden-side gate biases `[B,G·D]`.
+    pub b_h: Var,
+}
+
+impl<T: Float> Graph<T> {
+    /// The gate pre-activations (`x W_x + b_x`, `h W_h + b_h`), each `[B,N,G·D]`.
+    fn gate_inputs(&mut self, x: Var, h: Var, w: &CellWeights) -> (Var, Var) {
+        let from_x = self.ensemble_linear(x, w.w_x, w.b_x, Activation::Identity);
+        let from_h = self.ensemble_linear(h, w.w_h, w.b_h, Activation::Identity);
+        (from_x, from_h)
+    }
+
+    /// One GRU step (Cho et al. 2014, in the formulation of PyTorch's `nn.GRU`), gates in the
+    /// order (r, z, n):
+    ///
+    /// `r = σ(x W_xr + b_xr + h W_hr + b_hr)`, `z = σ(x W_xz + b_xz + h W_hz + b_hz)`,
+    /// `n = tanh(x W_xn + b_xn + r ⊙ (h W_hn + b_hn))`, `h' = (1 − z) ⊙ n + z ⊙ h`.
+    ///
+    /// Returns h' `[B,N,D]`.
+    ///
+    /// # Panics
+    /// If the shapes do not line up (see the module docs).
+    #[track_caller]
+    pub fn gru_cell(&mut self, x: Var, h: Var, w: &CellWeights) -> Var {
+        let d = self.shape(h).last();
+        assert_eq!(
+            self.shape(w.w_h).last(),
+            3 * d,
+            "gru_cell: w_h must be [B,D,3D] for h of width {d}"
+        );
+        let (gx, gh) = self.gate_inputs(x, h, w);
+        let (xr, xz, xn) = (
+            self.slice_last(gx, 0, d),
+            self.slice_last(gx, d, 2 * d),
+            self.slice_last(gx, 2 * d, 3 * d),
+        );
+        let (hr, hz, hn) = (
+            self.slice_last(gh, 0, d),
+            self.slice_last(gh, d, 2 * d),
+            self.slice_last(gh, 2 * d, 3 * d),
+        );
+        let ar = self.add(xr, hr);
+        let r = self.sigmoid(ar);
+        let az = self.add(xz, hz);
+        let z = self.sigmoid(az);
+        let rn = self.mul(r, hn);
+        let an = self.add(xn, rn);
+        let n = self.tanh(an);
+        // h' = n + z ⊙ (h − n)
+        let hmn = self.sub(h, n);
+        let zh = self.mul(z, hmn);
+        self.add(n, zh)
+    }
+
+    /// One LSTM step (Hochreiter & Schmidhuber 1997, with the forget gate of Gers et al. 2000, as
+    /// PyTorch's `nn.LSTM`), gates in the order (i, f, g, o), each pre-activation
+    /// `x W_x· + b_x· + h W_h· + b_h·`:
+    ///
+    /// `i = σ(·)`, `f = σ(·)`, `g = tanh(·)`, `o = σ(·)`, `c' = f ⊙ c + i ⊙ g`, `h' = o ⊙ tanh(c')`.
+    ///
+    /// Returns (h', c'), each `[B,N,D]`.
+    ///
+    /// # Panics
+    /// If the shapes do not line up (see the module docs).
+    #[track_caller]
+    pub fn lstm_cell(&mut self, x: Var, h: Var, c: Var, w: &CellWeights) -> (Var, Var) {
+        let d = self.shape(h).last();
+        assert_eq!(
+            self.shape(w.w_h).last(),
+            4 * d,
+            "lstm_cell: w_h must be [B,D,4D] for h of width {d}"
+        );
+        assert_eq!(
+            self.shape(c),
+            self.shape(h),
+            "lstm_cell: c and h must have the same shape"
+        );
+        let (gx, gh) = self.gate_inputs(x, h, w);
+        let a = self.add(gx, gh);
+        let ai = self.slice_last(a, 0, d);
+        let i = self.sigmoid(ai);
+        let af = self.slice_last(a, d, 2 * d);
+        let f = self.sigmoid(af);
+        let ag = self.slice_last(a, 2 * d, 3 * d);
+        let g = self.tanh(ag);
+        let ao = self.slice_last(a, 3 * d, 4 * d);
+        let o = self.sigmoid(ao);
+        let fc = self.mul(f, c);
+        let ig = self.mul(i, g);
+        let c_next = self.add(fc, ig);
+        let tc = self.tanh(c_next);
+        let h_next = self.mul(o, tc);
+        (h_next, c_next)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::Tensor;
+    use crate::testing::{check, uniform};
+
+    /// Scalar reference of one GRU step for member `b`, row `r`, straight from the equations.
+    fn gru_reference(
+        x: &[f64],
+        h: &[f64],
+        wx: &[f64],
+        bx: &[f64],
+        wh: &[f64],
+        bh: &[f64],
+        i: usize,
+        d: usize,
+    ) -> Vec<f64> {
+        let sig = |v: f64| 1.0 / (1.0 + (-v).exp());
+        let pre = |k: usize| {
+            let px: f64 = (0..i).map(|a| x[a] * wx[a * 3 * d + k]).sum::<f64>() + bx[k];
+            let ph: f64 = (0..d).map(|a| h[a] * wh[a * 3 * d + k]).sum::<f64>() + bh[k];
+            (px, ph)
+        };
+        (0..d)
+            .map(|j| {
+                let (xr, hr) = pre(j);
+                let (xz, hz) = pre(d + j);
+                let (xn, hn) = pre(2 * d + j);
+                let (r, z) = (sig(xr + hr), sig(xz + hz));
+                let n = (xn + r * hn).tanh();
+                (1.0 - z) * n + z * h[j]
+            })
+            .collect()
+    }
+
+    #[test]
+    fn gru_cell_matches_its_equations() {
+        let (b, n, i, d) = (2, 3, 4, 5);
+        let x = uniform(&[b, n, i], -1.0, 1.0, 1);
+        let h = uniform(&[b, n, d], -1.0, 1.0, 2);
+        let wx = uniform(&[b, i, 3 * d], -0.5, 0.5, 3);
+        let bx = uniform(&[b, 3 * d], -0.5, 0.5, 4);
+        let wh = uniform(&[b, d, 3 * d], -0.5, 0.5, 5);
+        let bh = uniform(&[b, 3 * d], -0.5, 0.5, 6);
+        let mut g = Graph::<f64>::untracked();
+        let v: Vec<Var> = [&x, &h, &wx, &bx, &wh, &bh]
+            .iter()
+            .map(|t| g.constant((*t).clone()))
+            .collect();
+        let w = CellWeights {
+            w_x: v[2],
+            b_x: v[3],
+            w_h: v[4],
+            b_h: v[5],
+        };
+        let out = g.gru_cell(v[0], v[1], &w);
+        let got = g.value(out).data();
+        for m in 0..b {
+            for r in 0..n {
+                let want = gru_reference(
+                    &x.data()[(m * n + r) * i..][..i],
+                    &h.data()[(m * n + r) * d..][..d],
+                    &wx.data()[m * i * 3 * d..][..i * 3 * d],
+                    &bx.data()[m * 3 * d..][..3 * d],
+                    &wh.data()[m * d * 3 * d..][..d * 3 * d],
+                    &bh.data()[m * 3 * d..][..3 * d],
+                    i,
+                    d,
+                );
+                for j in 0..d {
+                    assert!((got[(m * n + r) * d + j] - want[j]).abs() < 1e-12);
+                }
+            }
+        }
+    }
+
+    /// Runs `steps` steps of a cell from h₀ (and c₀) over the sequence `xs` `[steps][B,N,I]`
+    /// (shared `[N,I]` when `shared`) and returns the last hidden state.
+    fn unroll(g: &mut Graph<f64>, v: &[Var], steps: usize, lstm: bool) -> Var {
+        let w = CellWeights {
+            w_x: v[2],
+            b_x: v[3],
+            w_h: v[4],
+            b_h: v[5],
+        };
+        let (mut h, mut c) = (v[1], v[6]);
+        for t in 0..steps {
+            let ix = g.shape(v[0]).last() / steps;
+            let x = g.slice_last(v[0], t * ix, (t + 1) * ix);
+            if lstm {
+                (h, c) = g.lstm_cell(x, h, c, &w);
+            } else {
+                h = g.gru_cell(x, h, &w);
+            }
+        }
+        if lstm { g.add(h, c) } else { h }
+    }
+
+    fn gradient_check(lstm: bool) {
+        let gates = if lstm { 4 } else { 3 };
+        // (members, rows, inputs per step, width, steps, shared input)
+        for &(b, n, i, d, steps, shared) in &[
+            (1, 1, 2, 3, 1, false),
+            (2, 3, 3, 2, 1, false),
+            (2, 1, 2, 3, 3, false),
+            (3, 2, 2, 2, 4, true),
+        ] {
+            let seed = (b * 100 + n * 10 + steps) as u64;
+            let x = if shared {
+                uniform(&[n, i * steps], -1.0, 1.0, seed)
+            } else {
+                uniform(&[b, n, i * steps], -1.0, 1.0, seed)
+            };
+            let h0 = uniform(&[b, n, d], -0.8, 0.8, seed + 1);
+            let wx = uniform(&[b, i, gates * d], -0.7, 0.7, seed + 2);
+            let bx = uniform(&[b, gates * d], -0.5, 0.5, seed + 3);
+            let wh = uniform(&[b, d, gates * d], -0.7, 0.7, seed + 4);
+            let bh = uniform(&[b, gates * d], -0.5, 0.5, seed + 5);
+            let c0 = uniform(&[b, n, d], -0.8, 0.8, seed + 6);
+            check(
+                |g, v| unroll(g, v, steps, lstm),
+                &[&x, &h0, &wx, &bx, &wh, &bh, &c0],
+            );
+        }
+    }
+
+    #[test]
+    fn gru_cell_gradients_match_finite_differences() {
+        gradient_check(false);
+    }
+
+    #[test]
+    fn lstm_cell_gradients_match_finite_differences() {
+        gradient_check(true);
+    }
+
+    #[test]
+    fn lstm_with_open_forget_and_closed_input_gates_keeps_its_cell() {
+        // Biases +30 on f, −30 on i: c' = c; o closed (−30): h' = 0.
+        let d = 2;
+        let mut bx = vec![0.0; 4 * d];
+        bx[..d].fill(-30.0);
+        bx[d..2 * d].fill(30.0);
+        bx[3 * d..].fill(-30.0);
+        let mut g = Graph::<f64>::untracked();
+        let x = g.constant(Tensor::from_vec(&[1, 1, 1], vec![0.7]));
+        let h = g.constant(Tensor::from_vec(&[1, 1, d], vec![0.3, -0.2]));
+        let c = g.constant(Tensor::from_vec(&[1, 1, d], vec![1.5, -2.0]));
+        let w = CellWeights {
+            w_x: g.constant(Tensor::zeros(&[1, 1, 4 * d])),
+            b_x: g.constant(Tensor::from_vec(&[1, 4 * d], bx)),
+            w_h: g.constant(Tensor::zeros(&[1, d, 4 * d])),
+            b_h: g.constant(Tensor::zeros(&[1, 4 * d])),
+        };
+        let (h1, c1) = g.lstm_cell(x, h, c, &w);
+        for (a, b) in g.value(c1).data().iter().zip([1.5, -2.0]) {
+            assert!((a - b).abs() < 1e-12);
+        }
+        assert!(g.value(h1).data().iter().all(|v| v.abs() < 1e-12));
+    }
+}

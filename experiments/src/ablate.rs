@@ -1,0 +1,1027 @@
+//! The appendix's ablations of the learned dynamics ("Additional Details for Learned Dynamics"):
+//! a driving dataset on the appendix track, then (a) a deterministic MLP against GRU and LSTM
+//! first layers, and (b) the PENN with history lengths H = 1 … 10.
+//!
+//! **The dataset.** The paper's human drove zig-zag at low speed, high-speed laps and sliding
+//! manoeuvres in both directions, 70 minutes at 10 Hz. Here the scripted driver of
+//! [`crate::scripted`] drives the same three styles on the appendix track (1016 m, two moderate
+//! and four sharp curves), each for its share of the minutes, half the episodes clockwise, with
+//! the run's 10 % observation noise. The dataset is written to `ablate/dataset.csv` (format in
+//! [`write_dataset`]) and every model trains on what is read back from that file.
+//!
+//! **One split for all.** Every model predicts the same transitions: each episode is cut so that
+//! its first target is the step after the longest history of the study (H_max − H leading steps
+//! dropped for history H), so all datasets line up row for row and one seeded 7:3 random split
+//! serves every model.
+//!
+//! **Scores.** The RMSE of the predicted next state per component, physical units
+//! (Δt · the RMSE of ẋ), at the best epoch on the test split (lowest test MSE for the L2 models,
+//! lowest test NLL for the PENNs), and "Total", the RMSE over all three components pooled
+//! (√ of the mean of the three squared RMSEs; the paper's Totals agree with this reading to
+//! rounding, e.g. H = 3: √((0.0548² + 0.0373² + 0.0319²)/3) = 0.0425 vs 0.0423).
+//!
+//! Cells: one per model (MLP, GRU, LSTM) and one per history length; each writes
+//! `ablate/cells/<cell>.json`, `--resume` skips written cells, `--shard` splits them.
+
+use crate::config::ExperimentConfig;
+use crate::driver::{Run, seed_for};
+use crate::report::Claim;
+use crate::scripted::{ScriptedConfig, scripted_runs};
+use crate::store::{Store, read_json, write_bytes, write_json};
+use anyhow::{Context, Result};
+use indicatif::ProgressBar;
+use penn::{Episode, FirstLayer, Loss, Penn, PennConfig, TrainConfig, TransitionDataset, train_on_split};
+use serde::{Deserialize, Serialize};
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use vehicle_sim::world::TrackConfig;
+
+/// One driving style of the dataset.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DrivingStyle {
+    /// Its name in the dataset file (`zigzag`, `high_speed`, `sliding`).
+    pub name: String,
+    /// How the scripted driver drives it (its `minutes` are this style's share).
+    pub driving: ScriptedConfig,
+}
+
+/// The appendix's ablations.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AblateConfig {
+    /// The appendix track (1016 m).
+    pub track: TrackConfig,
+    /// The driving styles of the dataset (paper: 70 minutes in all).
+    pub styles: Vec<DrivingStyle>,
+    /// History length of the model comparison (paper: 4).
+    pub model_history: usize,
+    /// History lengths of the sweep (paper: 1 … 10).
+    pub history: Vec<usize>,
+    /// Epochs per model; the best test epoch is reported (paper: 1000).
+    pub epochs: usize,
+    /// Fraction of transitions in the training split (paper: 0.7).
+    pub train_fraction: f64,
+}
+
+impl AblateConfig {
+    /// The paper's study: 70 minutes (three styles of 23⅓ minutes), 1000 epochs, H = 1 … 10.
+    pub fn paper() -> Self {
+        AblateConfig {
+            track: TrackConfig::appendix(0),
+            styles: Self::styles(70.0 / 3.0),
+            model_history: 4,
+            history: (1..=10).collect(),
+            epochs: 1000,
+            train_fraction: 0.7,
+        }
+    }
+
+    /// Every code path at a reduced scale: 2 minutes per style, 120 epochs.
+    pub fn quick() -> Self {
+        AblateConfig {
+            styles: Self::styles(2.0),
+            epochs: 120,
+            ..Self::paper()
+        }
+    }
+
+    /// Zig-zag at low speed (weaving ±2–4 m at 15–30 km/h), high-speed laps (43–72 km/h within
+    /// the grip), sliding (the same speeds, curves entered 30–80 % above the grip), each for
+    /// `minutes`, half the episodes clockwise.
+    fn styles(minutes: f64) -> Vec<DrivingStyle> {
+        let fast = ScriptedConfig {
+            minutes,
+            episode_seconds: 40.0,
+            top_speed: [12.0, 20.0],
+            grip_factor: [0.7, 1.0],
+            weave: [0.0, 1.0],
+            steer_noise: 1.0,
+            speed_noise: 1.5,
+            clockwise: 0.5,
+            braking: 5.0,
+        };
+        vec![
+            DrivingStyle {
+                name: "zigzag".into(),
+                driving: ScriptedConfig {
+                    top_speed: [4.0, 8.0],
+                    grip_factor: [0.4, 0.7],
+                    weave: [2.0, 4.0],
+                    speed_noise: 1.0,
+                    ..fast.clone()
+                },
+            },
+            DrivingStyle {
+                name: "high_speed".into(),
+                driving: fast.clone(),
+            },
+            DrivingStyle {
+                name: "sliding".into(),
+                driving: ScriptedConfig {
+                    grip_factor: [1.3, 1.8],
+                    steer_noise: 2.0,
+                    ..fast
+                },
+            },
+        ]
+    }
+
+    /// The longest history of the study.
+    pub fn max_history(&self) -> usize {
+        self.history
+            .iter()
+            .copied()
+            .chain([self.model_history])
+            .max()
+            .unwrap_or(1)
+    }
+
+    /// Checks every value; the error names the field.
+    ///
+    /// # Errors
+    /// (field, problem).
+    pub fn validate(&self) -> Result<(), (String, String)> {
+        let bad = |f: &str, p: &str| Err((format!("ablate.{f}"), p.to_string()));
+        if self.model_history == 0 {
+            return bad("model_history", "must be at least 1 (H = 0 has no input)");
+        }
+        if self.history.is_empty() || self.history.contains(&0) {
+            return bad("history", "needs at least one length and no H of 0");
+        }
+        if self.history.iter().any(|&h| h > 50) || self.model_history > 50 {
+            return bad("history", "lengths above 50 steps (5 s) are not supported");
+        }
+        if self.epochs == 0 {
+            return bad("epochs", "must be at least 1");
+        }
+        if !(self.train_fraction > 0.0 && self.train_fraction < 1.0) {
+            return bad("train_fraction", "must be strictly between 0 and 1");
+        }
+        if self.styles.is_empty() {
+            return bad("styles", "needs at least one driving style");
+        }
+        for (i, s) in self.styles.iter().enumerate() {
+            if s.name.is_empty() || s.name.contains([',', '\n', '"']) {
+                return bad(
+                    &format!("styles[{i}].name"),
+                    "must be a non-empty name without commas or quotes",
+                );
+            }
+            s.driving
+                .validate()
+                .map_err(|p| (format!("ablate.styles[{i}].driving"), p))?;
+        }
+        self.track
+            .validate()
+            .map_err(|e| ("ablate.track".to_string(), e.to_string()))
+    }
+}
+
+/// A cell of the study.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Cell {
+    /// (a) A deterministic model (B = 1, L2) with this first layer, H = `model_history`.
+    Model(FirstLayer),
+    /// (b) The PENN (the run's B, Gaussian NLL) with this history length.
+    History(usize),
+}
+
+impl Cell {
+    /// File stem of its result.
+    pub fn name(self) -> String {
+        match self {
+            Cell::Model(f) => format!("model_{}", f.name()),
+            Cell::History(h) => format!("history_{h:02}"),
+        }
+    }
+}
+
+/// The cells in order: the three models, then the history lengths.
+pub fn cells(cfg: &ExperimentConfig) -> Vec<Cell> {
+    [FirstLayer::Dense, FirstLayer::Gru, FirstLayer::Lstm]
+        .into_iter()
+        .map(Cell::Model)
+        .chain(cfg.ablate.history.iter().map(|&h| Cell::History(h)))
+        .collect()
+}
+
+/// What a cell found.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct CellResult {
+    /// [`Cell::name`].
+    pub cell: String,
+    /// MLP, GRU or LSTM.
+    pub model: String,
+    /// History length H.
+    pub history: usize,
+    /// Ensemble members B.
+    pub members: usize,
+    /// `L2` or `GaussianNll`.
+    pub loss: String,
+    /// Next-state RMSE of (v_x [m/s], v_y [m/s], r [rad/s]) at the best epoch.
+    pub rmse: [f64; 3],
+    /// The pooled RMSE of the three (see the module docs).
+    pub total: f64,
+    /// The same against the true next state (the simulator's, without observation noise).
+    pub true_rmse: [f64; 3],
+    /// Their pooled RMSE.
+    pub true_total: f64,
+    /// The best epoch (1-based) and the epochs run.
+    pub best_epoch: usize,
+    /// Epochs run.
+    pub epochs: usize,
+    /// Total RMSE of every epoch (the learning curve).
+    pub curve: Vec<f64>,
+    /// Mean wall time of an epoch's training pass [s].
+    pub epoch_seconds: f64,
+    /// Transitions in the training and test splits.
+    pub split: [usize; 2],
+}
+
+/// The folder of the study.
+fn dir(store: &Store) -> PathBuf {
+    store.root.join("ablate")
+}
+
+/// Where the dataset is written.
+pub fn dataset_path(store: &Store) -> PathBuf {
+    dir(store).join("dataset.csv")
+}
+
+fn cell_path(store: &Store, cell: Cell) -> PathBuf {
+    dir(store).join("cells").join(format!("{}.json", cell.name()))
+}
+
+/// The columns of the dataset file.
+pub const COLUMNS: [&str; 14] = [
+    "episode", "style", "step", "t", "vx", "vy", "r", "steer", "v_des", "vx_true", "vy_true", "r_true", "x",
+    "y",
+];
+
+/// One episode of the dataset as read back: its style and the model's view of it.
+#[derive(Clone, Debug, PartialEq)]
+pub struct DatasetEpisode {
+    /// The driving style's name.
+    pub style: String,
+    /// Observed states and executed actions.
+    pub episode: Episode,
+    /// The true states, `[T][3]`.
+    pub truth: Vec<f32>,
+}
+
+/// A dataset file that cannot be used, naming the file and the line.
+#[derive(Debug, thiserror::Error)]
+pub enum DatasetError {
+    /// The file cannot be read.
+    #[error("reading {path}: {source}")]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// The I/O error.
+        source: std::io::Error,
+    },
+    /// The header is not the documented one.
+    #[error("{path}:1: the header must be `{expected}`")]
+    Header {
+        /// The file.
+        path: PathBuf,
+        /// The documented header.
+        expected: String,
+    },
+    /// A row has the wrong number of columns.
+    #[error("{path}:{line}: {found} columns, expected {expected}")]
+    Columns {
+        /// The file.
+        path: PathBuf,
+        /// 1-based line.
+        line: usize,
+        /// Columns found.
+        found: usize,
+        /// Columns expected.
+        expected: usize,
+    },
+    /// A value does not parse or is not finite.
+    #[error("{path}:{line}: column `{column}` is `{text}`, not a finite number")]
+    Value {
+        /// The file.
+        path: PathBuf,
+        /// 1-based line.
+        line: usize,
+        /// Column name.
+        column: &'static str,
+        /// The text found.
+        text: String,
+    },
+    /// Steps of an episode are not 0, 1, 2, … in order.
+    #[error("{path}:{line}: episode {episode} step {step} does not follow its previous row")]
+    Order {
+        /// The file.
+        path: PathBuf,
+        /// 1-based line.
+        line: usize,
+        /// Episode id.
+        episode: usize,
+        /// Step found.
+        step: usize,
+    },
+    /// No rows.
+    #[error("{path}: no data rows")]
+    Empty {
+        /// The file.
+        path: PathBuf,
+    },
+}
+
+/// Writes the dataset as CSV: the header [`COLUMNS`], then one row per 10 Hz sample —
+/// episode id (0, 1, … in order), style name, step within the episode (0, 1, …), time [s], the
+/// observed (noisy) v_x, v_y [m/s] and r [rad/s] that the models see, the executed action
+/// (steering-wheel angle [rad], desired speed [m/s]; 0, 0 in an episode's last row, which has no
+/// action), the true v_x, v_y, r, and the position x, y [m]. Numbers are written in the shortest
+/// form that reads back to the same f32.
+///
+/// # Errors
+/// A failed write.
+pub fn write_dataset(path: &Path, runs: &[(String, Run)]) -> Result<()> {
+    let mut s = COLUMNS.join(",");
+    s.push('\n');
+    for (e, (style, run)) in runs.iter().enumerate() {
+        let rows = run
+            .samples
+            .iter()
+            .map(|x| (x, x.u))
+            .chain([(&run.last, [0.0, 0.0])]);
+        for (k, (x, u)) in rows.enumerate() {
+            let _ = writeln!(
+                s,
+                "{e},{style},{k},{},{},{},{},{},{},{},{},{},{},{}",
+                x.t, x.x[0], x.x[1], x.x[2], u[0], u[1], x.truth[0], x.truth[1], x.truth[2], x.p[0], x.p[1]
+            );
+        }
+    }
+    write_bytes(path, s.as_bytes())
+}
+
+/// Reads a dataset written by [`write_dataset`] (or by hand in its format).
+///
+/// # Errors
+/// [`DatasetError`] naming the file and line of the first problem.
+pub fn read_dataset(path: &Path) -> Result<Vec<DatasetEpisode>, DatasetError> {
+    let text = std::fs::read_to_string(path).map_err(|source| DatasetError::Io {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    let mut lines = text.lines();
+    let expected = COLUMNS.join(",");
+    if lines.next().map(str::trim) != Some(expected.as_str()) {
+        return Err(DatasetError::Header {
+            path: path.to_path_buf(),
+            expected,
+        });
+    }
+    let mut out: Vec<DatasetEpisode> = Vec::new();
+    let mut current: Option<usize> = None;
+    let mut next_step = 0;
+    for (i, line) in lines.enumerate() {
+        let line_no = i + 2;
+        if line.trim().is_empty() {
+            continue;
+        }
+        let f: Vec<&str> = line.split(',').collect();
+        if f.len() != COLUMNS.len() {
+            return Err(DatasetError::Columns {
+                path: path.to_path_buf(),
+                line: line_no,
+                found: f.len(),
+                expected: COLUMNS.len(),
+            });
+        }
+        let value_error = |c: usize| DatasetError::Value {
+            path: path.to_path_buf(),
+            line: line_no,
+            column: COLUMNS[c],
+            text: f[c].to_string(),
+        };
+        let int = |c: usize| f[c].trim().parse::<usize>().map_err(|_| value_error(c));
+        let num = |c: usize| {
+            f[c].trim()
+                .parse::<f32>()
+                .ok()
+                .filter(|v| v.is_finite())
+                .ok_or_else(|| value_error(c))
+        };
+        let (episode, step) = (int(0)?, int(2)?);
+        let values: Vec<f32> = (3..COLUMNS.len()).map(num).collect::<Result<_, _>>()?;
+        let new_episode = current != Some(episode);
+        let in_order = if new_episode {
+            step == 0 && current.is_none_or(|c| episode == c + 1) && (current.is_some() || episode == 0)
+        } else {
+            step == next_step
+        };
+        if !in_order {
+            return Err(DatasetError::Order {
+                path: path.to_path_buf(),
+                line: line_no,
+                episode,
+                step,
+            });
+        }
+        if new_episode {
+            out.push(DatasetEpisode {
+                style: f[1].trim().to_string(),
+                episode: Episode::default(),
+                truth: Vec::new(),
+            });
+            current = Some(episode);
+        }
+        next_step = step + 1;
+        let e = out.last_mut().expect("pushed above");
+        e.episode.states.extend_from_slice(&values[1..4]);
+        e.episode.actions.extend_from_slice(&values[4..6]);
+        e.truth.extend_from_slice(&values[6..9]);
+    }
+    if out.is_empty() {
+        return Err(DatasetError::Empty {
+            path: path.to_path_buf(),
+        });
+    }
+    Ok(out)
+}
+
+/// Drives the dataset (every style on the appendix track), seeded from the run's seed.
+///
+/// # Errors
+/// An invalid track or vehicle.
+pub fn drive_dataset(cfg: &ExperimentConfig) -> Result<Vec<(String, Run)>> {
+    let world = Arc::new(cfg.ablate.track.build()?);
+    let mut out = Vec::new();
+    for (i, style) in cfg.ablate.styles.iter().enumerate() {
+        let seed = seed_for(cfg.seed, "ablate-dataset", i as u64, 0);
+        for run in scripted_runs(cfg, &style.driving, world.clone(), seed)? {
+            out.push((style.name.clone(), run));
+        }
+    }
+    Ok(out)
+}
+
+/// The dataset of the run: read from `ablate/dataset.csv`, driven and written first if absent.
+///
+/// # Errors
+/// A failed drive or write, or a dataset file that cannot be used.
+pub fn dataset(cfg: &ExperimentConfig, store: &Store) -> Result<Vec<DatasetEpisode>> {
+    let path = dataset_path(store);
+    if !path.exists() {
+        write_dataset(&path, &drive_dataset(cfg)?)?;
+    }
+    Ok(read_dataset(&path)?)
+}
+
+/// The transitions of history `h` whose targets line up with every other history's: each
+/// episode without its first `h_max − h` steps. With each row: the true next state, `[N][3]`.
+///
+/// # Errors
+/// Inconsistent episode arrays.
+fn aligned(
+    config: &PennConfig,
+    episodes: &[DatasetEpisode],
+    h_max: usize,
+) -> Result<(TransitionDataset, Vec<f32>)> {
+    let (n, m) = (config.state_dim, config.action_dim);
+    let cut = h_max - config.history;
+    let mut d = TransitionDataset::new(config);
+    let mut truth_next = Vec::new();
+    for e in episodes {
+        let steps = e.episode.states.len() / n;
+        if steps <= cut {
+            continue;
+        }
+        // Rows t = h_max − 1 … T − 2 of the episode (original indexing), target step t + 1.
+        for t in h_max.saturating_sub(1)..steps.saturating_sub(1) {
+            truth_next.extend_from_slice(&e.truth[(t + 1) * n..][..n]);
+        }
+        d.push_episode(
+            config,
+            &Episode {
+                states: e.episode.states[cut * n..].to_vec(),
+                actions: e.episode.actions[cut * m..].to_vec(),
+                maps: None,
+            },
+        )?;
+    }
+    anyhow::ensure!(
+        truth_next.len() == d.len() * n,
+        "true states do not line up with the transitions"
+    );
+    Ok((d, truth_next))
+}
+
+/// Next-state RMSE per component of the model's mean prediction x̃_t + Δt·ẋ̂ on the rows
+/// `idx`: against the observed next state (the test targets, which carry the target's own
+/// observation noise) and against the true next state.
+fn next_state_rmse(
+    model: &Penn,
+    data: &TransitionDataset,
+    truth_next: &[f32],
+    idx: &[usize],
+) -> ([f64; 3], [f64; 3]) {
+    use autodiff::{Graph, Tensor};
+    let c = model.config();
+    let (hist, n, b) = (c.history_dim(), c.state_dim, c.members);
+    let newest = c.layout().newest_state();
+    let norm = model.normalizer();
+    let (mut obs, mut tru) = ([0.0f64; 3], [0.0f64; 3]);
+    for chunk in idx.chunks(4096) {
+        let mut x = Vec::with_capacity(chunk.len() * hist);
+        for &i in chunk {
+            let start = x.len();
+            x.extend_from_slice(data.input(i));
+            norm.standardize_input(&mut x[start..], hist);
+        }
+        let mut g = Graph::<f32>::untracked();
+        let pv = model.param_vars(&mut g, false);
+        let inputs = g.constant(Tensor::from_vec(&[chunk.len(), hist], x));
+        let (mean, _) = model.forward(&mut g, &pv, &penn::ForwardInput::Shared { inputs, maps: None });
+        let mean = g.value(mean).data();
+        for (r, &i) in chunk.iter().enumerate() {
+            let current = &data.input(i)[newest.clone()];
+            for d in 0..n {
+                let z: f64 = (0..b)
+                    .map(|m| mean[(m * chunk.len() + r) * n + d] as f64)
+                    .sum::<f64>()
+                    / b as f64;
+                let rate = z * norm.target_std[d] + norm.target_mean[d];
+                let pred = current[d] as f64 + c.dt * rate;
+                let observed_next = current[d] as f64 + c.dt * data.target(i)[d] as f64;
+                obs[d] += (pred - observed_next).powi(2);
+                tru[d] += (pred - truth_next[i * n + d] as f64).powi(2);
+            }
+        }
+    }
+    let k = idx.len().max(1) as f64;
+    (obs.map(|v| (v / k).sqrt()), tru.map(|v| (v / k).sqrt()))
+}
+
+/// The model and training of a cell.
+pub fn cell_setup(cfg: &ExperimentConfig, cell: Cell) -> (PennConfig, TrainConfig) {
+    let train = TrainConfig {
+        epochs: cfg.ablate.epochs,
+        seed: seed_for(cfg.seed, "ablate-train", 0, 0),
+        ..cfg.train.clone()
+    };
+    match cell {
+        Cell::Model(first_layer) => (
+            PennConfig {
+                members: 1,
+                history: cfg.ablate.model_history,
+                first_layer,
+                ..cfg.penn.clone()
+            },
+            TrainConfig {
+                loss: Loss::L2,
+                ..train
+            },
+        ),
+        Cell::History(history) => (
+            PennConfig {
+                history,
+                ..cfg.penn.clone()
+            },
+            train,
+        ),
+    }
+}
+
+/// Trains and scores one cell.
+///
+/// # Errors
+/// Too little data for a split, or diverged training.
+pub fn run_cell(cfg: &ExperimentConfig, episodes: &[DatasetEpisode], cell: Cell) -> Result<CellResult> {
+    let (pc, tc) = cell_setup(cfg, cell);
+    let (data, truth_next) = aligned(&pc, episodes, cfg.ablate.max_history())?;
+    let (train_idx, test_idx) = data
+        .split(
+            cfg.ablate.train_fraction,
+            seed_for(cfg.seed, "ablate-split", 0, 0),
+        )
+        .with_context(|| format!("ablate: splitting the {} transitions of the dataset", data.len()))?;
+    let mut model = Penn::new(pc.clone(), seed_for(cfg.seed, "ablate-init", 0, 0))?;
+    let report = train_on_split(&mut model, &data, &train_idx, &test_idx, &tc, |_| {})
+        .with_context(|| format!("ablate: training {}", cell.name()))?;
+    let next_state = |r: &[f64]| -> [f64; 3] { [r[0] * pc.dt, r[1] * pc.dt, r[2] * pc.dt] };
+    let total = |r: &[f64; 3]| (r.iter().map(|v| v * v).sum::<f64>() / 3.0).sqrt();
+    let rmse = next_state(&report.best().test_rmse);
+    let (_, true_rmse) = next_state_rmse(&model, &data, &truth_next, &test_idx);
+    Ok(CellResult {
+        cell: cell.name(),
+        model: pc.first_layer.name().into(),
+        history: pc.history,
+        members: pc.members,
+        loss: format!("{:?}", tc.loss),
+        total: total(&rmse),
+        rmse,
+        true_total: total(&true_rmse),
+        true_rmse,
+        best_epoch: report.best_epoch,
+        epochs: report.epochs.len(),
+        curve: report
+            .epochs
+            .iter()
+            .map(|e| total(&next_state(&e.test_rmse)))
+            .collect(),
+        epoch_seconds: report.epochs.iter().map(|e| e.train_seconds).sum::<f64>()
+            / report.epochs.len() as f64,
+        split: [train_idx.len(), test_idx.len()],
+    })
+}
+
+/// Runs the given cells (indices into [`cells`]), skipping written ones under `resume`.
+///
+/// # Errors
+/// As [`dataset`] and [`run_cell`], or a failed write.
+pub fn run_cells(
+    cfg: &ExperimentConfig,
+    store: &Store,
+    mine: &[usize],
+    resume: bool,
+    bar: &ProgressBar,
+) -> Result<()> {
+    let all = cells(cfg);
+    let todo: Vec<Cell> = mine
+        .iter()
+        .map(|&i| all[i])
+        .filter(|&c| !(resume && cell_path(store, c).exists()))
+        .collect();
+    bar.inc((mine.len() - todo.len()) as u64);
+    if todo.is_empty() {
+        return Ok(());
+    }
+    bar.set_message("driving the dataset");
+    let episodes = dataset(cfg, store)?;
+    for cell in todo {
+        bar.set_message(cell.name());
+        let result = run_cell(cfg, &episodes, cell)?;
+        write_json(&cell_path(store, cell), &result)?;
+        bar.inc(1);
+    }
+    Ok(())
+}
+
+/// The written cells of this configuration, in [`cells`] order, and the missing ones.
+///
+/// # Errors
+/// An unreadable cell file.
+pub fn collect(cfg: &ExperimentConfig, store: &Store) -> Result<(Vec<CellResult>, Vec<String>)> {
+    let mut found = Vec::new();
+    let mut missing = Vec::new();
+    for cell in cells(cfg) {
+        match read_json::<CellResult>(&cell_path(store, cell))? {
+            Some(r) => found.push(r),
+            None => missing.push(format!("ablate {}: not run", cell.name())),
+        }
+    }
+    Ok((found, missing))
+}
+
+/// The paper's Table model: (name, total, v_x, v_y, r).
+pub const PAPER_MODEL: [(&str, [f64; 4]); 3] = [
+    ("MLP", [0.0802, 0.0990, 0.0651, 0.0707]),
+    ("GRU", [0.0721, 0.0861, 0.0587, 0.0660]),
+    ("LSTM", [0.0701, 0.0843, 0.0576, 0.0647]),
+];
+
+/// The paper's Table history, H = 1 … 10: (total, v_x, v_y, r).
+pub const PAPER_HISTORY: [[f64; 4]; 10] = [
+    [0.0623, 0.0779, 0.0637, 0.0389],
+    [0.0589, 0.0662, 0.0691, 0.0357],
+    [0.0423, 0.0548, 0.0373, 0.0319],
+    [0.0453, 0.0610, 0.0389, 0.0305],
+    [0.0437, 0.0593, 0.0373, 0.0284],
+    [0.0667, 0.0826, 0.0701, 0.0399],
+    [0.0852, 0.0982, 0.1024, 0.0404],
+    [0.0528, 0.0734, 0.0429, 0.0336],
+    [0.0523, 0.0742, 0.0408, 0.0321],
+    [0.0511, 0.0709, 0.0419, 0.0327],
+];
+
+fn models(results: &[CellResult]) -> Vec<&CellResult> {
+    results.iter().filter(|r| r.cell.starts_with("model_")).collect()
+}
+
+fn histories(results: &[CellResult]) -> Vec<&CellResult> {
+    results
+        .iter()
+        .filter(|r| r.cell.starts_with("history_"))
+        .collect()
+}
+
+/// The paper's claims of the appendix, judged on the cells written.
+pub fn claims(results: &[CellResult]) -> Vec<Claim> {
+    let mut out = Vec::new();
+    let ms = models(results);
+    let total = |name: &str| {
+        ms.iter()
+            .find(|r| r.model == name)
+            .map(|r| (r.true_total, r.total))
+    };
+    if let (Some(mlp), Some(gru), Some(lstm)) = (total("MLP"), total("GRU"), total("LSTM")) {
+        out.push(Claim {
+            experiment: "Appendix".into(),
+            claim: "GRU and LSTM first layers predict slightly better than the MLP (Table model)".into(),
+            ours: format!(
+                "total RMSE vs the true next state MLP {:.4}, GRU {:.4}, LSTM {:.4}; vs the observed one {:.4}, {:.4}, {:.4} (paper 0.0802, 0.0721, 0.0701)",
+                mlp.0, gru.0, lstm.0, mlp.1, gru.1, lstm.1
+            ),
+            supported: Some(gru.0 < mlp.0 && lstm.0 < mlp.0),
+        });
+    }
+    let hs = histories(results);
+    if hs.len() >= 2 {
+        let best = hs
+            .iter()
+            .min_by(|a, b| a.true_total.total_cmp(&b.true_total))
+            .expect("non-empty");
+        let min_of = |range: std::ops::RangeInclusive<usize>| {
+            hs.iter()
+                .filter(|r| range.contains(&r.history))
+                .map(|r| r.true_total)
+                .fold(f64::INFINITY, f64::min)
+        };
+        let (mid, long) = (min_of(3..=5), min_of(6..=usize::MAX));
+        let judged = mid.is_finite() && long.is_finite();
+        out.push(Claim {
+            experiment: "Appendix".into(),
+            claim: "H = 3–5 give the best predictions; longer histories are worse (Table history)".into(),
+            ours: format!(
+                "vs the true next state: best H = {} (total {:.4}); best of H 3–5 {:.4}, best of H ≥ 6 {:.4} (paper: H = 3, 0.0423; H ≥ 6 best 0.0511)",
+                best.history, best.true_total, mid, long
+            ),
+            supported: judged.then_some((3..=5).contains(&best.history) && long > mid),
+        });
+    }
+    out
+}
+
+/// `ablate/model.csv` and `ablate/history.csv` (ours and the paper's values), and the history
+/// figure.
+///
+/// # Errors
+/// A failed write.
+pub fn write_outputs(store: &Store, results: &[CellResult]) -> Result<()> {
+    let mut m =
+        String::from("model,history,total,vx,vy,r,best_epoch,epochs,paper_total,paper_vx,paper_vy,paper_r\n");
+    for r in models(results) {
+        let p = PAPER_MODEL.iter().find(|(n, _)| *n == r.model).map(|x| x.1);
+        let _ = writeln!(
+            m,
+            "{},{},{},{},{},{},{},{},{},{},{},{},{}",
+            r.model,
+            r.history,
+            r.total,
+            r.rmse[0],
+            r.rmse[1],
+            r.rmse[2],
+            r.true_total,
+            r.true_rmse[0],
+            r.true_rmse[1],
+            r.true_rmse[2],
+            r.best_epoch,
+            r.epochs,
+            p.map_or(",,,".into(), |p| format!("{},{},{},{}", p[0], p[1], p[2], p[3]))
+        );
+    }
+    write_bytes(&dir(store).join("model.csv"), m.as_bytes())?;
+    let mut h =
+        String::from("history,total,vx,vy,r,best_epoch,epochs,paper_total,paper_vx,paper_vy,paper_r\n");
+    for r in histories(results) {
+        let p = PAPER_HISTORY.get(r.history.wrapping_sub(1));
+        let _ = writeln!(
+            h,
+            "{},{},{},{},{},{},{},{},{},{},{},{}",
+            r.history,
+            r.total,
+            r.rmse[0],
+            r.rmse[1],
+            r.rmse[2],
+            r.true_total,
+            r.true_rmse[0],
+            r.true_rmse[1],
+            r.true_rmse[2],
+            r.best_epoch,
+            r.epochs,
+            p.map_or(",,,".into(), |p| format!("{},{},{},{}", p[0], p[1], p[2], p[3]))
+        );
+    }
+    write_bytes(&dir(store).join("history.csv"), h.as_bytes())?;
+    let hs = histories(results);
+    if !hs.is_empty() {
+        let observed: Vec<(usize, f64)> = hs.iter().map(|r| (r.history, r.total)).collect();
+        let truth: Vec<(usize, f64)> = hs.iter().map(|r| (r.history, r.true_total)).collect();
+        crate::figures::history(
+            &store.figure("history.svg"),
+            &observed,
+            &truth,
+            &PAPER_HISTORY.map(|p| p[0]),
+        )?;
+    }
+    Ok(())
+}
+
+/// The REPORT.md section: both tables with the paper's values in brackets.
+pub fn markdown(cfg: &ExperimentConfig, store: &Store, results: &[CellResult]) -> String {
+    let a = &cfg.ablate;
+    let mut s = String::new();
+    let minutes: f64 = a.styles.iter().map(|x| x.driving.minutes).sum();
+    let samples = read_dataset(&dataset_path(store))
+        .map(|d| d.iter().map(|e| e.episode.states.len() / 3).sum::<usize>())
+        .unwrap_or(0);
+    let split = results.first().map_or([0, 0], |r| r.split);
+    let _ = writeln!(
+        s,
+        "\n## Appendix: ablations of the learned dynamics\n\n\
+         Dataset: the scripted driver on the appendix track ({} styles: {}), {minutes:.0} minutes at 10 Hz \
+         ({samples} samples in `ablate/dataset.csv`), 10 % observation noise; every model predicts the same \
+         transitions, split 7:3 at random once ({} train, {} test). RMSE of the next state at the best test \
+         epoch of {} (paper: 1000); Total pools the three components. The paper's values in brackets.\n",
+        a.styles.len(),
+        a.styles
+            .iter()
+            .map(|x| x.name.as_str())
+            .collect::<Vec<_>>()
+            .join(", "),
+        split[0],
+        split[1],
+        a.epochs,
+    );
+    let rows = ["Total", "v_x [m/s]", "v_y [m/s]", "r [rad/s]"];
+    let value = |r: &CellResult, truth: bool, row: usize| match (truth, row) {
+        (false, 0) => r.total,
+        (false, k) => r.rmse[k - 1],
+        (true, 0) => r.true_total,
+        (true, k) => r.true_rmse[k - 1],
+    };
+    let ms = models(results);
+    if !ms.is_empty() {
+        let _ = writeln!(
+            s,
+            "**Table model** — deterministic (B = 1), L2 loss, H = {}; GRU/LSTM replace the first layer by a cell of its width. \
+             Against the observed next state (the test targets: what the paper's table measures, here with the target's own 10 % \
+             noise in it) and against the true next state.\n",
+            a.model_history
+        );
+        let _ = writeln!(
+            s,
+            "| | {} | {} |",
+            ms.iter()
+                .map(|r| format!("{} observed", r.model))
+                .collect::<Vec<_>>()
+                .join(" | "),
+            ms.iter()
+                .map(|r| format!("{} true", r.model))
+                .collect::<Vec<_>>()
+                .join(" | ")
+        );
+        let _ = writeln!(s, "|---|{}", "---|".repeat(2 * ms.len()));
+        for (row, label) in rows.iter().enumerate() {
+            let mut cells: Vec<String> = ms
+                .iter()
+                .map(|r| {
+                    let paper = PAPER_MODEL.iter().find(|(n, _)| *n == r.model).map(|x| x.1[row]);
+                    let ours = value(r, false, row);
+                    paper.map_or(format!("{ours:.4}"), |p| format!("{ours:.4} ({p:.4})"))
+                })
+                .collect();
+            cells.extend(ms.iter().map(|r| format!("{:.4}", value(r, true, row))));
+            let _ = writeln!(s, "| {label} | {} |", cells.join(" | "));
+        }
+        let _ = writeln!(s);
+    }
+    let hs = histories(results);
+    if !hs.is_empty() {
+        let _ = writeln!(
+            s,
+            "**Table history** — the PENN (B = {}, Gaussian NLL), RMSE of the ensemble mean, against the observed next state \
+             (paper in brackets) and against the true next state. ![history](figures/history.svg)\n",
+            cfg.penn.members
+        );
+        let _ = writeln!(
+            s,
+            "| H | {} |",
+            hs.iter()
+                .map(|r| r.history.to_string())
+                .collect::<Vec<_>>()
+                .join(" | ")
+        );
+        let _ = writeln!(s, "|---|{}", "---|".repeat(hs.len()));
+        for truth in [false, true] {
+            for (row, label) in rows.iter().enumerate() {
+                let cells: Vec<String> = hs
+                    .iter()
+                    .map(|r| {
+                        let ours = value(r, truth, row);
+                        match PAPER_HISTORY.get(r.history.wrapping_sub(1)) {
+                            Some(p) if !truth => format!("{ours:.4} ({:.4})", p[row]),
+                            _ => format!("{ours:.4}"),
+                        }
+                    })
+                    .collect();
+                let which = if truth { "true" } else { "observed" };
+                let _ = writeln!(s, "| {label}, {which} | {} |", cells.join(" | "));
+            }
+        }
+        let _ = writeln!(s);
+    }
+    s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn scratch(name: &str) -> PathBuf {
+        let d = std::env::temp_dir().join(format!("ablate-{}-{name}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&d);
+        std::fs::create_dir_all(&d).unwrap();
+        d
+    }
+
+    const HEADER: &str = "episode,style,step,t,vx,vy,r,steer,v_des,vx_true,vy_true,r_true,x,y";
+
+    #[test]
+    fn the_dataset_file_reads_back_and_bad_rows_are_named() {
+        let d = scratch("read");
+        let good = format!(
+            "{HEADER}\n0,zigzag,0,0,1,0.1,0.01,0.5,5,1,0,0,0,0\n0,zigzag,1,0.1,1.2,0.1,0.02,0.4,5,1,0,0,1,0\n1,sliding,0,0,3,0,0,0,9,3,0,0,5,5\n"
+        );
+        std::fs::write(d.join("ok.csv"), &good).unwrap();
+        let eps = read_dataset(&d.join("ok.csv")).unwrap();
+        assert_eq!(eps.len(), 2);
+        assert_eq!(eps[0].style, "zigzag");
+        assert_eq!(eps[0].episode.states, vec![1.0, 0.1, 0.01, 1.2, 0.1, 0.02]);
+        assert_eq!(eps[0].episode.actions, vec![0.5, 5.0, 0.4, 5.0]);
+        let cases = [
+            (
+                good.replace("0,zigzag,1,0.1,1.2,", "0,zigzag,1,0.1,"),
+                "ok.csv:3: 13 columns",
+            ),
+            (
+                good.replace("1.2,0.1,0.02", "NaN,0.1,0.02"),
+                ":3: column `vx` is `NaN`",
+            ),
+            (good.replace("0,zigzag,1,", "0,zigzag,2,"), ":3: episode 0 step 2"),
+            (good.replace("episode,style", "ep,style"), ":1: the header"),
+            (format!("{HEADER}\n"), "no data rows"),
+        ];
+        for (text, want) in cases {
+            std::fs::write(d.join("ok.csv"), &text).unwrap();
+            let e = read_dataset(&d.join("ok.csv")).unwrap_err().to_string();
+            assert!(e.contains(want), "{e} lacks {want}");
+        }
+    }
+
+    #[test]
+    fn aligned_datasets_predict_the_same_targets_for_every_history() {
+        let cfg = ExperimentConfig::quick();
+        let ep = |len: usize, off: f32| DatasetEpisode {
+            style: "x".into(),
+            truth: (0..len * 3).map(|i| off + 0.5 * i as f32).collect(),
+            episode: Episode {
+                states: (0..len * 3).map(|i| off + (i as f32).sin()).collect(),
+                actions: (0..len * 2).map(|i| (i as f32).cos()).collect(),
+                maps: None,
+            },
+        };
+        let eps = vec![ep(40, 0.0), ep(8, 5.0), ep(25, 9.0)];
+        let targets = |h: usize| {
+            let pc = PennConfig {
+                history: h,
+                ..cfg.penn.clone()
+            };
+            let (d, truth) = aligned(&pc, &eps, 10).unwrap();
+            (d.len(), d.targets().to_vec(), truth)
+        };
+        let (n10, t10, truth10) = targets(10);
+        assert_eq!(n10, (40 - 10) + (25 - 10));
+        // The first row's true next state is step 10 of the first episode.
+        assert_eq!(&truth10[..3], &eps[0].truth[30..33]);
+        for h in [1, 4, 7] {
+            assert_eq!(targets(h), (n10, t10.clone(), truth10.clone()), "H = {h}");
+        }
+    }
+
+    #[test]
+    fn history_of_zero_is_rejected_by_name() {
+        let mut cfg = ExperimentConfig::quick();
+        cfg.ablate.history = vec![1, 0, 3];
+        let e = cfg.validate().unwrap_err().to_string();
+        assert!(e.contains("ablate.history"), "{e}");
+        let mut cfg = ExperimentConfig::quick();
+        cfg.ablate.model_history = 0;
+        assert!(
+            cfg.validate()
+                .unwrap_err()
+                .to_string()
+                .contains("ablate.model_history")
+        );
+    }
+}

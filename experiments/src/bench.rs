@@ -100,6 +100,36 @@ pub fn run(args: &BenchArgs) -> Result<()> {
     }
     out.insert("train_epoch_s".into(), json!(epoch_secs));
 
+    // The appendix's deterministic models (B = 1, L2, H = 4) on its dataset's size: 70 minutes
+    // at 10 Hz, 7:3, so 29 400 training transitions per epoch.
+    let ablation_epoch = |first_layer: penn::FirstLayer| -> Result<f64> {
+        let pc = PennConfig {
+            members: 1,
+            first_layer,
+            ..PennConfig::paper()
+        };
+        let data = synthetic_transitions(29_400, &pc, 6)?;
+        let mut model = Penn::new(pc, 7)?;
+        let config = TrainConfig {
+            epochs: 1,
+            train_fraction: 1.0 - 1.0 / data.len() as f64,
+            loss: penn::Loss::L2,
+            ..TrainConfig::default()
+        };
+        let mut best = f64::INFINITY;
+        for _ in 0..args.repeats.clamp(1, 3) {
+            let report = penn::train(&mut model, &data, &config, |_| {})?;
+            best = best.min(report.epochs[0].train_seconds);
+        }
+        Ok(best)
+    };
+    let mlp_l2_s = ablation_epoch(penn::FirstLayer::Dense)?;
+    let gru_s = ablation_epoch(penn::FirstLayer::Gru)?;
+    let lstm_s = ablation_epoch(penn::FirstLayer::Lstm)?;
+    out.insert("mlp_l2_train_epoch_s".into(), json!(mlp_l2_s));
+    out.insert("gru_train_epoch_s".into(), json!(gru_s));
+    out.insert("lstm_train_epoch_s".into(), json!(lstm_s));
+
     // MPPI exploration and SMPPI deployment steps with the paper's PENN.
     let (explore_ms, deploy_ms) = controllers(args.repeats);
     let macs = engine.members() as f64 * k as f64 * engine.mlp_macs() as f64;
@@ -159,6 +189,11 @@ pub fn run(args: &BenchArgs) -> Result<()> {
         );
         println!(
             "training epoch      {epoch_secs:>9.3} s       100 000 transitions, 256/member (target ≤ 1.0 s)"
+        );
+        println!(
+            "ablation epochs     {mlp_l2_s:>9.3} s       MLP, GRU {gru_s:.3} s ({:.1}×), LSTM {lstm_s:.3} s ({:.1}×): B=1, L2, 29 400 transitions (target ≤ 3× the MLP)",
+            gru_s / mlp_l2_s,
+            lstm_s / mlp_l2_s
         );
         println!(
             "MPPI explore step   {explore_ms:>9.1} ms      K=5000 T=10 B=5, JRD; {:.1} % of the FLOP roofline (target ≤ 120 ms)",

@@ -5,11 +5,13 @@
 //! linear layers give all gate pre-activations (`x W_x + b_x` and `h W_h + b_h`, the gates side by
 //! side in the last axis), then sigmoid, tanh and element-wise products form the gates. The
 //! backward of a cell is therefore the chain of those ops' backwards, with no hand-written
-//! gradient of its own. Composition was chosen over one fused op by measurement: the two products
-//! are the bulk of a cell's work, and the `experiments bench` epoch of the recurrent models stays
-//! within 2–3× of the MLP's (`gru_train_epoch_s`, `lstm_train_epoch_s` beside
-//! `mlp_l2_train_epoch_s`), the extra time being the H products of the hidden state that an MLP
-//! does not have.
+//! gradient of its own. The price is measured in `experiments bench` (`gru_train_epoch_s`,
+//! `lstm_train_epoch_s` beside `mlp_l2_train_epoch_s`, B = 1, 29 400 transitions): on a 2-core
+//! AVX2 machine 0.25 s and 0.38 s against the MLP's 0.032 s, 7.9× and 11.8×. The FLOPs account
+//! for 2.1× and 2.5× (H = 4 steps of both gate products against one 20×40 layer); the rest is
+//! the ~17 small ops per step that a fused cell would replace by one. The appendix's models train
+//! once per run, so the composed cells stay the reference; a fused cell is the way to close the
+//! gap.
 //!
 //! Shapes: `x` is `[B,N,I]` (or `[N,I]`, shared by the members), `h` and `c` are `[B,N,D]`,
 //! `w_x` is `[B,I,G·D]`, `w_h` is `[B,D,G·D]`, `b_x`, `b_h` are `[B,G·D]`, with G = 3 gates for

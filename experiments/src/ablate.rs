@@ -43,7 +43,8 @@ use vehicle_sim::world::TrackConfig;
 pub struct DrivingStyle {
     /// Its name in the dataset file (`zigzag`, `high_speed`, `sliding`).
     pub name: String,
-    /// How the scripted driver drives it (its `minutes` are this style's share).
+    /// How the scripted driver drives it; its `minutes` are replaced by an equal share of
+    /// [`AblateConfig::minutes`].
     pub driving: ScriptedConfig,
 }
 
@@ -53,7 +54,9 @@ pub struct DrivingStyle {
 pub struct AblateConfig {
     /// The appendix track (1016 m).
     pub track: TrackConfig,
-    /// The driving styles of the dataset (paper: 70 minutes in all).
+    /// Minutes of driving in all, shared equally by the styles (paper: 70).
+    pub minutes: f64,
+    /// The driving styles of the dataset.
     pub styles: Vec<DrivingStyle>,
     /// History length of the model comparison (paper: 4).
     pub model_history: usize,
@@ -70,7 +73,8 @@ impl AblateConfig {
     pub fn paper() -> Self {
         AblateConfig {
             track: TrackConfig::appendix(0),
-            styles: Self::styles(70.0 / 3.0),
+            minutes: 70.0,
+            styles: Self::styles(),
             model_history: 4,
             history: (1..=10).collect(),
             epochs: 1000,
@@ -78,10 +82,10 @@ impl AblateConfig {
         }
     }
 
-    /// Every code path at a reduced scale: 2 minutes per style, 120 epochs.
+    /// Every code path at a reduced scale: 6 minutes (2 per style), 120 epochs.
     pub fn quick() -> Self {
         AblateConfig {
-            styles: Self::styles(2.0),
+            minutes: 6.0,
             epochs: 120,
             ..Self::paper()
         }
@@ -89,10 +93,10 @@ impl AblateConfig {
 
     /// Zig-zag at low speed (weaving ±2–4 m at 15–30 km/h), high-speed laps (43–72 km/h within
     /// the grip), sliding (the same speeds, curves entered 30–80 % above the grip), each for
-    /// `minutes`, half the episodes clockwise.
-    fn styles(minutes: f64) -> Vec<DrivingStyle> {
+    /// an equal share of the minutes, half the episodes clockwise.
+    fn styles() -> Vec<DrivingStyle> {
         let fast = ScriptedConfig {
-            minutes,
+            minutes: 1.0,
             episode_seconds: 40.0,
             top_speed: [12.0, 20.0],
             grip_factor: [0.7, 1.0],
@@ -161,6 +165,9 @@ impl AblateConfig {
         }
         if self.styles.is_empty() {
             return bad("styles", "needs at least one driving style");
+        }
+        if !(self.minutes.is_finite() && self.minutes > 0.0) {
+            return bad("minutes", "must be positive");
         }
         for (i, s) in self.styles.iter().enumerate() {
             if s.name.is_empty() || s.name.contains([',', '\n', '"']) {
@@ -234,8 +241,6 @@ pub struct CellResult {
     pub epochs: usize,
     /// Total RMSE of every epoch (the learning curve).
     pub curve: Vec<f64>,
-    /// Mean wall time of an epoch's training pass [s].
-    pub epoch_seconds: f64,
     /// Transitions in the training and test splits.
     pub split: [usize; 2],
 }
@@ -458,7 +463,11 @@ pub fn drive_dataset(cfg: &ExperimentConfig) -> Result<Vec<(String, Run)>> {
     let mut out = Vec::new();
     for (i, style) in cfg.ablate.styles.iter().enumerate() {
         let seed = seed_for(cfg.seed, "ablate-dataset", i as u64, 0);
-        for run in scripted_runs(cfg, &style.driving, world.clone(), seed)? {
+        let driving = ScriptedConfig {
+            minutes: cfg.ablate.minutes / cfg.ablate.styles.len() as f64,
+            ..style.driving.clone()
+        };
+        for run in scripted_runs(cfg, &driving, world.clone(), seed)? {
             out.push((style.name.clone(), run));
         }
     }
@@ -629,8 +638,6 @@ pub fn run_cell(cfg: &ExperimentConfig, episodes: &[DatasetEpisode], cell: Cell)
             .iter()
             .map(|e| total(&next_state(&e.test_rmse)))
             .collect(),
-        epoch_seconds: report.epochs.iter().map(|e| e.train_seconds).sum::<f64>()
-            / report.epochs.len() as f64,
         split: [train_idx.len(), test_idx.len()],
     })
 }
@@ -831,7 +838,7 @@ pub fn write_outputs(store: &Store, results: &[CellResult]) -> Result<()> {
 pub fn markdown(cfg: &ExperimentConfig, store: &Store, results: &[CellResult]) -> String {
     let a = &cfg.ablate;
     let mut s = String::new();
-    let minutes: f64 = a.styles.iter().map(|x| x.driving.minutes).sum();
+    let minutes = a.minutes;
     let samples = read_dataset(&dataset_path(store))
         .map(|d| d.iter().map(|e| e.episode.states.len() / 3).sum::<usize>())
         .unwrap_or(0);

@@ -21,7 +21,8 @@ const TINY: &str = r#"{
   "safe": {"samples": 32, "trials": 1, "train_epochs": 2, "goal_margin": 8.0,
            "course": {"length": 36.0, "width": 16.0, "grid_cell": 0.1, "bumps": 4, "rough_patches": 1,
                       "obstacles": [2, 2, 1]}},
-  "wheeled": {"iterations": 2, "showcase_laps": 1, "scale": 0.7}
+  "wheeled": {"iterations": 2, "showcase_laps": 1, "scale": 0.7},
+  "ablate": {"minutes": 0.6, "epochs": 2, "history": [1, 3], "model_history": 2}
 }"#;
 
 fn fresh_dir(name: &str) -> PathBuf {
@@ -243,6 +244,7 @@ fn tiny_explore_and_deploy_write_valid_files() {
         "sideslip_violations",
         "showcase",
         "deploy_speed",
+        "history",
     ] {
         let svg = std::fs::read_to_string(out.join("figures").join(format!("{f}.svg"))).unwrap();
         assert!(svg.starts_with("<svg") && svg.len() > 1000, "{f}.svg");
@@ -252,6 +254,8 @@ fn tiny_explore_and_deploy_write_valid_files() {
     assert_eq!(report.matches("| Q1 |").count(), 4);
     assert_eq!(report.matches("| Q2 |").count(), 4);
     assert!(report.contains("## Deployment at speed"));
+    assert!(report.contains("## Appendix: ablations of the learned dynamics"));
+    assert_eq!(report.matches("| Appendix |").count(), 2);
     let cfg: serde_json::Value =
         serde_json::from_slice(&std::fs::read(out.join("config.json")).unwrap()).unwrap();
     assert_eq!(cfg["explore"]["iterations"], 3);
@@ -305,6 +309,7 @@ fn two_shards_merged_equal_one_unsharded_run() {
     for shard in ["1/2", "0/2"] {
         exec("safe", &out, &cfg, &["--shard", shard]);
         exec("wheeled", &out, &cfg, &["--shard", shard]);
+        exec("ablate", &out, &cfg, &["--shard", shard]);
     }
     experiments(&["report", "--out", out.to_str().unwrap()]).unwrap();
     assert_same_results(reference(), &out);
@@ -814,4 +819,87 @@ mod wheeled {
         .unwrap_err();
         assert!(format!("{e:#}").contains("another configuration"), "{e:#}");
     }
+}
+
+/// The appendix's ablation: the dataset file reads back into what the models trained on, both
+/// tables have a row per cell with the paper's values, the recurrent models train, and bad
+/// input is named.
+#[test]
+fn ablate_writes_the_dataset_both_tables_and_refuses_bad_input() {
+    let out = reference();
+    let episodes = experiments::ablate::read_dataset(&out.join("ablate/dataset.csv")).unwrap();
+    let styles: std::collections::BTreeSet<&str> = episodes.iter().map(|e| e.style.as_str()).collect();
+    assert_eq!(
+        styles.into_iter().collect::<Vec<_>>(),
+        ["high_speed", "sliding", "zigzag"]
+    );
+    let (header, rows) = csv(&out.join("ablate/model.csv"));
+    assert_eq!(header[..6], ["model", "history", "total", "vx", "vy", "r"]);
+    let models: Vec<&str> = rows.iter().map(|r| r[0].as_str()).collect();
+    assert_eq!(models, ["MLP", "GRU", "LSTM"]);
+    for r in &rows {
+        let total: f64 = r[2].parse().unwrap();
+        let true_total: f64 = r[6].parse().unwrap();
+        assert!(
+            total.is_finite() && total > 0.0 && true_total.is_finite() && true_total > 0.0,
+            "{r:?}"
+        );
+        // The paper's values beside ours.
+        assert!(!r[12].is_empty(), "{r:?}");
+    }
+    let (_, rows) = csv(&out.join("ablate/history.csv"));
+    assert_eq!(rows.iter().map(|r| r[0].as_str()).collect::<Vec<_>>(), ["1", "3"]);
+    // Every model predicted the same transitions, split once.
+    let cells: Vec<serde_json::Value> = ["model_MLP", "model_GRU", "history_01", "history_03"]
+        .iter()
+        .map(|c| {
+            serde_json::from_slice(&std::fs::read(out.join(format!("ablate/cells/{c}.json"))).unwrap())
+                .unwrap()
+        })
+        .collect();
+    assert!(cells.iter().all(|c| c["split"] == cells[0]["split"]), "{cells:?}");
+    assert_eq!(cells[1]["members"], 1);
+    assert_eq!(cells[3]["members"], 5);
+
+    // Bad input: H = 0 and a broken dataset file, named.
+    let d = fresh_dir("ablate-bad");
+    let mut cfg: serde_json::Value = serde_json::from_str(TINY).unwrap();
+    cfg["ablate"]["history"] = serde_json::json!([2, 0]);
+    let path = d.join("h0.json");
+    std::fs::write(&path, cfg.to_string()).unwrap();
+    let o = d.join("results");
+    let e = experiments(&[
+        "ablate",
+        "--preset",
+        "quick",
+        "--config",
+        path.to_str().unwrap(),
+        "--out",
+        o.to_str().unwrap(),
+        "--quiet",
+    ])
+    .unwrap_err();
+    assert!(format!("{e:#}").contains("ablate.history"), "{e:#}");
+    assert!(
+        !o.join("config.json").exists(),
+        "nothing written before the config is checked"
+    );
+    let cfg = tiny_config(&d);
+    std::fs::create_dir_all(o.join("ablate")).unwrap();
+    let mut text = std::fs::read_to_string(out.join("ablate/dataset.csv")).unwrap();
+    text = text.replacen("\n0,", "\n0,zigzag,0,0,nan,", 1);
+    std::fs::write(o.join("ablate/dataset.csv"), text).unwrap();
+    let e = experiments(&[
+        "ablate",
+        "--preset",
+        "quick",
+        "--config",
+        cfg.to_str().unwrap(),
+        "--out",
+        o.to_str().unwrap(),
+        "--quiet",
+    ])
+    .unwrap_err();
+    let msg = format!("{e:#}");
+    assert!(msg.contains("dataset.csv:2:"), "{msg}");
 }

@@ -270,3 +270,35 @@ fn edited_or_damaged_model_files_are_refused_on_load() {
     // The untouched file still loads.
     assert!(Penn::load(&path).is_ok());
 }
+
+/// The appendix's deterministic models: an L2-trained GRU or LSTM first layer learns the
+/// synthetic system (test MSE well below the variance of the targets, and below its first
+/// epoch's), and its model file round-trips.
+#[test]
+fn recurrent_first_layers_train_by_l2_and_round_trip() {
+    for first_layer in [penn::FirstLayer::Gru, penn::FirstLayer::Lstm] {
+        let config = PennConfig {
+            members: 1,
+            first_layer,
+            ..PennConfig::paper()
+        };
+        let data = TransitionDataset::from_episodes(&config, &noisy_episodes(4000, 11)).unwrap();
+        let mut model = Penn::new(config, 12).unwrap();
+        let train = TrainConfig {
+            epochs: 15,
+            seed: 13,
+            loss: penn::Loss::L2,
+            ..TrainConfig::default()
+        };
+        let report = penn::train(&mut model, &data, &train, |_| {}).unwrap();
+        // Standardized targets have unit variance: a model that learned nothing scores ≈ 1.
+        let (first, best) = (report.epochs[0].test_nll, report.best().test_nll);
+        assert!(
+            best < 0.35 && best < first,
+            "{first_layer:?}: test MSE {first} → {best}"
+        );
+        let path = temp_path(&format!("{}.json", first_layer.name()));
+        model.save(&path).unwrap();
+        assert!(Penn::load(&path).unwrap() == model, "{first_layer:?}");
+    }
+}

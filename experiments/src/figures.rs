@@ -725,7 +725,8 @@ pub fn history(path: &Path, observed: &[(usize, f64)], truth: &[(usize, f64)], p
             .draw()
             .map_err(err)?;
         let points = |s: &[(usize, f64)]| s.iter().map(|&(h, v)| (h as f64, v)).collect::<Vec<_>>();
-        let series: [(&str, RGBColor, Vec<(f64, f64)>); 3] = [
+        type Series<'a> = (&'a str, RGBColor, Vec<(f64, f64)>);
+        let series: [Series; 3] = [
             (
                 "ours, vs the observed next state",
                 RGBColor(31, 119, 180),

@@ -132,6 +132,7 @@ mod tests {
     use crate::testing::{check, uniform};
 
     /// Scalar reference of one GRU step for member `b`, row `r`, straight from the equations.
+    #[allow(clippy::too_many_arguments)] // the cell's six inputs and its two widths
     fn gru_reference(
         x: &[f64],
         h: &[f64],

@@ -775,48 +775,28 @@ pub fn claims(results: &[CellResult]) -> Vec<Claim> {
 /// # Errors
 /// A failed write.
 pub fn write_outputs(store: &Store, results: &[CellResult]) -> Result<()> {
-    let mut m =
-        String::from("model,history,total,vx,vy,r,best_epoch,epochs,paper_total,paper_vx,paper_vy,paper_r\n");
+    const SCORES: &str = "total,vx,vy,r,true_total,true_vx,true_vy,true_r,best_epoch,epochs,paper_total,paper_vx,paper_vy,paper_r";
+    // The columns after the leading ones: ours (observed, true), the epochs, the paper's.
+    let row = |lead: String, r: &CellResult, paper: Option<&[f64; 4]>| {
+        let p = paper.map_or(",,,".into(), |p| format!("{},{},{},{}", p[0], p[1], p[2], p[3]));
+        let (o, t) = (r.rmse, r.true_rmse);
+        format!(
+            "{lead},{},{},{},{},{},{},{},{},{},{},{p}\n",
+            r.total, o[0], o[1], o[2], r.true_total, t[0], t[1], t[2], r.best_epoch, r.epochs
+        )
+    };
+    let mut m = format!("model,history,{SCORES}\n");
     for r in models(results) {
-        let p = PAPER_MODEL.iter().find(|(n, _)| *n == r.model).map(|x| x.1);
-        let _ = writeln!(
-            m,
-            "{},{},{},{},{},{},{},{},{},{},{},{},{}",
-            r.model,
-            r.history,
-            r.total,
-            r.rmse[0],
-            r.rmse[1],
-            r.rmse[2],
-            r.true_total,
-            r.true_rmse[0],
-            r.true_rmse[1],
-            r.true_rmse[2],
-            r.best_epoch,
-            r.epochs,
-            p.map_or(",,,".into(), |p| format!("{},{},{},{}", p[0], p[1], p[2], p[3]))
-        );
+        let p = PAPER_MODEL.iter().find(|(n, _)| *n == r.model).map(|x| &x.1);
+        m += &row(format!("{},{}", r.model, r.history), r, p);
     }
     write_bytes(&dir(store).join("model.csv"), m.as_bytes())?;
-    let mut h =
-        String::from("history,total,vx,vy,r,best_epoch,epochs,paper_total,paper_vx,paper_vy,paper_r\n");
+    let mut h = format!("history,{SCORES}\n");
     for r in histories(results) {
-        let p = PAPER_HISTORY.get(r.history.wrapping_sub(1));
-        let _ = writeln!(
-            h,
-            "{},{},{},{},{},{},{},{},{},{},{},{}",
-            r.history,
-            r.total,
-            r.rmse[0],
-            r.rmse[1],
-            r.rmse[2],
-            r.true_total,
-            r.true_rmse[0],
-            r.true_rmse[1],
-            r.true_rmse[2],
-            r.best_epoch,
-            r.epochs,
-            p.map_or(",,,".into(), |p| format!("{},{},{},{}", p[0], p[1], p[2], p[3]))
+        h += &row(
+            r.history.to_string(),
+            r,
+            PAPER_HISTORY.get(r.history.wrapping_sub(1)),
         );
     }
     write_bytes(&dir(store).join("history.csv"), h.as_bytes())?;

@@ -84,6 +84,10 @@ pub struct RunArgs {
     /// No progress bars.
     #[arg(long)]
     pub quiet: bool,
+    /// Wait for another process writing this shard of `--out` to finish instead of failing (a
+    /// cluster task that may run beside a duplicate of itself; combine with `--resume`).
+    #[arg(long)]
+    pub wait: bool,
     /// `safe`: take Ours' exploration data from this results folder (default: `--out`).
     #[arg(long)]
     pub from: Option<PathBuf>,
@@ -324,7 +328,7 @@ fn experiment(args: &RunArgs, phases: Phases) -> Result<()> {
         }
     }
     // One writer per shard of the folder, for the whole run (released on exit, however it ends).
-    let _writer = lock::writer(&store.root, args.shard)?;
+    let _writer = lock::writer(&store.root, args.shard, args.wait)?;
     let swept = crate::store::sweep_stale_temps(&store.root)
         .with_context(|| format!("sweeping temporary files of {}", store.root.display()))?;
     if swept > 0 && !args.quiet {

@@ -8,9 +8,11 @@
 //!   with the folder's `config.json` and writes it: two runs started at the same moment cannot
 //!   both find the folder empty.
 //! * `<out>/.writer-I-of-N.lock` is held for the whole run of shard I/N (`0-of-1` unsharded)
-//!   and refused, not waited for, when another process holds it: the message names the folder
-//!   and the process (PID, host, command line, start time), which the holder writes into the
-//!   file. Shards of one configuration run side by side; a second run of the same shard does not.
+//!   and refused when another process holds it: the message names the folder and the process
+//!   (PID, host, command line, start time), which the holder writes into the file. With `--wait`
+//!   (a cluster task that may land beside a duplicate of itself) it is waited for instead, and
+//!   the task then resumes from what the holder finished. Shards of one configuration run side
+//!   by side; two runs of the same shard never write at once.
 //!
 //! `report` takes no lock: it reads only files that are written atomically.
 
@@ -47,14 +49,20 @@ fn open(path: &Path) -> Result<File> {
         .with_context(|| format!("opening lock file {}", path.display()))
 }
 
-/// Takes the writer lock of `shard` in `root`, or fails naming the process that holds it.
+/// Takes the writer lock of `shard` in `root`: waiting for the holder to finish when `wait`,
+/// else failing with a message naming the process that holds it.
 ///
 /// # Errors
-/// Another process holds it; the folder cannot be created.
-pub fn writer(root: &Path, shard: Shard) -> Result<WriterLock> {
+/// Another process holds it (and `wait` is false); the folder cannot be created.
+pub fn writer(root: &Path, shard: Shard, wait: bool) -> Result<WriterLock> {
     let path = root.join(format!(".writer-{}-of-{}.lock", shard.index, shard.count));
     let mut file = open(&path)?;
-    match file.try_lock() {
+    let taken = if wait {
+        file.lock().map_err(TryLockError::Error)
+    } else {
+        file.try_lock()
+    };
+    match taken {
         Ok(()) => {}
         Err(TryLockError::WouldBlock) => {
             let mut holder = String::new();
@@ -116,16 +124,27 @@ mod tests {
     fn a_second_writer_of_a_shard_is_refused_and_other_shards_are_not() {
         let root = std::env::temp_dir().join(format!("experiments-lock-{}", std::process::id()));
         let _ = std::fs::remove_dir_all(&root);
-        let held = writer(&root, Shard::ALL).unwrap();
+        let held = writer(&root, Shard::ALL, false).unwrap();
         // A second open file description conflicts even within one process (flock semantics).
-        let e = writer(&root, Shard::ALL).unwrap_err().to_string();
+        let e = writer(&root, Shard::ALL, false).unwrap_err().to_string();
         assert!(
             e.contains("another process") && e.contains(&format!("pid {}", std::process::id())),
             "{e}"
         );
-        let other = writer(&root, Shard { index: 1, count: 2 }).unwrap();
+        let other = writer(&root, Shard { index: 1, count: 2 }, false).unwrap();
+        // A waiting writer gets the lock once the holder lets go.
+        let waiter = std::thread::spawn({
+            let root = root.clone();
+            move || writer(&root, Shard::ALL, true).map(|_| ())
+        });
+        std::thread::sleep(std::time::Duration::from_millis(100));
+        assert!(
+            !waiter.is_finished(),
+            "the waiting writer went ahead of the holder"
+        );
         drop(held);
-        writer(&root, Shard::ALL).unwrap();
+        waiter.join().unwrap().unwrap();
+        writer(&root, Shard::ALL, false).unwrap();
         drop(other);
         assert_eq!(with_config_lock(&root, || Ok(7)).unwrap(), 7);
     }

@@ -834,7 +834,15 @@ fn ablate_writes_the_dataset_both_tables_and_refuses_bad_input() {
         ["high_speed", "sliding", "zigzag"]
     );
     let (header, rows) = csv(&out.join("ablate/model.csv"));
-    assert_eq!(header[..6], ["model", "history", "total", "vx", "vy", "r"]);
+    assert_eq!(
+        header[..7],
+        ["model", "history", "total", "vx", "vy", "r", "true_total"]
+    );
+    assert_eq!(header[12], "paper_total");
+    assert!(
+        rows.iter().all(|r| r.len() == header.len()),
+        "{header:?} {rows:?}"
+    );
     let models: Vec<&str> = rows.iter().map(|r| r[0].as_str()).collect();
     assert_eq!(models, ["MLP", "GRU", "LSTM"]);
     for r in &rows {
@@ -847,7 +855,11 @@ fn ablate_writes_the_dataset_both_tables_and_refuses_bad_input() {
         // The paper's values beside ours.
         assert!(!r[12].is_empty(), "{r:?}");
     }
-    let (_, rows) = csv(&out.join("ablate/history.csv"));
+    let (header, rows) = csv(&out.join("ablate/history.csv"));
+    assert!(
+        rows.iter().all(|r| r.len() == header.len()),
+        "{header:?} {rows:?}"
+    );
     assert_eq!(rows.iter().map(|r| r[0].as_str()).collect::<Vec<_>>(), ["1", "3"]);
     // Every model predicted the same transitions, split once.
     let cells: Vec<serde_json::Value> = ["model_MLP", "model_GRU", "history_01", "history_03"]
@@ -902,4 +914,24 @@ fn ablate_writes_the_dataset_both_tables_and_refuses_bad_input() {
     .unwrap_err();
     let msg = format!("{e:#}");
     assert!(msg.contains("dataset.csv:2:"), "{msg}");
+}
+
+/// The README's multi-machine commands are the files `scripts/cluster-smoke.sh` runs, verbatim.
+#[test]
+fn the_readme_shows_the_cluster_scripts_verbatim() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).parent().unwrap();
+    let read = |p: &str| std::fs::read_to_string(root.join(p)).unwrap_or_else(|e| panic!("{p}: {e}"));
+    let readme = read("README.md");
+    for f in ["parallel.sh", "submit.sh", "explore.sbatch"] {
+        let snippet = read(&format!("scripts/cluster/{f}"));
+        assert!(
+            readme.contains(&format!("```sh\n{snippet}```")),
+            "README.md does not show scripts/cluster/{f} verbatim"
+        );
+    }
+    assert_eq!(
+        read("scripts/cluster/deploy.sbatch"),
+        read("scripts/cluster/explore.sbatch").replace("explore", "deploy"),
+        "deploy.sbatch is explore.sbatch with `deploy`, as the README says"
+    );
 }

@@ -604,6 +604,20 @@ mod worlds_and_events {
         Arc::new(VehicleModel::new(VehicleParams::defender110()).unwrap())
     }
 
+    /// The Defender on `world` with the default contact, seeded 1, starting at `speed`.
+    fn defender_on(world: World, noise: NoiseModel, speed: f64) -> Sim {
+        Sim::new(defender(), Arc::new(world), SimConfig::default(), noise, 1, speed)
+    }
+
+    /// An exploration field of side `size` [m].
+    fn field(size: f64) -> World {
+        FieldConfig {
+            size,
+            ..FieldConfig::default()
+        }
+        .build()
+    }
+
     fn terminal(events: &[Event]) -> Option<Event> {
         events.iter().find(|e| e.is_terminal()).cloned()
     }
@@ -657,21 +671,7 @@ mod worlds_and_events {
 
     #[test]
     fn leaving_the_field_is_out_of_bounds() {
-        let world = Arc::new(
-            FieldConfig {
-                size: 30.0,
-                ..FieldConfig::default()
-            }
-            .build(),
-        );
-        let mut sim = Sim::new(
-            defender(),
-            world,
-            SimConfig::default(),
-            NoiseModel::none(),
-            1,
-            8.0,
-        );
+        let mut sim = defender_on(field(30.0), NoiseModel::none(), 8.0);
         let r = sim.run(
             Action::SteerSpeed {
                 steer: 0.0,
@@ -694,14 +694,7 @@ mod worlds_and_events {
             height: 1.2,
             kind: ObstacleKind::Pillar,
         }]);
-        let mut sim = Sim::new(
-            defender(),
-            Arc::new(w),
-            SimConfig::default(),
-            NoiseModel::none(),
-            1,
-            5.0,
-        );
+        let mut sim = defender_on(w, NoiseModel::none(), 5.0);
         let r = sim.run(
             Action::SteerSpeed {
                 steer: 0.0,
@@ -714,14 +707,7 @@ mod worlds_and_events {
 
     #[test]
     fn an_upside_down_vehicle_has_rolled_over() {
-        let mut sim = Sim::new(
-            defender(),
-            Arc::new(FieldConfig::default().build()),
-            SimConfig::default(),
-            NoiseModel::none(),
-            1,
-            0.0,
-        );
+        let mut sim = defender_on(FieldConfig::default().build(), NoiseModel::none(), 0.0);
         sim.state_mut().x.orientation = vehicle_sim::Quat::from_euler(1.5, 0.0, 0.0);
         let r = sim.step(Action::SteerPedals {
             steer: 0.0,
@@ -762,14 +748,7 @@ mod worlds_and_events {
 
     #[test]
     fn throttle_against_the_brakes_is_stuck_after_five_seconds() {
-        let mut sim = Sim::new(
-            defender(),
-            Arc::new(FieldConfig::default().build()),
-            SimConfig::default(),
-            NoiseModel::none(),
-            1,
-            0.0,
-        );
+        let mut sim = defender_on(FieldConfig::default().build(), NoiseModel::none(), 0.0);
         let r = sim.run(
             Action::SteerPedals {
                 steer: 0.0,

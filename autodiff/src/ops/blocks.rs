@@ -3,7 +3,7 @@
 //! in parallel when the work is large enough. The chunks never depend on the thread count, so
 //! results are bit-identical with 1 or many threads.
 
-use crate::Float;
+use crate::{Float, Shape};
 use faer::{Accum, MatMut, MatRef, Par};
 use rayon::prelude::*;
 
@@ -41,4 +41,23 @@ pub(crate) fn for_each_chunk<T: Send>(
     } else {
         data.chunks_mut(chunk).enumerate().for_each(|(i, c)| f(i, c));
     }
+}
+
+/// The dimensions of an ensemble product `x · w`: `w` is `[B,I,O]`, `x` is `[B,N,I]` or (shared
+/// by the members) `[N,I]`. Returns (B, N, I, O, shared).
+///
+/// # Panics
+/// If the shapes do not line up, naming the op.
+#[track_caller]
+pub(crate) fn ensemble_dims(op: &str, sx: &Shape, sw: &Shape) -> (usize, usize, usize, usize, bool) {
+    assert!(sw.rank() == 3, "{op}: weights must be [B,I,O], got {sw}");
+    let (nb, ni, no) = (sw.dim(0), sw.dim(1), sw.dim(2));
+    let shared = sx.rank() == 2;
+    let ok = if shared {
+        sx.dim(1) == ni
+    } else {
+        sx.rank() == 3 && sx.dim(0) == nb && sx.dim(2) == ni
+    };
+    assert!(ok, "{op}: input {sx} does not match weights {sw}");
+    (nb, sx.dims()[sx.rank() - 2], ni, no, shared)
 }

@@ -8,7 +8,7 @@
 //! and per-block weight-gradient partials are summed in block order, so results are
 //! bit-identical with 1 or many threads.
 
-use super::blocks::{PAR_MIN_MACS, for_each_chunk, gemm, rm, rm_mut};
+use super::blocks::{PAR_MIN_MACS, ensemble_dims, for_each_chunk, gemm, rm, rm_mut};
 use crate::tape::{Backward, BackwardCtx};
 use crate::{Float, Graph, Var};
 use faer::Accum;
@@ -183,25 +183,14 @@ impl<T: Float> Graph<T> {
     #[track_caller]
     pub fn ensemble_linear(&mut self, x: Var, w: Var, bias: Var, activation: Activation) -> Var {
         let (sx, sw, sb) = (self.shape(x), self.shape(w), self.shape(bias));
-        assert!(
-            sw.rank() == 3,
-            "ensemble_linear: weights must be [B,I,O], got {sw}"
-        );
-        let (nb, ni, no) = (sw.dim(0), sw.dim(1), sw.dim(2));
-        let shared_input = sx.rank() == 2;
-        let ok = if shared_input {
-            sx.dim(1) == ni
-        } else {
-            sx.rank() == 3 && sx.dim(0) == nb && sx.dim(2) == ni
-        };
-        assert!(ok, "ensemble_linear: input {sx} does not match weights {sw}");
+        let (nb, rows, ni, no, shared_input) = ensemble_dims("ensemble_linear", &sx, &sw);
         assert!(
             sb.dims() == [nb, no],
             "ensemble_linear: bias {sb} must be [{nb}, {no}] for weights {sw}"
         );
         let dims = Dims {
             members: nb,
-            rows: sx.dims()[sx.rank() - 2],
+            rows,
             inputs: ni,
             outputs: no,
             shared_input,

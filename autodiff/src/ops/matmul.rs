@@ -5,7 +5,7 @@
 //! tasks run by rayon, each a sequential faer product. The split never depends on the thread
 //! count, so results are bit-identical with 1 or many threads.
 
-use super::blocks::{PAR_MIN_MACS, for_each_chunk, gemm, rm, rm_mut};
+use super::blocks::{PAR_MIN_MACS, ensemble_dims, for_each_chunk, gemm, rm, rm_mut};
 use crate::tape::{Backward, BackwardCtx};
 use crate::{Float, Graph, Tensor, Var};
 use faer::Accum;
@@ -145,19 +145,7 @@ impl<T: Float> Graph<T> {
     #[track_caller]
     pub fn ensemble_matmul(&mut self, x: Var, w: Var) -> Var {
         let (sx, sw) = (self.shape(x), self.shape(w));
-        assert!(
-            sw.rank() == 3,
-            "ensemble_matmul: weights must be [B,I,O], got {sw}"
-        );
-        let (nb, ni, no) = (sw.dim(0), sw.dim(1), sw.dim(2));
-        let shared_input = sx.rank() == 2;
-        let ok = if shared_input {
-            sx.dim(1) == ni
-        } else {
-            sx.rank() == 3 && sx.dim(0) == nb && sx.dim(2) == ni
-        };
-        assert!(ok, "ensemble_matmul: input {sx} does not match weights {sw}");
-        let n = sx.dims()[sx.rank() - 2];
+        let (nb, n, ni, no, shared_input) = ensemble_dims("ensemble_matmul", &sx, &sw);
         let mut out = Tensor::zeros(&[nb, n, no]);
         let (xd, wd) = (self.value(x).data(), self.value(w).data());
         let rows = block_rows(n);

@@ -819,9 +819,17 @@ pub fn markdown(cfg: &ExperimentConfig, store: &Store, results: &[CellResult]) -
     let a = &cfg.ablate;
     let mut s = String::new();
     let minutes = a.minutes;
-    let samples = read_dataset(&dataset_path(store))
-        .map(|d| d.iter().map(|e| e.episode.states.len() / 3).sum::<usize>())
-        .unwrap_or(0);
+    let dataset = read_dataset(&dataset_path(store)).unwrap_or_default();
+    let samples: usize = dataset.iter().map(|e| e.episode.states.len() / 3).sum();
+    // The observation noise itself: RMS of observed − true per component, the floor of any
+    // RMSE against the observed next state.
+    let mut noise = [0.0f64; 3];
+    for e in &dataset {
+        for (k, (o, t)) in e.episode.states.iter().zip(&e.truth).enumerate() {
+            noise[k % 3] += (*o as f64 - *t as f64).powi(2);
+        }
+    }
+    let noise = noise.map(|v| (v / samples.max(1) as f64).sqrt());
     let split = results.first().map_or([0, 0], |r| r.split);
     let _ = writeln!(
         s,
@@ -829,7 +837,9 @@ pub fn markdown(cfg: &ExperimentConfig, store: &Store, results: &[CellResult]) -
          Dataset: the scripted driver on the appendix track ({} styles: {}), {minutes:.0} minutes at 10 Hz \
          ({samples} samples in `ablate/dataset.csv`), 10 % observation noise; every model predicts the same \
          transitions, split 7:3 at random once ({} train, {} test). RMSE of the next state at the best test \
-         epoch of {} (paper: 1000); Total pools the three components. The paper's values in brackets.\n",
+         epoch of {} (paper: 1000); Total pools the three components. The paper's values in brackets. \
+         The observation noise of the dataset is itself RMS {:.4} m/s, {:.4} m/s, {:.4} rad/s on (v_x, v_y, r): \
+         an RMSE against the observed next state cannot fall below it.\n",
         a.styles.len(),
         a.styles
             .iter()
@@ -839,6 +849,9 @@ pub fn markdown(cfg: &ExperimentConfig, store: &Store, results: &[CellResult]) -
         split[0],
         split[1],
         a.epochs,
+        noise[0],
+        noise[1],
+        noise[2],
     );
     let rows = ["Total", "v_x [m/s]", "v_y [m/s]", "r [rad/s]"];
     let value = |r: &CellResult, truth: bool, row: usize| match (truth, row) {

@@ -95,16 +95,15 @@ impl AblateConfig {
     /// the grip), sliding (the same speeds, curves entered 30–80 % above the grip), each for
     /// an equal share of the minutes, half the episodes clockwise.
     fn styles() -> Vec<DrivingStyle> {
+        // The speed study's high-speed driver, faster and within the grip, half clockwise.
         let fast = ScriptedConfig {
-            minutes: 1.0,
-            episode_seconds: 40.0,
             top_speed: [12.0, 20.0],
             grip_factor: [0.7, 1.0],
             weave: [0.0, 1.0],
             steer_noise: 1.0,
             speed_noise: 1.5,
             clockwise: 0.5,
-            braking: 5.0,
+            ..ScriptedConfig::high_speed(1.0)
         };
         vec![
             DrivingStyle {

@@ -9,11 +9,30 @@
 //!
 //! Coordinates are rescaled to unit range per dimension before construction (states and actions
 //! have different units) and the volume scaled back, so the tolerance is relative.
+//!
+//! Robustness: a new point replaces every facet it is above or within rounding of
+//! ([`COPLANAR`]), so the replaced region stays a ball, and the horizon is checked to be closed.
+//! Where rounding still pinches it (exploration data puts many points exactly on the planes of
+//! saturated actions), the hull is rebuilt from the points joggled by a seeded 1e-10 of the unit
+//! range, ×10 per retry (Qhull's `QJ`). Tests compare the volume with Qhull's on committed
+//! exploration data and on random 5-D sets (`tests/data/hull/`).
 
 use std::collections::HashMap;
 
-/// Relative tolerance for "outside a facet" in the rescaled coordinates.
+/// Relative tolerance for "outside a facet" in the rescaled coordinates: a point less than this
+/// above every facet is inside (it would only add slivers).
 const EPS: f64 = 1e-9;
+
+/// Rounding tolerance of a point's height over a facet's plane (unit-range coordinates, unit
+/// normals: heights are computed to about 1e-15). When a point is added, every facet it is
+/// above *or within this of* is replaced, so that the replaced region is what it is in exact
+/// arithmetic, a topological ball whose boundary (the horizon) is a closed (d − 2)-sphere.
+/// Deciding visibility by [`EPS`] instead leaves facets that the new point is above by less
+/// than `EPS` in place: the hull becomes non-convex by that much, and where such a facet is
+/// surrounded by replaced ones the horizon pinches, the cone over it overlaps the hull, and the
+/// volume over-counts (by 0.1–0.4 % on saturated-action data, where many points share the
+/// planes δ = ±limit and v_des = bound).
+const COPLANAR: f64 = 1e-12;
 
 /// A facet: its vertices (indices into the point set), outward unit normal and offset
 /// (n·x = offset on the facet), and the points outside it.
@@ -128,10 +147,59 @@ pub fn convex_hull(points: &[f64], d: usize) -> Hull {
     if scale.iter().any(|&s| s.is_nan() || s <= 0.0 || !s.is_finite()) {
         return empty;
     }
-    let pts: Vec<f64> = points
+    let unit: Vec<f64> = points
         .chunks_exact(d)
         .flat_map(|p| (0..d).map(|j| (p[j] - lo[j]) / scale[j]).collect::<Vec<_>>())
         .collect();
+    // Exactly as given first; where rounding pinches a horizon (many points exactly on common
+    // planes), again with every coordinate joggled by a seeded amount of at most `j` (Qhull's
+    // `QJ`), ten times larger on each retry.
+    let mut joggle: f64 = 0.0;
+    loop {
+        let pts: Vec<f64> = if joggle == 0.0 {
+            unit.clone()
+        } else {
+            unit.iter()
+                .enumerate()
+                .map(|(k, &x)| {
+                    let r = penn::seed::mix(joggle.to_bits(), k as u64);
+                    x + joggle * ((r >> 11) as f64 / (1u64 << 52) as f64 - 1.0)
+                })
+                .collect()
+        };
+        // At the largest joggle, a point whose horizon still pinches is left out (inside).
+        let last = joggle >= MAX_JOGGLE;
+        if let Ok(mut h) = quickhull(&pts, d, last) {
+            h.volume *= scale.iter().product::<f64>();
+            return h;
+        }
+        joggle = if joggle == 0.0 {
+            FIRST_JOGGLE
+        } else {
+            10.0 * joggle
+        };
+    }
+}
+
+/// A horizon that is not a closed (d − 2)-sphere: rounding made the replaced region of facets
+/// something other than a ball.
+struct Pinched;
+
+/// The first joggle (unit-range coordinates): far above the 1e-15 rounding of the heights,
+/// far below any volume a figure shows (a relative change of about 1e-9).
+const FIRST_JOGGLE: f64 = 1e-10;
+
+/// The largest joggle tried.
+const MAX_JOGGLE: f64 = 1e-5;
+
+/// Quickhull of `pts` (n × d, unit range), volume in those units. A pinched horizon is an
+/// error, or with `skip_pinched` leaves its point out.
+fn quickhull(pts: &[f64], d: usize, skip_pinched: bool) -> Result<Hull, Pinched> {
+    let n = pts.len() / d;
+    let empty = Hull {
+        vertices: Vec::new(),
+        volume: 0.0,
+    };
     let at = |i: usize| &pts[i * d..][..d];
 
     // Initial simplex: extreme points along the first axis, then greedily the point farthest
@@ -152,7 +220,7 @@ pub fn convex_hull(points: &[f64], d: usize) -> Hull {
     let e0: Vec<f64> = (0..d).map(|j| at(imax)[j] - at(imin)[j]).collect();
     let l = dot(&e0, &e0).sqrt();
     if l < EPS {
-        return empty;
+        return Ok(empty);
     }
     basis.push(e0.iter().map(|x| x / l).collect());
     while simplex.len() < d + 1 {
@@ -172,7 +240,7 @@ pub fn convex_hull(points: &[f64], d: usize) -> Hull {
             }
         }
         if best.1 < 1e-7 {
-            return empty;
+            return Ok(empty);
         }
         let (i, len, r) = best;
         simplex.push(i);
@@ -184,7 +252,7 @@ pub fn convex_hull(points: &[f64], d: usize) -> Hull {
 
     let mut facets: Vec<Facet> = Vec::new();
     let make = |verts: Vec<usize>, facets: &mut Vec<Facet>| -> Option<usize> {
-        let mut normal = plane_normal(&pts, d, &verts)?;
+        let mut normal = plane_normal(pts, d, &verts)?;
         let mut offset = dot(&normal, &pts[verts[0] * d..][..d]);
         if dot(&normal, &interior) > offset {
             normal.iter_mut().for_each(|x| *x = -*x);
@@ -207,7 +275,7 @@ pub fn convex_hull(points: &[f64], d: usize) -> Hull {
             .map(|(_, &v)| v)
             .collect();
         if make(verts, &mut facets).is_none() {
-            return empty;
+            return Ok(empty);
         }
     }
     // Outside sets: each point goes to the first facet it is above.
@@ -273,7 +341,7 @@ pub fn convex_hull(points: &[f64], d: usize) -> Hull {
                     continue;
                 }
                 let fg = &facets[g];
-                if dot(&fg.normal, at(p)) - fg.offset > EPS {
+                if dot(&fg.normal, at(p)) - fg.offset > -COPLANAR {
                     seen.insert(g);
                     visible.push(g);
                 } else {
@@ -281,6 +349,21 @@ pub fn convex_hull(points: &[f64], d: usize) -> Hull {
                     horizon.push(key);
                 }
             }
+        }
+        // The horizon must be closed: each of its (d − 3)-faces bounds exactly two ridges.
+        let mut faces: HashMap<Vec<usize>, usize> = HashMap::new();
+        for r in &horizon {
+            for k in 0..r.len() {
+                *faces.entry(ridge_key(r, k)).or_default() += 1;
+            }
+        }
+        if faces.values().any(|&c| c != 2) {
+            if !skip_pinched {
+                return Err(Pinched);
+            }
+            facets[fi].outside.retain(|&q| q != p);
+            stack.push(fi);
+            continue;
         }
         // Remove the visible facets (and their ridges), collecting their outside points.
         let mut orphans = Vec::new();
@@ -343,10 +426,10 @@ pub fn convex_hull(points: &[f64], d: usize) -> Hull {
         }
         volume += det(m, d).abs() / fact;
     }
-    Hull {
+    Ok(Hull {
         vertices: vertex_set.into_iter().collect(),
-        volume: volume * scale.iter().product::<f64>(),
-    }
+        volume,
+    })
 }
 
 #[cfg(test)]
@@ -354,6 +437,7 @@ mod tests {
     use super::*;
     use rand::{RngExt, SeedableRng};
     use rand_chacha::ChaCha8Rng;
+    use rand_distr::Distribution;
 
     fn cube_corners(d: usize) -> Vec<f64> {
         (0..1usize << d)
@@ -410,6 +494,91 @@ mod tests {
             last = vol;
         }
         assert!(last > 0.75 * exact, "{last} vs {exact}");
+    }
+
+    #[test]
+    fn five_cross_polytope_has_volume_two_to_the_five_over_120() {
+        // ±e_j, with points on its facets (convex combinations of one vertex per axis) that
+        // must not change it.
+        let mut pts = Vec::new();
+        for j in 0..5 {
+            for s in [-1.0, 1.0] {
+                pts.extend((0..5).map(|k| if k == j { s } else { 0.0 }));
+            }
+        }
+        let mut rng = ChaCha8Rng::seed_from_u64(5);
+        for _ in 0..300 {
+            let w: Vec<f64> = (0..5).map(|_| rng.random_range(0.0..1.0)).collect();
+            let sum: f64 = w.iter().sum();
+            pts.extend(w.iter().map(|x| {
+                x / sum
+                    * if rng.random_range(0.0..1.0) < 0.5 {
+                        -1.0
+                    } else {
+                        1.0
+                    }
+            }));
+        }
+        let h = convex_hull(&pts, 5);
+        assert!((h.volume - 32.0 / 120.0).abs() < 1e-12, "{}", h.volume);
+    }
+
+    /// A committed point set and Qhull's volume of it, from `tests/data/hull/<name>.txt`.
+    fn qhull_case(name: &str) -> (Vec<f64>, f64) {
+        let path = format!("{}/tests/data/hull/{name}.txt", env!("CARGO_MANIFEST_DIR"));
+        let text = std::fs::read_to_string(&path).unwrap();
+        let volume = text
+            .lines()
+            .find_map(|l| l.split("`qconvex FS`): ").nth(1))
+            .unwrap()
+            .parse()
+            .unwrap();
+        let pts = text
+            .lines()
+            .filter(|l| !l.starts_with('#'))
+            .flat_map(|l| l.split_whitespace().map(|x| x.parse::<f64>().unwrap()))
+            .collect();
+        (pts, volume)
+    }
+
+    #[test]
+    fn exploration_data_with_saturated_actions_has_qhulls_volume() {
+        // US's (x, u) of a quick run: many points on the planes δ = ±limit and v_des = bound.
+        // Before the hull replaced every facet within rounding of the new point, these came
+        // out 0.12 %, 0.11 % and 0.03 % larger than Qhull's (a pinched horizon).
+        for name in [
+            "us_quick_iter3_incremental",
+            "us_quick_iter10_extreme",
+            "us_quick_iter30_extreme",
+        ] {
+            let (pts, qhull) = qhull_case(name);
+            let v = convex_hull(&pts, 5).volume;
+            assert!((v / qhull - 1.0).abs() < 1e-8, "{name}: {v} vs Qhull {qhull}");
+        }
+    }
+
+    #[test]
+    fn random_five_d_sets_on_common_planes_have_qhulls_volume() {
+        // 3000 standard normal points in 5-D, the last two coordinates clamped to ±0.8 (as
+        // saturated actions are); Qhull 2020.2 (`qconvex FS`) of the same points.
+        for (seed, qhull) in [
+            (0u64, 287.7414830858177),
+            (1, 272.8262244231112),
+            (2, 284.2982781731853),
+        ] {
+            let mut rng = ChaCha8Rng::seed_from_u64(seed);
+            let pts: Vec<f64> = (0..3000 * 5)
+                .map(|k| {
+                    let x: f64 = rand_distr::StandardNormal.sample(&mut rng);
+                    if k % 5 >= 3 { x.clamp(-0.8, 0.8) } else { x }
+                })
+                .collect();
+            let v = convex_hull(&pts, 5).volume;
+            assert!(
+                (v / qhull - 1.0).abs() < 1e-9,
+                "seed {seed}: {v} vs Qhull {qhull}"
+            );
+        }
     }
 
     #[test]

@@ -461,7 +461,7 @@ pub fn drive_dataset(cfg: &ExperimentConfig) -> Result<Vec<(String, Run)>> {
     let world = Arc::new(cfg.ablate.track.build()?);
     let mut out = Vec::new();
     for (i, style) in cfg.ablate.styles.iter().enumerate() {
-        let seed = seed_for(cfg.seed, "ablate-dataset", i as u64, 0);
+        let seed = seed_for(cfg.seed(), "ablate-dataset", i as u64, 0);
         let driving = ScriptedConfig {
             minutes: cfg.ablate.minutes / cfg.ablate.styles.len() as f64,
             ..style.driving.clone()
@@ -574,7 +574,7 @@ fn next_state_rmse(
 pub fn cell_setup(cfg: &ExperimentConfig, cell: Cell) -> (PennConfig, TrainConfig) {
     let train = TrainConfig {
         epochs: cfg.ablate.epochs,
-        seed: seed_for(cfg.seed, "ablate-train", 0, 0),
+        seed: seed_for(cfg.seed(), "ablate-train", 0, 0),
         ..cfg.train.clone()
     };
     match cell {
@@ -610,10 +610,10 @@ pub fn run_cell(cfg: &ExperimentConfig, episodes: &[DatasetEpisode], cell: Cell)
     let (train_idx, test_idx) = data
         .split(
             cfg.ablate.train_fraction,
-            seed_for(cfg.seed, "ablate-split", 0, 0),
+            seed_for(cfg.seed(), "ablate-split", 0, 0),
         )
         .with_context(|| format!("ablate: splitting the {} transitions of the dataset", data.len()))?;
-    let mut model = Penn::new(pc.clone(), seed_for(cfg.seed, "ablate-init", 0, 0))?;
+    let mut model = Penn::new(pc.clone(), seed_for(cfg.seed(), "ablate-init", 0, 0))?;
     let report = train_on_split(&mut model, &data, &train_idx, &test_idx, &tc, |_| {})
         .with_context(|| format!("ablate: training {}", cell.name()))?;
     let next_state = |r: &[f64]| -> [f64; 3] { [r[0] * pc.dt, r[1] * pc.dt, r[2] * pc.dt] };

@@ -54,12 +54,19 @@ pub enum Command {
 /// Options of the experiment subcommands.
 #[derive(Args, Debug, Clone)]
 pub struct RunArgs {
-    /// Starting values: `quick` (minutes) or `paper` (the paper's numbers; many hours).
+    /// Starting values: `quick` (every experiment at a reduced scale), `study` (three seeds,
+    /// enough deployment trials to decide the Q1/Q2 claims; hours) or `paper` (the paper's
+    /// numbers; days).
     #[arg(long, default_value = "quick")]
     pub preset: String,
     /// Seed of every random stream (overrides the preset's and the config file's).
-    #[arg(long)]
+    #[arg(long, conflicts_with = "seeds")]
     pub seed: Option<u64>,
+    /// Seeds of the exploration and deployment cells, comma-separated (e.g. `0,1,2`): each
+    /// explores with every method and deploys its models, into one results folder; the first
+    /// is every other phase's seed.
+    #[arg(long, value_delimiter = ',')]
+    pub seeds: Option<Vec<u64>>,
     /// Results folder.
     #[arg(long, default_value = "results")]
     pub out: PathBuf,
@@ -74,7 +81,8 @@ pub struct RunArgs {
     /// iteration.
     #[arg(long)]
     pub resume: bool,
-    /// Run only shard I of N of the cells (explore: methods; deploy: method × model).
+    /// Run only shard I of N of the cells (explore: seed × method; deploy: seed × method ×
+    /// model).
     #[arg(long, default_value = "0/1")]
     pub shard: Shard,
     /// Stop after this many exploration iterations per method in this invocation (for
@@ -164,7 +172,12 @@ pub fn resolve(args: &RunArgs) -> Result<ExperimentConfig> {
     };
     let o = overrides.as_object_mut().expect("an object");
     if let Some(seed) = args.seed {
-        o.insert("seed".into(), seed.into());
+        o.remove("seed");
+        o.insert("seeds".into(), vec![seed].into());
+    }
+    if let Some(seeds) = &args.seeds {
+        o.remove("seed");
+        o.insert("seeds".into(), seeds.clone().into());
     }
     if let Some(names) = &args.methods {
         let mut methods = Vec::new();
@@ -274,15 +287,15 @@ fn experiment(args: &RunArgs, phases: Phases) -> Result<()> {
     // Whatever exists must belong to this configuration, `config.json` or not (checked before
     // anything is written).
     if !do_explore {
-        for &m in &cfg.methods {
-            explore::read_progress(&cfg, &store, m)?;
+        for (seed, m) in cfg.explore_cells() {
+            explore::read_progress(&cfg, &store, seed, m)?;
         }
     }
     if phases.speed && !do_explore {
         let missing: Vec<String> = cfg
             .methods
             .iter()
-            .filter(|m| !store.progress(**m).exists())
+            .filter(|m| !store.progress(cfg.seed(), **m).exists())
             .map(|m| m.name().to_string())
             .collect();
         if !missing.is_empty() {
@@ -298,8 +311,8 @@ fn experiment(args: &RunArgs, phases: Phases) -> Result<()> {
             .into_iter()
             .enumerate()
             .filter(|(c, _)| args.shard.has(*c))
-            .filter(|(_, (m, i))| !store.model(*m, *i).exists())
-            .map(|(_, (m, i))| format!("{} iteration {i}", m.name()))
+            .filter(|(_, c)| !store.model(c.seed, c.method, c.iteration).exists())
+            .map(|(_, c)| format!("{} seed {} iteration {}", c.method.name(), c.seed, c.iteration))
             .collect();
         if !missing.is_empty() {
             bail!(
@@ -357,23 +370,23 @@ fn experiment(args: &RunArgs, phases: Phases) -> Result<()> {
     let mut explore_done = true;
     if do_explore {
         let t0 = Instant::now();
-        let mine: Vec<Exploration> = cfg
-            .methods
-            .iter()
+        let mine: Vec<(u64, Exploration)> = cfg
+            .explore_cells()
+            .into_iter()
             .enumerate()
             .filter(|(c, _)| args.shard.has(*c))
-            .map(|(_, &m)| m)
+            .map(|(_, cell)| cell)
             .collect();
         let b = bar(args, mine.len() * cfg.explore.iterations, "explore");
-        for &m in &mine {
-            let p = explore::run_method(&cfg, &store, m, args.resume, args.budget, &b)?;
+        for &(seed, m) in &mine {
+            let p = explore::run_method(&cfg, &store, seed, m, args.resume, args.budget, &b)?;
             explore_done &= p.finished == cfg.explore.iterations;
         }
         b.finish_and_clear();
         timing.insert("explore_s".into(), t0.elapsed().as_secs_f64().into());
         if !args.quiet {
             eprintln!(
-                "explore: {} method(s) in {:.0} s",
+                "explore: {} cell(s) (seed × method) in {:.0} s",
                 mine.len(),
                 t0.elapsed().as_secs_f64()
             );
@@ -386,11 +399,11 @@ fn experiment(args: &RunArgs, phases: Phases) -> Result<()> {
     } else if do_deploy {
         let t0 = Instant::now();
         let all = deploy::cells(&cfg);
-        let mine: Vec<(usize, Exploration, usize)> = all
+        let mine: Vec<deploy::Cell> = all
             .iter()
             .enumerate()
             .filter(|(c, _)| args.shard.has(*c))
-            .map(|(c, &(m, i))| (c, m, i))
+            .map(|(_, &cell)| cell)
             .collect();
         let showcase = args.shard.has(all.len());
         let b = bar(args, mine.len() + showcase as usize, "deploy");

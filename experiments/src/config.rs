@@ -31,7 +31,7 @@ pub enum ConfigError {
     #[error("config overrides do not fit the schema: {0}")]
     Schema(String),
     /// Unknown preset.
-    #[error("unknown preset `{0}` (use `quick` or `paper`)")]
+    #[error("unknown preset `{0}` (use `quick`, `study` or `paper`)")]
     Preset(String),
 }
 
@@ -133,8 +133,11 @@ pub struct DeployConfig {
 pub struct ExperimentConfig {
     /// Preset the values started from.
     pub preset: String,
-    /// Seed of every random stream.
-    pub seed: u64,
+    /// Seeds of the exploration and deployment cells (Q1, Q2): each seed explores with every
+    /// method and deploys its models. The first seed is also every single-run phase's (the
+    /// speed study, Q3, Q4, the appendix). A config file's `"seed": S` means `[S]`.
+    #[serde(alias = "seed", deserialize_with = "one_or_many")]
+    pub seeds: Vec<u64>,
     /// Exploration methods to run (Ours, US, JDRX, RN).
     pub methods: Vec<Exploration>,
     /// Vehicle preset of `vehicle_sim`.
@@ -159,12 +162,39 @@ pub struct ExperimentConfig {
     pub ablate: AblateConfig,
 }
 
+/// A seed list, or one seed (`"seed": 3` of older config files).
+fn one_or_many<'de, D: serde::Deserializer<'de>>(d: D) -> Result<Vec<u64>, D::Error> {
+    #[derive(Deserialize)]
+    #[serde(untagged)]
+    enum Seeds {
+        One(u64),
+        Many(Vec<u64>),
+    }
+    Ok(match Seeds::deserialize(d)? {
+        Seeds::One(s) => vec![s],
+        Seeds::Many(v) => v,
+    })
+}
+
 impl ExperimentConfig {
+    /// The first seed: the seed of every single-run phase.
+    pub fn seed(&self) -> u64 {
+        self.seeds[0]
+    }
+
+    /// The exploration cells, in order: every method for the first seed, then for the next.
+    pub fn explore_cells(&self) -> Vec<(u64, Exploration)> {
+        self.seeds
+            .iter()
+            .flat_map(|&s| self.methods.iter().map(move |&m| (s, m)))
+            .collect()
+    }
+
     /// The paper's numbers.
     pub fn paper() -> Self {
         ExperimentConfig {
             preset: "paper".into(),
-            seed: 0,
+            seeds: vec![0],
             methods: Exploration::ALL.to_vec(),
             vehicle: "defender110".into(),
             penn: PennConfig::paper(),
@@ -249,6 +279,32 @@ impl ExperimentConfig {
         c
     }
 
+    /// The scale at which the Q1/Q2 claims can be decided, within about 2.5 hours of `all` on
+    /// 2 cores: `quick`'s per-cell sizes (K = 800 / 600, 30 s episodes, the full race track)
+    /// with three seeds of exploration and every 3rd model of each deployed.
+    ///
+    /// How the numbers were chosen (measured on a 2-core AMD EPYC with AVX2, where `quick`
+    /// takes 71 min): an exploration iteration at K = 800 costs about 7 s (849 s for 4 methods ×
+    /// 30 iterations), a deployment trial about 42 s (1084 s for 24 trials and 2 showcase laps),
+    /// the speed study about 55 s a lap, Q3, Q4 and the appendix 341 s, 480 s and 39 s at
+    /// `quick`'s scale. Three seeds of 27 iterations (Q1's orderings across seeds, ≈ 2300 s) and
+    /// every 3rd model (9 per seed, so 27 trials per method, ≈ 4540 s: a lap-rate difference of
+    /// 0.8 vs 0.4 is then decided by Fisher's exact test at p < 0.01) leave about 1900 s for the
+    /// speed study with one trial per setting and Q3, Q4 and the appendix at `quick`'s scale.
+    /// More trials per method (the aim of 40) would need 4 seeds or every 2nd model:
+    /// about 40 minutes more.
+    pub fn study() -> Self {
+        let mut c = Self::quick();
+        c.preset = "study".into();
+        c.seeds = vec![0, 1, 2];
+        c.explore.iterations = 27;
+        c.explore.coverage_iterations = vec![3, 9, 18, 27];
+        c.deploy.every = 3;
+        c.deploy.bin_iterations = 9;
+        c.speed.trials = 1;
+        c
+    }
+
     /// A preset by name.
     ///
     /// # Errors
@@ -257,6 +313,7 @@ impl ExperimentConfig {
         match name {
             "paper" => Ok(Self::paper()),
             "quick" => Ok(Self::quick()),
+            "study" => Ok(Self::study()),
             other => Err(ConfigError::Preset(other.into())),
         }
     }
@@ -271,7 +328,7 @@ impl ExperimentConfig {
         let base = Self::preset(preset)?;
         let mut v = serde_json::to_value(&base).expect("configs serialize");
         if let Some(o) = overrides {
-            merge(&mut v, o);
+            merge(&mut v, &seeds_key(o));
         }
         let c: ExperimentConfig =
             serde_json::from_value(v).map_err(|e| ConfigError::Schema(e.to_string()))?;
@@ -285,7 +342,7 @@ impl ExperimentConfig {
     /// As [`ExperimentConfig::resolve`].
     pub fn with_overrides(&self, overrides: &Value) -> Result<Self, ConfigError> {
         let mut v = serde_json::to_value(self).expect("configs serialize");
-        merge(&mut v, overrides);
+        merge(&mut v, &seeds_key(overrides));
         let c: ExperimentConfig =
             serde_json::from_value(v).map_err(|e| ConfigError::Schema(e.to_string()))?;
         c.validate()?;
@@ -309,6 +366,12 @@ impl ExperimentConfig {
         };
         if self.methods.is_empty() {
             return bad("methods", "needs at least one method");
+        }
+        if self.seeds.is_empty() {
+            return bad("seeds", "needs at least one seed");
+        }
+        if (1..self.seeds.len()).any(|k| self.seeds[..k].contains(&self.seeds[k])) {
+            return bad("seeds", "a seed is listed twice");
         }
         self.penn.validate().map_err(|e| ConfigError::Invalid {
             field: "penn".into(),
@@ -605,6 +668,17 @@ fn prefixed(prefix: &str, e: vehicle_sim::SimError) -> ConfigError {
     }
 }
 
+/// Overrides with an older file's `"seed": S` renamed to the `"seeds"` it means.
+fn seeds_key(overrides: &Value) -> Value {
+    let mut o = overrides.clone();
+    if let Some(m) = o.as_object_mut()
+        && let Some(s) = m.remove("seed")
+    {
+        m.insert("seeds".into(), s);
+    }
+    o
+}
+
 /// Deep merge of `patch` into `base`.
 fn merge(base: &mut Value, patch: &Value) {
     match (base, patch) {
@@ -628,7 +702,7 @@ mod tests {
 
     #[test]
     fn presets_validate_and_hash_stably() {
-        for p in ["quick", "paper"] {
+        for p in ["quick", "study", "paper"] {
             let c = ExperimentConfig::resolve(p, None).unwrap();
             assert_eq!(c.hash(), ExperimentConfig::resolve(p, None).unwrap().hash());
         }
@@ -639,7 +713,15 @@ mod tests {
     fn overrides_merge_and_bad_values_are_named() {
         let o = serde_json::json!({"explore": {"iterations": 3}, "seed": 9});
         let c = ExperimentConfig::resolve("quick", Some(&o)).unwrap();
-        assert_eq!((c.explore.iterations, c.seed, c.explore.samples), (3, 9, 800));
+        assert_eq!(
+            (c.explore.iterations, c.seeds.clone(), c.explore.samples),
+            (3, vec![9], 800)
+        );
+        let o = serde_json::json!({"seeds": [4, 2]});
+        let c = ExperimentConfig::resolve("quick", Some(&o)).unwrap();
+        assert_eq!((c.seed(), c.explore_cells().len()), (4, 8));
+        assert!(problem(serde_json::json!({"seeds": []})).contains("seeds"));
+        assert!(problem(serde_json::json!({"seeds": [1, 1]})).contains("seeds"));
         let o = serde_json::json!({"explore": {"iterations": 0}});
         let e = ExperimentConfig::resolve("quick", Some(&o))
             .unwrap_err()

@@ -1,6 +1,6 @@
 //! Q2, direct deployment (Experiments B): every saved exploration model (or every N-th) drives
 //! the race track counter-clockwise with SMPPI, T = 35, 45 km/h, Track + Speed + Stable and no
-//! information gain. A trial is one lap attempt; each (method, iteration) is a cell.
+//! information gain. A trial is one lap attempt; each (seed, method, iteration) is a cell.
 
 use crate::config::ExperimentConfig;
 use crate::driver::{Ending, Run, Sample, deployment_controller, drive, seed_for};
@@ -17,6 +17,8 @@ use vehicle_sim::{Sim, SimConfig, VehicleModel, VehicleParams, World};
 /// One deployment trial.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Trial {
+    /// Seed of the exploration cell whose model drives (and of the trial's own streams).
+    pub seed: u64,
     /// Exploration method of the model.
     pub method: Exploration,
     /// Exploration iteration of the model.
@@ -80,14 +82,32 @@ pub fn read_trial(path: &std::path::Path) -> Result<Option<Trial>> {
     Ok(Some(t))
 }
 
-/// The deploy cells in order: (method, iteration) for every method and deployed iteration.
-pub fn cells(cfg: &ExperimentConfig) -> Vec<(Exploration, usize)> {
+/// One deployment cell: the model of `iteration` of the exploration cell (`seed`, `method`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Cell {
+    /// Seed of the exploration cell.
+    pub seed: u64,
+    /// Its method.
+    pub method: Exploration,
+    /// The model's iteration.
+    pub iteration: usize,
+}
+
+/// The deploy cells in order: every deployed iteration of every exploration cell (seed by
+/// seed, method by method).
+pub fn cells(cfg: &ExperimentConfig) -> Vec<Cell> {
     let iters: Vec<usize> = (1..=cfg.explore.iterations)
         .filter(|i| i % cfg.deploy.every == 0 || *i == cfg.explore.iterations)
         .collect();
-    cfg.methods
-        .iter()
-        .flat_map(|&m| iters.iter().map(move |&i| (m, i)))
+    cfg.explore_cells()
+        .into_iter()
+        .flat_map(|(seed, method)| {
+            iters.iter().map(move |&iteration| Cell {
+                seed,
+                method,
+                iteration,
+            })
+        })
         .collect()
 }
 
@@ -159,16 +179,15 @@ pub fn drive_track(
 }
 
 /// Runs the trial of one cell.
-pub fn run_trial(
-    cfg: &ExperimentConfig,
-    store: &Store,
-    world: Arc<World>,
-    method: Exploration,
-    iteration: usize,
-) -> Result<Trial> {
-    let model = Penn::load(&store.model(method, iteration)).with_context(|| {
+pub fn run_trial(cfg: &ExperimentConfig, store: &Store, world: Arc<World>, cell: Cell) -> Result<Trial> {
+    let Cell {
+        seed,
+        method,
+        iteration,
+    } = cell;
+    let model = Penn::load(&store.model(seed, method, iteration)).with_context(|| {
         format!(
-            "the model of {} iteration {iteration} (run explore first)",
+            "the model of {} seed {seed} iteration {iteration} (run explore first)",
             method.name()
         )
     })?;
@@ -177,7 +196,7 @@ pub fn run_trial(
         &model,
         world.clone(),
         1,
-        seed_for(cfg.seed, "deploy", method as u64, iteration as u64),
+        seed_for(seed, "deploy", method as u64, iteration as u64),
     )?;
     let v_target = cfg.deploy.target_speed as f64;
     let costs: Vec<f64> = run
@@ -195,6 +214,7 @@ pub fn run_trial(
         .fold(0.0, f64::max);
     let completed = !run.laps.is_empty();
     Ok(Trial {
+        seed,
         method,
         iteration,
         completed,
@@ -216,26 +236,32 @@ pub fn run_trial(
 pub fn run_cells(
     cfg: &ExperimentConfig,
     store: &Store,
-    cells: &[(usize, Exploration, usize)],
+    cells: &[Cell],
     resume: bool,
     bar: &ProgressBar,
 ) -> Result<()> {
     let world = Arc::new(cfg.deploy.track.build()?);
-    for &(_, method, iteration) in cells {
-        bar.set_message(format!("{} model {iteration}", method.name()));
-        let path = store.trial(method, iteration);
+    for &cell in cells {
+        bar.set_message(format!(
+            "{} seed {} model {}",
+            cell.method.name(),
+            cell.seed,
+            cell.iteration
+        ));
+        let path = store.trial(cell.seed, cell.method, cell.iteration);
         if resume && read_trial(&path)?.is_some() {
             bar.inc(1);
             continue;
         }
-        let trial = run_trial(cfg, store, world.clone(), method, iteration)?;
+        let trial = run_trial(cfg, store, world.clone(), cell)?;
         write_json(&path, &trial)?;
         bar.inc(1);
     }
     Ok(())
 }
 
-/// The showcase: the last Ours model driving `showcase_laps` laps; None without Ours.
+/// The showcase: the first seed's last Ours model driving `showcase_laps` laps; None without
+/// Ours.
 pub fn run_showcase(cfg: &ExperimentConfig, store: &Store, resume: bool) -> Result<Option<Run>> {
     if !cfg.methods.contains(&Exploration::Ours) {
         return Ok(None);
@@ -243,14 +269,14 @@ pub fn run_showcase(cfg: &ExperimentConfig, store: &Store, resume: bool) -> Resu
     if resume && let Some(run) = read_json::<Run>(&store.showcase())? {
         return Ok(Some(run));
     }
-    let model = Penn::load(&store.model(Exploration::Ours, cfg.explore.iterations))?;
+    let model = Penn::load(&store.model(cfg.seed(), Exploration::Ours, cfg.explore.iterations))?;
     let world = Arc::new(cfg.deploy.track.build()?);
     let run = drive_track(
         cfg,
         &model,
         world,
         cfg.deploy.showcase_laps,
-        seed_for(cfg.seed, "showcase", 0, 0),
+        seed_for(cfg.seed(), "showcase", 0, 0),
     )?;
     write_json(&store.showcase(), &run)?;
     Ok(Some(run))

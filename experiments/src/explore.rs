@@ -1,8 +1,9 @@
 //! Q1, active exploration (Experiments A): per method, iterations of a 30 s episode on the
 //! field followed by retraining the PENN on all data so far; the hull volume of all (x, u) and
-//! the episode's statistics per iteration; every iteration's model saved. Each method is a cell;
-//! an interrupted cell resumes after its last finished iteration, with identical results (every
-//! random stream is seeded per method and iteration, and the model resumes from its file).
+//! the episode's statistics per iteration; every iteration's model saved. Each (seed, method)
+//! is a cell; an interrupted cell resumes after its last finished iteration, with identical
+//! results (every random stream is seeded per seed, method and iteration, and the model
+//! resumes from its file).
 
 use crate::config::ExperimentConfig;
 use crate::driver::{Run, drive, exploration_controller, seed_for};
@@ -58,15 +59,20 @@ pub struct Progress {
     pub rows: Vec<IterationRow>,
 }
 
-/// Reads a method's `progress.json`, checked: it belongs to `cfg` (its configuration hash),
+/// Reads the `progress.json` of the cell (`seed`, `method`), checked: it belongs to `cfg` (its configuration hash),
 /// and its rows are exactly iterations 1 … `finished`, no more than `cfg` runs. `None` if the
 /// method has not started.
 ///
 /// # Errors
 /// An unreadable file, another configuration's progress, or rows that disagree with
 /// `finished` (each naming the file).
-pub fn read_progress(cfg: &ExperimentConfig, store: &Store, method: Exploration) -> Result<Option<Progress>> {
-    let path = store.progress(method);
+pub fn read_progress(
+    cfg: &ExperimentConfig,
+    store: &Store,
+    seed: u64,
+    method: Exploration,
+) -> Result<Option<Progress>> {
+    let path = store.progress(seed, method);
     let Some(p) = read_json::<Progress>(&path)? else {
         return Ok(None);
     };
@@ -101,11 +107,12 @@ pub fn read_progress(cfg: &ExperimentConfig, store: &Store, method: Exploration)
 /// The write.
 pub fn write_iterations_csv(
     store: &Store,
+    seed: u64,
     method: Exploration,
     progress: &Progress,
     newer_ok: bool,
 ) -> Result<()> {
-    let path = store.explore_dir(method).join("iterations.csv");
+    let path = store.explore_dir(seed, method).join("iterations.csv");
     let text = csv(&progress.rows);
     let old = std::fs::read(&path).unwrap_or_default();
     let fine = old == text.as_bytes() || (newer_ok && old.starts_with(text.as_bytes()));
@@ -120,11 +127,12 @@ pub fn sideslip(vx: f32, vy: f32) -> f64 {
     -(vy as f64 / (vx.abs() as f64).max(1e-3)).atan()
 }
 
-/// Runs the exploration cell of `method` (resuming from its progress if `resume`).
+/// Runs the exploration cell of `method` with `seed` (resuming from its progress if `resume`).
 /// `budget` caps the iterations finished in this call (None: run to the end).
 pub fn run_method(
     cfg: &ExperimentConfig,
     store: &Store,
+    seed: u64,
     method: Exploration,
     resume: bool,
     budget: Option<usize>,
@@ -133,23 +141,23 @@ pub fn run_method(
     let mi = method as u64;
     let hash = cfg.hash();
     let mut progress: Progress = if resume {
-        read_progress(cfg, store, method)?.unwrap_or_default()
+        read_progress(cfg, store, seed, method)?.unwrap_or_default()
     } else {
         Progress::default()
     };
     if progress.finished > 0 {
-        write_iterations_csv(store, method, &progress, false)?;
+        write_iterations_csv(store, seed, method, &progress, false)?;
     }
     progress.config_hash = hash;
     let mut model = if progress.finished == 0 {
-        Penn::new(cfg.penn.clone(), seed_for(cfg.seed, "penn", mi, 0))?
+        Penn::new(cfg.penn.clone(), seed_for(seed, "penn", mi, 0))?
     } else {
-        Penn::load(&store.model(method, progress.finished))?
+        Penn::load(&store.model(seed, method, progress.finished))?
     };
     let mut data = TransitionDataset::new(&cfg.penn);
     for i in 1..=progress.finished {
-        let run: Run = read_json(&store.run(method, i))?
-            .with_context(|| format!("missing episode {i} of {}", method.name()))?;
+        let run: Run = read_json(&store.run(seed, method, i))?
+            .with_context(|| format!("missing episode {i} of {} seed {seed}", method.name()))?;
         data.push_episode(&cfg.penn, &run.episode())?;
     }
     bar.inc(progress.finished as u64);
@@ -169,18 +177,18 @@ pub fn run_method(
             preset.horizon,
             preset.term,
             preset.uncertainty,
-            seed_for(cfg.seed, "mppi", mi, it),
+            seed_for(seed, "mppi", mi, it),
         );
         let mut sim = Sim::new(
             vehicle.clone(),
             world.clone(),
             SimConfig::default(),
             cfg.explore.noise,
-            seed_for(cfg.seed, "sim", mi, it),
+            seed_for(seed, "sim", mi, it),
             0.0,
         );
         // Each episode starts at the centre with its own heading (the supervisors' reset).
-        let yaw = (seed_for(cfg.seed, "spawn", mi, it) % 3600) as f64 / 3600.0 * std::f64::consts::TAU;
+        let yaw = (seed_for(seed, "spawn", mi, it) % 3600) as f64 / 3600.0 * std::f64::consts::TAU;
         sim.state_mut().x.orientation = vehicle_sim::Quat::from_euler(0.0, 0.0, yaw);
         let run = drive(
             cfg,
@@ -189,7 +197,7 @@ pub fn run_method(
             cfg.explore.episode_seconds,
             None,
             preset.execution_noise,
-            seed_for(cfg.seed, "rn", mi, it),
+            seed_for(seed, "rn", mi, it),
         );
         data.push_episode(&cfg.penn, &run.episode())?;
         // Grow the hull from its previous vertices and the new (x, u).
@@ -229,7 +237,7 @@ pub fn run_method(
                 .collect();
         }
         let train = TrainConfig {
-            seed: seed_for(cfg.seed, "train", mi, it),
+            seed: seed_for(seed, "train", mi, it),
             ..cfg.train.clone()
         };
         let (train_loss, test_nll, test_rmse) = match penn::train(&mut model, &data, &train, |_| {}) {
@@ -280,11 +288,11 @@ pub fn run_method(
             test_rmse,
         });
         // Commit: model and episode first, then the progress that points at them.
-        write_bytes(&store.model(method, i), &model.to_json())?;
-        write_json(&store.run(method, i), &run)?;
+        write_bytes(&store.model(seed, method, i), &model.to_json())?;
+        write_json(&store.run(seed, method, i), &run)?;
         progress.finished = i;
-        write_json(&store.progress(method), &progress)?;
-        write_iterations_csv(store, method, &progress, false)?;
+        write_json(&store.progress(seed, method), &progress)?;
+        write_iterations_csv(store, seed, method, &progress, false)?;
         bar.inc(1);
     }
     Ok(progress)

@@ -14,13 +14,23 @@ use mppi::strategy::Exploration;
 use serde::{Deserialize, Serialize};
 use std::fmt::Write as _;
 
+/// One exploration cell found: its seed, method, progress and episodes (in iteration order).
+pub struct Explored {
+    /// The seed.
+    pub seed: u64,
+    /// The method.
+    pub method: Exploration,
+    /// Its progress.
+    pub progress: Progress,
+    /// Its episodes.
+    pub runs: Vec<Run>,
+}
+
 /// Everything found in a results folder.
 pub struct Collected {
-    /// Exploration progress per method found.
-    pub progress: Vec<(Exploration, Progress)>,
-    /// Exploration episodes per method, in iteration order.
-    pub runs: Vec<(Exploration, Vec<Run>)>,
-    /// Deployment trials per method, in iteration order.
+    /// The exploration cells found, seed by seed, method by method.
+    pub explored: Vec<Explored>,
+    /// Deployment trials per method, every seed's, in cell order (seed, then iteration).
     pub trials: Vec<(Exploration, Vec<Trial>)>,
     /// The last Ours model's laps.
     pub showcase: Option<Run>,
@@ -34,18 +44,17 @@ pub struct Collected {
 /// A file that exists but cannot be read or parsed.
 pub fn collect(cfg: &ExperimentConfig, store: &Store) -> Result<Collected> {
     let mut c = Collected {
-        progress: Vec::new(),
-        runs: Vec::new(),
+        explored: Vec::new(),
         trials: Vec::new(),
         showcase: None,
         missing: Vec::new(),
     };
-    for &m in &cfg.methods {
-        match crate::explore::read_progress(cfg, store, m)? {
+    for (seed, m) in cfg.explore_cells() {
+        match crate::explore::read_progress(cfg, store, seed, m)? {
             Some(p) => {
                 if p.finished < cfg.explore.iterations {
                     c.missing.push(format!(
-                        "explore {}: {} of {} iterations",
+                        "explore {} seed {seed}: {} of {} iterations",
                         m.name(),
                         p.finished,
                         cfg.explore.iterations
@@ -53,25 +62,36 @@ pub fn collect(cfg: &ExperimentConfig, store: &Store) -> Result<Collected> {
                 }
                 let mut runs = Vec::with_capacity(p.finished);
                 for i in 1..=p.finished {
-                    runs.push(read_json::<Run>(&store.run(m, i))?.with_context(|| {
+                    runs.push(read_json::<Run>(&store.run(seed, m, i))?.with_context(|| {
                         format!(
-                            "explore {} lists iteration {i} but its episode is missing",
+                            "explore {} seed {seed} lists iteration {i} but its episode is missing",
                             m.name()
                         )
                     })?);
                 }
-                c.runs.push((m, runs));
-                c.progress.push((m, p));
+                c.explored.push(Explored {
+                    seed,
+                    method: m,
+                    progress: p,
+                    runs,
+                });
             }
-            None => c.missing.push(format!("explore {}: not started", m.name())),
+            None => c
+                .missing
+                .push(format!("explore {} seed {seed}: not started", m.name())),
         }
     }
     for &m in &cfg.methods {
         let mut ts = Vec::new();
-        for (_, i) in cells(cfg).into_iter().filter(|&(cm, _)| cm == m) {
-            match crate::deploy::read_trial(&store.trial(m, i))? {
+        for cell in cells(cfg).into_iter().filter(|cell| cell.method == m) {
+            match crate::deploy::read_trial(&store.trial(cell.seed, m, cell.iteration))? {
                 Some(t) => ts.push(t),
-                None => c.missing.push(format!("deploy {} model {i}", m.name())),
+                None => c.missing.push(format!(
+                    "deploy {} seed {} model {}",
+                    m.name(),
+                    cell.seed,
+                    cell.iteration
+                )),
             }
         }
         if !ts.is_empty() {
@@ -124,7 +144,8 @@ fn summaries(c: &Collected) -> Vec<MethodSummary> {
         });
         out.len() - 1
     };
-    for ((m, p), (_, runs)) in c.progress.iter().zip(&c.runs) {
+    for e in c.explored.iter().filter(|e| e.seed == c.explored[0].seed) {
+        let (m, p, runs) = (&e.method, &e.progress, &e.runs);
         let i = entry(*m, &mut out);
         let s = &mut out[i];
         s.iterations = p.finished;
@@ -363,7 +384,7 @@ fn timings(store: &Store) -> Vec<(String, serde_json::Value)> {
 /// The deploy trials as CSV.
 pub fn trials_csv(c: &Collected) -> String {
     let mut s = String::from(
-        "method,iteration,completed,lap_time,progress,speed_cost,speed_cost_ci95,sideslip_violation,max_abs_sideslip,ending\n",
+        "seed,method,iteration,completed,lap_time,progress,speed_cost,speed_cost_ci95,sideslip_violation,max_abs_sideslip,ending\n",
     );
     for (m, ts) in &c.trials {
         for t in ts {
@@ -375,7 +396,8 @@ pub fn trials_csv(c: &Collected) -> String {
             };
             let _ = writeln!(
                 s,
-                "{},{},{},{},{:.4},{:.6},{:.6},{},{:.6},{}",
+                "{},{},{},{},{},{:.4},{:.6},{:.6},{},{:.6},{}",
+                t.seed,
                 m.name(),
                 t.iteration,
                 t.completed,
@@ -398,16 +420,20 @@ pub fn trials_csv(c: &Collected) -> String {
 /// Unreadable cells or unwritable files.
 pub fn write(cfg: &ExperimentConfig, store: &Store) -> Result<Vec<Claim>> {
     let c = collect(cfg, store)?;
-    for (m, p) in &c.progress {
-        crate::explore::write_iterations_csv(store, *m, p, true)?;
+    for e in &c.explored {
+        crate::explore::write_iterations_csv(store, e.seed, e.method, &e.progress, true)?;
     }
     let s = summaries(&c);
     let mut claims = claims(cfg, &c, &s);
     let (safe_trials, safe_missing) = crate::safe::collect(cfg, store)?;
     let safe_summary = crate::safe::summarize(cfg, &safe_trials);
     let mut figs: Vec<(&str, &str)> = Vec::new();
-    if !c.progress.is_empty() {
-        figures::hull_volume(&store.figure("hull_volume.svg"), &c.progress)?;
+    if !c.explored.is_empty() {
+        let first: Vec<&Explored> = c.explored.iter().filter(|e| e.seed == cfg.seed()).collect();
+        let progress: Vec<(Exploration, Progress)> =
+            first.iter().map(|e| (e.method, e.progress.clone())).collect();
+        let runs: Vec<(Exploration, Vec<Run>)> = first.iter().map(|e| (e.method, e.runs.clone())).collect();
+        figures::hull_volume(&store.figure("hull_volume.svg"), &progress)?;
         let shown: Vec<usize> = cfg
             .explore
             .coverage_iterations
@@ -415,7 +441,7 @@ pub fn write(cfg: &ExperimentConfig, store: &Store) -> Result<Vec<Claim>> {
             .copied()
             .filter(|&i| i <= cfg.explore.iterations)
             .collect();
-        figures::coverage(&store.figure("coverage.svg"), &c.runs, &shown)?;
+        figures::coverage(&store.figure("coverage.svg"), &runs, &shown)?;
         figs.push((
             "hull_volume.svg",
             "Fig. volume: 5-D hull volume of the collected (x, u) per iteration",
@@ -587,7 +613,7 @@ fn markdown(
         "Preset `{}`, seed {}, config hash `{}` (the full configuration is in `config.json`). Vehicle `{}`; \
          {} exploration iterations of {} s, K = {} (explore) / {} (deploy); every {} model deployed.\n",
         cfg.preset,
-        cfg.seed,
+        cfg.seed(),
         cfg.hash(),
         cfg.vehicle,
         cfg.explore.iterations,

@@ -451,7 +451,7 @@ pub fn source_episodes(cfg: &ExperimentConfig, source: &Path) -> Result<Vec<Epis
             cfg.penn.dt
         );
     }
-    let progress = crate::explore::read_progress(&src_cfg, &src, Exploration::Ours)?
+    let progress = crate::explore::read_progress(&src_cfg, &src, src_cfg.seed(), Exploration::Ours)?
         .filter(|p| p.finished > 0)
         .with_context(|| {
             format!(
@@ -462,7 +462,7 @@ pub fn source_episodes(cfg: &ExperimentConfig, source: &Path) -> Result<Vec<Epis
     let patch = cfg.safe.encoder.patch_len();
     let mut episodes = Vec::with_capacity(progress.finished);
     for i in 1..=progress.finished {
-        let run: Run = read_json(&src.run(Exploration::Ours, i))?.with_context(|| {
+        let run: Run = read_json(&src.run(src_cfg.seed(), Exploration::Ours, i))?.with_context(|| {
             format!(
                 "{}: Ours iteration {i} is listed but its episode is missing",
                 source.display()
@@ -510,7 +510,7 @@ pub fn terrain_model(cfg: &ExperimentConfig, store: &Store, source: &Path) -> Re
     }
     let episodes = source_episodes(cfg, source)?;
     let data = TransitionDataset::from_episodes(&want, &episodes)?;
-    let seed = seed_for(cfg.seed, "safe-model", 0, 0);
+    let seed = seed_for(cfg.seed(), "safe-model", 0, 0);
     let mut model = Penn::new(want, seed)?;
     let train = TrainConfig {
         epochs: cfg.safe.train_epochs,
@@ -620,7 +620,7 @@ pub fn run_trial(
     trial: usize,
 ) -> Result<SafeTrial> {
     let mi = cfg.safe.methods.iter().position(|x| x == m).unwrap_or(0) as u64;
-    let seed = seed_for(cfg.seed, "safe", mi, trial as u64);
+    let seed = seed_for(cfg.seed(), "safe", mi, trial as u64);
     let vehicle = Arc::new(VehicleModel::new(VehicleParams::preset(&cfg.vehicle)?)?);
     let dyn_ = dynamics(cfg, model, world.clone(), m)?;
     let mut controller = smooth_controller_for(
@@ -811,7 +811,7 @@ pub fn mechanism(cfg: &ExperimentConfig, model: &Penn, world: Arc<World>) -> Res
     };
     let flat = vec![0.0f32; engine.patch_len()];
     let (u_flat, e_flat) = eval(&flat);
-    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed_for(cfg.seed, "safe-noise", 0, 0));
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed_for(cfg.seed(), "safe-noise", 0, 0));
     let normal = rand_distr::Normal::new(0.0f32, cfg.safe.map_noise_std).expect("validated");
     let noise: Vec<f32> = (0..engine.patch_len()).map(|_| normal.sample(&mut rng)).collect();
     let (u_noise, _) = eval(&noise);

@@ -266,7 +266,7 @@ fn train_model(cfg: &ExperimentConfig, data: &TransitionDataset, seed: u64) -> R
     Ok(model)
 }
 
-/// Model (b): every exploration episode of the run's methods pooled (cached in
+/// Model (b): every exploration episode of the run's methods (first seed) pooled (cached in
 /// `speed/pooled.json`).
 pub fn pooled_model(cfg: &ExperimentConfig, store: &Store) -> Result<Penn> {
     let p = path(store, "pooled.json");
@@ -276,7 +276,7 @@ pub fn pooled_model(cfg: &ExperimentConfig, store: &Store) -> Result<Penn> {
     let mut data = TransitionDataset::new(&cfg.penn);
     for &m in &cfg.methods {
         for i in 1..=cfg.explore.iterations {
-            if let Some(run) = read_json::<Run>(&store.run(m, i))? {
+            if let Some(run) = read_json::<Run>(&store.run(cfg.seed(), m, i))? {
                 data.push_episode(&cfg.penn, &run.episode())?;
             }
         }
@@ -286,7 +286,7 @@ pub fn pooled_model(cfg: &ExperimentConfig, store: &Store) -> Result<Penn> {
         "no exploration episodes in {} (run explore first)",
         store.root.display()
     );
-    let model = train_model(cfg, &data, seed_for(cfg.seed, "pooled", 0, 0))?;
+    let model = train_model(cfg, &data, seed_for(cfg.seed(), "pooled", 0, 0))?;
     write_bytes(&p, &model.to_json())?;
     Ok(model)
 }
@@ -301,13 +301,13 @@ pub fn scripted_model(cfg: &ExperimentConfig, store: &Store, world: Arc<World>) 
         cfg,
         &cfg.speed.scripted,
         world,
-        seed_for(cfg.seed, "scripted", 0, 0),
+        seed_for(cfg.seed(), "scripted", 0, 0),
     )?;
     let mut data = TransitionDataset::new(&cfg.penn);
     for run in &runs {
         data.push_episode(&cfg.penn, &run.episode())?;
     }
-    let model = train_model(cfg, &data, seed_for(cfg.seed, "scripted-train", 0, 0))?;
+    let model = train_model(cfg, &data, seed_for(cfg.seed(), "scripted-train", 0, 0))?;
     write_bytes(&p, &model.to_json())?;
     Ok(model)
 }
@@ -430,7 +430,7 @@ pub fn trial(
     index: usize,
     world: Arc<World>,
 ) -> Result<SpeedTrial> {
-    let seed = seed_for(cfg.seed, "speed", kind as u64, index as u64);
+    let seed = seed_for(cfg.seed(), "speed", kind as u64, index as u64);
     let (run, along) = match model {
         Model::Bicycle(b) => lap(cfg, b.clone(), world.clone(), seed)?,
         Model::Penn(p) => lap(
@@ -567,7 +567,7 @@ pub fn horizon_check(
         minutes: cfg.speed.scripted.minutes.min(2.0),
         ..cfg.speed.scripted.clone()
     };
-    let runs = scripted_runs(cfg, &sc, world, seed_for(cfg.seed, "held-out", 0, 0))?;
+    let runs = scripted_runs(cfg, &sc, world, seed_for(cfg.seed(), "held-out", 0, 0))?;
     let h = cfg.penn.history;
     let k = 64;
     let dim = mppi::costs::state::DIM;

@@ -128,6 +128,7 @@ pub fn domain_config(cfg: &ExperimentConfig, d: Domain) -> Result<ExperimentConf
     let mut c = cfg.clone();
     c.vehicle = d.vehicle().into();
     c.methods = vec![Exploration::Ours];
+    c.seeds = vec![cfg.seed()];
     c.explore.iterations = w.iterations;
     c.explore.coverage_iterations.retain(|&i| i <= w.iterations);
     c.explore.target_speed = w.target_speed;
@@ -173,17 +174,21 @@ pub fn run_domain(
         None => write_json(&st.config(), &dc)?,
     }
     // Models of another configuration (copied from the other domain) are refused here.
-    explore::read_progress(&dc, &st, Exploration::Ours)?;
+    let seed = dc.seed();
+    explore::read_progress(&dc, &st, seed, Exploration::Ours)?;
     bar.set_message(format!("{}: exploring", d.name()));
-    let p = explore::run_method(&dc, &st, Exploration::Ours, resume, None, &ProgressBar::hidden())?;
+    let p = explore::run_method(
+        &dc,
+        &st,
+        seed,
+        Exploration::Ours,
+        resume,
+        None,
+        &ProgressBar::hidden(),
+    )?;
     anyhow::ensure!(p.finished == dc.explore.iterations, "exploration stopped early");
     bar.set_message(format!("{}: deploying", d.name()));
-    let cells: Vec<(usize, Exploration, usize)> = deploy::cells(&dc)
-        .into_iter()
-        .enumerate()
-        .map(|(c, (m, i))| (c, m, i))
-        .collect();
-    deploy::run_cells(&dc, &st, &cells, resume, &ProgressBar::hidden())?;
+    deploy::run_cells(&dc, &st, &deploy::cells(&dc), resume, &ProgressBar::hidden())?;
     bar.set_message(format!("{}: {} laps", d.name(), dc.deploy.showcase_laps));
     deploy::run_showcase(&dc, &st, resume)?;
     bar.inc(1);
@@ -231,22 +236,22 @@ pub fn collect(cfg: &ExperimentConfig, root: &Store) -> Result<(Vec<DomainResult
     let mut missing = Vec::new();
     for &d in &cfg.wheeled.domains {
         let st = store(root, d);
-        if !st.progress(Exploration::Ours).exists() {
+        if !st.progress(cfg.seed(), Exploration::Ours).exists() {
             // Not run: its derived configuration is not even checked (a run that never asks
             // for Q4 may use worlds too small to scale).
             missing.push(format!("wheeled {}: not started", d.name()));
             continue;
         }
         let dc = domain_config(cfg, d)?;
-        let Some(p) = explore::read_progress(&dc, &st, Exploration::Ours)? else {
+        let Some(p) = explore::read_progress(&dc, &st, dc.seed(), Exploration::Ours)? else {
             missing.push(format!("wheeled {}: not started", d.name()));
             continue;
         };
         let mut trials: Vec<Trial> = Vec::new();
-        for (m, i) in deploy::cells(&dc) {
-            match deploy::read_trial(&st.trial(m, i))? {
+        for c in deploy::cells(&dc) {
+            match deploy::read_trial(&st.trial(c.seed, c.method, c.iteration))? {
                 Some(t) => trials.push(t),
-                None => missing.push(format!("wheeled {} deploy model {i}", d.name())),
+                None => missing.push(format!("wheeled {} deploy model {}", d.name(), c.iteration)),
             }
         }
         let run = read_json::<Run>(&st.showcase())?;

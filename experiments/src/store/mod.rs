@@ -1,13 +1,13 @@
 //! The results folder: where every cell writes, atomically, and how a run finds what is done.
 //!
 //! ```text
-//! <out>/config.json                       the resolved configuration (+ hash)
-//! <out>/explore/<method>/progress.json    last finished iteration, hull vertices, per-iteration rows
-//! <out>/explore/<method>/runs/iter_NNNN.json    the episode of iteration N
-//! <out>/explore/<method>/models/iter_NNNN.json  the PENN after iteration N
-//! <out>/explore/<method>/iterations.csv   the rows as CSV
-//! <out>/deploy/<method>/iter_NNNN.json    the trial of model N
-//! <out>/deploy/showcase.json              the last Ours model's laps
+//! <out>/config.json                                the resolved configuration (+ hash)
+//! <out>/explore/seed_S/<method>/progress.json      last finished iteration, hull vertices, rows
+//! <out>/explore/seed_S/<method>/runs/iter_NNNN.json    the episode of iteration N
+//! <out>/explore/seed_S/<method>/models/iter_NNNN.json  the PENN after iteration N
+//! <out>/explore/seed_S/<method>/iterations.csv     the rows as CSV
+//! <out>/deploy/seed_S/<method>/iter_NNNN.json      the trial of model N of seed S
+//! <out>/deploy/showcase.json                       the first seed's last Ours model's laps
 //! <out>/figures/*.svg, <out>/REPORT.md, <out>/timing.json
 //! ```
 
@@ -40,32 +40,38 @@ impl Store {
         self.root.join("config.json")
     }
 
-    /// An exploration method's folder.
-    pub fn explore_dir(&self, m: Exploration) -> PathBuf {
-        self.root.join("explore").join(m.name())
+    /// The folder of an exploration cell: method `m` with seed `seed`.
+    pub fn explore_dir(&self, seed: u64, m: Exploration) -> PathBuf {
+        self.root
+            .join("explore")
+            .join(format!("seed_{seed}"))
+            .join(m.name())
     }
 
     /// Its progress file.
-    pub fn progress(&self, m: Exploration) -> PathBuf {
-        self.explore_dir(m).join("progress.json")
+    pub fn progress(&self, seed: u64, m: Exploration) -> PathBuf {
+        self.explore_dir(seed, m).join("progress.json")
     }
 
     /// The episode of iteration `i`.
-    pub fn run(&self, m: Exploration, i: usize) -> PathBuf {
-        self.explore_dir(m).join("runs").join(format!("iter_{i:04}.json"))
+    pub fn run(&self, seed: u64, m: Exploration, i: usize) -> PathBuf {
+        self.explore_dir(seed, m)
+            .join("runs")
+            .join(format!("iter_{i:04}.json"))
     }
 
     /// The model after iteration `i`.
-    pub fn model(&self, m: Exploration, i: usize) -> PathBuf {
-        self.explore_dir(m)
+    pub fn model(&self, seed: u64, m: Exploration, i: usize) -> PathBuf {
+        self.explore_dir(seed, m)
             .join("models")
             .join(format!("iter_{i:04}.json"))
     }
 
-    /// The trial of model `i`.
-    pub fn trial(&self, m: Exploration, i: usize) -> PathBuf {
+    /// The trial of model `i` of the exploration cell (`seed`, `m`).
+    pub fn trial(&self, seed: u64, m: Exploration, i: usize) -> PathBuf {
         self.root
             .join("deploy")
+            .join(format!("seed_{seed}"))
             .join(m.name())
             .join(format!("iter_{i:04}.json"))
     }

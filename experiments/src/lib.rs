@@ -19,5 +19,6 @@ pub mod roofline;
 pub mod safe;
 pub mod scripted;
 pub mod speed;
+pub mod stats;
 pub mod store;
 pub mod wheeled;

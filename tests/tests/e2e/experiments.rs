@@ -123,7 +123,7 @@ fn csv(path: &Path) -> (Vec<String>, Vec<Vec<String>>) {
 fn tiny_explore_and_deploy_write_valid_files() {
     let out = reference();
     for m in ["Ours", "US", "JDRX", "RN"] {
-        let (header, rows) = csv(&out.join("explore").join(m).join("iterations.csv"));
+        let (header, rows) = csv(&out.join("explore/seed_0").join(m).join("iterations.csv"));
         assert_eq!(
             header,
             [
@@ -168,7 +168,7 @@ fn tiny_explore_and_deploy_write_valid_files() {
             // Every recorded transition spans one full control period, even when an event ended
             // the episode mid-period.
             let file = out
-                .join("explore")
+                .join("explore/seed_0")
                 .join(m)
                 .join("runs")
                 .join(format!("iter_{i:04}.json"));
@@ -188,7 +188,7 @@ fn tiny_explore_and_deploy_write_valid_files() {
                 );
             }
             let model = out
-                .join("explore")
+                .join("explore/seed_0")
                 .join(m)
                 .join("models")
                 .join(format!("iter_{i:04}.json"));
@@ -199,6 +199,7 @@ fn tiny_explore_and_deploy_write_valid_files() {
     assert_eq!(
         header,
         [
+            "seed",
             "method",
             "iteration",
             "completed",
@@ -213,14 +214,15 @@ fn tiny_explore_and_deploy_write_valid_files() {
     );
     assert_eq!(rows.len(), 4 * 3, "one trial per method and model");
     for r in &rows {
-        for j in [4, 5, 6, 8] {
+        assert_eq!(r[0], "0", "the one seed");
+        for j in [5, 6, 7, 9] {
             let x: f64 = r[j].parse().unwrap();
             assert!(x.is_finite() && x >= 0.0, "{} = {}", header[j], r[j]);
         }
-        assert!(r[2] == "true" || r[2] == "false");
+        assert!(r[3] == "true" || r[3] == "false");
         assert_eq!(
-            r[2] == "true",
-            !r[3].is_empty(),
+            r[3] == "true",
+            !r[4].is_empty(),
             "a lap time exactly when the lap was completed"
         );
     }
@@ -273,22 +275,23 @@ fn an_interrupted_run_resumed_equals_the_uninterrupted_run() {
     // Interrupted after one iteration per method (the budget of a time-limited job)…
     exec("explore", &out, &cfg, &["--budget", "1"]);
     let progress: serde_json::Value =
-        serde_json::from_slice(&std::fs::read(out.join("explore/Ours/progress.json")).unwrap()).unwrap();
+        serde_json::from_slice(&std::fs::read(out.join("explore/seed_0/Ours/progress.json")).unwrap())
+            .unwrap();
     assert_eq!(progress["finished"], 1);
     // …and as if killed while writing iteration 2: its model already written, a stray
     // temporary file left behind, the progress still at 1.
     std::fs::copy(
-        out.join("explore/Ours/models/iter_0001.json"),
-        out.join("explore/Ours/models/iter_0002.json"),
+        out.join("explore/seed_0/Ours/models/iter_0001.json"),
+        out.join("explore/seed_0/Ours/models/iter_0002.json"),
     )
     .unwrap();
     std::fs::write(
-        out.join("explore/Ours/runs/.iter_0002.json.999.tmp"),
+        out.join("explore/seed_0/Ours/runs/.iter_0002.json.999.tmp"),
         b"{ truncated",
     )
     .unwrap();
     exec("all", &out, &cfg, &["--resume"]);
-    std::fs::remove_file(out.join("explore/Ours/runs/.iter_0002.json.999.tmp")).unwrap();
+    std::fs::remove_file(out.join("explore/seed_0/Ours/runs/.iter_0002.json.999.tmp")).unwrap();
     assert_same_results(reference(), &out);
     // Resuming a finished run does no work and changes nothing.
     let before = data_files(&out);
@@ -337,14 +340,15 @@ fn untrained_iterations_leave_a_readable_folder() {
     exec("explore", &out, &path, &["--budget", "1", "--methods", "Ours"]);
     exec("all", &out, &path, &["--resume", "--methods", "Ours"]);
     let progress: serde_json::Value =
-        serde_json::from_slice(&std::fs::read(out.join("explore/Ours/progress.json")).unwrap()).unwrap();
+        serde_json::from_slice(&std::fs::read(out.join("explore/seed_0/Ours/progress.json")).unwrap())
+            .unwrap();
     assert_eq!(progress["finished"], 3);
     assert!(
         progress["rows"][0]["test_nll"].is_null(),
         "{}",
         progress["rows"][0]
     );
-    let (header, rows) = csv(&out.join("explore").join("Ours").join("iterations.csv"));
+    let (header, rows) = csv(&out.join("explore/seed_0").join("Ours").join("iterations.csv"));
     let nll = header.iter().position(|h| h == "test_nll").unwrap();
     assert_eq!(rows[0][nll], "", "an untrained iteration has an empty cell");
     experiments(&["report", "--out", out.to_str().unwrap()]).unwrap();
@@ -380,7 +384,7 @@ fn a_history_of_one_step_runs() {
     let out = d.join("results");
     exec("explore", &out, &path, &["--methods", "Ours", "--budget", "2"]);
     exec("explore", &out, &path, &["--methods", "Ours", "--resume"]);
-    let (_, rows) = csv(&out.join("explore/Ours/iterations.csv"));
+    let (_, rows) = csv(&out.join("explore/seed_0/Ours/iterations.csv"));
     assert_eq!(rows.len(), 3);
 }
 
@@ -409,7 +413,7 @@ fn artefacts_are_checked_not_trusted() {
     assert!(!stale.exists(), "the stale temporary file is swept at start");
 
     // A damaged iterations.csv is rebuilt by report.
-    let csv_path = out.join("explore/Ours/iterations.csv");
+    let csv_path = out.join("explore/seed_0/Ours/iterations.csv");
     let good = std::fs::read(&csv_path).unwrap();
     std::fs::write(&csv_path, &good[..good.len() / 2]).unwrap();
     experiments(&["report", "--out", o]).unwrap();
@@ -424,7 +428,7 @@ fn artefacts_are_checked_not_trusted() {
     std::fs::remove_dir_all(&fig).unwrap();
 
     // An impossible trial is a typed error.
-    let trial = out.join("deploy/Ours/iter_0001.json");
+    let trial = out.join("deploy/seed_0/Ours/iter_0001.json");
     let kept = std::fs::read(&trial).unwrap();
     edit_json(&trial, |v| v["progress"] = 1.5.into());
     let e = format!("{:#}", experiments(&["report", "--out", o]).unwrap_err());
@@ -435,7 +439,7 @@ fn artefacts_are_checked_not_trusted() {
     std::fs::write(&trial, kept).unwrap();
 
     // Rows that disagree with `finished`.
-    let progress = out.join("explore/US/progress.json");
+    let progress = out.join("explore/seed_0/US/progress.json");
     let kept = std::fs::read(&progress).unwrap();
     edit_json(&progress, |v| v["finished"] = 2.into());
     let e = format!("{:#}", experiments(&["report", "--out", o]).unwrap_err());
@@ -453,8 +457,8 @@ fn artefacts_are_checked_not_trusted() {
             "quick",
             "--config",
             cfg.to_str().unwrap(),
-            "--seed",
-            "5",
+            "--methods",
+            "Ours,US",
             "--out",
             o,
             "--quiet"
@@ -725,7 +729,7 @@ mod safe {
         std::fs::copy(super::reference().join("config.json"), o.join("config.json")).unwrap();
         std::fs::create_dir_all(o.join("safe")).unwrap();
         std::fs::copy(
-            o.join("explore/Ours/models/iter_0001.json"),
+            o.join("explore/seed_0/Ours/models/iter_0001.json"),
             o.join("safe/model.json"),
         )
         .unwrap();
@@ -773,7 +777,7 @@ mod wheeled {
     fn q4_runs_both_domains_and_refuses_bad_input() {
         let r = super::reference();
         for d in ["coulomb", "mf"] {
-            let (_, rows) = csv(&r.join(format!("wheeled/{d}/explore/Ours/iterations.csv")));
+            let (_, rows) = csv(&r.join(format!("wheeled/{d}/explore/seed_0/Ours/iterations.csv")));
             assert_eq!(rows.len(), 2);
             assert!(r.join(format!("wheeled/{d}/deploy/showcase.json")).exists());
             assert!(r.join(format!("figures/wheeled_{d}.svg")).exists());

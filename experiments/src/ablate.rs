@@ -27,6 +27,7 @@ use crate::config::ExperimentConfig;
 use crate::driver::{Run, seed_for};
 use crate::report::Claim;
 use crate::scripted::{ScriptedConfig, scripted_runs};
+use crate::stats::{MeanInterval, mean_interval, sign_of_mean};
 use crate::store::{Store, read_json, write_bytes, write_json};
 use anyhow::{Context, Result};
 use indicatif::ProgressBar;
@@ -242,7 +243,15 @@ pub struct CellResult {
     pub curve: Vec<f64>,
     /// Transitions in the training and test splits.
     pub split: [usize; 2],
+    /// Mean squared error against the true next state, pooled over (v_x, v_y, r), in each of
+    /// [`TEST_BLOCKS`] consecutive blocks of the test split (the split is the same for every
+    /// cell, so blocks pair across cells: the claims' paired t intervals).
+    #[serde(default)]
+    pub true_block_mse: Vec<f64>,
 }
+
+/// Blocks of the test split for the paired comparisons of cells.
+pub const TEST_BLOCKS: usize = 20;
 
 /// The folder of the study.
 fn dir(store: &Store) -> PathBuf {
@@ -532,14 +541,15 @@ fn next_state_rmse(
     data: &TransitionDataset,
     truth_next: &[f32],
     idx: &[usize],
-) -> ([f64; 3], [f64; 3]) {
+) -> ([f64; 3], [f64; 3], Vec<f64>) {
     use autodiff::{Graph, Tensor};
     let c = model.config();
     let (hist, n, b) = (c.history_dim(), c.state_dim, c.members);
     let newest = c.layout().newest_state();
     let norm = model.normalizer();
     let (mut obs, mut tru) = ([0.0f64; 3], [0.0f64; 3]);
-    for chunk in idx.chunks(4096) {
+    let mut blocks = vec![(0.0f64, 0usize); TEST_BLOCKS];
+    for (c_index, chunk) in idx.chunks(4096).enumerate() {
         let mut x = Vec::with_capacity(chunk.len() * hist);
         for &i in chunk {
             let start = x.len();
@@ -562,12 +572,21 @@ fn next_state_rmse(
                 let pred = current[d] as f64 + c.dt * rate;
                 let observed_next = current[d] as f64 + c.dt * data.target(i)[d] as f64;
                 obs[d] += (pred - observed_next).powi(2);
-                tru[d] += (pred - truth_next[i * n + d] as f64).powi(2);
+                let e = (pred - truth_next[i * n + d] as f64).powi(2);
+                tru[d] += e;
+                let blk = &mut blocks[(c_index * 4096 + r) * TEST_BLOCKS / idx.len()];
+                blk.0 += e;
+                blk.1 += 1;
             }
         }
     }
     let k = idx.len().max(1) as f64;
-    (obs.map(|v| (v / k).sqrt()), tru.map(|v| (v / k).sqrt()))
+    let block_mse = blocks.iter().map(|&(e, c)| e / c.max(1) as f64).collect();
+    (
+        obs.map(|v| (v / k).sqrt()),
+        tru.map(|v| (v / k).sqrt()),
+        block_mse,
+    )
 }
 
 /// The model and training of a cell.
@@ -619,7 +638,7 @@ pub fn run_cell(cfg: &ExperimentConfig, episodes: &[DatasetEpisode], cell: Cell)
     let next_state = |r: &[f64]| -> [f64; 3] { [r[0] * pc.dt, r[1] * pc.dt, r[2] * pc.dt] };
     let total = |r: &[f64; 3]| (r.iter().map(|v| v * v).sum::<f64>() / 3.0).sqrt();
     let rmse = next_state(&report.best().test_rmse);
-    let (_, true_rmse) = next_state_rmse(&model, &data, &truth_next, &test_idx);
+    let (_, true_rmse, true_block_mse) = next_state_rmse(&model, &data, &truth_next, &test_idx);
     Ok(CellResult {
         cell: cell.name(),
         model: pc.first_layer.name().into(),
@@ -638,6 +657,7 @@ pub fn run_cell(cfg: &ExperimentConfig, episodes: &[DatasetEpisode], cell: Cell)
             .map(|e| total(&next_state(&e.test_rmse)))
             .collect(),
         split: [train_idx.len(), test_idx.len()],
+        true_block_mse,
     })
 }
 
@@ -721,48 +741,89 @@ fn histories(results: &[CellResult]) -> Vec<&CellResult> {
         .collect()
 }
 
-/// The paper's claims of the appendix, judged on the cells written.
+/// Paired t interval of mean(a) − mean(b) over the test blocks (empty intervals for cells
+/// written before blocks were recorded).
+fn paired(a: &CellResult, b: &CellResult) -> MeanInterval {
+    let d: Vec<f64> = a
+        .true_block_mse
+        .iter()
+        .zip(&b.true_block_mse)
+        .map(|(x, y)| x - y)
+        .collect();
+    mean_interval(&d)
+}
+
+/// The paper's claims of the appendix, judged on the cells written: differences of the MSE
+/// against the true next state, paired over [`TEST_BLOCKS`] blocks of the shared test split,
+/// with Student-t 95 % intervals.
 pub fn claims(results: &[CellResult]) -> Vec<Claim> {
     let mut out = Vec::new();
     let ms = models(results);
-    let total = |name: &str| {
-        ms.iter()
-            .find(|r| r.model == name)
-            .map(|r| (r.true_total, r.total))
-    };
-    if let (Some(mlp), Some(gru), Some(lstm)) = (total("MLP"), total("GRU"), total("LSTM")) {
+    let get = |name: &str| ms.iter().find(|r| r.model == name).copied();
+    let show = |m: &MeanInterval| format!("{:+.2e} ({:+.2e} to {:+.2e})", m.mean, m.lo, m.hi);
+    if let (Some(mlp), Some(gru), Some(lstm)) = (get("MLP"), get("GRU"), get("LSTM")) {
+        let (g, l) = (paired(mlp, gru), paired(mlp, lstm));
         out.push(Claim {
             experiment: "Appendix".into(),
             claim: "GRU and LSTM first layers predict slightly better than the MLP (Table model)".into(),
             ours: format!(
                 "total RMSE vs the true next state MLP {:.4}, GRU {:.4}, LSTM {:.4}; vs the observed one {:.4}, {:.4}, {:.4} (paper 0.0802, 0.0721, 0.0701)",
-                mlp.0, gru.0, lstm.0, mlp.1, gru.1, lstm.1
+                mlp.true_total, gru.true_total, lstm.true_total, mlp.total, gru.total, lstm.total
             ),
-            supported: Some(gru.0 < mlp.0 && lstm.0 < mlp.0),
+            statistics: format!(
+                "MSE(MLP) − MSE(GRU) {}, − MSE(LSTM) {}: paired t over {} test blocks; supported if both lie above 0",
+                show(&g),
+                show(&l),
+                g.n
+            ),
+            verdict: crate::report::all_of(&[sign_of_mean(&g), sign_of_mean(&l)]),
         });
     }
     let hs = histories(results);
     if hs.len() >= 2 {
-        let best = hs
-            .iter()
-            .min_by(|a, b| a.true_total.total_cmp(&b.true_total))
-            .expect("non-empty");
-        let min_of = |range: std::ops::RangeInclusive<usize>| {
+        let best_of = |range: std::ops::RangeInclusive<usize>| {
             hs.iter()
                 .filter(|r| range.contains(&r.history))
-                .map(|r| r.true_total)
-                .fold(f64::INFINITY, f64::min)
+                .min_by(|a, b| a.true_total.total_cmp(&b.true_total))
+                .copied()
         };
-        let (mid, long) = (min_of(3..=5), min_of(6..=usize::MAX));
-        let judged = mid.is_finite() && long.is_finite();
+        let best = best_of(1..=usize::MAX).expect("non-empty");
+        let (short, mid, long) = (best_of(1..=2), best_of(3..=5), best_of(6..=usize::MAX));
+        let claim = "H = 3–5 give the best predictions; longer histories are worse (Table history)";
+        let Some(mid) = mid else {
+            out.push(Claim::missing("Appendix", claim, "no history of 3–5 was run"));
+            return out;
+        };
+        let mut vs = Vec::new();
+        let mut stats = Vec::new();
+        for (name, other) in [("H ≤ 2", short), ("H ≥ 6", long)] {
+            if let Some(o) = other {
+                let m = paired(o, mid);
+                vs.push(sign_of_mean(&m));
+                stats.push(format!(
+                    "MSE(best {name}, H = {}) − MSE(best H 3–5, H = {}) {}",
+                    o.history,
+                    mid.history,
+                    show(&m)
+                ));
+            }
+        }
         out.push(Claim {
             experiment: "Appendix".into(),
-            claim: "H = 3–5 give the best predictions; longer histories are worse (Table history)".into(),
+            claim: claim.into(),
             ours: format!(
-                "vs the true next state: best H = {} (total {:.4}); best of H 3–5 {:.4}, best of H ≥ 6 {:.4} (paper: H = 3, 0.0423; H ≥ 6 best 0.0511)",
-                best.history, best.true_total, mid, long
+                "vs the true next state: best H = {} (total {:.4}); best of H 3–5 {:.4}, best of H ≥ 6 {} (paper: H = 3, 0.0423; H ≥ 6 best 0.0511)",
+                best.history,
+                best.true_total,
+                mid.true_total,
+                long.map_or("–".into(), |l| format!("{:.4}", l.true_total))
             ),
-            supported: judged.then_some((3..=5).contains(&best.history) && long > mid),
+            statistics: format!(
+                "{}: paired t over {} test blocks; supported if each lies above 0",
+                stats.join("; "),
+                TEST_BLOCKS
+            ),
+            verdict: crate::report::all_of(&vs),
         });
     }
     out

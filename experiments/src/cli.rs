@@ -528,11 +528,7 @@ fn experiment(args: &RunArgs, phases: Phases) -> Result<()> {
 
 fn print_claims(claims: &[report::Claim]) {
     for c in claims {
-        let v = match c.supported {
-            Some(true) => "supported",
-            Some(false) => "NOT supported",
-            None => "not evaluated",
-        };
+        let v = c.verdict.label();
         println!("{} {:<70} {:<14} {}", c.experiment, c.claim, v, c.ours);
     }
 }

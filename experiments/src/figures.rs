@@ -47,31 +47,62 @@ fn legend<'a, CT: plotters::coord::CoordTranslate>(
         .map_err(err)
 }
 
-/// Fig. volume: hull volume against iteration, one line per method (log scale).
-pub fn hull_volume(path: &Path, runs: &[(Exploration, Progress)]) -> Result<()> {
+/// A point of a line with its band: (iteration, mean, min, max).
+type Band = (usize, f64, f64, f64);
+
+/// Fig. volume: hull volume against iteration, one line per method (log scale): the mean over
+/// the seeds given, with a band from the smallest to the largest seed's volume.
+pub fn hull_volume(path: &Path, runs: &[(Exploration, Vec<&Progress>)]) -> Result<()> {
     let mut svg = String::new();
     {
         let root = SVGBackend::with_string(&mut svg, (800, 500)).into_drawing_area();
         root.fill(&WHITE).map_err(err)?;
-        let iters = runs
+        // Per method and iteration: (iteration, mean, min, max) over the seeds that reached it.
+        let lines: Vec<(Exploration, Vec<Band>)> = runs
             .iter()
-            .flat_map(|(_, p)| p.rows.iter().map(|r| r.iteration))
+            .map(|(m, ps)| {
+                let last = ps.iter().map(|p| p.rows.len()).max().unwrap_or(0);
+                let pts = (0..last)
+                    .filter_map(|k| {
+                        let v: Vec<f64> = ps
+                            .iter()
+                            .filter_map(|p| p.rows.get(k))
+                            .map(|r| r.hull_volume)
+                            .filter(|v| *v > 0.0)
+                            .collect();
+                        (!v.is_empty()).then(|| {
+                            (
+                                k + 1,
+                                v.iter().sum::<f64>() / v.len() as f64,
+                                v.iter().copied().fold(f64::INFINITY, f64::min),
+                                v.iter().copied().fold(0.0, f64::max),
+                            )
+                        })
+                    })
+                    .collect();
+                (*m, pts)
+            })
+            .collect();
+        let iters = lines
+            .iter()
+            .flat_map(|(_, l)| l.iter().map(|p| p.0))
             .max()
             .unwrap_or(1);
-        let vols: Vec<f64> = runs
+        let (lo, hi) = lines
             .iter()
-            .flat_map(|(_, p)| p.rows.iter().map(|r| r.hull_volume))
-            .filter(|v| *v > 0.0)
-            .collect();
-        let (lo, hi) = (
-            vols.iter().copied().fold(f64::INFINITY, f64::min).max(1e-9),
-            vols.iter().copied().fold(1e-9, f64::max),
-        );
-        let mut chart = ChartBuilder::on(&root)
-            .caption(
-                "Convex-hull volume of the collected (vx, vy, r, δ, v_des)",
-                ("sans-serif", 20),
+            .flat_map(|(_, l)| l.iter())
+            .fold((f64::INFINITY, 1e-9f64), |(lo, hi), p| (lo.min(p.2), hi.max(p.3)));
+        let lo = lo.max(1e-9);
+        let seeds = runs.iter().map(|(_, ps)| ps.len()).max().unwrap_or(1);
+        let caption = if seeds > 1 {
+            format!(
+                "Convex-hull volume of the collected (vx, vy, r, δ, v_des): mean of {seeds} seeds, band min–max"
             )
+        } else {
+            "Convex-hull volume of the collected (vx, vy, r, δ, v_des)".to_string()
+        };
+        let mut chart = ChartBuilder::on(&root)
+            .caption(caption, ("sans-serif", 18))
             .margin(15)
             .x_label_area_size(45)
             .y_label_area_size(80)
@@ -83,16 +114,17 @@ pub fn hull_volume(path: &Path, runs: &[(Exploration, Progress)]) -> Result<()> 
             .y_desc("hull volume [(m/s)²·(rad/s)·rad·(m/s)]")
             .draw()
             .map_err(err)?;
-        for (m, p) in runs {
+        for (m, pts) in &lines {
             let c = color(*m);
+            if seeds > 1 && pts.len() >= 2 {
+                let mut band: Vec<(usize, f64)> = pts.iter().map(|p| (p.0, p.3)).collect();
+                band.extend(pts.iter().rev().map(|p| (p.0, p.2)));
+                chart
+                    .draw_series(std::iter::once(Polygon::new(band, c.mix(0.15).filled())))
+                    .map_err(err)?;
+            }
             chart
-                .draw_series(LineSeries::new(
-                    p.rows
-                        .iter()
-                        .filter(|r| r.hull_volume > 0.0)
-                        .map(|r| (r.iteration, r.hull_volume)),
-                    c.stroke_width(2),
-                ))
+                .draw_series(LineSeries::new(pts.iter().map(|p| (p.0, p.1)), c.stroke_width(2)))
                 .map_err(err)?
                 .label(m.name())
                 .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2)));
@@ -175,26 +207,27 @@ fn binned_bars(
     trials: &[(Exploration, Vec<Trial>)],
     bin: usize,
     iterations: usize,
-    value: impl Fn(&[&Trial]) -> f64,
+    hit: impl Fn(&Trial) -> bool,
 ) -> Result<()> {
     let mut svg = String::new();
     {
         let root = SVGBackend::with_string(&mut svg, (800, 450)).into_drawing_area();
         root.fill(&WHITE).map_err(err)?;
         let bins = iterations.div_ceil(bin).max(1);
-        let values: Vec<Vec<f64>> = trials
+        // Per method and bin: (k, n).
+        let values: Vec<Vec<(usize, usize)>> = trials
             .iter()
             .map(|(_, ts)| {
                 (0..bins)
                     .map(|b| {
                         let inside: Vec<&Trial> =
                             ts.iter().filter(|t| (t.iteration - 1) / bin == b).collect();
-                        value(&inside)
+                        (inside.iter().filter(|t| hit(t)).count(), inside.len())
                     })
                     .collect()
             })
             .collect();
-        let ymax = values.iter().flatten().copied().fold(1.0, f64::max) * 1.15;
+        let ymax = 1.05;
         let n = trials.len().max(1) as f64;
         let mut chart = ChartBuilder::on(&root)
             .caption(title, ("sans-serif", 20))
@@ -214,14 +247,32 @@ fn binned_bars(
         for (mi, ((m, _), vals)) in trials.iter().zip(&values).enumerate() {
             let c = color(*m);
             let w = 0.8 / n;
+            let x0 = |b: usize| b as f64 + 0.1 + mi as f64 * w;
             chart
-                .draw_series(vals.iter().enumerate().map(|(b, &v)| {
-                    let x0 = b as f64 + 0.1 + mi as f64 * w;
-                    Rectangle::new([(x0, 0.0), (x0 + w * 0.9, v)], c.filled())
-                }))
+                .draw_series(
+                    vals.iter()
+                        .enumerate()
+                        .filter(|(_, v)| v.1 > 0)
+                        .map(|(b, &(k, n))| {
+                            Rectangle::new([(x0(b), 0.0), (x0(b) + w * 0.9, k as f64 / n as f64)], c.filled())
+                        }),
+                )
                 .map_err(err)?
                 .label(m.name())
                 .legend(move |(x, y)| Rectangle::new([(x, y - 5), (x + 15, y + 5)], c.filled()));
+            // Wilson 95 % interval of each bin's rate.
+            chart
+                .draw_series(
+                    vals.iter()
+                        .enumerate()
+                        .filter(|(_, v)| v.1 > 0)
+                        .map(|(b, &(k, n))| {
+                            let (lo, hi) = crate::stats::wilson(k, n);
+                            let x = x0(b) + w * 0.45;
+                            PathElement::new(vec![(x, lo), (x, hi)], BLACK.stroke_width(1))
+                        }),
+                )
+                .map_err(err)?;
         }
         legend(&mut chart)?;
         root.present().map_err(err)?;
@@ -229,7 +280,7 @@ fn binned_bars(
     save(path, &svg)
 }
 
-/// Fig. direct_inference (b): lap completions per bin.
+/// Fig. direct_inference (b): the lap-completion rate per bin, with its Wilson interval.
 pub fn lap_completions(
     path: &Path,
     trials: &[(Exploration, Vec<Trial>)],
@@ -238,16 +289,17 @@ pub fn lap_completions(
 ) -> Result<()> {
     binned_bars(
         path,
-        "Completed laps per bin of exploration iterations",
-        "completed laps",
+        "Lap completion rate per bin of exploration iterations (Wilson 95 % CI)",
+        "fraction of trials with a completed lap",
         trials,
         bin,
         iterations,
-        |ts| ts.iter().filter(|t| t.completed).count() as f64,
+        |t| t.completed,
     )
 }
 
-/// Fig. direct_inference (d): trials with |β| > 0.3 per bin.
+/// Fig. direct_inference (d): the rate of trials with |β| > 0.3 per bin, with its Wilson
+/// interval.
 pub fn sideslip_violations(
     path: &Path,
     trials: &[(Exploration, Vec<Trial>)],
@@ -256,17 +308,39 @@ pub fn sideslip_violations(
 ) -> Result<()> {
     binned_bars(
         path,
-        "Trials that exceeded |β| > 0.3 rad",
-        "trials",
+        "Trials that exceeded |β| > 0.3 rad (rate, Wilson 95 % CI)",
+        "fraction of trials",
         trials,
         bin,
         iterations,
-        |ts| ts.iter().filter(|t| t.sideslip_violation).count() as f64,
+        |t| t.sideslip_violation,
     )
 }
 
-/// Fig. direct_inference (c): mean speed cost per model with its 95 % CI band.
+/// Fig. direct_inference (c): mean speed cost per model with its 95 % CI band (with several
+/// seeds, both averaged over the seeds' models of the same iteration).
 pub fn speed_cost(path: &Path, trials: &[(Exploration, Vec<Trial>)], iterations: usize) -> Result<()> {
+    let trials: Vec<(Exploration, Vec<Trial>)> = trials
+        .iter()
+        .map(|(m, ts)| {
+            let mut iters: Vec<usize> = ts.iter().map(|t| t.iteration).collect();
+            iters.sort_unstable();
+            iters.dedup();
+            let mean = iters
+                .into_iter()
+                .map(|i| {
+                    let same: Vec<&Trial> = ts.iter().filter(|t| t.iteration == i).collect();
+                    let k = same.len() as f64;
+                    let mut t = same[0].clone();
+                    t.speed_cost = same.iter().map(|t| t.speed_cost).sum::<f64>() / k;
+                    t.speed_cost_ci95 = same.iter().map(|t| t.speed_cost_ci95).sum::<f64>() / k;
+                    t
+                })
+                .collect();
+            (*m, mean)
+        })
+        .collect();
+    let trials = &trials[..];
     let mut svg = String::new();
     {
         let root = SVGBackend::with_string(&mut svg, (800, 450)).into_drawing_area();

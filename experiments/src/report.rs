@@ -8,6 +8,7 @@ use crate::driver::Run;
 use crate::explore::{Progress, sideslip};
 use crate::figures;
 use crate::hull::convex_hull;
+use crate::stats::{MeanInterval, Verdict, compare_rates, mean_interval, sign_of_mean};
 use crate::store::{Store, read_json, write_bytes, write_json};
 use anyhow::{Context, Result};
 use mppi::strategy::Exploration;
@@ -105,9 +106,11 @@ pub fn collect(cfg: &ExperimentConfig, store: &Store) -> Result<Collected> {
     Ok(c)
 }
 
-/// Per-method numbers behind the claims.
+/// One exploration cell's numbers (Q1).
 #[derive(Clone, Debug, Default, Serialize, Deserialize)]
-pub struct MethodSummary {
+pub struct SeedSummary {
+    /// The seed.
+    pub seed: u64,
     /// The method.
     pub method: String,
     /// Finished exploration iterations.
@@ -120,56 +123,126 @@ pub struct MethodSummary {
     pub beta_r_area: f64,
     /// Largest |β| collected [rad].
     pub max_abs_sideslip: f64,
+    /// Deployment trials of this cell's models.
+    pub trials: usize,
+    /// Of those, completed laps.
+    pub laps: usize,
+}
+
+/// Per-method numbers behind the claims: Q1 averaged over the seeds that finished, Q2 pooled
+/// over every seed's trials.
+#[derive(Clone, Debug, Default, Serialize, Deserialize)]
+pub struct MethodSummary {
+    /// The method.
+    pub method: String,
+    /// Seeds whose exploration finished.
+    pub seeds: usize,
+    /// Finished exploration iterations (the smallest over its seeds).
+    pub iterations: usize,
+    /// Transitions collected (mean over seeds).
+    pub transitions: f64,
+    /// Final 5-D hull volume (mean over seeds).
+    pub hull_volume: f64,
+    /// Area of the 2-D convex hull of all (β, r) collected [rad·rad/s] (mean over seeds).
+    pub beta_r_area: f64,
+    /// Largest |β| collected [rad] (over every seed).
+    pub max_abs_sideslip: f64,
     /// Deployment trials found.
     pub trials: usize,
     /// Completed laps.
     pub laps: usize,
+    /// Wilson 95 % interval of the lap-completion rate.
+    pub lap_rate_ci95: [f64; 2],
     /// Mean over trials of the mean speed cost [m²/s²].
     pub mean_speed_cost: f64,
     /// Trials that reached |β| > 0.3.
     pub sideslip_violations: usize,
+    /// Wilson 95 % interval of that rate.
+    pub sideslip_rate_ci95: [f64; 2],
     /// Mean lap time of completed laps [s].
     pub mean_lap_time: Option<f64>,
 }
 
-fn summaries(c: &Collected) -> Vec<MethodSummary> {
-    let mut out: Vec<MethodSummary> = Vec::new();
-    let entry = |m: Exploration, out: &mut Vec<MethodSummary>| -> usize {
-        if let Some(i) = out.iter().position(|s| s.method == m.name()) {
-            return i;
+fn seed_summaries(c: &Collected) -> Vec<SeedSummary> {
+    c.explored
+        .iter()
+        .map(|e| {
+            let br: Vec<f64> = e
+                .runs
+                .iter()
+                .flat_map(|r| r.samples.iter())
+                .flat_map(|x| [sideslip(x.truth[0], x.truth[1]), x.truth[2] as f64])
+                .collect();
+            let last = e.progress.rows.last();
+            let mine: Vec<&Trial> = c
+                .trials
+                .iter()
+                .filter(|(m, _)| *m == e.method)
+                .flat_map(|(_, ts)| ts.iter().filter(|t| t.seed == e.seed))
+                .collect();
+            SeedSummary {
+                trials: mine.len(),
+                laps: mine.iter().filter(|t| t.completed).count(),
+                seed: e.seed,
+                method: e.method.name().into(),
+                iterations: e.progress.finished,
+                transitions: last.map_or(0, |r| r.transitions),
+                hull_volume: last.map_or(0.0, |r| r.hull_volume),
+                beta_r_area: convex_hull(&br, 2).volume,
+                max_abs_sideslip: br.chunks_exact(2).map(|p| p[0].abs()).fold(0.0, f64::max),
+            }
+        })
+        .collect()
+}
+
+fn summaries(cfg: &ExperimentConfig, c: &Collected, per_seed: &[SeedSummary]) -> Vec<MethodSummary> {
+    let mut out = Vec::new();
+    for &m in &cfg.methods {
+        let mine: Vec<&SeedSummary> = per_seed.iter().filter(|x| x.method == m.name()).collect();
+        let done: Vec<&&SeedSummary> = mine
+            .iter()
+            .filter(|x| x.iterations == cfg.explore.iterations)
+            .collect();
+        let ts: &[Trial] = c
+            .trials
+            .iter()
+            .find(|(tm, _)| *tm == m)
+            .map_or(&[], |(_, ts)| ts.as_slice());
+        if mine.is_empty() && ts.is_empty() {
+            continue;
         }
+        let mean = |f: &dyn Fn(&SeedSummary) -> f64| {
+            if done.is_empty() {
+                0.0
+            } else {
+                done.iter().map(|x| f(x)).sum::<f64>() / done.len() as f64
+            }
+        };
+        let laps = ts.iter().filter(|t| t.completed).count();
+        let violations = ts.iter().filter(|t| t.sideslip_violation).count();
+        let (a, b) = crate::stats::wilson(laps, ts.len());
+        let (va, vb) = crate::stats::wilson(violations, ts.len());
+        let times: Vec<f64> = ts.iter().filter_map(|t| t.lap_time).collect();
         out.push(MethodSummary {
             method: m.name().into(),
-            ..Default::default()
+            seeds: done.len(),
+            iterations: mine.iter().map(|x| x.iterations).min().unwrap_or(0),
+            transitions: mean(&|x| x.transitions as f64),
+            hull_volume: mean(&|x| x.hull_volume),
+            beta_r_area: mean(&|x| x.beta_r_area),
+            max_abs_sideslip: mine.iter().map(|x| x.max_abs_sideslip).fold(0.0, f64::max),
+            trials: ts.len(),
+            laps,
+            lap_rate_ci95: [a, b],
+            mean_speed_cost: if ts.is_empty() {
+                0.0
+            } else {
+                ts.iter().map(|t| t.speed_cost).sum::<f64>() / ts.len() as f64
+            },
+            sideslip_violations: violations,
+            sideslip_rate_ci95: [va, vb],
+            mean_lap_time: (!times.is_empty()).then(|| times.iter().sum::<f64>() / times.len() as f64),
         });
-        out.len() - 1
-    };
-    for e in c.explored.iter().filter(|e| e.seed == c.explored[0].seed) {
-        let (m, p, runs) = (&e.method, &e.progress, &e.runs);
-        let i = entry(*m, &mut out);
-        let s = &mut out[i];
-        s.iterations = p.finished;
-        if let Some(last) = p.rows.last() {
-            s.transitions = last.transitions;
-            s.hull_volume = last.hull_volume;
-        }
-        let br: Vec<f64> = runs
-            .iter()
-            .flat_map(|r| r.samples.iter())
-            .flat_map(|x| [sideslip(x.truth[0], x.truth[1]), x.truth[2] as f64])
-            .collect();
-        s.beta_r_area = convex_hull(&br, 2).volume;
-        s.max_abs_sideslip = br.chunks_exact(2).map(|p| p[0].abs()).fold(0.0, f64::max);
-    }
-    for (m, ts) in &c.trials {
-        let i = entry(*m, &mut out);
-        let s = &mut out[i];
-        s.trials = ts.len();
-        s.laps = ts.iter().filter(|t| t.completed).count();
-        s.mean_speed_cost = ts.iter().map(|t| t.speed_cost).sum::<f64>() / ts.len() as f64;
-        s.sideslip_violations = ts.iter().filter(|t| t.sideslip_violation).count();
-        let times: Vec<f64> = ts.iter().filter_map(|t| t.lap_time).collect();
-        s.mean_lap_time = (!times.is_empty()).then(|| times.iter().sum::<f64>() / times.len() as f64);
     }
     out
 }
@@ -177,175 +250,286 @@ fn summaries(c: &Collected) -> Vec<MethodSummary> {
 /// A claim of the paper and what this run says about it.
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct Claim {
-    /// Experiment (Q1, Q2).
+    /// Experiment (Q1, Q2, …).
     pub experiment: String,
     /// The paper's claim.
     pub claim: String,
     /// Our numbers.
     pub ours: String,
-    /// Supported (Some(true)), not supported (Some(false)), or not evaluable (None).
-    pub supported: Option<bool>,
+    /// The test or interval that decides it.
+    pub statistics: String,
+    /// Supported, contradicted, inconclusive, or not evaluated (cells missing).
+    pub verdict: Verdict,
 }
 
-fn claims(cfg: &ExperimentConfig, c: &Collected, s: &[MethodSummary]) -> Vec<Claim> {
+impl Claim {
+    /// A claim whose cells are missing.
+    pub fn missing(experiment: &str, claim: &str, what: &str) -> Claim {
+        Claim {
+            experiment: experiment.into(),
+            claim: claim.into(),
+            ours: what.into(),
+            statistics: "–".into(),
+            verdict: Verdict::NotEvaluated,
+        }
+    }
+}
+
+/// "k/n (lo–hi)": a rate with its Wilson interval.
+pub fn rate(k: usize, n: usize) -> String {
+    let (lo, hi) = crate::stats::wilson(k, n);
+    format!("{k}/{n} ({lo:.2}–{hi:.2})")
+}
+
+/// The per-seed ratios a/b of a Q1 quantity, for the seeds where both methods finished, and
+/// the t interval of their mean logarithm.
+fn seed_ratios(
+    cfg: &ExperimentConfig,
+    per_seed: &[SeedSummary],
+    a: Exploration,
+    b: Exploration,
+    f: fn(&SeedSummary) -> f64,
+) -> (Vec<f64>, MeanInterval) {
+    let done = |m: Exploration, seed: u64| {
+        per_seed
+            .iter()
+            .find(|x| x.seed == seed && x.method == m.name() && x.iterations == cfg.explore.iterations)
+    };
+    let ratios: Vec<f64> = cfg
+        .seeds
+        .iter()
+        .filter_map(|&s| Some(f(done(a, s)?) / f(done(b, s)?).max(f64::MIN_POSITIVE)))
+        .collect();
+    let logs: Vec<f64> = ratios.iter().map(|r| r.max(f64::MIN_POSITIVE).ln()).collect();
+    (ratios, mean_interval(&logs))
+}
+
+/// "ratios 1.02, 0.87; geometric mean 0.94 (95 % CI 0.40–2.2)".
+fn ratio_text(ratios: &[f64], m: &MeanInterval) -> String {
+    let list = ratios
+        .iter()
+        .map(|r| format!("{r:.2}"))
+        .collect::<Vec<_>>()
+        .join(", ");
+    if ratios.len() < 2 {
+        return format!("ratio {list} (one seed: no interval)");
+    }
+    format!(
+        "per seed {list}; geometric mean {:.2} (95 % CI {:.2}–{:.2})",
+        m.mean.exp(),
+        m.lo.exp(),
+        m.hi.exp()
+    )
+}
+
+/// The statistic of a seed-ratio claim.
+fn seeds_statistic(m: &MeanInterval) -> String {
+    format!("t interval of the mean log ratio over {} seed(s)", m.n)
+}
+
+/// Several verdicts that must all hold: supported if every one is, contradicted if any is.
+pub(crate) fn all_of(vs: &[Verdict]) -> Verdict {
+    if vs.contains(&Verdict::NotEvaluated) {
+        Verdict::NotEvaluated
+    } else if vs.contains(&Verdict::Contradicted) {
+        Verdict::Contradicted
+    } else if vs.iter().all(|v| *v == Verdict::Supported) {
+        Verdict::Supported
+    } else {
+        Verdict::Inconclusive
+    }
+}
+
+fn claims(
+    cfg: &ExperimentConfig,
+    c: &Collected,
+    per_seed: &[SeedSummary],
+    s: &[MethodSummary],
+) -> Vec<Claim> {
+    use Exploration::*;
     let get = |m: Exploration| s.iter().find(|x| x.method == m.name());
-    let explored = |m: Exploration| get(m).filter(|x| x.iterations == cfg.explore.iterations);
+    let explored = |m: Exploration| get(m).filter(|x| x.seeds > 0);
     let deployed = |m: Exploration| get(m).filter(|x| x.trials > 0);
     let mut out = Vec::new();
-    let mut push = |exp: &str, claim: &str, ours: String, supported: Option<bool>| {
+    let mut push = |exp: &str, claim: &str, ours: String, statistics: String, verdict: Verdict| {
         out.push(Claim {
             experiment: exp.into(),
             claim: claim.into(),
             ours,
-            supported,
+            statistics,
+            verdict,
         });
     };
-    use Exploration::*;
-    let na = || "not evaluated: cells missing".to_string();
-    // Q1.
-    match (explored(Ours), explored(Rn)) {
-        (Some(o), Some(r)) => {
-            let ratio =
-                o.hull_volume.max(r.hull_volume) / o.hull_volume.min(r.hull_volume).max(f64::MIN_POSITIVE);
-            push(
-                "Q1",
-                "Hull volume: Ours ≈ RN (within a factor 2)",
-                format!(
-                    "Ours {:.3e}, RN {:.3e} (ratio {ratio:.2})",
-                    o.hull_volume, r.hull_volume
-                ),
-                Some(ratio <= 2.0),
-            );
-        }
-        _ => push("Q1", "Hull volume: Ours ≈ RN (within a factor 2)", na(), None),
-    }
-    match (explored(Ours), explored(Rn), explored(Us)) {
-        (Some(o), Some(r), Some(u)) => push(
+    let na = "not evaluated: cells missing";
+    let vol = |x: &SeedSummary| x.hull_volume;
+    let area = |x: &SeedSummary| x.beta_r_area;
+    // Q1, from the per-seed ratios.
+    let claim = "Hull volume: Ours ≈ RN (within a factor 2)";
+    if explored(Ours).is_some() && explored(Rn).is_some() {
+        let (r, m) = seed_ratios(cfg, per_seed, Ours, Rn, vol);
+        let l2 = 2f64.ln();
+        let v = if m.lo >= -l2 && m.hi <= l2 {
+            Verdict::Supported
+        } else if m.lo > l2 || m.hi < -l2 {
+            Verdict::Contradicted
+        } else {
+            Verdict::Inconclusive
+        };
+        push(
             "Q1",
-            "Hull volume: Ours and RN > US",
+            claim,
+            format!("Ours/RN {}", ratio_text(&r, &m)),
+            format!("{}: supported if it lies within ½–2", seeds_statistic(&m)),
+            v,
+        );
+    } else {
+        push("Q1", claim, na.into(), "–".into(), Verdict::NotEvaluated);
+    }
+    let claim = "Hull volume: Ours and RN > US";
+    if explored(Ours).is_some() && explored(Rn).is_some() && explored(Us).is_some() {
+        let (r1, m1) = seed_ratios(cfg, per_seed, Ours, Us, vol);
+        let (r2, m2) = seed_ratios(cfg, per_seed, Rn, Us, vol);
+        push(
+            "Q1",
+            claim,
+            format!("Ours/US {}; RN/US {}", ratio_text(&r1, &m1), ratio_text(&r2, &m2)),
+            format!("{}: supported if both lie above 1", seeds_statistic(&m1)),
+            all_of(&[sign_of_mean(&m1), sign_of_mean(&m2)]),
+        );
+    } else {
+        push("Q1", claim, na.into(), "–".into(), Verdict::NotEvaluated);
+    }
+    let claim = "Hull volume: US > JDRX";
+    if explored(Us).is_some() && explored(Jdrx).is_some() {
+        let (r, m) = seed_ratios(cfg, per_seed, Us, Jdrx, vol);
+        push(
+            "Q1",
+            claim,
+            format!("US/JDRX {}", ratio_text(&r, &m)),
+            format!("{}: supported if it lies above 1", seeds_statistic(&m)),
+            sign_of_mean(&m),
+        );
+    } else {
+        push("Q1", claim, na.into(), "–".into(), Verdict::NotEvaluated);
+    }
+    let claim = "Ours covers the widest β–r region (area of the 2-D hull of (β, r))";
+    let others: Vec<Exploration> = cfg.methods.iter().copied().filter(|&m| m != Ours).collect();
+    if explored(Ours).is_some() && !others.is_empty() && others.iter().all(|&m| explored(m).is_some()) {
+        let mut texts = Vec::new();
+        let mut vs = Vec::new();
+        let mut n = 0;
+        for &m in &others {
+            let (r, mi) = seed_ratios(cfg, per_seed, Ours, m, area);
+            texts.push(format!("Ours/{} {}", m.name(), ratio_text(&r, &mi)));
+            vs.push(sign_of_mean(&mi));
+            n = mi.n;
+        }
+        push(
+            "Q1",
+            claim,
+            texts.join("; "),
             format!(
-                "min(Ours, RN) {:.3e}, US {:.3e}",
-                o.hull_volume.min(r.hull_volume),
-                u.hull_volume
+                "t interval of the mean log area ratio over {n} seed(s): supported if every one lies above 1"
             ),
-            Some(o.hull_volume.min(r.hull_volume) > u.hull_volume),
-        ),
-        _ => push("Q1", "Hull volume: Ours and RN > US", na(), None),
+            all_of(&vs),
+        );
+    } else {
+        push("Q1", claim, na.into(), "–".into(), Verdict::NotEvaluated);
     }
-    match (explored(Us), explored(Jdrx)) {
-        (Some(u), Some(j)) => push(
-            "Q1",
-            "Hull volume: US > JDRX",
-            format!("US {:.3e}, JDRX {:.3e}", u.hull_volume, j.hull_volume),
-            Some(u.hull_volume > j.hull_volume),
-        ),
-        _ => push("Q1", "Hull volume: US > JDRX", na(), None),
-    }
-    let all_explored: Vec<&MethodSummary> = cfg.methods.iter().filter_map(|&m| explored(m)).collect();
-    match explored(Ours) {
-        Some(o) if all_explored.len() == cfg.methods.len() && all_explored.len() > 1 => {
-            let best = all_explored
-                .iter()
-                .filter(|x| x.method != "Ours")
-                .map(|x| x.beta_r_area)
-                .fold(0.0, f64::max);
-            let list = all_explored
-                .iter()
-                .map(|x| format!("{} {:.3}", x.method, x.beta_r_area))
-                .collect::<Vec<_>>()
-                .join(", ");
-            push(
-                "Q1",
-                "Ours covers the widest β–r region (area of the 2-D hull of (β, r))",
-                format!("{list} rad²/s"),
-                Some(o.beta_r_area >= best),
-            );
-        }
-        _ => push(
-            "Q1",
-            "Ours covers the widest β–r region (area of the 2-D hull of (β, r))",
-            na(),
-            None,
-        ),
-    }
-    // Q2.
-    let all_deployed: Vec<&MethodSummary> = cfg.methods.iter().filter_map(|&m| deployed(m)).collect();
+    // Q2, from the trials of every seed pooled.
+    let claim = "Ours completes the most laps";
+    let all_deployed = cfg.methods.iter().all(|&m| deployed(m).is_some());
     match deployed(Ours) {
-        Some(o) if all_deployed.len() == cfg.methods.len() && all_deployed.len() > 1 => {
-            let best = all_deployed
-                .iter()
-                .filter(|x| x.method != "Ours")
-                .map(|x| x.laps)
-                .max()
-                .unwrap_or(0);
-            let list = all_deployed
-                .iter()
-                .map(|x| format!("{} {}/{}", x.method, x.laps, x.trials))
-                .collect::<Vec<_>>()
-                .join(", ");
+        Some(o) if all_deployed && cfg.methods.len() > 1 => {
+            let mut vs = Vec::new();
+            let mut ps = Vec::new();
+            for x in s.iter().filter(|x| x.method != "Ours" && x.trials > 0) {
+                let (v, p, _) = compare_rates(o.laps, o.trials, x.laps, x.trials);
+                vs.push(v);
+                ps.push(format!("Ours > {} p = {p:.3}", x.method));
+            }
             push(
                 "Q2",
-                "Ours completes the most laps",
-                list,
-                Some(o.laps >= best && o.laps > 0),
+                claim,
+                s.iter()
+                    .filter(|x| x.trials > 0)
+                    .map(|x| format!("{} {}", x.method, rate(x.laps, x.trials)))
+                    .collect::<Vec<_>>()
+                    .join(", "),
+                format!("one-sided Fisher exact: {}", ps.join(", ")),
+                all_of(&vs),
             );
         }
-        _ => push("Q2", "Ours completes the most laps", na(), None),
+        _ => push("Q2", claim, na.into(), "–".into(), Verdict::NotEvaluated),
     }
+    let claim = "JDRX completes no lap";
     match deployed(Jdrx) {
-        Some(j) => push(
-            "Q2",
-            "JDRX completes no lap",
-            format!("JDRX {}/{}", j.laps, j.trials),
-            Some(j.laps == 0),
-        ),
-        None => push("Q2", "JDRX completes no lap", na(), None),
+        Some(j) => {
+            let (_, hi) = crate::stats::wilson(j.laps, j.trials);
+            let v = if j.laps > 0 {
+                Verdict::Contradicted
+            } else if hi < 0.2 {
+                Verdict::Supported
+            } else {
+                Verdict::Inconclusive
+            };
+            push(
+                "Q2",
+                claim,
+                format!("JDRX {}", rate(j.laps, j.trials)),
+                "a completed lap contradicts it; no lap supports it once the Wilson upper bound is below 0.2"
+                    .into(),
+                v,
+            );
+        }
+        None => push("Q2", claim, na.into(), "–".into(), Verdict::NotEvaluated),
     }
-    // US degrades after ~100 of 300 iterations: its completion rate after N/3 is below its
-    // rate over (N/6, N/3], the models just before.
-    let n = cfg.explore.iterations as f64;
+    // US degrades after ~100 of 300 iterations: its lap rate over the models of the first third
+    // against the rate of the last two thirds, every seed pooled.
+    let claim = "US degrades after ~1/3 of the iterations (paper: ~100 of 300)";
+    let third = cfg.explore.iterations as f64 / 3.0;
     match c.trials.iter().find(|(m, _)| *m == Us) {
         Some((_, ts)) => {
-            let rate = |lo: f64, hi: f64| {
+            let count = |early: bool| {
                 let sel: Vec<&Trial> = ts
                     .iter()
-                    .filter(|t| (t.iteration as f64) > lo && (t.iteration as f64) <= hi)
+                    .filter(|t| ((t.iteration as f64) <= third) == early)
                     .collect();
                 (sel.iter().filter(|t| t.completed).count(), sel.len())
             };
-            let (b, nb) = rate(n / 6.0, n / 3.0);
-            let (a, na_) = rate(n / 3.0, n);
-            let ours = format!(
-                "US laps {b}/{nb} for models in ({:.0}, {:.0}], {a}/{na_} after",
-                n / 6.0,
-                n / 3.0
-            );
-            let supported = (nb > 0 && na_ > 0).then(|| (a as f64 / na_ as f64) < (b as f64 / nb as f64));
+            let ((a, na_), (b, nb)) = (count(true), count(false));
+            let (v, p, q) = compare_rates(a, na_, b, nb);
             push(
                 "Q2",
-                "US degrades after ~1/3 of the iterations (paper: ~100 of 300)",
-                ours,
-                supported,
+                claim,
+                format!(
+                    "US laps {} for models ≤ {third:.0}, {} after",
+                    rate(a, na_),
+                    rate(b, nb)
+                ),
+                format!("one-sided Fisher exact: early > late p = {p:.3} (late > early p = {q:.3})"),
+                v,
             );
         }
-        None => push(
-            "Q2",
-            "US degrades after ~1/3 of the iterations (paper: ~100 of 300)",
-            na(),
-            None,
-        ),
+        None => push("Q2", claim, na.into(), "–".into(), Verdict::NotEvaluated),
     }
+    let claim = "RN exceeds |β| > 0.3 more often than Ours";
     match (deployed(Rn), deployed(Ours)) {
-        (Some(r), Some(o)) => push(
-            "Q2",
-            "RN exceeds |β| > 0.3 more often than Ours",
-            format!(
-                "RN {}/{}, Ours {}/{} trials",
-                r.sideslip_violations, r.trials, o.sideslip_violations, o.trials
-            ),
-            Some(r.sideslip_violations > o.sideslip_violations),
-        ),
-        _ => push("Q2", "RN exceeds |β| > 0.3 more often than Ours", na(), None),
+        (Some(r), Some(o)) => {
+            let (v, p, q) = compare_rates(r.sideslip_violations, r.trials, o.sideslip_violations, o.trials);
+            push(
+                "Q2",
+                claim,
+                format!(
+                    "RN {}, Ours {} trials",
+                    rate(r.sideslip_violations, r.trials),
+                    rate(o.sideslip_violations, o.trials)
+                ),
+                format!("one-sided Fisher exact: RN > Ours p = {p:.3} (Ours > RN p = {q:.3})"),
+                v,
+            );
+        }
+        _ => push("Q2", claim, na.into(), "–".into(), Verdict::NotEvaluated),
     }
     out
 }
@@ -423,16 +607,29 @@ pub fn write(cfg: &ExperimentConfig, store: &Store) -> Result<Vec<Claim>> {
     for e in &c.explored {
         crate::explore::write_iterations_csv(store, e.seed, e.method, &e.progress, true)?;
     }
-    let s = summaries(&c);
-    let mut claims = claims(cfg, &c, &s);
+    let per_seed = seed_summaries(&c);
+    let s = summaries(cfg, &c, &per_seed);
+    let mut claims = claims(cfg, &c, &per_seed, &s);
     let (safe_trials, safe_missing) = crate::safe::collect(cfg, store)?;
     let safe_summary = crate::safe::summarize(cfg, &safe_trials);
     let mut figs: Vec<(&str, &str)> = Vec::new();
     if !c.explored.is_empty() {
-        let first: Vec<&Explored> = c.explored.iter().filter(|e| e.seed == cfg.seed()).collect();
-        let progress: Vec<(Exploration, Progress)> =
-            first.iter().map(|e| (e.method, e.progress.clone())).collect();
-        let runs: Vec<(Exploration, Vec<Run>)> = first.iter().map(|e| (e.method, e.runs.clone())).collect();
+        let progress: Vec<(Exploration, Vec<&Progress>)> = cfg
+            .methods
+            .iter()
+            .map(|&m| {
+                let ps = c.explored.iter().filter(|e| e.method == m).map(|e| &e.progress);
+                (m, ps.collect())
+            })
+            .filter(|(_, ps): &(Exploration, Vec<&Progress>)| !ps.is_empty())
+            .collect();
+        // Fig. coverage shows the first seed's data, as the paper shows one run.
+        let runs: Vec<(Exploration, Vec<Run>)> = c
+            .explored
+            .iter()
+            .filter(|e| e.seed == cfg.seed())
+            .map(|e| (e.method, e.runs.clone()))
+            .collect();
         figures::hull_volume(&store.figure("hull_volume.svg"), &progress)?;
         let shown: Vec<usize> = cfg
             .explore
@@ -502,7 +699,7 @@ pub fn write(cfg: &ExperimentConfig, store: &Store) -> Result<Vec<Claim>> {
     let mut safe_text = String::new();
     if !safe_trials.is_empty() {
         crate::safe::write_outputs(store, &safe_summary)?;
-        claims.extend(crate::safe::claims(&safe_summary));
+        claims.extend(crate::safe::claims(cfg, &safe_summary, &safe_trials));
         let mech: Option<crate::safe::Mechanism> =
             read_json(&store.root.join("safe").join("mechanism.json"))?;
         safe_text = crate::safe::markdown(cfg, &safe_summary, mech.as_ref());
@@ -534,7 +731,7 @@ pub fn write(cfg: &ExperimentConfig, store: &Store) -> Result<Vec<Claim>> {
             let dc = crate::wheeled::domain_config(cfg, sum.domain)?;
             figures::hull_volume(
                 &store.figure(&format!("wheeled_{name}_hull.svg")),
-                &[(Exploration::Ours, progress.clone())],
+                &[(Exploration::Ours, vec![progress])],
             )?;
             if let Some(run) = run {
                 let world = dc.deploy.track.build()?;
@@ -578,29 +775,28 @@ pub fn write(cfg: &ExperimentConfig, store: &Store) -> Result<Vec<Claim>> {
     });
     write_json(
         &store.root.join("summary.json"),
-        &serde_json::json!({ "config_hash": cfg.hash(), "methods": s, "claims": claims, "missing": missing, "speed": speed_summary, "safe": safe_summary, "ablate": ablated }),
+        &serde_json::json!({ "config_hash": cfg.hash(), "methods": s, "seeds": per_seed, "claims": claims, "missing": missing, "speed": speed_summary, "safe": safe_summary, "ablate": ablated }),
     )?;
     let speed = study.as_ref().map_or(String::new(), |st| speed_markdown(cfg, st))
         + &safe_text
         + &wheeled_text
         + &ablate_text;
-    let text = markdown(cfg, store, &s, &claims, &missing, &figs, &speed);
+    let text = markdown(cfg, store, (&s, &per_seed), &claims, &missing, &figs, &speed);
     write_bytes(&store.root.join("REPORT.md"), text.as_bytes())?;
     Ok(claims)
 }
 
-fn verdict(s: Option<bool>) -> &'static str {
-    match s {
-        Some(true) => "**supported**",
-        Some(false) => "**not supported**",
-        None => "not evaluated",
+fn verdict(v: Verdict) -> String {
+    match v {
+        Verdict::NotEvaluated => v.label().to_string(),
+        _ => format!("**{}**", v.label()),
     }
 }
 
 fn markdown(
     cfg: &ExperimentConfig,
     store: &Store,
-    s: &[MethodSummary],
+    (s, per_seed): (&[MethodSummary], &[SeedSummary]),
     claims: &[Claim],
     missing: &[String],
     figs: &[(&str, &str)],
@@ -644,23 +840,30 @@ fn markdown(
     let _ = writeln!(m, "## The paper's claims\n");
     let _ = writeln!(
         m,
-        "| Exp. | Paper's claim | This run | Verdict |\n|---|---|---|---|"
+        "| Exp. | Paper's claim | This run | Statistics | Verdict |\n|---|---|---|---|---|"
     );
     for c in claims {
         let _ = writeln!(
             m,
-            "| {} | {} | {} | {} |",
+            "| {} | {} | {} | {} | {} |",
             c.experiment,
             c.claim,
             c.ours,
-            verdict(c.supported)
+            c.statistics,
+            verdict(c.verdict)
         );
     }
-    let supported = claims.iter().filter(|c| c.supported == Some(true)).count();
-    let evaluated = claims.iter().filter(|c| c.supported.is_some()).count();
+    let count = |v: Verdict| claims.iter().filter(|c| c.verdict == v).count();
+    let evaluated = claims.len() - count(Verdict::NotEvaluated);
     let _ = writeln!(
         m,
-        "\n{supported} of {evaluated} evaluated claims are supported by this run."
+        "\nOf {evaluated} evaluated claims, {} are supported, {} contradicted and {} inconclusive (the data cannot \
+         decide them at this scale). Rates carry Wilson 95 % intervals; \"A more than B\" is decided by one-sided \
+         Fisher exact tests at p < 0.05 (supported if A > B is significant, contradicted if B > A is); Q1's \
+         orderings by the Student-t 95 % interval of the mean log ratio over seeds (one seed gives no interval).",
+        count(Verdict::Supported),
+        count(Verdict::Contradicted),
+        count(Verdict::Inconclusive)
     );
     if cfg.preset != "paper" {
         let _ = writeln!(
@@ -673,24 +876,46 @@ fn markdown(
     let _ = writeln!(m, "\n## Per method\n");
     let _ = writeln!(
         m,
-        "| Method | Iterations | Transitions | Hull volume | β–r area [rad²/s] | max abs(β) [rad] | Laps / trials | Mean speed cost [m²/s²] | abs(β) > 0.3 trials | Mean lap time [s] |\n|---|---|---|---|---|---|---|---|---|---|"
+        "Q1 columns are means over the {} seed(s) whose exploration finished; Q2 pools every seed's trials.\n\n\
+         | Method | Seeds | Iterations | Transitions | Hull volume | β–r area [rad²/s] | max abs(β) [rad] | Laps / trials (Wilson 95 %) | Mean speed cost [m²/s²] | abs(β) > 0.3 trials | Mean lap time [s] |\n|---|---|---|---|---|---|---|---|---|---|---|",
+        cfg.seeds.len()
     );
     for x in s {
         let _ = writeln!(
             m,
-            "| {} | {} | {} | {:.3e} | {:.3} | {:.3} | {}/{} | {:.2} | {} | {} |",
+            "| {} | {} | {} | {:.0} | {:.3e} | {:.3} | {:.3} | {} | {:.2} | {} | {} |",
             x.method,
+            x.seeds,
             x.iterations,
             x.transitions,
             x.hull_volume,
             x.beta_r_area,
             x.max_abs_sideslip,
-            x.laps,
-            x.trials,
+            rate(x.laps, x.trials),
             x.mean_speed_cost,
-            x.sideslip_violations,
+            rate(x.sideslip_violations, x.trials),
             x.mean_lap_time.map_or("–".to_string(), |t| format!("{t:.1}"))
         );
+    }
+    if cfg.seeds.len() > 1 {
+        let _ = writeln!(
+            m,
+            "\nPer seed:\n\n| Seed | Method | Iterations | Hull volume | β–r area [rad²/s] | max abs(β) [rad] | Laps / trials |\n|---|---|---|---|---|---|---|"
+        );
+        for x in per_seed {
+            let _ = writeln!(
+                m,
+                "| {} | {} | {} | {:.3e} | {:.3} | {:.3} | {}/{} |",
+                x.seed,
+                x.method,
+                x.iterations,
+                x.hull_volume,
+                x.beta_r_area,
+                x.max_abs_sideslip,
+                x.laps,
+                x.trials
+            );
+        }
     }
     let _ = writeln!(
         m,
@@ -714,8 +939,8 @@ fn markdown(
     }
     let _ = writeln!(
         m,
-        "\n## Data\n\n`explore/<method>/iterations.csv` (per iteration: transitions, episode statistics, hull volume, \
-         training losses), `explore/<method>/models/` (every iteration's PENN), `deploy/trials.csv` (per trial: lap, \
+        "\n## Data\n\n`explore/seed_S/<method>/iterations.csv` (per iteration: transitions, episode statistics, hull volume, \
+         training losses), `explore/seed_S/<method>/models/` (every iteration's PENN), `deploy/trials.csv` (per trial: seed, lap, \
          speed cost with 95 % CI, sideslip), `speed/models.csv` and `speed/ablation.csv` (per lap of the \
          deployment-at-speed study), `summary.json` (the numbers above)."
     );

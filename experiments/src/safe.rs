@@ -28,6 +28,7 @@
 use crate::config::ExperimentConfig;
 use crate::driver::{DeployTask, Ending, Run, drive_watched, seed_for, smooth_controller_for};
 use crate::report::Claim;
+use crate::stats::{MeanInterval, Verdict, sign_of_mean, welch_difference};
 use crate::store::{Store, read_json, write_bytes, write_json};
 use anyhow::{Context, Result, bail};
 use indicatif::ProgressBar;
@@ -1075,121 +1076,224 @@ pub fn table_csv(s: &[SafeSummary]) -> String {
     c
 }
 
-/// The claims of Q3 with our numbers.
-pub fn claims(s: &[SafeSummary]) -> Vec<Claim> {
+/// Per-trial values of one method: the twelve motion statistics (mean and max of each of the
+/// six motions), large and moderate bumps crossed, mean speed, path per metre of course, mean
+/// roll² + pitch² rate.
+struct PerTrial {
+    motions: Vec<[f64; 12]>,
+    large: Vec<f64>,
+    moderate: Vec<f64>,
+    speed: Vec<f64>,
+    detour: Vec<f64>,
+    impact: Vec<f64>,
+}
+
+fn per_trial(cfg: &ExperimentConfig, ts: &[SafeTrial]) -> PerTrial {
+    let bumps = cfg.safe.course.bumps();
+    let large = cfg.safe.large_bump * cfg.safe.course.scale;
+    let is_large = |b: &usize| bumps.get(*b).is_some_and(|b| b.height >= large);
+    PerTrial {
+        motions: ts
+            .iter()
+            .map(|t| {
+                let mut s = [0.0; 12];
+                for (k, m) in t.motions.iter().enumerate() {
+                    (s[2 * k], s[2 * k + 1]) = (m.mean(), m.max);
+                }
+                s
+            })
+            .collect(),
+        large: ts
+            .iter()
+            .map(|t| t.bumps_crossed.iter().filter(|b| is_large(b)).count() as f64)
+            .collect(),
+        moderate: ts
+            .iter()
+            .map(|t| t.bumps_crossed.iter().filter(|b| !is_large(b)).count() as f64)
+            .collect(),
+        speed: ts.iter().map(|t| t.mean_speed).collect(),
+        detour: ts
+            .iter()
+            .map(|t| {
+                let along =
+                    t.path.last().map_or(0.0, |p| p.x as f64) - t.path.first().map_or(0.0, |p| p.x as f64);
+                t.distance / along.max(1e-9)
+            })
+            .collect(),
+        impact: ts
+            .iter()
+            .map(|t| t.path.iter().map(|p| p.impact as f64).sum::<f64>() / t.path.len().max(1) as f64)
+            .collect(),
+    }
+}
+
+/// "a is larger than b" from per-trial values: Welch's 95 % interval of the difference.
+fn larger(a: &[f64], b: &[f64]) -> (Verdict, MeanInterval) {
+    let d = welch_difference(a, b);
+    (sign_of_mean(&d), d)
+}
+
+/// The claims of Q3 with our numbers, decided by Welch 95 % intervals over the trials.
+pub fn claims(
+    cfg: &ExperimentConfig,
+    s: &[SafeSummary],
+    trials: &[(Deployment, Vec<SafeTrial>)],
+) -> Vec<Claim> {
     let get = |n: &str| s.iter().find(|x| x.method == n && x.trials > 0);
-    let claim = |claim: &str, ours: String, supported: Option<bool>| Claim {
+    let pt = |n: &str| {
+        trials
+            .iter()
+            .find(|(m, ts)| m.name() == n && !ts.is_empty())
+            .map(|(_, ts)| per_trial(cfg, ts))
+    };
+    let claim = |claim: &str, ours: String, statistics: String, verdict: Verdict| Claim {
         experiment: "Q3".into(),
         claim: claim.into(),
         ours,
-        supported,
+        statistics,
+        verdict,
     };
+    let show = |d: &MeanInterval| format!("{:+.3} ({:+.3} to {:+.3})", d.mean, d.lo, d.hi);
     let mut out = Vec::new();
     let (un, np, hy, co) = (get("UN"), get("NP"), get("Hybrid"), get("Conservative"));
+    let (tun, tnp, thy, tco) = (pt("UN"), pt("NP"), pt("Hybrid"), pt("Conservative"));
     // 1. Hybrid and Conservative below UN and NP: each of the 12 statistics (mean and max of
-    //    six motions) compared for the four pairs; supported if at least 10 of 12 hold per pair.
-    out.push(match (un, np, hy, co) {
+    //    six motions) per pair, by Welch intervals over the trials; a pair holds if at least
+    //    10 of 12 are significantly lower, fails if more than 2 are significantly higher.
+    let c1 = "Hybrid and Conservative have lower vertical and angular motion than UN and NP (mean and max; ≥ 10 of 12 statistics per pair)";
+    out.push(match (&tun, &tnp, &thy, &tco) {
         (Some(un), Some(np), Some(hy), Some(co)) => {
-            let lower = |a: &SafeSummary, b: &SafeSummary| {
-                a.motions
-                    .iter()
-                    .zip(&b.motions)
-                    .map(|(x, y)| (x.0 < y.0) as usize + (x.1 < y.1) as usize)
-                    .sum::<usize>()
+            let pair = |a: &PerTrial, b: &PerTrial| {
+                let (mut lower, mut higher) = (0, 0);
+                for k in 0..12 {
+                    let xa: Vec<f64> = a.motions.iter().map(|m| m[k]).collect();
+                    let xb: Vec<f64> = b.motions.iter().map(|m| m[k]).collect();
+                    match larger(&xb, &xa).0 {
+                        Verdict::Supported => lower += 1,
+                        Verdict::Contradicted => higher += 1,
+                        _ => {}
+                    }
+                }
+                let v = if lower >= 10 {
+                    Verdict::Supported
+                } else if higher > 2 {
+                    Verdict::Contradicted
+                } else {
+                    Verdict::Inconclusive
+                };
+                (lower, higher, v)
             };
             let pairs = [
-                ("Hybrid<UN", lower(hy, un)),
-                ("Hybrid<NP", lower(hy, np)),
-                ("Cons.<UN", lower(co, un)),
-                ("Cons.<NP", lower(co, np)),
+                ("Hybrid<UN", pair(hy, un)),
+                ("Hybrid<NP", pair(hy, np)),
+                ("Cons.<UN", pair(co, un)),
+                ("Cons.<NP", pair(co, np)),
             ];
-            let ours = pairs
-                .iter()
-                .map(|(n, k)| format!("{n} in {k}/12"))
-                .collect::<Vec<_>>()
-                .join(", ");
             claim(
-                "Hybrid and Conservative have lower vertical and angular motion than UN and NP (mean and max; ≥ 10 of 12 statistics per pair)",
-                ours,
-                Some(pairs.iter().all(|(_, k)| *k >= 10)),
+                c1,
+                pairs
+                    .iter()
+                    .map(|(n, (l, h, _))| format!("{n}: {l}/12 significantly lower, {h} higher"))
+                    .collect::<Vec<_>>()
+                    .join("; "),
+                format!(
+                    "Welch 95 % interval per statistic over {} trial(s) per method; a pair holds with ≥ 10 lower, fails with > 2 higher",
+                    un.speed.len()
+                ),
+                crate::report::all_of(&pairs.map(|p| p.1.2)),
             )
         }
-        _ => claim(
-            "Hybrid and Conservative have lower vertical and angular motion than UN and NP",
-            "needs all four methods".into(),
-            None,
-        ),
+        _ => Claim::missing("Q3", c1, "needs all four methods"),
     });
     // 2. UN drives over the large bumps (the paper: and overturns).
-    out.push(match (un, hy) {
-        (Some(un), Some(hy)) => claim(
-            "UN drives over the large bumps (more large bumps crossed per trial than Hybrid)",
-            format!(
-                "UN {:.2} vs Hybrid {:.2} large bumps per trial; UN rollovers {}/{}",
-                un.large_bumps_per_trial, hy.large_bumps_per_trial, un.rollovers, un.trials
-            ),
-            Some(un.large_bumps_per_trial > 0.0 && un.large_bumps_per_trial > hy.large_bumps_per_trial),
-        ),
-        _ => claim(
-            "UN drives over the large bumps",
-            "needs UN and Hybrid".into(),
-            None,
-        ),
+    let c2 = "UN drives over the large bumps (more large bumps crossed per trial than Hybrid)";
+    out.push(match (un, hy, &tun, &thy) {
+        (Some(un), Some(hy), Some(tun), Some(thy)) => {
+            let (v, d) = larger(&tun.large, &thy.large);
+            claim(
+                c2,
+                format!(
+                    "UN {:.2} vs Hybrid {:.2} large bumps per trial; UN rollovers {}/{}",
+                    un.large_bumps_per_trial, hy.large_bumps_per_trial, un.rollovers, un.trials
+                ),
+                format!("UN − Hybrid {}: Welch 95 %", show(&d)),
+                v,
+            )
+        }
+        _ => Claim::missing("Q3", c2, "needs UN and Hybrid"),
     });
     // 3. NP avoids moderate bumps but not the largest.
-    out.push(match (un, np) {
-        (Some(un), Some(np)) => claim(
-            "NP avoids moderate bumps (fewer than UN) but not the largest (crosses some)",
-            format!(
-                "moderate per trial NP {:.2} vs UN {:.2}; large per trial NP {:.2}",
-                np.moderate_bumps_per_trial, un.moderate_bumps_per_trial, np.large_bumps_per_trial
-            ),
-            Some(np.moderate_bumps_per_trial < un.moderate_bumps_per_trial && np.large_bumps_per_trial > 0.0),
-        ),
-        _ => claim(
-            "NP avoids moderate bumps but not the largest",
-            "needs UN and NP".into(),
-            None,
-        ),
+    let c3 = "NP avoids moderate bumps (fewer than UN) but not the largest (crosses some)";
+    out.push(match (un, np, &tun, &tnp) {
+        (Some(un), Some(np), Some(tun), Some(tnp)) => {
+            let (v, d) = larger(&tun.moderate, &tnp.moderate);
+            let crosses = if tnp.large.iter().any(|&x| x > 0.0) {
+                Verdict::Supported
+            } else {
+                Verdict::Inconclusive
+            };
+            claim(
+                c3,
+                format!(
+                    "moderate per trial NP {:.2} vs UN {:.2}; large per trial NP {:.2}",
+                    np.moderate_bumps_per_trial, un.moderate_bumps_per_trial, np.large_bumps_per_trial
+                ),
+                format!(
+                    "UN − NP moderate {}: Welch 95 %; \"crosses some\" holds once an NP trial crosses a large bump",
+                    show(&d)
+                ),
+                crate::report::all_of(&[v, crosses]),
+            )
+        }
+        _ => Claim::missing("Q3", c3, "needs UN and NP"),
     });
     // 4. Hybrid slows before bumps and detours.
-    out.push(match (un, hy) {
-        (Some(un), Some(hy)) => claim(
-            "Hybrid slows down and detours (lower mean speed and a longer path per metre of course than UN)",
-            format!(
-                "mean speed Hybrid {:.2} vs UN {:.2} m/s; path per metre {:.3} vs {:.3}",
-                hy.mean_speed, un.mean_speed, hy.detour, un.detour
-            ),
-            Some(hy.mean_speed < un.mean_speed && hy.detour > un.detour),
-        ),
-        _ => claim(
-            "Hybrid slows before bumps and detours",
-            "needs UN and Hybrid".into(),
-            None,
-        ),
+    let c4 = "Hybrid slows down and detours (lower mean speed and a longer path per metre of course than UN)";
+    out.push(match (un, hy, &tun, &thy) {
+        (Some(un), Some(hy), Some(tun), Some(thy)) => {
+            let (v1, d1) = larger(&tun.speed, &thy.speed);
+            let (v2, d2) = larger(&thy.detour, &tun.detour);
+            claim(
+                c4,
+                format!(
+                    "mean speed Hybrid {:.2} vs UN {:.2} m/s; path per metre {:.3} vs {:.3}",
+                    hy.mean_speed, un.mean_speed, hy.detour, un.detour
+                ),
+                format!(
+                    "speed UN − Hybrid {}, path per metre Hybrid − UN {}: Welch 95 %",
+                    show(&d1),
+                    show(&d2)
+                ),
+                crate::report::all_of(&[v1, v2]),
+            )
+        }
+        _ => Claim::missing("Q3", c4, "needs UN and Hybrid"),
     });
     // 5. Conservative is the smoothest.
+    let c5 = "Conservative is the smoothest (lowest mean roll² + pitch² rate)";
     let all: Vec<&SafeSummary> = [un, np, hy, co].into_iter().flatten().collect();
-    out.push(match co {
-        Some(co) if all.len() == 4 => {
-            let smoothest = all
-                .iter()
-                .min_by(|a, b| a.mean_impact.total_cmp(&b.mean_impact))
-                .map_or("", |x| x.method.as_str());
+    out.push(match (&tco, all.len()) {
+        (Some(tco), 4) => {
+            let mut vs = Vec::new();
+            let mut stats = Vec::new();
+            for (n, t) in [("UN", &tun), ("NP", &tnp), ("Hybrid", &thy)] {
+                if let Some(t) = t {
+                    let (v, d) = larger(&t.impact, &tco.impact);
+                    vs.push(v);
+                    stats.push(format!("{n} − Cons. {}", show(&d)));
+                }
+            }
             claim(
-                "Conservative is the smoothest (lowest mean roll² + pitch² rate)",
+                c5,
                 all.iter()
                     .map(|x| format!("{} {:.4}", x.method, x.mean_impact))
                     .collect::<Vec<_>>()
                     .join(", "),
-                Some(smoothest == co.method),
+                format!("per-trial means, Welch 95 %: {}", stats.join(", ")),
+                crate::report::all_of(&vs),
             )
         }
-        _ => claim(
-            "Conservative is the smoothest",
-            "needs all four methods".into(),
-            None,
-        ),
+        _ => Claim::missing("Q3", c5, "needs all four methods"),
     });
     out
 }

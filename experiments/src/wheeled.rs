@@ -17,6 +17,7 @@ use crate::deploy::{self, Trial};
 use crate::driver::Run;
 use crate::explore::{self, Progress, sideslip};
 use crate::report::Claim;
+use crate::stats::Verdict;
 use crate::store::{Store, read_json, write_json};
 use anyhow::{Context, Result, bail};
 use indicatif::ProgressBar;
@@ -299,7 +300,15 @@ pub fn claims(s: &[DomainSummary]) -> Vec<Claim> {
     s.iter()
         .map(|x| {
             let explores = x.hull_last > 2.0 * x.hull_first && x.hull_first > 0.0;
-            let laps = x.showcase_laps == x.showcase_requested;
+            // The hull either grew or did not (one run, no sampling question); the last model
+            // laps the track (every requested lap), or fails to (no lap), or does in part.
+            let verdict = if !explores || x.showcase_laps == 0 {
+                Verdict::Contradicted
+            } else if x.showcase_laps == x.showcase_requested {
+                Verdict::Supported
+            } else {
+                Verdict::Inconclusive
+            };
             Claim {
                 experiment: "Q4".into(),
                 claim: format!(
@@ -317,7 +326,12 @@ pub fn claims(s: &[DomainSummary]) -> Vec<Claim> {
                     x.deployed_laps,
                     x.deployed
                 ),
-                supported: Some(explores && laps),
+                statistics: format!(
+                    "one run: contradicted if the hull grows ≤ 2× or the last model completes no lap, inconclusive if some of its {} laps; deployed models' lap rate {}",
+                    x.showcase_requested,
+                    crate::report::rate(x.deployed_laps, x.deployed)
+                ),
+                verdict,
             }
         })
         .collect()

@@ -1,4 +1,4 @@
-//! The command line: `experiments explore|deploy|speed|safe|wheeled|ablate|all|report|bench`.
+//! The command line: `experiments explore|deploy|yardstick|speed|safe|wheeled|ablate|all|report|bench`.
 
 use crate::bench::{self, BenchArgs};
 use crate::config::ExperimentConfig;
@@ -28,6 +28,10 @@ pub enum Command {
     Explore(RunArgs),
     /// Q2: every saved exploration model drives the race track with SMPPI.
     Deploy(RunArgs),
+    /// A yardstick beyond the paper: every saved exploration model's one-step and 10-step
+    /// prediction error on a held-out driving set (the appendix's scripted driving; needs
+    /// `explore` first).
+    Yardstick(RunArgs),
     /// Deployment at speed: SMPPI over (a) a dynamic bicycle fitted to the vehicle, (b) a PENN
     /// on the run's pooled exploration data, (c) a PENN on scripted high-speed driving, and
     /// the ablation of the controller's settings (needs `explore` first).
@@ -42,8 +46,8 @@ pub enum Command {
     /// Appendix: a scripted driving dataset on the appendix track, then MLP vs GRU vs LSTM
     /// (deterministic, L2) and the PENN with history lengths H = 1 … 10.
     Ablate(RunArgs),
-    /// explore, then deploy, then the speed study, then safe, then wheeled, then ablate, then
-    /// report.
+    /// explore, then deploy, then the yardstick, then the speed study, then safe, then wheeled,
+    /// then ablate, then report.
     All(RunArgs),
     /// Merge whatever cells a results folder holds into figures and REPORT.md.
     Report(ReportArgs),
@@ -140,6 +144,7 @@ pub fn run(cli: Cli) -> Result<()> {
         }
         Command::Explore(args) => experiment(&args, Phases::EXPLORE),
         Command::Deploy(args) => experiment(&args, Phases::DEPLOY),
+        Command::Yardstick(args) => experiment(&args, Phases::YARDSTICK),
         Command::Speed(args) => experiment(&args, Phases::SPEED),
         Command::Safe(args) => experiment(&args, Phases::SAFE),
         Command::Wheeled(args) => experiment(&args, Phases::WHEELED),
@@ -222,6 +227,7 @@ fn bar(args: &RunArgs, len: usize, what: &str) -> ProgressBar {
 struct Phases {
     explore: bool,
     deploy: bool,
+    yardstick: bool,
     speed: bool,
     safe: bool,
     wheeled: bool,
@@ -232,6 +238,7 @@ impl Phases {
     const NONE: Phases = Phases {
         explore: false,
         deploy: false,
+        yardstick: false,
         speed: false,
         safe: false,
         wheeled: false,
@@ -243,6 +250,10 @@ impl Phases {
     };
     const DEPLOY: Phases = Phases {
         deploy: true,
+        ..Self::NONE
+    };
+    const YARDSTICK: Phases = Phases {
+        yardstick: true,
         ..Self::NONE
     };
     const SPEED: Phases = Phases {
@@ -264,6 +275,7 @@ impl Phases {
     const ALL: Phases = Phases {
         explore: true,
         deploy: true,
+        yardstick: true,
         speed: true,
         safe: true,
         wheeled: true,
@@ -301,6 +313,23 @@ fn experiment(args: &RunArgs, phases: Phases) -> Result<()> {
         if !missing.is_empty() {
             bail!(
                 "speed needs the exploration episodes first; missing in {}: {} (run `explore` with the same configuration)",
+                args.out.display(),
+                missing.join(", ")
+            );
+        }
+    }
+    if phases.yardstick && !do_explore {
+        let missing: Vec<String> = cfg
+            .explore_cells()
+            .into_iter()
+            .enumerate()
+            .filter(|(c, _)| args.shard.has(*c))
+            .filter(|(_, (s, m))| !store.model(*s, *m, cfg.explore.iterations).exists())
+            .map(|(_, (s, m))| format!("{} seed {s}", m.name()))
+            .collect();
+        if !missing.is_empty() {
+            bail!(
+                "the yardstick needs every exploration model first; unfinished in {}: {} (run `explore` with the same configuration)",
                 args.out.display(),
                 missing.join(", ")
             );
@@ -418,6 +447,27 @@ fn experiment(args: &RunArgs, phases: Phases) -> Result<()> {
         if !args.quiet {
             eprintln!(
                 "deploy: {} trial(s) in {:.0} s",
+                mine.len(),
+                t0.elapsed().as_secs_f64()
+            );
+        }
+    }
+    if phases.yardstick && explore_done {
+        let t0 = Instant::now();
+        let mine: Vec<(u64, Exploration)> = cfg
+            .explore_cells()
+            .into_iter()
+            .enumerate()
+            .filter(|(c, _)| args.shard.has(*c))
+            .map(|(_, cell)| cell)
+            .collect();
+        let b = bar(args, mine.len(), "yardstick");
+        crate::yardstick::run_cells(&cfg, &store, &mine, args.resume, &b)?;
+        b.finish_and_clear();
+        timing.insert("yardstick_s".into(), t0.elapsed().as_secs_f64().into());
+        if !args.quiet {
+            eprintln!(
+                "yardstick: {} cell(s) in {:.0} s",
                 mine.len(),
                 t0.elapsed().as_secs_f64()
             );

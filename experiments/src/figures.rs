@@ -50,6 +50,118 @@ fn legend<'a, CT: plotters::coord::CoordTranslate>(
 /// A point of a line with its band: (iteration, mean, min, max).
 type Band = (usize, f64, f64, f64);
 
+/// Per iteration (1-based), the mean, min and max over the series (one per seed) that reached
+/// it, of the values `keep` accepts.
+fn bands(series: &[Vec<f64>], keep: impl Fn(f64) -> bool) -> Vec<Band> {
+    let last = series.iter().map(Vec::len).max().unwrap_or(0);
+    (0..last)
+        .filter_map(|k| {
+            let v: Vec<f64> = series
+                .iter()
+                .filter_map(|s| s.get(k).copied())
+                .filter(|&x| keep(x))
+                .collect();
+            (!v.is_empty()).then(|| {
+                (
+                    k + 1,
+                    v.iter().sum::<f64>() / v.len() as f64,
+                    v.iter().copied().fold(f64::INFINITY, f64::min),
+                    v.iter().copied().fold(f64::NEG_INFINITY, f64::max),
+                )
+            })
+        })
+        .collect()
+}
+
+/// A method's mean line, labelled, over its min–max band (drawn when `band` and there are two
+/// points).
+fn banded_line<'a, Y>(
+    chart: &mut ChartContext<'a, SVGBackend<'a>, Cartesian2d<plotters::coord::types::RangedCoordusize, Y>>,
+    m: Exploration,
+    pts: &[Band],
+    band: bool,
+) -> Result<()>
+where
+    Y: Ranged<ValueType = f64>,
+{
+    let c = color(m);
+    if band && pts.len() >= 2 {
+        let mut poly: Vec<(usize, f64)> = pts.iter().map(|p| (p.0, p.3)).collect();
+        poly.extend(pts.iter().rev().map(|p| (p.0, p.2)));
+        chart
+            .draw_series(std::iter::once(Polygon::new(poly, c.mix(0.15).filled())))
+            .map_err(err)?;
+    }
+    chart
+        .draw_series(LineSeries::new(pts.iter().map(|p| (p.0, p.1)), c.stroke_width(2)))
+        .map_err(err)?
+        .label(m.name())
+        .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2)));
+    Ok(())
+}
+
+/// The yardstick: one-step and 10-step prediction RMSE on the held-out driving set against
+/// iteration, one line per method (mean over seeds, band min–max), two panels.
+pub fn yardstick(path: &Path, cells: &[crate::yardstick::CellScores], methods: &[Exploration]) -> Result<()> {
+    use crate::yardstick::{HORIZON, Score, total};
+    let mut svg = String::new();
+    {
+        let root = SVGBackend::with_string(&mut svg, (1100, 460)).into_drawing_area();
+        root.fill(&WHITE).map_err(err)?;
+        let panels = root.split_evenly((1, 2));
+        let titles = [
+            "one step ahead".to_string(),
+            format!("{HORIZON} steps ahead (the MPPI horizon)"),
+        ];
+        let picks: [fn(&Score) -> f64; 2] = [|s| total(&s.one_step), |s| total(&s.horizon)];
+        for ((area, f), title) in panels.iter().zip(picks).zip(titles) {
+            let lines: Vec<(Exploration, Vec<Band>)> = methods
+                .iter()
+                .map(|&m| {
+                    let series: Vec<Vec<f64>> = cells
+                        .iter()
+                        .filter(|c| c.method == m)
+                        .map(|c| c.scores.iter().map(f).collect())
+                        .collect();
+                    (m, bands(&series, f64::is_finite))
+                })
+                .filter(|(_, b)| !b.is_empty())
+                .collect();
+            let iters = lines
+                .iter()
+                .flat_map(|(_, l)| l.iter().map(|p| p.0))
+                .max()
+                .unwrap_or(1);
+            let hi = lines
+                .iter()
+                .flat_map(|(_, l)| l.iter().map(|p| p.3))
+                .fold(1e-6, f64::max);
+            let mut chart = ChartBuilder::on(area)
+                .caption(
+                    format!("RMSE of (vx, vy, r) on held-out driving, {title}"),
+                    ("sans-serif", 16),
+                )
+                .margin(12)
+                .x_label_area_size(40)
+                .y_label_area_size(60)
+                .build_cartesian_2d(0..iters + 1, 0.0..hi * 1.1)
+                .map_err(err)?;
+            chart
+                .configure_mesh()
+                .x_desc("exploration iteration of the model")
+                .y_desc("pooled RMSE [SI]")
+                .draw()
+                .map_err(err)?;
+            for (m, pts) in &lines {
+                banded_line(&mut chart, *m, pts, true)?;
+            }
+            legend(&mut chart)?;
+        }
+        root.present().map_err(err)?;
+    }
+    save(path, &svg)
+}
+
 /// Fig. volume: hull volume against iteration, one line per method (log scale): the mean over
 /// the seeds given, with a band from the smallest to the largest seed's volume.
 pub fn hull_volume(path: &Path, runs: &[(Exploration, Vec<&Progress>)]) -> Result<()> {
@@ -57,30 +169,14 @@ pub fn hull_volume(path: &Path, runs: &[(Exploration, Vec<&Progress>)]) -> Resul
     {
         let root = SVGBackend::with_string(&mut svg, (800, 500)).into_drawing_area();
         root.fill(&WHITE).map_err(err)?;
-        // Per method and iteration: (iteration, mean, min, max) over the seeds that reached it.
         let lines: Vec<(Exploration, Vec<Band>)> = runs
             .iter()
             .map(|(m, ps)| {
-                let last = ps.iter().map(|p| p.rows.len()).max().unwrap_or(0);
-                let pts = (0..last)
-                    .filter_map(|k| {
-                        let v: Vec<f64> = ps
-                            .iter()
-                            .filter_map(|p| p.rows.get(k))
-                            .map(|r| r.hull_volume)
-                            .filter(|v| *v > 0.0)
-                            .collect();
-                        (!v.is_empty()).then(|| {
-                            (
-                                k + 1,
-                                v.iter().sum::<f64>() / v.len() as f64,
-                                v.iter().copied().fold(f64::INFINITY, f64::min),
-                                v.iter().copied().fold(0.0, f64::max),
-                            )
-                        })
-                    })
+                let series: Vec<Vec<f64>> = ps
+                    .iter()
+                    .map(|p| p.rows.iter().map(|r| r.hull_volume).collect())
                     .collect();
-                (*m, pts)
+                (*m, bands(&series, |v| v > 0.0))
             })
             .collect();
         let iters = lines
@@ -115,19 +211,7 @@ pub fn hull_volume(path: &Path, runs: &[(Exploration, Vec<&Progress>)]) -> Resul
             .draw()
             .map_err(err)?;
         for (m, pts) in &lines {
-            let c = color(*m);
-            if seeds > 1 && pts.len() >= 2 {
-                let mut band: Vec<(usize, f64)> = pts.iter().map(|p| (p.0, p.3)).collect();
-                band.extend(pts.iter().rev().map(|p| (p.0, p.2)));
-                chart
-                    .draw_series(std::iter::once(Polygon::new(band, c.mix(0.15).filled())))
-                    .map_err(err)?;
-            }
-            chart
-                .draw_series(LineSeries::new(pts.iter().map(|p| (p.0, p.1)), c.stroke_width(2)))
-                .map_err(err)?
-                .label(m.name())
-                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2)));
+            banded_line(&mut chart, *m, pts, seeds > 1)?;
         }
         legend(&mut chart)?;
         root.present().map_err(err)?;

@@ -22,3 +22,4 @@ pub mod speed;
 pub mod stats;
 pub mod store;
 pub mod wheeled;
+pub mod yardstick;

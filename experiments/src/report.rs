@@ -759,6 +759,21 @@ pub fn write(cfg: &ExperimentConfig, store: &Store) -> Result<Vec<Claim>> {
         }
     }
     missing.extend(wheeled_missing);
+    let yard = crate::yardstick::collect(cfg, store)?;
+    let mut yard_text = String::new();
+    if !yard.is_empty() {
+        figures::yardstick(&store.figure("yardstick.svg"), &yard, &cfg.methods)?;
+        figs.push((
+            "yardstick.svg",
+            "Yardstick: one-step and 10-step prediction RMSE of every saved model on held-out driving",
+        ));
+        yard_text = crate::yardstick::markdown(cfg, &yard);
+    }
+    for (seed, m) in cfg.explore_cells() {
+        if !yard.iter().any(|c| c.seed == seed && c.method == m) {
+            missing.push(format!("yardstick {} seed {seed}", m.name()));
+        }
+    }
     let (ablated, ablate_missing) = crate::ablate::collect(cfg, store)?;
     let mut ablate_text = String::new();
     if !ablated.is_empty() {
@@ -775,9 +790,10 @@ pub fn write(cfg: &ExperimentConfig, store: &Store) -> Result<Vec<Claim>> {
     });
     write_json(
         &store.root.join("summary.json"),
-        &serde_json::json!({ "config_hash": cfg.hash(), "methods": s, "seeds": per_seed, "claims": claims, "missing": missing, "speed": speed_summary, "safe": safe_summary, "ablate": ablated }),
+        &serde_json::json!({ "config_hash": cfg.hash(), "methods": s, "seeds": per_seed, "yardstick": yard, "claims": claims, "missing": missing, "speed": speed_summary, "safe": safe_summary, "ablate": ablated }),
     )?;
-    let speed = study.as_ref().map_or(String::new(), |st| speed_markdown(cfg, st))
+    let speed = yard_text
+        + &study.as_ref().map_or(String::new(), |st| speed_markdown(cfg, st))
         + &safe_text
         + &wheeled_text
         + &ablate_text;

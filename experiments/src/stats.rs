@@ -10,7 +10,7 @@ use serde::{Deserialize, Serialize};
 
 /// What the data say about a claim.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "lowercase")]
+#[serde(rename_all = "snake_case")]
 pub enum Verdict {
     /// The test rejects the claim's null at p < 0.05 (or the interval lies on the claim's side).
     Supported,

@@ -303,7 +303,7 @@ fn an_interrupted_run_resumed_equals_the_uninterrupted_run() {
 fn two_shards_merged_equal_one_unsharded_run() {
     let d = fresh_dir("shards");
     let (out, cfg) = (d.join("results"), tiny_config(&d));
-    for sub in ["explore", "deploy"] {
+    for sub in ["explore", "deploy", "yardstick"] {
         for shard in ["1/2", "0/2"] {
             exec(sub, &out, &cfg, &["--shard", shard]);
         }
@@ -323,6 +323,63 @@ fn two_shards_merged_equal_one_unsharded_run() {
     assert!(
         timing["explore_s"].is_number() && timing["deploy_s"].is_number(),
         "{timing}"
+    );
+}
+
+/// `--seeds 0,1`: each seed's cells in their own folders, sharded over (seed, method[, model]);
+/// seed 0's exploration equals a one-seed run's, seed 1's differs; `report` merges both (one
+/// trial row per seed, method and model; Q1's ratios per seed).
+#[test]
+fn several_seeds_are_separate_cells_that_report_merges() {
+    let d = fresh_dir("seeds");
+    let (out, cfg) = (d.join("results"), tiny_config(&d));
+    let seeds = ["--seeds", "0,1", "--methods", "Ours,US"];
+    for sub in ["explore", "deploy", "yardstick"] {
+        for shard in ["2/3", "0/3", "1/3"] {
+            let mut args = seeds.to_vec();
+            args.extend(["--shard", shard]);
+            exec(sub, &out, &cfg, &args);
+        }
+    }
+    experiments(&["report", "--out", out.to_str().unwrap()]).unwrap();
+    let rows = |seed: u64, m: &str| {
+        std::fs::read(out.join(format!("explore/seed_{seed}/{m}/iterations.csv"))).unwrap()
+    };
+    for m in ["Ours", "US"] {
+        let one_seed = std::fs::read(reference().join(format!("explore/seed_0/{m}/iterations.csv"))).unwrap();
+        assert_eq!(rows(0, m), one_seed, "{m}: seed 0 of two equals the one-seed run");
+        assert_ne!(rows(1, m), one_seed, "{m}: seed 1 explores differently");
+        assert!(out.join(format!("yardstick/seed_1/{m}.json")).exists());
+    }
+    let (header, trials) = csv(&out.join("deploy/trials.csv"));
+    assert_eq!(header[0], "seed");
+    assert_eq!(trials.len(), 2 * 2 * 3, "seed × method × model");
+    for seed in ["0", "1"] {
+        assert_eq!(trials.iter().filter(|r| r[0] == seed).count(), 6);
+    }
+    let summary: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(summary["seeds"].as_array().unwrap().len(), 4);
+    assert_eq!(summary["methods"][0]["seeds"], 2);
+    assert_eq!(summary["methods"][0]["trials"], 6);
+    let report = std::fs::read_to_string(out.join("REPORT.md")).unwrap();
+    assert!(report.contains("Per seed:"), "{report}");
+    let q1 = summary["claims"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|c| c["claim"].as_str().unwrap().starts_with("Hull volume: US"))
+        .unwrap();
+    assert_eq!(q1["verdict"], "not_evaluated", "JDRX was not run: {q1}");
+    let ours_rn = summary["claims"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|c| c["claim"].as_str().unwrap().starts_with("Ours completes"))
+        .unwrap();
+    assert!(
+        ours_rn["statistics"].as_str().unwrap().contains("Fisher"),
+        "{ours_rn}"
     );
 }
 

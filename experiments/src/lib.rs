@@ -8,6 +8,7 @@ pub mod bench;
 pub mod cli;
 pub mod config;
 pub mod deploy;
+pub mod diagnose;
 pub mod driver;
 pub mod explore;
 pub mod figures;

@@ -347,7 +347,7 @@ fn reason(
     };
     let yard_of = |m: Exploration| yard_last(yard, m).map_or("–".to_string(), |v| format!("{v:.3}"));
     let claim = k.claim.as_str();
-    let text = if claim.starts_with("Hull volume: Ours ≈ RN") {
+    if claim.starts_with("Hull volume: Ours ≈ RN") {
         format!(
             "{}; the ratio's interval straddles the factor-2 band, not a systematic difference.{few_seeds}",
             order("Ours", "RN", vol, "hull volume")
@@ -451,8 +451,7 @@ fn reason(
         )
     } else {
         "no rule for this claim".to_string()
-    };
-    text
+    }
 }
 
 #[cfg(test)]

@@ -398,155 +398,83 @@ fn experiment(args: &RunArgs, phases: Phases) -> Result<()> {
     let mut timing = serde_json::Map::new();
     let mut explore_done = true;
     if do_explore {
-        let t0 = Instant::now();
-        let mine: Vec<(u64, Exploration)> = cfg
-            .explore_cells()
-            .into_iter()
-            .enumerate()
-            .filter(|(c, _)| args.shard.has(*c))
-            .map(|(_, cell)| cell)
-            .collect();
-        let b = bar(args, mine.len() * cfg.explore.iterations, "explore");
-        for &(seed, m) in &mine {
-            let p = explore::run_method(&cfg, &store, seed, m, args.resume, args.budget, &b)?;
-            explore_done &= p.finished == cfg.explore.iterations;
-        }
-        b.finish_and_clear();
-        timing.insert("explore_s".into(), t0.elapsed().as_secs_f64().into());
-        if !args.quiet {
-            eprintln!(
-                "explore: {} cell(s) (seed × method) in {:.0} s",
-                mine.len(),
-                t0.elapsed().as_secs_f64()
-            );
-        }
+        let mine = in_shard(&cfg.explore_cells(), args.shard);
+        timed(args, &mut timing, "explore", "cell(s) (seed × method)", || {
+            let b = bar(args, mine.len() * cfg.explore.iterations, "explore");
+            for &(seed, m) in &mine {
+                let p = explore::run_method(&cfg, &store, seed, m, args.resume, args.budget, &b)?;
+                explore_done &= p.finished == cfg.explore.iterations;
+            }
+            b.finish_and_clear();
+            Ok(mine.len())
+        })?;
     }
     if do_deploy && !explore_done {
         eprintln!(
             "explore stopped at its --budget: deploy is skipped until it finishes (rerun with --resume)"
         );
     } else if do_deploy {
-        let t0 = Instant::now();
         let all = deploy::cells(&cfg);
-        let mine: Vec<deploy::Cell> = all
-            .iter()
-            .enumerate()
-            .filter(|(c, _)| args.shard.has(*c))
-            .map(|(_, &cell)| cell)
-            .collect();
+        let mine = in_shard(&all, args.shard);
         let showcase = args.shard.has(all.len());
-        let b = bar(args, mine.len() + showcase as usize, "deploy");
-        deploy::run_cells(&cfg, &store, &mine, args.resume, &b)?;
-        if showcase {
-            b.set_message("showcase laps of the last Ours model");
-            deploy::run_showcase(&cfg, &store, args.resume)?;
-            b.inc(1);
-        }
-        b.finish_and_clear();
-        timing.insert("deploy_s".into(), t0.elapsed().as_secs_f64().into());
-        if !args.quiet {
-            eprintln!(
-                "deploy: {} trial(s) in {:.0} s",
-                mine.len(),
-                t0.elapsed().as_secs_f64()
-            );
-        }
+        timed(args, &mut timing, "deploy", "trial(s)", || {
+            let b = bar(args, mine.len() + showcase as usize, "deploy");
+            deploy::run_cells(&cfg, &store, &mine, args.resume, &b)?;
+            if showcase {
+                b.set_message("showcase laps of the last Ours model");
+                deploy::run_showcase(&cfg, &store, args.resume)?;
+                b.inc(1);
+            }
+            b.finish_and_clear();
+            Ok(mine.len())
+        })?;
     }
     if phases.yardstick && explore_done {
-        let t0 = Instant::now();
-        let mine: Vec<(u64, Exploration)> = cfg
-            .explore_cells()
-            .into_iter()
-            .enumerate()
-            .filter(|(c, _)| args.shard.has(*c))
-            .map(|(_, cell)| cell)
-            .collect();
-        let b = bar(args, mine.len(), "yardstick");
-        crate::yardstick::run_cells(&cfg, &store, &mine, args.resume, &b)?;
-        b.finish_and_clear();
-        timing.insert("yardstick_s".into(), t0.elapsed().as_secs_f64().into());
-        if !args.quiet {
-            eprintln!(
-                "yardstick: {} cell(s) in {:.0} s",
-                mine.len(),
-                t0.elapsed().as_secs_f64()
-            );
-        }
+        let mine = in_shard(&cfg.explore_cells(), args.shard);
+        timed(args, &mut timing, "yardstick", "cell(s)", || {
+            let b = bar(args, mine.len(), "yardstick");
+            crate::yardstick::run_cells(&cfg, &store, &mine, args.resume, &b)?;
+            b.finish_and_clear();
+            Ok(mine.len())
+        })?;
     }
     if phases.speed && explore_done {
-        let t0 = Instant::now();
-        let b = bar(args, 1, "speed");
-        let study = speed::run(&cfg, &store, args.resume, &b)?;
-        b.finish_and_clear();
-        timing.insert("speed_s".into(), t0.elapsed().as_secs_f64().into());
-        if !args.quiet {
-            eprintln!(
-                "speed: {} lap(s) in {:.0} s",
-                study.models.len() + study.ablation.len(),
-                t0.elapsed().as_secs_f64()
-            );
-        }
+        timed(args, &mut timing, "speed", "lap(s)", || {
+            let b = bar(args, 1, "speed");
+            let study = speed::run(&cfg, &store, args.resume, &b)?;
+            b.finish_and_clear();
+            Ok(study.models.len() + study.ablation.len())
+        })?;
     }
     if phases.safe && explore_done {
-        let t0 = Instant::now();
-        let mine: Vec<(usize, usize)> = safe::cells(&cfg)
-            .into_iter()
-            .enumerate()
-            .filter(|(c, _)| args.shard.has(*c))
-            .map(|(_, c)| c)
-            .collect();
-        let b = bar(args, mine.len(), "safe");
-        safe::run_cells(&cfg, &store, &source, &mine, args.resume, &b)?;
-        b.finish_and_clear();
-        timing.insert("safe_s".into(), t0.elapsed().as_secs_f64().into());
-        if !args.quiet {
-            eprintln!(
-                "safe: {} trial(s) in {:.0} s",
-                mine.len(),
-                t0.elapsed().as_secs_f64()
-            );
-        }
+        let mine = in_shard(&safe::cells(&cfg), args.shard);
+        timed(args, &mut timing, "safe", "trial(s)", || {
+            let b = bar(args, mine.len(), "safe");
+            safe::run_cells(&cfg, &store, &source, &mine, args.resume, &b)?;
+            b.finish_and_clear();
+            Ok(mine.len())
+        })?;
     }
     if phases.wheeled && explore_done {
-        let t0 = Instant::now();
-        let mine: Vec<crate::wheeled::Domain> = cfg
-            .wheeled
-            .domains
-            .iter()
-            .enumerate()
-            .filter(|(c, _)| args.shard.has(*c))
-            .map(|(_, &d)| d)
-            .collect();
-        let b = bar(args, mine.len(), "wheeled");
-        for d in &mine {
-            crate::wheeled::run_domain(&cfg, &store, *d, args.resume, &b)?;
-        }
-        b.finish_and_clear();
-        timing.insert("wheeled_s".into(), t0.elapsed().as_secs_f64().into());
-        if !args.quiet {
-            eprintln!(
-                "wheeled: {} domain(s) in {:.0} s",
-                mine.len(),
-                t0.elapsed().as_secs_f64()
-            );
-        }
+        let mine = in_shard(&cfg.wheeled.domains, args.shard);
+        timed(args, &mut timing, "wheeled", "domain(s)", || {
+            let b = bar(args, mine.len(), "wheeled");
+            for d in &mine {
+                crate::wheeled::run_domain(&cfg, &store, *d, args.resume, &b)?;
+            }
+            b.finish_and_clear();
+            Ok(mine.len())
+        })?;
     }
     if phases.ablate && explore_done {
-        let t0 = Instant::now();
-        let mine: Vec<usize> = (0..crate::ablate::cells(&cfg).len())
-            .filter(|c| args.shard.has(*c))
-            .collect();
-        let b = bar(args, mine.len(), "ablate");
-        crate::ablate::run_cells(&cfg, &store, &mine, args.resume, &b)?;
-        b.finish_and_clear();
-        timing.insert("ablate_s".into(), t0.elapsed().as_secs_f64().into());
-        if !args.quiet {
-            eprintln!(
-                "ablate: {} model(s) in {:.0} s",
-                mine.len(),
-                t0.elapsed().as_secs_f64()
-            );
-        }
+        let all: Vec<usize> = (0..crate::ablate::cells(&cfg).len()).collect();
+        let mine = in_shard(&all, args.shard);
+        timed(args, &mut timing, "ablate", "model(s)", || {
+            let b = bar(args, mine.len(), "ablate");
+            crate::ablate::run_cells(&cfg, &store, &mine, args.resume, &b)?;
+            b.finish_and_clear();
+            Ok(mine.len())
+        })?;
     }
     timing.insert("total_s".into(), start.elapsed().as_secs_f64().into());
     let name = if args.shard.count == 1 {
@@ -572,6 +500,34 @@ fn experiment(args: &RunArgs, phases: Phases) -> Result<()> {
             store.root.join("REPORT.md").display(),
             start.elapsed().as_secs_f64()
         );
+    }
+    Ok(())
+}
+
+/// The cells of `all` that belong to `shard` (cell c when c mod N = I).
+fn in_shard<T: Clone>(all: &[T], shard: Shard) -> Vec<T> {
+    all.iter()
+        .enumerate()
+        .filter(|(c, _)| shard.has(*c))
+        .map(|(_, x)| x.clone())
+        .collect()
+}
+
+/// Runs one phase, records its wall time as `<name>_s` and says how long the `what` it
+/// counts took (unless quiet).
+fn timed(
+    args: &RunArgs,
+    timing: &mut serde_json::Map<String, Value>,
+    name: &str,
+    what: &str,
+    run: impl FnOnce() -> Result<usize>,
+) -> Result<()> {
+    let t0 = Instant::now();
+    let count = run()?;
+    let s = t0.elapsed().as_secs_f64();
+    timing.insert(format!("{name}_s"), s.into());
+    if !args.quiet {
+        eprintln!("{name}: {count} {what} in {s:.0} s");
     }
     Ok(())
 }

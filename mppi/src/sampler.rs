@@ -44,6 +44,30 @@ pub struct GaussianConfig {
     pub initial: Vec<f32>,
 }
 
+/// Panics naming `config` unless every length is `m`, the number of action components.
+#[track_caller]
+fn one_per_component(config: &str, m: usize, lengths: &[usize]) {
+    assert!(
+        lengths.iter().all(|&n| n == m),
+        "{config}: every vector needs one entry per action component ({m})"
+    );
+}
+
+/// Σ⁻¹'s diagonal from the standard deviations, 1/σ².
+fn inverse_variances(std: &[f32]) -> Vec<f32> {
+    std.iter().map(|s| 1.0 / (s * s)).collect()
+}
+
+/// `initial` at every one of `horizon` steps, `[T][m]`.
+fn repeated(initial: &[f32], horizon: usize) -> Vec<f32> {
+    initial
+        .iter()
+        .copied()
+        .cycle()
+        .take(horizon * initial.len())
+        .collect()
+}
+
 /// MPPI's sampler.
 pub struct GaussianSampler {
     config: GaussianConfig,
@@ -62,23 +86,19 @@ impl GaussianSampler {
     /// If the dimensions of the config disagree.
     pub fn new(config: GaussianConfig) -> Self {
         let m = config.std.len();
-        assert!(
-            config.bounds.lower.len() == m
-                && config.bounds.upper.len() == m
-                && config.initial.len() == m
-                && config.control_weight.len() == m,
-            "GaussianConfig: every vector needs one entry per action component ({m})"
+        one_per_component(
+            "GaussianConfig",
+            m,
+            &[
+                config.bounds.lower.len(),
+                config.bounds.upper.len(),
+                config.initial.len(),
+                config.control_weight.len(),
+            ],
         );
-        let nominal = config
-            .initial
-            .iter()
-            .copied()
-            .cycle()
-            .take(config.horizon * m)
-            .collect();
         GaussianSampler {
-            inv_var: config.std.iter().map(|s| 1.0 / (s * s)).collect(),
-            nominal,
+            inv_var: inverse_variances(&config.std),
+            nominal: repeated(&config.initial, config.horizon),
             noise: Vec::new(),
             samples: 0,
             config,
@@ -234,35 +254,27 @@ impl SmoothSampler {
     /// If the dimensions of the config disagree.
     pub fn new(config: SmoothConfig) -> Self {
         let m = config.std.len();
-        assert!(
-            [
+        one_per_component(
+            "SmoothConfig",
+            m,
+            &[
                 config.bounds.lower.len(),
                 config.bounds.upper.len(),
                 config.rate_bounds.lower.len(),
                 config.rate_bounds.upper.len(),
                 config.smoothing.len(),
                 config.control_weight.len(),
-                config.initial.len()
-            ]
-            .iter()
-            .all(|&n| n == m),
-            "SmoothConfig: every vector needs one entry per action component ({m})"
+                config.initial.len(),
+            ],
         );
         assert!(
             config.integration_step > 0.0,
             "SmoothConfig: integration_step must be positive"
         );
-        let actions = config
-            .initial
-            .iter()
-            .copied()
-            .cycle()
-            .take(config.horizon * m)
-            .collect();
         SmoothSampler {
-            inv_var: config.std.iter().map(|s| 1.0 / (s * s)).collect(),
+            inv_var: inverse_variances(&config.std),
             rates: vec![0.0; config.horizon * m],
-            actions,
+            actions: repeated(&config.initial, config.horizon),
             noise: Vec::new(),
             samples: 0,
             config,

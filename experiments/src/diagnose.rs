@@ -262,17 +262,6 @@ fn seeds_ordered(per_seed: &[SeedSummary], a: &str, b: &str, f: fn(&SeedSummary)
     k
 }
 
-/// The last iteration's 10-step yardstick error of a method, mean over seeds.
-fn yard_last(yard: &[CellScores], m: Exploration) -> Option<f64> {
-    let v: Vec<f64> = yard
-        .iter()
-        .filter(|c| c.method == m)
-        .filter_map(|c| c.scores.last())
-        .map(|s| total(&s.horizon))
-        .collect();
-    (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64)
-}
-
 /// Share of a method's data at or above the deployment target speed.
 fn fast_share(shapes: &[DataShape], m: Exploration) -> f64 {
     shapes
@@ -289,6 +278,29 @@ fn slide_share(shapes: &[DataShape], m: Exploration) -> f64 {
         .map_or(0.0, |s| s.beta[2..].iter().sum())
 }
 
+/// The 10-step yardstick error of a method's models at iteration `i` (1-based), mean over
+/// seeds.
+fn yard_at(yard: &[CellScores], m: Exploration, i: usize) -> Option<f64> {
+    let v: Vec<f64> = yard
+        .iter()
+        .filter(|c| c.method == m)
+        .filter_map(|c| c.scores.get(i.saturating_sub(1)))
+        .map(|s| total(&s.horizon))
+        .collect();
+    (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64)
+}
+
+/// "more" / "less" / "as much" comparing a with b (within 10 % counts as the same).
+fn compared(a: f64, b: f64) -> &'static str {
+    if a > 1.1 * b {
+        "more"
+    } else if a < b / 1.1 {
+        "less"
+    } else {
+        "about as much"
+    }
+}
+
 /// The reason for one claim, from the numbers.
 fn reason(
     cfg: &ExperimentConfig,
@@ -300,125 +312,154 @@ fn reason(
     yard: &[CellScores],
 ) -> String {
     use Exploration::*;
-    let seeds = cfg.seeds.len();
+    let seeds = per_seed
+        .iter()
+        .map(|x| x.seed)
+        .collect::<std::collections::BTreeSet<_>>()
+        .len();
     let vol = |x: &SeedSummary| x.hull_volume;
     let area = |x: &SeedSummary| x.beta_r_area;
     let order = |a: &str, b: &str, f: fn(&SeedSummary) -> f64, what: &str| {
         let (h, n) = seeds_ordered(per_seed, a, b, f);
         format!("{a}'s {what} exceeds {b}'s in {h} of {n} seed(s)")
     };
-    let inconclusive = k.verdict == Verdict::Inconclusive;
-    let few_seeds = if seeds < 3 {
-        format!(
-            " With {seeds} seed(s) a Student-t interval over seeds is (nearly) unbounded: more seeds decide it."
-        )
+    let spread = if k.verdict == Verdict::Inconclusive && seeds < 3 {
+        format!(" {seeds} seed(s) give no usable interval over seeds; more seeds decide it.")
+    } else if k.verdict == Verdict::Inconclusive {
+        " The ordering is not the same in every seed, or the seed-to-seed spread of the ratio is wider than the difference."
+            .to_string()
     } else {
         String::new()
     };
     let data = |m: Exploration| {
         format!(
-            "{}: {:.0} % of its data at ≥ {:.1} m/s, {:.0} % with |β| > 0.1 rad",
+            "{} {:.0} % of samples at ≥ {:.1} m/s and {:.0} % at |β| > 0.1 rad",
             m.name(),
             100.0 * fast_share(shapes, m),
             SPEED_EDGES[3],
             100.0 * slide_share(shapes, m)
         )
     };
+    // How a's data compare with b's, in words and numbers.
+    let versus = |a: Exploration, b: Exploration| {
+        format!(
+            "{a} has {} fast data and {} sliding data than {b} ({}; {})",
+            compared(fast_share(shapes, a), fast_share(shapes, b)),
+            compared(slide_share(shapes, a), slide_share(shapes, b)),
+            data(a),
+            data(b),
+            a = a.name(),
+            b = b.name()
+        )
+    };
     let end = |m: Exploration| {
         ends.iter().find(|e| e.method == m).map_or(String::new(), |e| {
+            let at_curves: usize = e.sharp.iter().sum();
             let worst = e
                 .sharp
                 .iter()
                 .enumerate()
                 .max_by_key(|(_, n)| **n)
-                .map(|(i, n)| (i + 1, *n))
-                .unwrap_or((0, 0));
+                .map_or((0, 0), |(i, n)| (i + 1, *n));
             format!(
-                "{}'s {} failed trials: {} in the first 5 % of the lap, {} at sharp curves (most at sharp curve {}: {}), {} elsewhere",
+                "{} of {}'s {} failed trials end at sharp curves (most at sharp curve {}: {}), {} in the first 5 % of the lap, {} elsewhere",
+                at_curves,
                 m.name(),
                 e.failed,
-                e.at_start,
-                e.sharp.iter().sum::<usize>(),
                 worst.0,
                 worst.1,
+                e.at_start,
                 e.elsewhere
             )
         })
     };
-    let yard_of = |m: Exploration| yard_last(yard, m).map_or("–".to_string(), |v| format!("{v:.3}"));
+    let lap_rate = |m: Exploration| {
+        c.trials.iter().find(|(x, _)| *x == m).map(|(_, ts)| {
+            (
+                ts.iter().filter(|t| t.completed).count(),
+                ts.len(),
+                ts.iter().filter(|t| t.completed).count() as f64 / ts.len().max(1) as f64,
+            )
+        })
+    };
+    let last = cfg.explore.iterations;
+    let yard_text = |m: Exploration| match (yard_at(yard, m, 1), yard_at(yard, m, last)) {
+        (Some(a), Some(b)) => format!(
+            "{} 10-step yardstick error {a:.3} at iteration 1 → {b:.3} at {last}",
+            m.name()
+        ),
+        _ => format!("{}: no yardstick", m.name()),
+    };
     let claim = k.claim.as_str();
     if claim.starts_with("Hull volume: Ours ≈ RN") {
         format!(
-            "{}; the ratio's interval straddles the factor-2 band, not a systematic difference.{few_seeds}",
-            order("Ours", "RN", vol, "hull volume")
+            "{}; {}.{spread}",
+            order("Ours", "RN", vol, "hull volume"),
+            versus(Ours, Rn)
         )
     } else if claim.starts_with("Hull volume: Ours and RN > US") {
         format!(
-            "{}, {}. US samples where the ensemble disagrees, which on this field are the fast, sliding states \
-             ({}; {}; {}): its hull is not the small one the paper found at 300 iterations.{}",
+            "{}, {}. {}; {}.{spread}",
             order("Ours", "US", vol, "hull volume"),
             order("RN", "US", vol, "hull volume"),
-            data(Us),
-            data(Ours),
-            data(Rn),
-            if inconclusive { few_seeds.as_str() } else { "" }
+            versus(Us, Ours),
+            versus(Us, Rn)
         )
     } else if claim.starts_with("Hull volume: US > JDRX") {
         format!(
-            "{}. {}; {}.{}",
+            "{}; {}.{spread}",
             order("US", "JDRX", vol, "hull volume"),
-            data(Us),
-            data(Jdrx),
-            if inconclusive { few_seeds.as_str() } else { "" }
+            versus(Us, Jdrx)
         )
     } else if claim.starts_with("Ours covers the widest") {
-        let others: Vec<String> = cfg
-            .methods
-            .iter()
-            .filter(|&&m| m != Ours)
-            .map(|&m| order("Ours", m.name(), area, "β–r area"))
-            .collect();
+        let others: Vec<Exploration> = cfg.methods.iter().copied().filter(|&m| m != Ours).collect();
         format!(
-            "{}. {}; {}.{}",
-            others.join(", "),
-            data(Ours),
-            cfg.methods
+            "{}. {}.{spread}",
+            others
                 .iter()
-                .filter(|&&m| m != Ours)
-                .map(|&m| data(m))
-                .collect::<Vec<_>>()
-                .join("; "),
-            if inconclusive { few_seeds.as_str() } else { "" }
-        )
-    } else if claim.starts_with("Ours completes the most laps") {
-        let rates: Vec<String> = c
-            .trials
-            .iter()
-            .map(|(m, ts)| {
-                format!(
-                    "{} {}",
-                    m.name(),
-                    rate(ts.iter().filter(|t| t.completed).count(), ts.len())
-                )
-            })
-            .collect();
-        format!(
-            "lap rates {}. The 10-step yardstick error of the last models (mean over seeds): {}. {}; {}. Where the rates \
-             are close, more trials per method (more seeds or every model deployed) would decide the ordering; where a \
-             method laps more often, its data and yardstick above say why.",
-            rates.join(", "),
-            cfg.methods
-                .iter()
-                .map(|&m| format!("{} {}", m.name(), yard_of(m)))
+                .map(|&m| order("Ours", m.name(), area, "β–r area"))
                 .collect::<Vec<_>>()
                 .join(", "),
-            end(Ours),
-            cfg.methods
+            others
                 .iter()
-                .filter(|&&m| m != Ours)
-                .map(|&m| end(m))
+                .map(|&m| versus(Ours, m))
                 .collect::<Vec<_>>()
                 .join("; ")
+        )
+    } else if claim.starts_with("Ours completes the most laps") {
+        let best = cfg
+            .methods
+            .iter()
+            .copied()
+            .filter(|&m| m != Ours)
+            .filter_map(|m| lap_rate(m).map(|r| (m, r)))
+            .max_by(|a, b| a.1.2.total_cmp(&b.1.2));
+        let Some((b, (bk, bn, _))) = best else {
+            return "no other method was deployed".into();
+        };
+        let (ok, on, _) = lap_rate(Ours).unwrap_or((0, 0, 0.0));
+        let model = match (yard_at(yard, Ours, last), yard_at(yard, b, last)) {
+            (Some(x), Some(y)) => format!(
+                "Ours' last models predict held-out driving {} {b}'s (10-step RMSE {x:.3} vs {y:.3})",
+                if x < y / 1.05 {
+                    "better than"
+                } else if x > 1.05 * y {
+                    "worse than"
+                } else {
+                    "as well as"
+                },
+                b = b.name()
+            ),
+            _ => "no yardstick to compare the models".into(),
+        };
+        format!(
+            "the closest competitor is {} with {} laps against Ours' {}. {model}; {}. {}; {}.",
+            b.name(),
+            rate(bk, bn),
+            rate(ok, on),
+            versus(Ours, b),
+            end(Ours),
+            end(b)
         )
     } else if claim.starts_with("JDRX completes no lap") {
         let first = c
@@ -427,27 +468,47 @@ fn reason(
             .find(|(m, _)| *m == Jdrx)
             .and_then(|(_, ts)| ts.iter().filter(|t| t.completed).map(|t| t.iteration).min());
         format!(
-            "JDRX's models lap from iteration {} on. {}: deployment at {:.1} m/s asks for little sliding, so a model that \
-             never saw sliding is enough for the track; the paper's JDRX data were confined further (it explored with \
-             its own divergence only, 300 iterations).",
+            "JDRX's models complete laps from iteration {} on; {}; {}: JDRX's data reach the speeds of the {:.1} m/s \
+             target that the laps need.",
             first.map_or("–".to_string(), |i| i.to_string()),
-            data(Jdrx),
+            versus(Jdrx, Ours),
+            yard_text(Jdrx),
             cfg.deploy.target_speed
         )
     } else if claim.starts_with("US degrades") {
+        let third = (last as f64 / 3.0).round() as usize;
+        let trend = match (yard_at(yard, Us, third.max(1)), yard_at(yard, Us, last)) {
+            (Some(a), Some(b)) => format!(
+                "US's 10-step yardstick error goes from {a:.3} at iteration {third} to {b:.3} at {last} ({})",
+                if b > 1.05 * a {
+                    "its models get worse at predicting held-out driving"
+                } else if b < a / 1.05 {
+                    "its models keep improving"
+                } else {
+                    "no change"
+                }
+            ),
+            _ => "no yardstick for US".into(),
+        };
         format!(
-            "the paper sees US's deployment degrade after ~100 of 300 iterations, as its data drift to the states of \
-             highest disagreement; this run has {} iterations, so the drift the paper describes has barely started. {}.",
-            cfg.explore.iterations,
-            data(Us)
+            "{trend}; {}. The paper's degradation appears after ~100 of 300 iterations; this run has {last} \
+             (ARCHITECTURE.md: the study scale), so its last third corresponds to the paper's first ~{} iterations.",
+            data(Us),
+            last
         )
     } else if claim.starts_with("RN exceeds") {
+        let max_beta = |m: Exploration| {
+            c.trials.iter().find(|(x, _)| *x == m).map_or(0.0, |(_, ts)| {
+                ts.iter().map(|t| t.max_abs_sideslip).fold(0.0, f64::max)
+            })
+        };
         format!(
-            "{}; {}. Deployment uses the same SMPPI for every model, with the Stable term; exceeding |β| > 0.3 needs a \
-             model that drives into the curves too fast, which the trials' endings above show as failures at the sharp \
-             curves rather than as slides.",
-            data(Rn),
-            data(Ours)
+            "the largest |β| of any trial is {:.2} rad for RN and {:.2} rad for Ours: deployment with the Stable term \
+             rarely reaches 0.3 rad with either model. {}; {}.",
+            max_beta(Rn),
+            max_beta(Ours),
+            versus(Rn, Ours),
+            end(Rn)
         )
     } else {
         "no rule for this claim".to_string()

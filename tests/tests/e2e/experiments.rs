@@ -247,12 +247,31 @@ fn tiny_explore_and_deploy_write_valid_files() {
         "showcase",
         "deploy_speed",
         "history",
+        "yardstick",
     ] {
         let svg = std::fs::read_to_string(out.join("figures").join(format!("{f}.svg"))).unwrap();
         assert!(svg.starts_with("<svg") && svg.len() > 1000, "{f}.svg");
     }
     let report = std::fs::read_to_string(out.join("REPORT.md")).unwrap();
-    assert!(report.contains("| Exp. | Paper's claim | This run | Verdict |"));
+    assert!(report.contains("| Exp. | Paper's claim | This run | Statistics | Verdict |"));
+    // Every claim row ends in one of the four verdicts.
+    for row in report
+        .lines()
+        .filter(|l| l.starts_with("| Q") || l.starts_with("| Appendix |"))
+    {
+        assert!(
+            [
+                "**supported** |",
+                "**contradicted** |",
+                "**inconclusive** |",
+                "not evaluated |"
+            ]
+            .iter()
+            .any(|v| row.ends_with(v)),
+            "{row}"
+        );
+    }
+    assert!(report.contains("## What the data show") && report.contains("## Yardstick"));
     assert_eq!(report.matches("| Q1 |").count(), 4);
     assert_eq!(report.matches("| Q2 |").count(), 4);
     assert!(report.contains("## Deployment at speed"));
@@ -557,7 +576,11 @@ fn a_bad_config_value_is_rejected_before_any_work() {
     assert!(experiments(&["explore", "--shard", "2/2", "--out", o]).is_err());
     // Deploy without models says which are missing, before driving anything.
     let e = experiments(&["deploy", "--out", o, "--quiet"]).unwrap_err();
-    assert!(format!("{e:#}").contains("Ours iteration"), "{e:#}");
+    assert!(format!("{e:#}").contains("Ours seed 0 iteration"), "{e:#}");
+    let e = experiments(&["yardstick", "--seeds", "0,4", "--out", o, "--quiet"]).unwrap_err();
+    assert!(format!("{e:#}").contains("RN seed 4"), "{e:#}");
+    let e = experiments(&["explore", "--seeds", "1,1", "--out", o, "--quiet"]).unwrap_err();
+    assert!(format!("{e:#}").contains("seeds"), "{e:#}");
     assert!(!out.exists());
 }
 

@@ -1,6 +1,7 @@
-//! The PENN as rollout dynamics (eq. 4): every step, all B members predict ẋ for all K samples
-//! through `penn`'s tape-free inference; each sample propagates with one member's mean,
-//! `x_{t+1} = x_t + μ_b Δt`, b drawn uniformly per sample and step (or once per rollout), and its
+//! The PENN as rollout dynamics (eq. 4): every step, each sample propagates with one member's
+//! mean, `x_{t+1} = x_t + μ_b Δt`, b drawn uniformly per sample and step (or once per rollout),
+//! predicted by `penn`'s tape-free inference — all B members for all K samples when the cost
+//! needs the step's uncertainty, only each sample's drawn member when it does not — and its
 //! planar pose is integrated from the new velocities, `ψ += r Δt`, `p += R(ψ)(v_x, v_y) Δt`
 //! (semi-implicit Euler). The step's uncertainty (JRD, sampling or mixture variance, in the
 //! standardized output space) goes to the cost.
@@ -95,6 +96,8 @@ pub struct PennDynamics {
     velocity: Vec<[f32; 3]>,
     poses: Vec<[f32; 3]>,
     members: Vec<u8>,
+    /// The member of every sample at the current step.
+    step_members: Vec<u8>,
     rng: ChaCha8Rng,
     seed: u64,
     samples: usize,
@@ -166,6 +169,7 @@ impl PennDynamics {
             velocity: vec![[0.0; 3]; capacity],
             poses: vec![[0.0; 3]; capacity],
             members: vec![0; capacity],
+            step_members: vec![0; capacity],
             rng: ChaCha8Rng::seed_from_u64(0),
             seed: 0,
             samples: 0,
@@ -291,16 +295,36 @@ impl Dynamics for PennDynamics {
             }
             None => None,
         };
-        let pred = self
-            .engine
-            .predict(&self.inputs[..k_len * f], maps, mode, &mut self.workspace);
         let b = self.engine.members();
+        // This step's member of every sample, drawn in sample order.
         for k in 0..k_len {
-            let member = match self.choice {
-                MemberChoice::PerStep => self.rng.random_range(0..b),
-                MemberChoice::PerRollout => self.members[k] as usize,
+            if self.choice == MemberChoice::PerStep {
+                self.step_members[k] = self.rng.random_range(0..b) as u8;
+            } else {
+                self.step_members[k] = self.members[k];
+            }
+        }
+        let inputs = &self.inputs[..k_len * f];
+        // Without an uncertainty only the drawn member of each sample is needed: 1/B of the
+        // network, the same means bit for bit.
+        let (means, unc): (&[f32], Option<&[f32]>) = if mode == Uncertainty::None {
+            let m =
+                self.engine
+                    .predict_selected(inputs, maps, &self.step_members[..k_len], &mut self.workspace);
+            (m, None)
+        } else {
+            let p = self.engine.predict(inputs, maps, mode, &mut self.workspace);
+            (p.mean, Some(p.uncertainty))
+        };
+        let n = self.engine.state_dim();
+        let stride = if unc.is_some() { b * n } else { n };
+        for k in 0..k_len {
+            let offset = if unc.is_some() {
+                k * stride + self.step_members[k] as usize * n
+            } else {
+                k * stride
             };
-            let mu = pred.member_mean(k, member);
+            let mu = &means[offset..][..n];
             let v = &mut self.velocity[k];
             for d in 0..3 {
                 v[d] += mu[d] * dt;
@@ -311,7 +335,7 @@ impl Dynamics for PennDynamics {
             p[0] += (c * v[0] - s * v[1]) * dt;
             p[1] += (s * v[0] + c * v[1]) * dt;
             states[k * state::DIM..][..state::DIM].copy_from_slice(&[p[0], p[1], p[2], v[0], v[1], v[2]]);
-            uncertainty[k] = pred.uncertainty[k];
+            uncertainty[k] = unc.map_or(0.0, |u| u[k]);
             // Slide the window: drop the oldest pair.
             l.shift(&mut self.inputs[k * f..][..f]);
         }

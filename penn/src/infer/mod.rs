@@ -98,6 +98,8 @@ pub struct Workspace {
     mean: Vec<f32>,
     variance: Vec<f32>,
     uncertainty: Vec<f32>,
+    /// Sample indices grouped by member, for [`InferenceEngine::predict_selected`].
+    order: Vec<u32>,
 }
 
 impl Workspace {
@@ -283,6 +285,7 @@ impl InferenceEngine {
             mean: vec![0.0; capacity * b * n],
             variance: vec![0.0; capacity * b * n],
             uncertainty: vec![0.0; capacity],
+            order: vec![0; capacity],
         }
     }
 
@@ -388,28 +391,14 @@ impl InferenceEngine {
         s: &mut Scratch,
         out: TileOut<'_>,
     ) {
-        let (f, b, n) = (self.history_dim, self.members, self.state_dim);
+        let (f, b) = (self.history_dim, self.members);
         let len = out.uncertainty.len();
         transpose_into(inputs, f, len, &mut s.input[..f]);
         if let (Some(maps), Some(enc)) = (maps, &self.encoder) {
             transpose_into(maps, enc.patch_len, len, &mut s.patch);
         }
         for m in 0..b {
-            if let Some(enc) = &self.encoder {
-                enc.conv1.run::<Vf, NR>(m, &s.patch, &mut s.conv1);
-                enc.conv2.run::<Vf, NR>(m, &s.conv1, &mut s.input[f..]);
-            }
-            let last = self.layers.len() - 1;
-            let (mut src, mut dst) = (&mut s.a, &mut s.b);
-            for (l, layer) in self.layers.iter().enumerate() {
-                let input: &[[Row; NR]] = if l == 0 { &s.input } else { src };
-                if l == last {
-                    layer.run::<Vf, NR>(m, input, &mut s.outs[m * 2 * n..][..2 * n]);
-                } else {
-                    layer.run::<Vf, NR>(m, input, dst);
-                    std::mem::swap(&mut src, &mut dst);
-                }
-            }
+            self.member_forward(m, s);
         }
         if let (Uncertainty::Sampling { .. }, Some(rng)) = (mode, rng) {
             for v in &mut s.normals {
@@ -417,6 +406,130 @@ impl InferenceEngine {
             }
         }
         self.epilogue(mode, s, out);
+    }
+
+    /// Member `m`'s network on the tile in `s.input` (and `s.patch`): its raw outputs (means,
+    /// then log-variances) into `s.outs[m·2n …]`.
+    fn member_forward(&self, m: usize, s: &mut Scratch) {
+        let (f, n) = (self.history_dim, self.state_dim);
+        if let Some(enc) = &self.encoder {
+            enc.conv1.run::<Vf, NR>(m, &s.patch, &mut s.conv1);
+            enc.conv2.run::<Vf, NR>(m, &s.conv1, &mut s.input[f..]);
+        }
+        let last = self.layers.len() - 1;
+        let (mut src, mut dst) = (&mut s.a, &mut s.b);
+        for (l, layer) in self.layers.iter().enumerate() {
+            let input: &[[Row; NR]] = if l == 0 { &s.input } else { src };
+            if l == last {
+                layer.run::<Vf, NR>(m, input, &mut s.outs[m * 2 * n..][..2 * n]);
+            } else {
+                layer.run::<Vf, NR>(m, input, dst);
+                std::mem::swap(&mut src, &mut dst);
+            }
+        }
+    }
+
+    /// The mean of ẋ in physical units `[K][n]` of one given member per sample (`members[k]`
+    /// for sample k) — eq. (4)'s propagation when no uncertainty is needed — computing only
+    /// that member's network for each sample: 1/B of [`InferenceEngine::predict`]'s work, and
+    /// bit for bit its `member_mean(k, members[k])` (each sample's lanes run the same kernel
+    /// on the same weights). Samples are grouped by member (in order within a member), run in
+    /// fixed chunks of that order in parallel, and the means scattered back; nothing is
+    /// allocated.
+    ///
+    /// # Panics
+    /// As [`InferenceEngine::predict`], and if `members` does not hold one member below B per
+    /// sample.
+    #[track_caller]
+    pub fn predict_selected<'w>(
+        &self,
+        inputs: &[f32],
+        maps: Option<&[f32]>,
+        members: &[u8],
+        ws: &'w mut Workspace,
+    ) -> &'w [f32] {
+        let (f, b, n) = (self.history_dim, self.members, self.state_dim);
+        assert!(
+            inputs.len().is_multiple_of(f),
+            "predict_selected: {} input values is not a multiple of the row width {f}",
+            inputs.len()
+        );
+        let k = inputs.len() / f;
+        assert!(
+            k <= ws.capacity && ws.order.len() == ws.capacity,
+            "predict_selected: {k} samples exceed the workspace capacity {}",
+            ws.capacity
+        );
+        assert!(
+            members.len() == k && members.iter().all(|&m| (m as usize) < b),
+            "predict_selected: needs one member below {b} for each of the {k} samples"
+        );
+        let patch = self.patch_len();
+        match maps {
+            Some(m) => assert!(
+                m.len() == k * patch && patch > 0,
+                "predict_selected: {} map values for {k} samples of {patch} cells",
+                m.len()
+            ),
+            None => assert!(patch == 0, "predict_selected: this model needs map patches"),
+        }
+        // Counting sort of the samples by member (stable: in order within a member).
+        let mut starts = [0usize; 17];
+        for &m in members {
+            starts[m as usize + 1] += 1;
+        }
+        for m in 0..b {
+            starts[m + 1] += starts[m];
+        }
+        let mut next = starts;
+        let order = &mut ws.order[..k];
+        for (i, &m) in members.iter().enumerate() {
+            order[next[m as usize]] = i as u32;
+            next[m as usize] += 1;
+        }
+        let order = &ws.order[..k];
+        let sorted = &mut ws.variance[..k * n];
+        let pool = &ws.scratch;
+        sorted.par_chunks_mut(CHUNK * n).enumerate().for_each(|(c, out)| {
+            let slot = rayon::current_thread_index().unwrap_or(0) % pool.len();
+            let mut guard = pool[slot].lock().unwrap_or_else(|e| e.into_inner());
+            let scratch = &mut *guard;
+            let start = c * CHUNK;
+            let rows = out.len() / n;
+            // Runs of one member within the chunk, in tiles of at most TILE samples.
+            let mut lo = 0;
+            while lo < rows {
+                let m = members[order[start + lo] as usize] as usize;
+                let run_end = (starts[m + 1] - start).min(rows);
+                let len = TILE.min(run_end - lo);
+                let idx = &order[start + lo..][..len];
+                gather_into(inputs, f, idx, &mut scratch.input[..f]);
+                if let (Some(maps), Some(enc)) = (maps, &self.encoder) {
+                    gather_into(maps, enc.patch_len, idx, &mut scratch.patch);
+                }
+                self.member_forward(m, scratch);
+                for r in 0..NR {
+                    let lane0 = r * LANES;
+                    if lane0 >= len {
+                        break;
+                    }
+                    for d in 0..n {
+                        let mu = Vf::load(&scratch.outs[m * 2 * n + d][r].0);
+                        let (sd, m0) = (self.target_std[d], self.target_mean[d]);
+                        let phys = mu.mul(Vf::splat(sd)).add(Vf::splat(m0)).to_array();
+                        for (l, v) in phys.iter().enumerate().take(LANES.min(len - lane0)) {
+                            out[(lo + lane0 + l) * n + d] = *v;
+                        }
+                    }
+                }
+                lo += len;
+            }
+        });
+        let mean = &mut ws.mean[..k * n];
+        for (j, &i) in order.iter().enumerate() {
+            mean[i as usize * n..][..n].copy_from_slice(&ws.variance[j * n..][..n]);
+        }
+        &ws.mean[..k * n]
     }
 
     /// Bounds the log-variances, writes physical means and variances sample-major, computes the
@@ -495,6 +608,19 @@ fn transpose_into(src: &[f32], width: usize, len: usize, dst: &mut [[Row; NR]]) 
             for (l, x) in v.0.iter_mut().enumerate() {
                 let s = r * LANES + l;
                 *x = if s < len { src[s * width + j] } else { 0.0 };
+            }
+        }
+    }
+}
+
+/// Rows `idx` of row-major `[·, width]` into feature-major tile rows (zeros past `idx.len()`).
+fn gather_into(src: &[f32], width: usize, idx: &[u32], dst: &mut [[Row; NR]]) {
+    for (j, row) in dst.iter_mut().enumerate().take(width) {
+        for (r, v) in row.iter_mut().enumerate() {
+            for (l, x) in v.0.iter_mut().enumerate() {
+                *x = idx
+                    .get(r * LANES + l)
+                    .map_or(0.0, |&i| src[i as usize * width + j]);
             }
         }
     }
@@ -658,6 +784,45 @@ mod tests {
     }
 
     #[test]
+    fn the_selected_members_mean_is_predicts_bit_for_bit() {
+        // Without and with a map encoder; K below a tile, between tiles, over several chunks;
+        // members drawn at random, all one member, and runs shorter than a tile.
+        let plain = test_model(PennConfig::paper(), 21);
+        let mut config = PennConfig::paper_with_map();
+        config.map_encoder.as_mut().unwrap().patch_cells = 12;
+        let mapped = test_model(config, 22);
+        let mut rng = ChaCha8Rng::seed_from_u64(23);
+        for (model, patch) in [(&plain, 0usize), (&mapped, 144)] {
+            let engine = InferenceEngine::new(model);
+            for k in [1, TILE - 3, TILE + 5, 3 * CHUNK + 11] {
+                let inputs = random_inputs(k, 20, k as u64);
+                let maps = (patch > 0).then(|| random_inputs(k, patch, 7 + k as u64));
+                let mut ws = engine.workspace(k);
+                let full = engine
+                    .predict(&inputs, maps.as_deref(), Uncertainty::None, &mut ws)
+                    .mean
+                    .to_vec();
+                let choices: [Vec<u8>; 3] = [
+                    (0..k).map(|_| rng.random_range(0..5u8)).collect(),
+                    vec![3; k],
+                    (0..k).map(|i| ((i / 7) % 5) as u8).collect(),
+                ];
+                for members in choices {
+                    let sel = engine.predict_selected(&inputs, maps.as_deref(), &members, &mut ws);
+                    for (i, &m) in members.iter().enumerate() {
+                        let want = &full[(i * 5 + m as usize) * 3..][..3];
+                        assert!(
+                            sel[i * 3..][..3] == *want,
+                            "k {k}, sample {i}, member {m}: {:?} vs {want:?}",
+                            &sel[i * 3..][..3]
+                        );
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
     fn results_are_bit_identical_with_one_or_two_threads() {
         let model = test_model(PennConfig::paper(), 18);
         let engine = InferenceEngine::new(&model);
@@ -682,6 +847,21 @@ mod tests {
             let (a, b) = (run(1, mode), run(2, mode));
             assert!(a == b, "{mode:?} differs between 1 and 2 threads");
         }
+        let members: Vec<u8> = (0..k).map(|i| (i * 7 % 5) as u8).collect();
+        let selected = |threads: usize| {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap();
+            pool.install(|| {
+                let mut ws = engine.workspace(k);
+                engine.predict_selected(&inputs, None, &members, &mut ws).to_vec()
+            })
+        };
+        assert!(
+            selected(1) == selected(2),
+            "predict_selected differs between 1 and 2 threads"
+        );
     }
 
     #[test]

@@ -131,7 +131,7 @@ pub fn run(args: &BenchArgs) -> Result<()> {
     out.insert("lstm_train_epoch_s".into(), json!(lstm_s));
 
     // MPPI exploration and SMPPI deployment steps with the paper's PENN.
-    let (explore_ms, deploy_ms) = controllers(args.repeats);
+    let (explore_ms, deploy_ms, q2_ms) = controllers(args.repeats);
     let macs = engine.members() as f64 * k as f64 * engine.mlp_macs() as f64;
     let roofline = |ms: f64, horizon: f64| 100.0 * (2.0 * macs * horizon / (ms * 1e-3) / 1e9) / peak;
     out.insert("mppi_explore_step_ms".into(), json!(explore_ms));
@@ -143,6 +143,12 @@ pub fn run(args: &BenchArgs) -> Result<()> {
     out.insert(
         "smppi_deploy_pct_roofline".into(),
         json!(roofline(deploy_ms, 35.0)),
+    );
+    // Q2's controller needs one member per sample and step: its roofline is 1/B of the above.
+    out.insert("smppi_q2_step_ms".into(), json!(q2_ms));
+    out.insert(
+        "smppi_q2_pct_roofline".into(),
+        json!(roofline(q2_ms, 35.0) / engine.members() as f64),
     );
     // The network-only floors at the measured peak, for comparison.
     out.insert(
@@ -237,7 +243,7 @@ fn hull_100k(repeats: usize) -> f64 {
 /// Best-of-`repeats` times [ms] of one MPPI exploration step (K = 5000, T = 10, JRD, Table I's
 /// Σ) and one SMPPI deployment step (K = 5000, T = 35, uncertainty sampling, Hybrid cost) with
 /// the paper's PENN.
-fn controllers(repeats: usize) -> (f64, f64) {
+fn controllers(repeats: usize) -> (f64, f64, f64) {
     use crate::config::ExperimentConfig;
     use crate::driver::{DeployTask, exploration_controller, smooth_controller_for};
     use mppi::*;
@@ -287,14 +293,19 @@ fn controllers(repeats: usize) -> (f64, f64) {
         cfg.controller.smppi_members,
     )
     .expect("paper PENN");
-    let mut deploy = smooth_controller_for(&cfg, &task, d, world, 2);
+    let mut deploy = smooth_controller_for(&cfg, &task, d, world.clone(), 2);
     let e = best_of(repeats, || {
         black_box(explore.step_for_bench(&past, [10.0, 0.2, 0.05], [0.0; 3]));
     });
     let d = best_of(repeats, || {
         black_box(deploy.step_for_bench(&past, [10.0, 0.2, 0.05], [0.0; 3]));
     });
-    (e * 1e3, d * 1e3)
+    // Q2's deployment controller (no uncertainty term: each sample's drawn member only).
+    let mut q2 = crate::driver::deployment_controller(&cfg, &model, world, 3);
+    let q = best_of(repeats, || {
+        black_box(q2.step_for_bench(&past, [10.0, 0.2, 0.05], [0.0; 3]));
+    });
+    (e * 1e3, d * 1e3, q * 1e3)
 }
 
 /// One SMPPI step of Q3 at the paper's K = 5000, T = 35 (Hybrid, uncertainty sampling) on the

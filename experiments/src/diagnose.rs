@@ -319,17 +319,28 @@ fn reason(
         .len();
     let vol = |x: &SeedSummary| x.hull_volume;
     let area = |x: &SeedSummary| x.beta_r_area;
+    // Orderings per seed, and whether every compared pair agrees across seeds.
+    let agree = std::cell::Cell::new(true);
     let order = |a: &str, b: &str, f: fn(&SeedSummary) -> f64, what: &str| {
         let (h, n) = seeds_ordered(per_seed, a, b, f);
+        agree.set(agree.get() && (h == n || h == 0));
         format!("{a}'s {what} exceeds {b}'s in {h} of {n} seed(s)")
     };
-    let spread = if k.verdict == Verdict::Inconclusive && seeds < 3 {
-        format!(" {seeds} seed(s) give no usable interval over seeds; more seeds decide it.")
-    } else if k.verdict == Verdict::Inconclusive {
-        " The ordering is not the same in every seed, or the seed-to-seed spread of the ratio is wider than the difference."
-            .to_string()
-    } else {
-        String::new()
+    let spread = |_: ()| {
+        if k.verdict != Verdict::Inconclusive {
+            String::new()
+        } else if seeds < 3 {
+            format!(" {seeds} seed(s) give no usable interval over seeds; more seeds decide it.")
+        } else if agree.get() {
+            format!(
+                " Each ordering is the same in all {seeds} seeds, but the seed-to-seed spread of the ratio is large for \
+                 {seeds} seeds (the t quantile with {} degrees of freedom is {:.1}): more seeds would decide it.",
+                seeds - 1,
+                crate::stats::student_t_975((seeds - 1) as f64)
+            )
+        } else {
+            " The ordering differs between seeds: at this scale the seed decides it.".to_string()
+        }
     };
     let data = |m: Exploration| {
         format!(
@@ -392,39 +403,37 @@ fn reason(
     };
     let claim = k.claim.as_str();
     if claim.starts_with("Hull volume: Ours ≈ RN") {
-        format!(
-            "{}; {}.{spread}",
-            order("Ours", "RN", vol, "hull volume"),
-            versus(Ours, Rn)
-        )
+        let o = order("Ours", "RN", vol, "hull volume");
+        format!("{o}; {}.{}", versus(Ours, Rn), spread(()))
     } else if claim.starts_with("Hull volume: Ours and RN > US") {
-        format!(
-            "{}, {}. {}; {}.{spread}",
+        let (o1, o2) = (
             order("Ours", "US", vol, "hull volume"),
             order("RN", "US", vol, "hull volume"),
+        );
+        format!(
+            "{o1}, {o2}. {}; {}.{}",
             versus(Us, Ours),
-            versus(Us, Rn)
+            versus(Us, Rn),
+            spread(())
         )
     } else if claim.starts_with("Hull volume: US > JDRX") {
-        format!(
-            "{}; {}.{spread}",
-            order("US", "JDRX", vol, "hull volume"),
-            versus(Us, Jdrx)
-        )
+        let o = order("US", "JDRX", vol, "hull volume");
+        format!("{o}; {}.{}", versus(Us, Jdrx), spread(()))
     } else if claim.starts_with("Ours covers the widest") {
         let others: Vec<Exploration> = cfg.methods.iter().copied().filter(|&m| m != Ours).collect();
+        let orders: Vec<String> = others
+            .iter()
+            .map(|&m| order("Ours", m.name(), area, "β–r area"))
+            .collect();
         format!(
-            "{}. {}.{spread}",
-            others
-                .iter()
-                .map(|&m| order("Ours", m.name(), area, "β–r area"))
-                .collect::<Vec<_>>()
-                .join(", "),
+            "{}. {}.{}",
+            orders.join(", "),
             others
                 .iter()
                 .map(|&m| versus(Ours, m))
                 .collect::<Vec<_>>()
-                .join("; ")
+                .join("; "),
+            spread(())
         )
     } else if claim.starts_with("Ours completes the most laps") {
         let best = cfg

@@ -10,14 +10,15 @@
 //!
 //! From every [`STRIDE`]-th step t of each episode with a full history window (observed states
 //! and executed actions, as the controller sees them), a model predicts
-//! - one step: x̂_{t+1} = x*_t + Δt·mean_b μ_b(window_t), and
+//! - one step: x̂_{t+1} = x_t + Δt·mean_b μ_b(window_t), and
 //! - [`HORIZON`] steps (the MPPI horizon T = 10): the same, fed back into the window, with the
 //!   recorded actions,
 //!
-//! where x*_t is the simulator's true state at t, and the RMSE of (v_x, v_y, r) against the true
-//! states x*_{t+1} and x*_{t+10} is its score: the observation noise of the newest state and of
-//! the target stays out of the score (the window the model reads is observed, as in
-//! deployment), so the one-step error measures the predicted rate and not the sensor. Each exploration cell (seed,
+//! starting, as MPPI's rollouts do, from the observed state x_t; the RMSE of (v_x, v_y, r)
+//! against the simulator's true states x*_{t+1} and x*_{t+10} is its score. A model trained on
+//! noisy observations learns to undo part of the newest observation's noise (its targets are
+//! differences of noisy states), so integrating its rates from the true state instead would
+//! count that correction as an error. Each exploration cell (seed,
 //! method) is a cell here: `yardstick/seed_S/<method>.json` holds one row per iteration.
 
 use crate::ablate::{DatasetEpisode, dataset};
@@ -107,7 +108,7 @@ pub fn score(model: &Penn, episodes: &[DatasetEpisode], iteration: usize) -> Sco
             pair[..n].copy_from_slice(&ep.states[tau * n..][..n]);
             pair[n..].copy_from_slice(&ep.actions[tau * m..][..m]);
         }
-        states[s * n..][..n].copy_from_slice(&episodes[e].truth[t * n..][..n]);
+        states[s * n..][..n].copy_from_slice(&ep.states[t * n..][..n]);
     }
     let mut one = [0.0f64; 3];
     let mut far = [0.0f64; 3];
@@ -314,8 +315,8 @@ mod tests {
     use super::*;
     use penn::{Episode, PennConfig};
 
-    /// An episode whose states follow ẋ = 0 exactly (constant), so a model predicting ẋ = 0
-    /// scores 0 at every horizon, and one predicting a constant rate c scores |c|·Δt·steps.
+    /// An episode whose true states rise by 0.1 per step (observed without noise): a model
+    /// predicting ẋ = 0 misses by 0.1 per step of horizon.
     #[test]
     fn a_model_that_predicts_zero_rates_scores_the_drift_of_the_truth() {
         let mut cfg = PennConfig::paper();

@@ -461,8 +461,22 @@ fn reason(
             ),
             _ => "no yardstick to compare the models".into(),
         };
+        // The deployment drives at the target speed: the share of data near it is the
+        // difference between the two data sets that the task sees first.
+        let (fo, fb) = (fast_share(shapes, Ours), fast_share(shapes, b));
+        let speed = if bk * on > ok * bn && fb > 1.1 * fo {
+            format!(
+                " {} collected {:.1}× Ours' share of data at or above the deployment's {:.1} m/s, which is where the \
+                 laps are lost: the likely reason it laps more often despite the yardstick.",
+                b.name(),
+                fb / fo.max(1e-9),
+                SPEED_EDGES[3]
+            )
+        } else {
+            String::new()
+        };
         format!(
-            "the closest competitor is {} with {} laps against Ours' {}. {model}; {}. {}; {}.",
+            "the closest competitor is {} with {} laps against Ours' {}. {model}; {}. {}; {}.{speed}",
             b.name(),
             rate(bk, bn),
             rate(ok, on),

@@ -466,8 +466,9 @@ fn reason(
         let (fo, fb) = (fast_share(shapes, Ours), fast_share(shapes, b));
         let speed = if bk * on > ok * bn && fb > 1.1 * fo {
             format!(
-                " {} collected {:.1}× Ours' share of data at or above the deployment's {:.1} m/s, which is where the \
-                 laps are lost: the likely reason it laps more often despite the yardstick.",
+                " {} collected {:.1}× Ours' share of data at or above the deployment's {:.1} m/s, the speed at which \
+                 the curves are entered: the likely reason it laps more often (the yardstick's driving is slower on \
+                 average, so it weighs these states less).",
                 b.name(),
                 fb / fo.max(1e-9),
                 SPEED_EDGES[3]

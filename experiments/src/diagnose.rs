@@ -467,8 +467,7 @@ fn reason(
         let speed = if bk * on > ok * bn && fb > 1.1 * fo {
             format!(
                 " {} collected {:.1}× Ours' share of data at or above the deployment's {:.1} m/s, the speed at which \
-                 the curves are entered: the likely reason it laps more often (the yardstick's driving is slower on \
-                 average, so it weighs these states less).",
+                 the curves are entered: the likely reason it laps more often.",
                 b.name(),
                 fb / fo.max(1e-9),
                 SPEED_EDGES[3]

@@ -13,6 +13,7 @@ dest=${2:?usage: reference-run.sh RESULTS DEST}
 [ -f "$src/REPORT.md" ] || { echo "error: $src has no REPORT.md (run \`experiments report --out $src\`)" >&2; exit 1; }
 rm -rf "$dest"
 mkdir -p "$dest"
+dest=$(cd "$dest" && pwd)
 cd "$src"
 find . \( -name 'REPORT.md' -o -name 'summary.json' -o -name 'config.json' -o -name 'timing*.json' \
     -o -name '*.svg' -o -name '*.csv' \) \

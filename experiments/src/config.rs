@@ -284,15 +284,19 @@ impl ExperimentConfig {
     /// with three seeds of exploration and every 3rd model of each deployed.
     ///
     /// How the numbers were chosen (measured on a 2-core AMD EPYC with AVX2, where `quick`
-    /// takes 71 min): an exploration iteration at K = 800 costs about 7 s (849 s for 4 methods ×
-    /// 30 iterations), a deployment trial about 42 s (1084 s for 24 trials and 2 showcase laps),
-    /// the speed study about 55 s a lap, Q3, Q4 and the appendix 341 s, 480 s and 39 s at
-    /// `quick`'s scale. Three seeds of 27 iterations (Q1's orderings across seeds, ≈ 2300 s) and
-    /// every 3rd model (9 per seed, so 27 trials per method, ≈ 4540 s: a lap-rate difference of
-    /// 0.8 vs 0.4 is then decided by Fisher's exact test at p < 0.01) leave about 1900 s for the
-    /// speed study with one trial per setting and Q3, Q4 and the appendix at `quick`'s scale.
-    /// More trials per method (the aim of 40) would need 4 seeds or every 2nd model:
-    /// about 40 minutes more.
+    /// took 71 min): an exploration iteration at K = 800 costs about 7 s (849 s for 4 methods ×
+    /// 30 iterations), a deployment trial then about 42 s (1084 s for 24 trials and 2 showcase
+    /// laps), the speed study about 55 s a lap, Q3, Q4 and the appendix 341 s, 480 s and 39 s.
+    /// Three seeds of 27 iterations (Q1's orderings across seeds, ≈ 2300 s) and every 3rd model
+    /// (9 per seed, so 27 trials per method, ≈ 4540 s: a lap-rate difference of 0.8 vs 0.4 is
+    /// then decided by Fisher's exact test at p < 0.01) left about 1900 s for the speed study
+    /// with one lap per setting and Q3, Q4 and the appendix at `quick`'s scale.
+    ///
+    /// The reference run (`docs/reference-run/study/`) took 1 h 42 min on that machine
+    /// (explore 58 min, deploy 22 min, the rest 21 min): deployment rollouts had meanwhile become
+    /// 3.7× cheaper (only each sample's drawn member is evaluated when no uncertainty is
+    /// needed), so 13 s a trial. At that cost every 2nd model (39 trials per method, the aim of
+    /// 40) fits in the same 2.5 hours: `{"deploy": {"every": 2}}` as `--config`.
     pub fn study() -> Self {
         let mut c = Self::quick();
         c.preset = "study".into();

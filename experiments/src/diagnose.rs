@@ -149,6 +149,8 @@ pub fn markdown(
     per_seed: &[SeedSummary],
     yard: &[CellScores],
     claims: &[Claim],
+    safe: &crate::safe::MethodTrials,
+    wheeled: &[crate::wheeled::DomainSummary],
 ) -> anyhow::Result<String> {
     let mut m = String::new();
     let shapes = data_shapes(cfg, c);
@@ -238,7 +240,85 @@ pub fn markdown(
             let _ = writeln!(m, "- *{claim}*: {why}");
         }
     }
+    let others = other_reasons(claims, safe, wheeled);
+    if !others.is_empty() {
+        let _ = writeln!(m, "\n### Q3, Q4 and the appendix\n");
+        for line in others {
+            let _ = writeln!(m, "- {line}");
+        }
+    }
     Ok(m)
+}
+
+/// One line per experiment among Q3, Q4 and the appendix whose claims are not all supported:
+/// what their trials did.
+fn other_reasons(
+    claims: &[Claim],
+    safe: &crate::safe::MethodTrials,
+    wheeled: &[crate::wheeled::DomainSummary],
+) -> Vec<String> {
+    let failing = |exp: &str| {
+        claims
+            .iter()
+            .filter(|k| k.experiment == exp)
+            .any(|k| matches!(k.verdict, Verdict::Contradicted | Verdict::Inconclusive))
+    };
+    let mut out = Vec::new();
+    let trials: Vec<&crate::safe::SafeTrial> = safe.iter().flat_map(|(_, ts)| ts).collect();
+    if failing("Q3") && !trials.is_empty() {
+        let n = trials.len();
+        let done = trials.iter().filter(|t| t.completed).count();
+        let collisions = trials.iter().filter(|t| t.collision()).count();
+        let rollovers = trials.iter().filter(|t| t.rollover()).count();
+        let bumps: usize = trials.iter().map(|t| t.bumps_crossed.len()).sum();
+        let (lo, hi) = trials
+            .iter()
+            .map(|t| t.progress)
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), p| {
+                (a.min(p), b.max(p))
+            });
+        let per = safe.iter().map(|(_, ts)| ts.len()).min().unwrap_or(0);
+        out.push(format!(
+            "*Q3*: {done} of {n} trials reach the goal; {collisions} end in a collision, {rollovers} in a rollover, \
+             the others leave the course, after {:.0}–{:.0} % of it; {bumps} bump crossings in all trials. With {per} \
+             trials per strategy the Welch intervals have few degrees of freedom, and where no trial crosses a bump the \
+             bump and motion claims have nothing to compare: the trials end before the course tests what the claims \
+             are about.",
+            100.0 * lo,
+            100.0 * hi
+        ));
+    }
+    if failing("Q4") {
+        for w in wheeled {
+            out.push(format!(
+                "*Q4, {}*: the hull grows {:.0}×; the last model completes {} of {} laps at a mean {:.2} m/s (target \
+                 {:.2}), ending {}; deployed models lap {} of {} times, {} off-track endings in all.",
+                w.domain.name(),
+                w.hull_last / w.hull_first.max(f64::MIN_POSITIVE),
+                w.showcase_laps,
+                w.showcase_requested,
+                w.mean_speed,
+                15.0 / 3.6,
+                w.ending,
+                w.deployed_laps,
+                w.deployed,
+                w.off_track
+            ));
+        }
+    }
+    if failing("Appendix") {
+        for k in claims.iter().filter(|k| {
+            k.experiment == "Appendix" && matches!(k.verdict, Verdict::Contradicted | Verdict::Inconclusive)
+        }) {
+            let how = if k.verdict == Verdict::Contradicted {
+                "an interval lies below 0: that model predicts significantly worse than the claim says"
+            } else {
+                "an interval contains 0: at this dataset size the compared models predict alike"
+            };
+            out.push(format!("*Appendix, {}*: {} — {how}.", k.claim, k.statistics));
+        }
+    }
+    out
 }
 
 fn bin_names(edges: &[f64], unit: &str) -> Vec<String> {

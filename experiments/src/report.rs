@@ -792,7 +792,9 @@ pub fn write(cfg: &ExperimentConfig, store: &Store) -> Result<Vec<Claim>> {
         &store.root.join("summary.json"),
         &serde_json::json!({ "config_hash": cfg.hash(), "methods": s, "seeds": per_seed, "yardstick": yard, "claims": claims, "missing": missing, "speed": speed_summary, "safe": safe_summary, "ablate": ablated }),
     )?;
-    let diagnosis = crate::diagnose::markdown(cfg, &c, &per_seed, &yard, &claims)?;
+    let wheeled_sums: Vec<crate::wheeled::DomainSummary> = wheeled.iter().map(|w| w.0.clone()).collect();
+    let diagnosis =
+        crate::diagnose::markdown(cfg, &c, &per_seed, &yard, &claims, &safe_trials, &wheeled_sums)?;
     let speed = diagnosis
         + &yard_text
         + &study.as_ref().map_or(String::new(), |st| speed_markdown(cfg, st))

@@ -862,14 +862,16 @@ fn markdown(
         m,
         "| Exp. | Paper's claim | This run | Statistics | Verdict |\n|---|---|---|---|---|"
     );
+    // A `|` inside a cell (|β|) would end it: escaped.
+    let cell = |t: &str| t.replace('|', "\\|");
     for c in claims {
         let _ = writeln!(
             m,
             "| {} | {} | {} | {} | {} |",
             c.experiment,
-            c.claim,
-            c.ours,
-            c.statistics,
+            cell(&c.claim),
+            cell(&c.ours),
+            cell(&c.statistics),
             verdict(c.verdict)
         );
     }

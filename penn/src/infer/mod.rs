@@ -304,32 +304,9 @@ impl InferenceEngine {
         mode: Uncertainty,
         ws: &'w mut Workspace,
     ) -> Prediction<'w> {
-        let f = self.history_dim;
-        assert!(
-            inputs.len().is_multiple_of(f),
-            "predict: {} input values is not a multiple of the row width {f}",
-            inputs.len()
-        );
-        let k = inputs.len() / f;
-        assert!(
-            k <= ws.capacity,
-            "predict: {k} samples exceed the workspace capacity {}",
-            ws.capacity
-        );
-        let (b, n) = (self.members, self.state_dim);
-        assert!(
-            ws.mean.len() == ws.capacity * b * n,
-            "predict: workspace made for another model"
-        );
+        let k = self.checked_samples("predict", inputs, maps, ws);
+        let (f, b, n) = (self.history_dim, self.members, self.state_dim);
         let patch = self.patch_len();
-        match maps {
-            Some(m) => assert!(
-                m.len() == k * patch && patch > 0,
-                "predict: {} map values for {k} samples of {patch} cells",
-                m.len()
-            ),
-            None => assert!(patch == 0, "predict: this model needs map patches"),
-        }
         let bn = b * n;
         let (mean, variance, unc) = (
             &mut ws.mean[..k * bn],
@@ -408,6 +385,38 @@ impl InferenceEngine {
         self.epilogue(mode, s, out);
     }
 
+    /// The number of samples K of a call, after checking the rows, the workspace and the map
+    /// patches against this engine (panicking with `what` in the message otherwise).
+    #[track_caller]
+    fn checked_samples(&self, what: &str, inputs: &[f32], maps: Option<&[f32]>, ws: &Workspace) -> usize {
+        let f = self.history_dim;
+        assert!(
+            inputs.len().is_multiple_of(f),
+            "{what}: {} input values is not a multiple of the row width {f}",
+            inputs.len()
+        );
+        let k = inputs.len() / f;
+        assert!(
+            k <= ws.capacity,
+            "{what}: {k} samples exceed the workspace capacity {}",
+            ws.capacity
+        );
+        assert!(
+            ws.mean.len() == ws.capacity * self.members * self.state_dim && ws.order.len() == ws.capacity,
+            "{what}: workspace made for another model"
+        );
+        let patch = self.patch_len();
+        match maps {
+            Some(m) => assert!(
+                m.len() == k * patch && patch > 0,
+                "{what}: {} map values for {k} samples of {patch} cells",
+                m.len()
+            ),
+            None => assert!(patch == 0, "{what}: this model needs map patches"),
+        }
+        k
+    }
+
     /// Member `m`'s network on the tile in `s.input` (and `s.patch`): its raw outputs (means,
     /// then log-variances) into `s.outs[m·2n …]`.
     fn member_forward(&self, m: usize, s: &mut Scratch) {
@@ -448,31 +457,12 @@ impl InferenceEngine {
         members: &[u8],
         ws: &'w mut Workspace,
     ) -> &'w [f32] {
+        let k = self.checked_samples("predict_selected", inputs, maps, ws);
         let (f, b, n) = (self.history_dim, self.members, self.state_dim);
-        assert!(
-            inputs.len().is_multiple_of(f),
-            "predict_selected: {} input values is not a multiple of the row width {f}",
-            inputs.len()
-        );
-        let k = inputs.len() / f;
-        assert!(
-            k <= ws.capacity && ws.order.len() == ws.capacity,
-            "predict_selected: {k} samples exceed the workspace capacity {}",
-            ws.capacity
-        );
         assert!(
             members.len() == k && members.iter().all(|&m| (m as usize) < b),
             "predict_selected: needs one member below {b} for each of the {k} samples"
         );
-        let patch = self.patch_len();
-        match maps {
-            Some(m) => assert!(
-                m.len() == k * patch && patch > 0,
-                "predict_selected: {} map values for {k} samples of {patch} cells",
-                m.len()
-            ),
-            None => assert!(patch == 0, "predict_selected: this model needs map patches"),
-        }
         // Counting sort of the samples by member (stable: in order within a member).
         let mut starts = [0usize; 17];
         for &m in members {

@@ -73,6 +73,15 @@ fn bands(series: &[Vec<f64>], keep: impl Fn(f64) -> bool) -> Vec<Band> {
         .collect()
 }
 
+/// The last iteration any banded line reaches (1 if none).
+fn last_iteration(lines: &[(Exploration, Vec<Band>)]) -> usize {
+    lines
+        .iter()
+        .flat_map(|(_, l)| l.iter().map(|p| p.0))
+        .max()
+        .unwrap_or(1)
+}
+
 /// A method's mean line, labelled, over its min–max band (drawn when `band` and there are two
 /// points).
 fn banded_line<'a, Y>(
@@ -127,11 +136,7 @@ pub fn yardstick(path: &Path, cells: &[crate::yardstick::CellScores], methods: &
                 })
                 .filter(|(_, b)| !b.is_empty())
                 .collect();
-            let iters = lines
-                .iter()
-                .flat_map(|(_, l)| l.iter().map(|p| p.0))
-                .max()
-                .unwrap_or(1);
+            let iters = last_iteration(&lines);
             let hi = lines
                 .iter()
                 .flat_map(|(_, l)| l.iter().map(|p| p.3))
@@ -179,11 +184,7 @@ pub fn hull_volume(path: &Path, runs: &[(Exploration, Vec<&Progress>)]) -> Resul
                 (*m, bands(&series, |v| v > 0.0))
             })
             .collect();
-        let iters = lines
-            .iter()
-            .flat_map(|(_, l)| l.iter().map(|p| p.0))
-            .max()
-            .unwrap_or(1);
+        let iters = last_iteration(&lines);
         let (lo, hi) = lines
             .iter()
             .flat_map(|(_, l)| l.iter())

@@ -818,15 +818,18 @@ mod tests {
         let engine = InferenceEngine::new(&model);
         let k = 3 * CHUNK + 11;
         let inputs = random_inputs(k, 20, 19);
-        let run = |threads: usize, mode: Uncertainty| {
-            let pool = rayon::ThreadPoolBuilder::new()
+        let in_pool = |threads: usize, f: &(dyn Fn() -> Vec<Vec<f32>> + Sync)| {
+            rayon::ThreadPoolBuilder::new()
                 .num_threads(threads)
                 .build()
-                .unwrap();
-            pool.install(|| {
+                .unwrap()
+                .install(f)
+        };
+        let run = |threads: usize, mode: Uncertainty| {
+            in_pool(threads, &|| {
                 let mut ws = engine.workspace(k);
                 let p = engine.predict(&inputs, None, mode, &mut ws);
-                (p.mean.to_vec(), p.variance.to_vec(), p.uncertainty.to_vec())
+                vec![p.mean.to_vec(), p.variance.to_vec(), p.uncertainty.to_vec()]
             })
         };
         for mode in [
@@ -839,13 +842,9 @@ mod tests {
         }
         let members: Vec<u8> = (0..k).map(|i| (i * 7 % 5) as u8).collect();
         let selected = |threads: usize| {
-            let pool = rayon::ThreadPoolBuilder::new()
-                .num_threads(threads)
-                .build()
-                .unwrap();
-            pool.install(|| {
+            in_pool(threads, &|| {
                 let mut ws = engine.workspace(k);
-                engine.predict_selected(&inputs, None, &members, &mut ws).to_vec()
+                vec![engine.predict_selected(&inputs, None, &members, &mut ws).to_vec()]
             })
         };
         assert!(

@@ -251,17 +251,17 @@ impl ExperimentConfig {
     pub fn quick() -> Self {
         let mut c = Self::paper();
         c.preset = "quick".into();
-        c.explore.iterations = 30;
+        c.explore.iterations = 20;
         c.explore.samples = 800;
-        c.explore.coverage_iterations = vec![3, 10, 20, 30];
+        c.explore.coverage_iterations = vec![3, 10, 15, 20];
         c.deploy.samples = 600;
-        c.deploy.every = 5;
+        c.deploy.every = 4;
         c.deploy.time_limit_factor = 2.0;
         c.deploy.bin_iterations = 10;
         c.deploy.showcase_laps = 2;
         c.speed.scripted.minutes = 15.0;
         c.speed.train_epochs = 50;
-        c.speed.trials = 2;
+        c.speed.trials = 1;
         c.speed.ablation_trials = 1;
         c.speed.ablation_models = vec![ModelKind::Pooled];
         // Q3 on a 100 m course with the paper's density of bumps and obstacles, K = 400.
@@ -272,8 +272,8 @@ impl ExperimentConfig {
         c.safe.course.bumps = 16;
         c.safe.course.rough_patches = 5;
         c.safe.course.obstacles = (17, 10, 8);
-        // Q4: 15 iterations per domain, two laps of the last model.
-        c.wheeled.iterations = 15;
+        // Q4: 10 iterations per domain, two laps of the last model.
+        c.wheeled.iterations = 10;
         c.wheeled.showcase_laps = 2;
         c.ablate = AblateConfig::quick();
         c
@@ -305,7 +305,7 @@ impl ExperimentConfig {
         c.explore.coverage_iterations = vec![3, 9, 18, 27];
         c.deploy.every = 3;
         c.deploy.bin_iterations = 9;
-        c.speed.trials = 1;
+        c.wheeled.iterations = 15;
         c
     }
 
@@ -711,6 +711,19 @@ mod tests {
             assert_eq!(c.hash(), ExperimentConfig::resolve(p, None).unwrap().hash());
         }
         assert_ne!(ExperimentConfig::quick().hash(), ExperimentConfig::paper().hash());
+    }
+
+    /// `study` derives from `quick`: retuning `quick` must not change the configuration of the
+    /// committed reference run (it would no longer be what `all --preset study` produces).
+    #[test]
+    fn study_is_the_committed_reference_runs_configuration() {
+        let file = concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../docs/reference-run/study/config.json"
+        );
+        let committed: Value = serde_json::from_str(&std::fs::read_to_string(file).unwrap()).unwrap();
+        let study = serde_json::to_string(&ExperimentConfig::study()).unwrap();
+        assert_eq!(serde_json::from_str::<Value>(&study).unwrap(), committed);
     }
 
     #[test]

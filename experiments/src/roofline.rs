@@ -2,15 +2,30 @@
 //! instruction set the inference kernels were built for ([`penn::ISA`]), against which every
 //! speed figure is reported.
 //!
-//! 24 independent accumulator vectors of 16 lanes are updated by fused multiply-adds in a loop,
-//! entirely in registers (no loads or stores): one `__m512` each when the build enables AVX-512F
-//! (as the kernels then do), otherwise `[f32; 16]` arrays whose loops the compiler vectorizes
-//! for the CPU, as the kernels' portable lane type is.
+//! Independent accumulator vectors are updated by fused multiply-adds in a loop, entirely in
+//! registers (no loads or stores), as many as the register file holds beside the two constants
+//! and enough to cover the FMA latency on two FMA pipes: 24 `__m512` when the build enables
+//! AVX-512F (32 vector registers), 12 `__m256` with AVX2 + FMA (16 registers: 24 vectors would
+//! spill, and the probe would measure the store port — half the peak on a Zen 3 core), otherwise
+//! 12 arrays of 8 lanes whose loops the compiler vectorizes as it can.
 
-/// Independent accumulators (enough to cover the FMA latency on two FMA pipes).
-const ACCUMULATORS: usize = 24;
-/// f32 lanes per accumulator.
-const LANES: usize = 16;
+#[cfg(all(target_arch = "x86_64", target_feature = "avx512f"))]
+mod shape {
+    /// Independent accumulators.
+    pub const ACCUMULATORS: usize = 24;
+    /// f32 lanes per accumulator.
+    pub const LANES: usize = 16;
+}
+
+#[cfg(not(all(target_arch = "x86_64", target_feature = "avx512f")))]
+mod shape {
+    /// Independent accumulators.
+    pub const ACCUMULATORS: usize = 12;
+    /// f32 lanes per accumulator.
+    pub const LANES: usize = 8;
+}
+
+use shape::{ACCUMULATORS, LANES};
 
 /// Fused multiply-adds executed per iteration of [`fma_peak_probe`] (2 flops each).
 pub const PROBE_FMAS_PER_ITER: usize = ACCUMULATORS * LANES;
@@ -45,7 +60,47 @@ pub fn fma_peak_probe(iterations: u64, seed: f32) -> f32 {
 
 /// Runs `iterations` probe iterations and returns a value derived from the accumulators, so the
 /// work cannot be optimized away.
-#[cfg(not(all(target_arch = "x86_64", target_feature = "avx512f")))]
+#[cfg(all(
+    target_arch = "x86_64",
+    target_feature = "avx2",
+    target_feature = "fma",
+    not(target_feature = "avx512f")
+))]
+#[inline(never)]
+pub fn fma_peak_probe(iterations: u64, seed: f32) -> f32 {
+    use std::arch::x86_64::{_mm256_add_ps, _mm256_fmadd_ps, _mm256_set1_ps, _mm256_storeu_ps};
+    // SAFETY: compiled only when the build enables AVX2 and FMA for the whole crate, so the
+    // intrinsics exist wherever it runs; the store writes 8 f32 into an 8-element array.
+    unsafe {
+        let mut acc = [_mm256_set1_ps(0.0); ACCUMULATORS];
+        for (i, a) in acc.iter_mut().enumerate() {
+            *a = _mm256_set1_ps(seed + i as f32);
+        }
+        let (m, c) = (_mm256_set1_ps(0.999_999), _mm256_set1_ps(1e-7));
+        for _ in 0..iterations {
+            for a in acc.iter_mut() {
+                *a = _mm256_fmadd_ps(*a, m, c);
+            }
+        }
+        let mut s = _mm256_set1_ps(0.0);
+        for a in acc {
+            s = _mm256_add_ps(s, a);
+        }
+        let mut lanes = [0.0f32; LANES];
+        _mm256_storeu_ps(lanes.as_mut_ptr(), s);
+        lanes.iter().sum()
+    }
+}
+
+/// Runs `iterations` probe iterations and returns a value derived from the accumulators, so the
+/// work cannot be optimized away.
+#[cfg(not(all(
+    target_arch = "x86_64",
+    any(
+        target_feature = "avx512f",
+        all(target_feature = "avx2", target_feature = "fma")
+    )
+)))]
 #[inline(never)]
 pub fn fma_peak_probe(iterations: u64, seed: f32) -> f32 {
     let mut acc = [[0.0f32; LANES]; ACCUMULATORS];

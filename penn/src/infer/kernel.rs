@@ -14,8 +14,18 @@ use super::lanes::{LANES, Lanes};
 #[repr(C, align(64))]
 pub struct Row(pub [f32; LANES]);
 
-/// Outputs per register block (8 blocks cover 40, 80 and 120 exactly).
+/// Outputs per register block: 8 with AVX-512 (8 × `NR` = 24 accumulators in the 32 zmm
+/// registers; blocks of 8 cover 40, 80 and 120 exactly). Otherwise a 16-lane vector is two ymm
+/// registers: 2 × `NR` = 4 vectors, 8 ymm accumulators, leave the 16 room for the inputs and the
+/// broadcast weight. The best of the shapes that fit, measured on a Zen 3 core with AVX2
+/// (`ensemble_forward_ms`, K = 5000: 8 × 3 spilled at 17.0 ms; 2 × 2 6.0, 6 × 1 6.2, 5 × 1 6.5,
+/// 4 × 1 6.5, 4 × 2 12.3, 3 × 3 27 ms). The shape does not change any result: every output is
+/// its bias plus the input rows' products summed in row order, whatever the block.
+#[cfg(all(target_arch = "x86_64", target_feature = "avx512f"))]
 pub const MR: usize = 8;
+/// Outputs per register block (see the AVX-512 case).
+#[cfg(not(all(target_arch = "x86_64", target_feature = "avx512f")))]
+pub const MR: usize = 2;
 
 /// `MR_ × NR` accumulators = bias + Σ_rows w·x over `rows`, zipped with one weight row each.
 #[inline(always)]

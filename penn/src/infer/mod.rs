@@ -27,15 +27,21 @@ use rand_distr::{Distribution, StandardNormal};
 use rayon::prelude::*;
 use std::sync::Mutex;
 
-/// Lane vectors per tile row.
+/// Lane vectors per tile row: 3 with AVX-512, 2 otherwise (see `kernel::MR`).
+#[cfg(all(target_arch = "x86_64", target_feature = "avx512f"))]
 pub const NR: usize = 3;
+/// Lane vectors per tile row (see the AVX-512 case).
+#[cfg(not(all(target_arch = "x86_64", target_feature = "avx512f")))]
+pub const NR: usize = 2;
 /// Samples per tile.
 pub const TILE: usize = NR * LANES;
-/// Tiles per parallel chunk (fixed, so results do not depend on the thread count; small, so the
-/// last chunk leaves little imbalance between threads).
-pub const CHUNK_TILES: usize = 2;
-/// Samples per parallel chunk.
-pub const CHUNK: usize = TILE * CHUNK_TILES;
+/// Samples per parallel chunk: fixed (a multiple of every tile size), so the chunks, and the
+/// random stream of each under uncertainty sampling, do not depend on the thread count or the
+/// instruction set; small, so the last chunk leaves little imbalance between threads.
+pub const CHUNK: usize = 96;
+/// Tiles per parallel chunk.
+pub const CHUNK_TILES: usize = CHUNK / TILE;
+const _: () = assert!(CHUNK.is_multiple_of(TILE));
 
 /// The per-sample uncertainty to compute with the prediction, all in standardized output space.
 #[derive(Clone, Copy, Debug, PartialEq)]

@@ -65,15 +65,7 @@ pub struct Identification {
 
 /// A large flat field with the track's friction for the identification runs.
 fn open_field(mu: f64) -> Arc<World> {
-    Arc::new(
-        FieldConfig {
-            size: 4000.0,
-            mu,
-            map_cell: 20.0,
-            ..FieldConfig::default()
-        }
-        .build(),
-    )
+    Arc::new(FieldConfig::open_ground(mu).build())
 }
 
 /// Fits the dynamic bicycle to the preset `vehicle` on flat ground of friction `mu`, for the

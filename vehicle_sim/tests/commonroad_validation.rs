@@ -10,7 +10,6 @@
 use std::path::PathBuf;
 use vehicle_sim::integrate::physics_step;
 use vehicle_sim::sim::control_step;
-use vehicle_sim::terrain::Terrain;
 use vehicle_sim::world::{FieldConfig, World};
 use vehicle_sim::*;
 
@@ -98,14 +97,7 @@ fn load(name: &'static str) -> Reference {
 }
 
 fn flat(mu: f64) -> World {
-    let mut w = FieldConfig {
-        size: 4000.0,
-        map_cell: 50.0,
-        ..FieldConfig::default()
-    }
-    .build();
-    w.terrain = Terrain::flat(mu);
-    w
+    FieldConfig::open_ground(mu).build()
 }
 
 /// Our signals mapped to MB's conventions, one row per 10 ms.

@@ -16,14 +16,7 @@ use vehicle_sim::*;
 const G: f64 = 9.81;
 
 fn flat_world(mu: f64) -> World {
-    let mut w = FieldConfig {
-        size: 4000.0,
-        map_cell: 50.0,
-        ..FieldConfig::default()
-    }
-    .build();
-    w.terrain = Terrain::flat(mu);
-    w
+    FieldConfig::open_ground(mu).build()
 }
 
 fn world_with(terrain: Terrain) -> World {

@@ -39,6 +39,17 @@ impl Default for FieldConfig {
 }
 
 impl FieldConfig {
+    /// Open flat ground: a 4 km square of friction `mu` with a coarse (20 m) map, for
+    /// manoeuvres and physics tests that must never reach a boundary.
+    pub fn open_ground(mu: f64) -> Self {
+        FieldConfig {
+            size: 4000.0,
+            mu,
+            map_cell: 20.0,
+            ..FieldConfig::default()
+        }
+    }
+
     /// The field for a 1:5 robot: every length divided by 5.
     pub fn scaled(&self, factor: f64) -> Self {
         FieldConfig {

@@ -23,6 +23,18 @@ pub struct BenchArgs {
     pub repeats: usize,
 }
 
+/// Whether the CPU running the bench has AVX512-BF16.
+#[cfg(target_arch = "x86_64")]
+fn has_avx512_bf16() -> bool {
+    std::arch::is_x86_feature_detected!("avx512bf16")
+}
+
+/// Whether the CPU running the bench has AVX512-BF16 (never off x86-64).
+#[cfg(not(target_arch = "x86_64"))]
+fn has_avx512_bf16() -> bool {
+    false
+}
+
 /// Best (minimum) wall time of `f` over `repeats` runs, in seconds.
 fn best_of(repeats: usize, mut f: impl FnMut()) -> f64 {
     (0..repeats.max(1))
@@ -99,6 +111,15 @@ pub fn run(args: &BenchArgs) -> Result<()> {
         epoch_secs = epoch_secs.min(report.epochs[0].train_seconds);
     }
     out.insert("train_epoch_s".into(), json!(epoch_secs));
+    // An epoch's multiply-adds: each member's forward over every training transition, and the
+    // backward's two products per layer (weights and inputs; none for the first layer's input).
+    let first_layer = (engine.input_dim() * PennConfig::paper().hidden[0]) as f64;
+    let train_macs =
+        engine.members() as f64 * (data.len() - 1) as f64 * (3.0 * engine.mlp_macs() as f64 - first_layer);
+    out.insert(
+        "train_epoch_pct_peak".into(),
+        json!(100.0 * 2.0 * train_macs / epoch_secs / 1e9 / peak),
+    );
 
     // The appendix's deterministic models (B = 1, L2, H = 4) on its dataset's size: 70 minutes
     // at 10 Hz, 7:3, so 29 400 training transitions per epoch.
@@ -131,7 +152,14 @@ pub fn run(args: &BenchArgs) -> Result<()> {
     out.insert("lstm_train_epoch_s".into(), json!(lstm_s));
 
     // MPPI exploration and SMPPI deployment steps with the paper's PENN.
-    let (explore_ms, deploy_ms, q2_ms) = controllers(args.repeats);
+    let [(explore_ms, explore_t), (deploy_ms, deploy_t), (q2_ms, q2_t)] = controllers(args.repeats);
+    for (name, ms, t) in [
+        ("mppi_explore", explore_ms, explore_t),
+        ("smppi_deploy", deploy_ms, deploy_t),
+        ("smppi_q2", q2_ms, q2_t),
+    ] {
+        out.insert(format!("{name}_breakdown_ms"), breakdown(ms, t));
+    }
     let macs = engine.members() as f64 * k as f64 * engine.mlp_macs() as f64;
     let roofline = |ms: f64, horizon: f64| 100.0 * (2.0 * macs * horizon / (ms * 1e-3) / 1e9) / peak;
     out.insert("mppi_explore_step_ms".into(), json!(explore_ms));
@@ -183,6 +211,14 @@ pub fn run(args: &BenchArgs) -> Result<()> {
     let hull_s = hull_100k(args.repeats.min(3));
     out.insert("hull_100k_s".into(), json!(hull_s));
 
+    // No bf16 inference path exists: it is kept only where it can be measured, and this build's
+    // CPU is checked for the instructions it would need.
+    let bf16 = if has_avx512_bf16() {
+        "no bf16 inference path is built (the bf16 keys are absent)"
+    } else {
+        "this CPU has no AVX512-BF16, so no bf16 path can be measured here (the bf16 keys are absent)"
+    };
+    eprintln!("bf16: {bf16}");
     if args.json {
         println!("{}", serde_json::to_string_pretty(&Value::Object(out))?);
     } else {
@@ -194,7 +230,8 @@ pub fn run(args: &BenchArgs) -> Result<()> {
             secs * 1e3
         );
         println!(
-            "training epoch      {epoch_secs:>9.3} s       100 000 transitions, 256/member (target ≤ 1.0 s)"
+            "training epoch      {epoch_secs:>9.3} s       100 000 transitions, 256/member, {:.1} % of peak (target ≤ 1.0 s)",
+            out["train_epoch_pct_peak"].as_f64().unwrap_or(f64::NAN)
         );
         println!(
             "ablation epochs     {mlp_l2_s:>9.3} s       MLP, GRU {gru_s:.3} s ({:.1}×), LSTM {lstm_s:.3} s ({:.1}×): B=1, L2, 29 400 transitions (target ≤ 3× the MLP)",
@@ -209,6 +246,19 @@ pub fn run(args: &BenchArgs) -> Result<()> {
             "SMPPI deploy step   {deploy_ms:>9.1} ms      K=5000 T=35 B=5, uncertainty sampling; {:.1} % of the FLOP roofline (target ≤ 420 ms)",
             roofline(deploy_ms, 35.0)
         );
+        for name in ["mppi_explore", "smppi_deploy", "smppi_q2"] {
+            let b = &out[&format!("{name}_breakdown_ms")];
+            let part = |k: &str| b[k].as_f64().unwrap_or(f64::NAN);
+            println!(
+                "  {name:<17} network {:.1} ms, noise {:.1}, cost {:.1}, weights {:.2}, shift {:.2}, context {:.2}",
+                part("network"),
+                part("noise"),
+                part("cost"),
+                part("weights"),
+                part("shift"),
+                part("context")
+            );
+        }
         println!(
             "Q3 SMPPI step       {safe_ms:>9.1} ms      K=5000 T=35 B=5, encoder + patches + MLP + costs; {:.1} % of the FLOP roofline, patches {patch_ms:.1} ms (target ≤ 1000 ms)",
             100.0 * (2.0 * safe_macs / (safe_ms * 1e-3) / 1e9) / peak
@@ -240,10 +290,48 @@ fn hull_100k(repeats: usize) -> f64 {
     })
 }
 
-/// Best-of-`repeats` times [ms] of one MPPI exploration step (K = 5000, T = 10, JRD, Table I's
-/// Σ) and one SMPPI deployment step (K = 5000, T = 35, uncertainty sampling, Hybrid cost) with
-/// the paper's PENN.
-fn controllers(repeats: usize) -> (f64, f64, f64) {
+/// Where a control step of `ms` went, in ms: the stages of [`mppi::StepTimes`] (the network is
+/// the rollouts' model steps) and `context`, the rest (setting the situation, the call itself).
+fn breakdown(ms: f64, t: mppi::StepTimes) -> Value {
+    let parts = [
+        ("network", t.dynamics),
+        ("noise", t.noise),
+        ("cost", t.cost),
+        ("weights", t.weights),
+        ("shift", t.shift),
+    ];
+    let mut m: Map<String, Value> = parts
+        .iter()
+        .map(|(k, d)| (k.to_string(), json!(d.as_secs_f64() * 1e3)))
+        .collect();
+    let staged: f64 = parts.iter().map(|(_, d)| d.as_secs_f64() * 1e3).sum();
+    m.insert("context".into(), json!((ms - staged).max(0.0)));
+    Value::Object(m)
+}
+
+/// The fastest of `repeats` bench steps of `c` [ms], with where that step's time went.
+fn best_step<D: mppi::Situated>(
+    repeats: usize,
+    c: &mut crate::driver::Controller<D>,
+    past: &[f32],
+) -> (f64, mppi::StepTimes) {
+    let mut best = (f64::INFINITY, mppi::StepTimes::default());
+    for _ in 0..repeats.max(1) {
+        let t = Instant::now();
+        black_box(c.step_for_bench(past, [10.0, 0.2, 0.05], [0.0; 3]));
+        let ms = t.elapsed().as_secs_f64() * 1e3;
+        if ms < best.0 {
+            best = (ms, c.times());
+        }
+    }
+    best
+}
+
+/// Best-of-`repeats` times [ms], with their breakdowns, of one MPPI exploration step
+/// (K = 5000, T = 10, JRD, Table I's Σ), one SMPPI deployment step (K = 5000, T = 35,
+/// uncertainty sampling, Hybrid cost) and one Q2 SMPPI step (no uncertainty term) with the
+/// paper's PENN.
+fn controllers(repeats: usize) -> [(f64, mppi::StepTimes); 3] {
     use crate::config::ExperimentConfig;
     use crate::driver::{DeployTask, exploration_controller, smooth_controller_for};
     use mppi::*;
@@ -294,18 +382,11 @@ fn controllers(repeats: usize) -> (f64, f64, f64) {
     )
     .expect("paper PENN");
     let mut deploy = smooth_controller_for(&cfg, &task, d, world.clone(), 2);
-    let e = best_of(repeats, || {
-        black_box(explore.step_for_bench(&past, [10.0, 0.2, 0.05], [0.0; 3]));
-    });
-    let d = best_of(repeats, || {
-        black_box(deploy.step_for_bench(&past, [10.0, 0.2, 0.05], [0.0; 3]));
-    });
+    let e = best_step(repeats, &mut explore, &past);
+    let d = best_step(repeats, &mut deploy, &past);
     // Q2's deployment controller (no uncertainty term: each sample's drawn member only).
     let mut q2 = crate::driver::deployment_controller(&cfg, &model, world, 3);
-    let q = best_of(repeats, || {
-        black_box(q2.step_for_bench(&past, [10.0, 0.2, 0.05], [0.0; 3]));
-    });
-    (e * 1e3, d * 1e3, q * 1e3)
+    [e, d, best_step(repeats, &mut q2, &past)]
 }
 
 /// One SMPPI step of Q3 at the paper's K = 5000, T = 35 (Hybrid, uncertainty sampling) on the

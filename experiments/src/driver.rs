@@ -137,6 +137,14 @@ impl<D: Situated> Controller<D> {
         (u, info)
     }
 
+    /// Where the last control step's time went.
+    pub fn times(&self) -> mppi::StepTimes {
+        match self {
+            Controller::Mppi(c) => c.times(),
+            Controller::Smooth(c) => c.times(),
+        }
+    }
+
     /// One control step from the given situation (the bench's unit of work): sets the context,
     /// optimizes, returns the first action's steering.
     pub fn step_for_bench(&mut self, past: &[f32], current: [f32; 3], pose: [f32; 3]) -> f32 {

@@ -8,6 +8,7 @@
 use crate::noise::mix;
 use crate::traits::{Cost, Dynamics, Sampler};
 use serde::{Deserialize, Serialize};
+use std::time::{Duration, Instant};
 
 /// Settings of the MPPI loop itself.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -32,6 +33,22 @@ pub struct StepInfo {
     pub effective_samples: f32,
 }
 
+/// Where the last control step's time went (wall clock; each stage's share of
+/// [`Mppi::command`]).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct StepTimes {
+    /// Sampling the K perturbed sequences and their perturbation cost (the sampler).
+    pub noise: Duration,
+    /// The rollouts' model steps (for a PENN, the network).
+    pub dynamics: Duration,
+    /// Running and terminal costs.
+    pub cost: Duration,
+    /// The softmin weights and the nominal sequence's update.
+    pub weights: Duration,
+    /// The warm start's shift of the nominal sequence ([`Mppi::advance`] after the step).
+    pub shift: Duration,
+}
+
 /// Model predictive path integral control over `D`, `C`, `S`.
 pub struct Mppi<D, C, S> {
     /// Settings (read-only after [`Mppi::new`]: K sizes the buffers).
@@ -50,6 +67,7 @@ pub struct Mppi<D, C, S> {
     /// Per step of the last rollout: states `[T][K][S]`, kept for inspection only after
     /// [`Mppi::record_trajectories`] (empty otherwise: copying them costs every control step).
     trajectories: Vec<f32>,
+    times: StepTimes,
     step: u64,
 }
 
@@ -69,6 +87,7 @@ impl<D: Dynamics, C: Cost, S: Sampler> Mppi<D, C, S> {
             costs: vec![0.0; k],
             weights: vec![0.0; k],
             trajectories: Vec::new(),
+            times: StepTimes::default(),
             step: 0,
             config,
             dynamics,
@@ -87,25 +106,47 @@ impl<D: Dynamics, C: Cost, S: Sampler> Mppi<D, C, S> {
             self.dynamics.state_dim(),
         );
         let seed = mix(self.config.seed, self.step);
+        let start = Instant::now();
         self.sampler.sample(k, mix(seed, 1), &mut self.actions);
         self.costs.iter_mut().for_each(|c| *c = 0.0);
         self.sampler
             .perturbation_cost(self.config.temperature, &self.actions, &mut self.costs);
+        let sampled = Instant::now();
+        let (mut dynamics, mut cost) = (Duration::ZERO, Duration::ZERO);
         self.dynamics.begin(k, mix(seed, 2));
+        let mut t0 = Instant::now();
+        dynamics += t0 - sampled;
         for t in 0..t_len {
             let a = &self.actions[t * k * m..][..k * m];
             self.dynamics
                 .step(t, a, &mut self.step_states, &mut self.uncertainty);
+            let t1 = Instant::now();
             self.cost
                 .running(t, &self.step_states, a, &self.uncertainty, &mut self.costs);
             if !self.trajectories.is_empty() {
                 self.trajectories[t * k * s..][..k * s].copy_from_slice(&self.step_states);
             }
+            let t2 = Instant::now();
+            (dynamics, cost) = (dynamics + (t1 - t0), cost + (t2 - t1));
+            t0 = t2;
         }
         self.cost.terminal(&self.step_states, &mut self.costs);
+        let costed = Instant::now();
         let info = softmin_weights(&self.costs, self.config.temperature, &mut self.weights);
         self.sampler.update(&self.weights);
+        self.times = StepTimes {
+            noise: sampled - start,
+            dynamics,
+            cost: cost + (costed - t0),
+            weights: costed.elapsed(),
+            shift: Duration::ZERO,
+        };
         (self.sampler.current(), info)
+    }
+
+    /// Where the last [`Mppi::command`]'s (and [`Mppi::advance`]'s) time went.
+    pub fn times(&self) -> StepTimes {
+        self.times
     }
 
     /// The settings.
@@ -122,7 +163,9 @@ impl<D: Dynamics, C: Cost, S: Sampler> Mppi<D, C, S> {
 
     /// Warm start for the next control step (shift the nominal sequence).
     pub fn advance(&mut self) {
+        let start = Instant::now();
         self.sampler.shift();
+        self.times.shift = start.elapsed();
         self.step += 1;
     }
 

@@ -21,7 +21,7 @@ pub mod strategy;
 mod traits;
 
 pub use bicycle::KinematicBicycle;
-pub use controller::{Mppi, MppiConfig, StepInfo, softmin_weights};
+pub use controller::{Mppi, MppiConfig, StepInfo, StepTimes, softmin_weights};
 pub use costs::{CostMap, NoMap, TaskCost, TaskCostConfig, UncertaintyTerm};
 pub use dynamic_bicycle::{DynamicBicycle, DynamicBicycleParams};
 pub use penn_dynamics::{AdapterError, MemberChoice, PatchSource, PennDynamics, UncertaintyKind};

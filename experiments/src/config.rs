@@ -244,10 +244,16 @@ impl ExperimentConfig {
         }
     }
 
-    /// Every code path at a reduced scale: 30 iterations, K = 800 (explore) / 600 (deploy),
-    /// every 5th model deployed on the full track, 2 showcase laps, the speed study on 15
-    /// minutes of scripted driving, Q3 with K = 400 and 3 trials per method on a 100 m course
-    /// (about 20 minutes on 2 cores).
+    /// Every code path at a reduced scale: 20 iterations, K = 800 (explore) / 600 (deploy),
+    /// every 4th model deployed on the full track, 2 showcase laps, the speed study on 15
+    /// minutes of scripted driving with one lap per setting, Q3 with K = 400 and 3 trials per
+    /// method on a 100 m course, Q4 with 10 iterations per domain.
+    ///
+    /// Sized to stay within 30 minutes of `all` on 2 cores with room for a slower or busier
+    /// machine: on a 2-core Zen 3 (AVX2) it took 20 min 48 s (`docs/reference-run/quick/`).
+    /// The previous sizes (30 iterations, every 5th model, 2 laps per speed setting, 15 Q4
+    /// iterations) took 71 min there before the AVX2 kernels and the one-member deployment
+    /// rollouts, about 28 min after: too close to the limit.
     pub fn quick() -> Self {
         let mut c = Self::paper();
         c.preset = "quick".into();

@@ -253,7 +253,8 @@ impl ExperimentConfig {
     /// machine: on a 2-core Zen 3 (AVX2) it took 20 min 48 s (`docs/reference-run/quick/`).
     /// The previous sizes (30 iterations, every 5th model, 2 laps per speed setting, 15 Q4
     /// iterations) took 71 min there before the AVX2 kernels and the one-member deployment
-    /// rollouts, about 28 min after: too close to the limit.
+    /// rollouts, and an estimated 27–28 min after them (scaled from this run's phases): too close
+    /// to the limit.
     pub fn quick() -> Self {
         let mut c = Self::paper();
         c.preset = "quick".into();

@@ -21,13 +21,18 @@ fn bounds() -> Bounds {
 
 /// MPPI with Table I's exploration variance diag(4.0, 3.0).
 fn mppi_sampler(horizon: usize) -> GaussianSampler {
+    mppi_sampler_from(horizon, 0.01, [0.0, 0.0])
+}
+
+/// [`mppi_sampler`] with the noise cross-term's fraction of λ and the initial nominal action.
+fn mppi_sampler_from(horizon: usize, cross_fraction: f32, initial: [f32; 2]) -> GaussianSampler {
     GaussianSampler::new(GaussianConfig {
         horizon,
         std: vec![2.0, 3.0f32.sqrt()],
         bounds: bounds(),
         control_weight: vec![0.0, 0.0],
-        control_cost_fraction: 0.01,
-        initial: vec![0.0, 0.0],
+        control_cost_fraction: cross_fraction,
+        initial: initial.to_vec(),
     })
 }
 
@@ -124,14 +129,7 @@ fn mppi_reaches_a_goal_pose_within_bounds() {
 fn mppi_holds_a_target_speed() {
     // Without the noise cross-term, whose implicit ½γuᵀΣ⁻¹u cost would bias v_des low.
     let cost = TaskCost::new(TaskCostConfig::deployment(8.0, UncertaintyTerm::None), NoMap, 10);
-    let sampler = GaussianSampler::new(GaussianConfig {
-        horizon: 10,
-        std: vec![2.0, 3.0f32.sqrt()],
-        bounds: bounds(),
-        control_weight: vec![0.0, 0.0],
-        control_cost_fraction: 0.0,
-        initial: vec![0.0, 0.0],
-    });
+    let sampler = mppi_sampler_from(10, 0.0, [0.0, 0.0]);
     let ctl = Mppi::new(config(1000, 2), bicycle([0.0, 0.0, 0.0, 0.0]), cost, sampler);
     let (xs, _) = closed_loop(ctl, 150);
     let tail: Vec<f32> = xs[100..].iter().map(|x| x[3]).collect();
@@ -152,14 +150,7 @@ fn smooth_mppi_commands_change_far_less_than_mppi_commands() {
     // Both start rolling at the target speed with v_des = 5; the goal needs a turn.
     let goal = [40.0, -15.0];
     let start = [0.0, 0.0, 0.0, 5.0];
-    let m = GaussianSampler::new(GaussianConfig {
-        horizon: 20,
-        std: vec![2.0, 3.0f32.sqrt()],
-        bounds: bounds(),
-        control_weight: vec![0.0, 0.0],
-        control_cost_fraction: 0.01,
-        initial: vec![0.0, 5.0],
-    });
+    let m = mppi_sampler_from(20, 0.01, [0.0, 5.0]);
     let s = SmoothSampler::new(SmoothConfig {
         initial: vec![0.0, 5.0],
         ..smppi_config(20)

@@ -31,12 +31,7 @@ fn main() -> anyhow::Result<()> {
         );
     }
     let n = run.samples.len() as f64;
-    let speed = run
-        .samples
-        .iter()
-        .map(|s| (s.truth[0] as f64).hypot(s.truth[1] as f64))
-        .sum::<f64>()
-        / n;
+    let speed = run.samples.iter().map(|s| s.speed()).sum::<f64>() / n;
     let dsteer = run
         .samples
         .windows(2)

@@ -4,7 +4,6 @@
 
 use crate::config::ExperimentConfig;
 use crate::driver::{Ending, Run, Sample, deployment_controller, drive, seed_for};
-use crate::explore::sideslip;
 use crate::store::{Store, read_json, write_json};
 use anyhow::{Context, Result};
 use indicatif::ProgressBar;
@@ -202,16 +201,12 @@ pub fn run_trial(cfg: &ExperimentConfig, store: &Store, world: Arc<World>, cell:
     let costs: Vec<f64> = run
         .samples
         .iter()
-        .map(|s| ((s.truth[0] as f64).hypot(s.truth[1] as f64) - v_target).powi(2))
+        .map(|s| (s.speed() - v_target).powi(2))
         .collect();
     let n = costs.len().max(1) as f64;
     let mean = costs.iter().sum::<f64>() / n;
     let sd = (costs.iter().map(|c| (c - mean).powi(2)).sum::<f64>() / (n - 1.0).max(1.0)).sqrt();
-    let max_beta = run
-        .samples
-        .iter()
-        .map(|s| sideslip(s.truth[0], s.truth[1]).abs())
-        .fold(0.0, f64::max);
+    let max_beta = run.samples.iter().map(|s| s.sideslip().abs()).fold(0.0, f64::max);
     let completed = !run.laps.is_empty();
     Ok(Trial {
         seed,

@@ -5,7 +5,6 @@
 
 use crate::config::ExperimentConfig;
 use crate::deploy::Trial;
-use crate::explore::sideslip;
 use crate::report::{Claim, Collected, SeedSummary, rate};
 use crate::stats::Verdict;
 use crate::yardstick::{CellScores, total};
@@ -55,14 +54,8 @@ pub fn data_shapes(cfg: &ExperimentConfig, c: &Collected) -> Vec<DataShape> {
                 .flat_map(|e| e.runs.iter().flat_map(|r| r.samples.iter()))
                 .collect();
             (!samples.is_empty()).then(|| {
-                let speed: Vec<f64> = samples
-                    .iter()
-                    .map(|s| (s.truth[0] as f64).hypot(s.truth[1] as f64))
-                    .collect();
-                let beta: Vec<f64> = samples
-                    .iter()
-                    .map(|s| sideslip(s.truth[0], s.truth[1]).abs())
-                    .collect();
+                let speed: Vec<f64> = samples.iter().map(|s| s.speed()).collect();
+                let beta: Vec<f64> = samples.iter().map(|s| s.sideslip().abs()).collect();
                 DataShape {
                     method: m,
                     speed: histogram(&speed, &SPEED_EDGES),

@@ -61,6 +61,18 @@ pub struct Sample {
     pub ess: f32,
 }
 
+impl Sample {
+    /// True ground speed √(v_x² + v_y²) [m/s].
+    pub fn speed(&self) -> f64 {
+        (self.truth[0] as f64).hypot(self.truth[1] as f64)
+    }
+
+    /// True sideslip β ([`crate::explore::sideslip`] of the true velocity) [rad].
+    pub fn sideslip(&self) -> f64 {
+        crate::explore::sideslip(self.truth[0], self.truth[1])
+    }
+}
+
 /// How a run ended.
 #[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub enum Ending {

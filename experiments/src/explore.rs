@@ -261,22 +261,14 @@ pub fn run_method(
                 });
             }
         };
-        let speeds: Vec<f64> = run
-            .samples
-            .iter()
-            .map(|s| (s.truth[0] as f64).hypot(s.truth[1] as f64))
-            .collect();
+        let speeds: Vec<f64> = run.samples.iter().map(|s| s.speed()).collect();
         progress.rows.push(IterationRow {
             iteration: i,
             transitions: data.len(),
             steps: run.samples.len(),
             ending: format!("{:?}", run.ending),
             mean_speed: speeds.iter().sum::<f64>() / speeds.len().max(1) as f64,
-            max_abs_sideslip: run
-                .samples
-                .iter()
-                .map(|s| sideslip(s.truth[0], s.truth[1]).abs())
-                .fold(0.0, f64::max),
+            max_abs_sideslip: run.samples.iter().map(|s| s.sideslip().abs()).fold(0.0, f64::max),
             max_abs_yaw_rate: run
                 .samples
                 .iter()

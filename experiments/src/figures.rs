@@ -4,7 +4,7 @@
 
 use crate::deploy::Trial;
 use crate::driver::Run;
-use crate::explore::{Progress, sideslip};
+use crate::explore::Progress;
 use crate::store::write_bytes;
 use anyhow::{Context, Result};
 use mppi::strategy::Exploration;
@@ -233,10 +233,7 @@ pub fn coverage(path: &Path, data: &[(Exploration, Vec<Run>)], iterations: &[usi
             .iter()
             .flat_map(|(_, runs)| runs.iter().flat_map(|r| r.samples.iter()))
             .fold((0.35f64, 0.5f64), |(b, r), s| {
-                (
-                    b.max(sideslip(s.truth[0], s.truth[1]).abs()),
-                    r.max(s.truth[2].abs() as f64),
-                )
+                (b.max(s.sideslip().abs()), r.max(s.truth[2].abs() as f64))
             });
         let (bmax, rmax) = (bmax.min(1.5), rmax.min(3.0));
         let panels = root.split_evenly((rows, cols));
@@ -270,7 +267,7 @@ pub fn coverage(path: &Path, data: &[(Exploration, Vec<Run>)], iterations: &[usi
                     .step_by(stride)
                     .map(|s| {
                         (
-                            sideslip(s.truth[0], s.truth[1]).clamp(-bmax, bmax),
+                            s.sideslip().clamp(-bmax, bmax),
                             (s.truth[2] as f64).clamp(-rmax, rmax),
                         )
                     });
@@ -534,11 +531,7 @@ pub fn showcase(path: &Path, world: &World, run: &Run, laps: usize) -> Result<()
                 .draw_series(LineSeries::new(edge(side), BLACK.stroke_width(1)))
                 .map_err(err)?;
         }
-        let speeds: Vec<f64> = run
-            .samples
-            .iter()
-            .map(|s| (s.truth[0] as f64).hypot(s.truth[1] as f64))
-            .collect();
+        let speeds: Vec<f64> = run.samples.iter().map(|s| s.speed()).collect();
         let vmax = speeds.iter().copied().fold(1.0, f64::max);
         for (w, pair) in run.samples.windows(2).enumerate() {
             let v = speeds[w] / vmax;

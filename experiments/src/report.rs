@@ -5,7 +5,7 @@
 use crate::config::ExperimentConfig;
 use crate::deploy::{Trial, cells};
 use crate::driver::Run;
-use crate::explore::{Progress, sideslip};
+use crate::explore::Progress;
 use crate::figures;
 use crate::hull::convex_hull;
 use crate::stats::{MeanInterval, Verdict, compare_rates, mean_interval, sign_of_mean};
@@ -171,7 +171,7 @@ fn seed_summaries(c: &Collected) -> Vec<SeedSummary> {
                 .runs
                 .iter()
                 .flat_map(|r| r.samples.iter())
-                .flat_map(|x| [sideslip(x.truth[0], x.truth[1]), x.truth[2] as f64])
+                .flat_map(|x| [x.sideslip(), x.truth[2] as f64])
                 .collect();
             let last = e.progress.rows.last();
             let mine: Vec<&Trial> = c

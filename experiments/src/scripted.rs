@@ -146,7 +146,7 @@ pub fn scripted_runs(
         let (mut ou_steer, mut ou_speed) = (0.0f64, 0.0f64);
         let run = drive_policy(cfg, &mut sim, sc.episode_seconds, None, |_, current, yaw| {
             let (px, py) = (current.p[0] as f64, current.p[1] as f64);
-            let v = (current.truth[0] as f64).hypot(current.truth[1] as f64);
+            let v = current.speed();
             let (s, _) = line.project(px, py);
             // Speed: the slowest of the curve limits ahead, each reachable by braking.
             let mut v_ref = top;
@@ -181,7 +181,6 @@ pub fn scripted_runs(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::explore::sideslip;
 
     #[test]
     fn scripted_driving_is_fast_varied_and_in_both_directions() {
@@ -196,11 +195,7 @@ mod tests {
         assert!(steps >= 1800, "{steps} control steps for 3 minutes");
         let speeds: Vec<f64> = runs
             .iter()
-            .flat_map(|r| {
-                r.samples
-                    .iter()
-                    .map(|s| (s.truth[0] as f64).hypot(s.truth[1] as f64))
-            })
+            .flat_map(|r| r.samples.iter().map(|s| s.speed()))
             .collect();
         let above = |v: f64| speeds.iter().filter(|s| **s > v).count();
         assert!(
@@ -215,7 +210,7 @@ mod tests {
         );
         let max_beta = runs
             .iter()
-            .flat_map(|r| r.samples.iter().map(|s| sideslip(s.truth[0], s.truth[1]).abs()))
+            .flat_map(|r| r.samples.iter().map(|s| s.sideslip().abs()))
             .fold(0.0, f64::max);
         assert!(max_beta > 0.1, "no sliding: max |β| {max_beta}");
         // Both directions: the distance driven along the centreline has both signs.

@@ -12,7 +12,6 @@
 use crate::config::ExperimentConfig;
 use crate::deploy::distance_along;
 use crate::driver::{Run, drive, seed_for, smooth_controller};
-use crate::explore::sideslip;
 use crate::identify::{Identification, identify};
 use crate::scripted::{ScriptedConfig, scripted_runs};
 use crate::store::{Store, read_json, write_bytes, write_json};
@@ -360,12 +359,8 @@ pub fn lap<D: Situated>(
 pub fn measure(world: &World, model: ModelKind, variant: &str, run: &Run, along: &[f64]) -> SpeedTrial {
     let line = world.centreline.as_ref().expect("a track");
     let n = run.samples.len().max(1) as f64;
-    let speed = |s: &crate::driver::Sample| (s.truth[0] as f64).hypot(s.truth[1] as f64);
-    let betas: Vec<f64> = run
-        .samples
-        .iter()
-        .map(|s| sideslip(s.truth[0], s.truth[1]).abs())
-        .collect();
+    let speed = |s: &crate::driver::Sample| s.speed();
+    let betas: Vec<f64> = run.samples.iter().map(|s| s.sideslip().abs()).collect();
     let corner_min_speed = curves(line, 1.0)
         .iter()
         .filter(|c| c.sharp)
@@ -611,7 +606,7 @@ pub fn horizon_check(
                     .map(|x| (x[3] as f64).hypot(x[4] as f64))
                     .sum::<f64>()
                     / k as f64;
-                bias += v_pred - (truth.truth[0] as f64).hypot(truth.truth[1] as f64);
+                bias += v_pred - truth.speed();
                 n += 1;
                 start += 25;
             }

@@ -15,7 +15,7 @@
 use crate::config::ExperimentConfig;
 use crate::deploy::{self, Trial};
 use crate::driver::Run;
-use crate::explore::{self, Progress, sideslip};
+use crate::explore::{self, Progress};
 use crate::report::Claim;
 use crate::stats::Verdict;
 use crate::store::{Store, read_json, write_json};
@@ -259,15 +259,11 @@ pub fn collect(cfg: &ExperimentConfig, root: &Store) -> Result<(Vec<DomainResult
         if run.is_none() {
             missing.push(format!("wheeled {}: the last model's laps", d.name()));
         }
-        let speeds: Vec<f64> = run
-            .iter()
-            .flat_map(|r| &r.samples)
-            .map(|s| (s.truth[0] as f64).hypot(s.truth[1] as f64))
-            .collect();
+        let speeds: Vec<f64> = run.iter().flat_map(|r| &r.samples).map(|s| s.speed()).collect();
         let mut events = 0;
         let mut above = false;
         for s in run.iter().flat_map(|r| &r.samples) {
-            let now = sideslip(s.truth[0], s.truth[1]).abs() > 0.3;
+            let now = s.sideslip().abs() > 0.3;
             events += (now && !above) as usize;
             above = now;
         }

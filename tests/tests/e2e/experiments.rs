@@ -605,12 +605,7 @@ fn deployment_holds_speed_over_the_fitted_bicycle() {
         let bike = mppi::DynamicBicycle::new(id.params.clone());
         let run = experiments::speed::drive_track(&c, bike, world.clone(), 11, 25.0, None).unwrap();
         let n = run.samples.len() as f64;
-        let v = run
-            .samples
-            .iter()
-            .map(|s| (s.truth[0] as f64).hypot(s.truth[1] as f64))
-            .sum::<f64>()
-            / n;
+        let v = run.samples.iter().map(|s| s.speed()).sum::<f64>() / n;
         (v, run.ending)
     };
     let (v, ending) = mean_speed(serde_json::json!({}));

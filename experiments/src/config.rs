@@ -286,28 +286,28 @@ impl ExperimentConfig {
         c
     }
 
-    /// The scale at which the Q1/Q2 claims can be decided, within about 2.5 hours of `all` on
+    /// The scale at which the Q1/Q2 claims can be decided, within 2.5 hours of `all` on
     /// 2 cores: `quick`'s per-cell sizes (K = 800 / 600, 30 s episodes, the full race track)
-    /// with three seeds of exploration and every 3rd model of each deployed.
+    /// with five seeds of 27 exploration iterations and every 3rd model of each deployed
+    /// (45 trials per method), the speed study with one lap per setting, and Q3, Q4 (15
+    /// iterations) and the appendix at `quick`'s scale.
     ///
-    /// How the numbers were chosen (measured on a 2-core AMD EPYC with AVX2, where `quick`
-    /// took 71 min): an exploration iteration at K = 800 costs about 7 s (849 s for 4 methods ×
-    /// 30 iterations), a deployment trial then about 42 s (1084 s for 24 trials and 2 showcase
-    /// laps), the speed study about 55 s a lap, Q3, Q4 and the appendix 341 s, 480 s and 39 s.
-    /// Three seeds of 27 iterations (Q1's orderings across seeds, ≈ 2300 s) and every 3rd model
-    /// (9 per seed, so 27 trials per method, ≈ 4540 s: a lap-rate difference of 0.8 vs 0.4 is
-    /// then decided by Fisher's exact test at p < 0.01) left about 1900 s for the speed study
-    /// with one lap per setting and Q3, Q4 and the appendix at `quick`'s scale.
+    /// How the numbers were chosen (measured on a 2-core Zen 3 with AVX2, from the fresh-clone
+    /// `quick` run of `docs/reference-run/quick/`): an exploration iteration at K = 800 costs
+    /// about 4.7 s (379 s for 4 methods × 20 iterations), a deployment trial about 11 s (235 s
+    /// for 20 trials and 2 showcase laps), and the speed study, Q3, Q4 and the appendix
+    /// 230 s, 209 s, ≈ 200 s and 42 s. Five seeds (Q1's orderings get a t interval with 4
+    /// degrees of freedom) of 27 iterations (≈ 45 min) and every 3rd model (45 trials per
+    /// method, ≈ 33 min: a lap-rate difference of 0.6 vs 0.3 is then decided by Fisher's exact
+    /// test at p < 0.01) leave ample room in the 2.5 hours for a slower or busier machine.
     ///
-    /// The reference run (`docs/reference-run/study/`) took 1 h 42 min on that machine
-    /// (explore 58 min, deploy 22 min, the rest 21 min): deployment rollouts had meanwhile become
-    /// 3.7× cheaper (only each sample's drawn member is evaluated when no uncertainty is
-    /// needed), so 13 s a trial. At that cost every 2nd model (39 trials per method, the aim of
-    /// 40) fits in the same 2.5 hours: `{"deploy": {"every": 2}}` as `--config`.
+    /// The reference run (`docs/reference-run/study/`) took 1 h 35 min there (explore 45 min,
+    /// deploy 34 min, the rest 16 min). The first reference run had three seeds (27 trials per
+    /// method), sized when exploration and deployment steps cost 2–4× what they cost now.
     pub fn study() -> Self {
         let mut c = Self::quick();
         c.preset = "study".into();
-        c.seeds = vec![0, 1, 2];
+        c.seeds = vec![0, 1, 2, 3, 4];
         c.explore.iterations = 27;
         c.explore.coverage_iterations = vec![3, 9, 18, 27];
         c.deploy.every = 3;

@@ -24,3 +24,13 @@ pub enum SimError {
     #[error("vehicle parameter file does not parse: {0}")]
     ParameterFile(String),
 }
+
+impl SimError {
+    /// `Err(InvalidParameter)` for `field`, the validators' early return.
+    pub(crate) fn invalid<T>(field: &str, problem: &str) -> Result<T, SimError> {
+        Err(SimError::InvalidParameter {
+            field: field.to_string(),
+            problem: problem.to_string(),
+        })
+    }
+}

@@ -439,6 +439,25 @@ mod tests {
     }
 
     #[test]
+    fn commonroad_presets_carry_their_yaml_values() {
+        // Values of parameters_vehicle{1,2,3}.yaml, read here independently of the table.
+        for (id, m_s, k_zt, v_min) in [
+            (1, 1094.542720290477, 189785.5477234252, -13.9),
+            (2, 965.7108098804363, 158294.1398119115, -13.6),
+            (3, 1316.6086552490374, 212641.56722464017, -11.2),
+        ] {
+            let p = VehicleParams::commonroad(id).unwrap();
+            assert_eq!(p.mass.sprung, m_s);
+            assert_eq!(p.tire.vertical_stiffness, k_zt);
+            let Powertrain::Direct { speed_range, .. } = p.powertrain else {
+                panic!("commonroad{id} drives directly");
+            };
+            assert_eq!(speed_range.map(|r| r[0]), Some(v_min));
+        }
+        assert!(VehicleParams::commonroad(4).is_err());
+    }
+
+    #[test]
     fn defender_totals_are_as_specified() {
         let p = VehicleParams::defender110();
         let (a, h) = p.total_cg();

@@ -88,21 +88,62 @@ impl MagicFormula {
 /// CommonRoad's a_max of vehicles 1–3 (`longitudinal.a_max`) [m/s²].
 pub const COMMONROAD_MAX_ACCEL: f64 = 11.5;
 
+/// CommonRoad's vehicle parameters, one row per vehicle, columns named as in its YAML files.
+const COMMONROAD_VEHICLES: &str = include_str!("../../data/commonroad_vehicles.csv");
+
+/// One vehicle's row of [`COMMONROAD_VEHICLES`].
+struct CommonRoadRow {
+    name: String,
+    columns: Vec<(&'static str, f64)>,
+}
+
+impl CommonRoadRow {
+    /// The value of column `name`; the table is compiled in and checked by a unit test, so a
+    /// missing column is a programming error.
+    fn value(&self, name: &str) -> f64 {
+        match self.columns.iter().find(|(c, _)| *c == name) {
+            Some(&(_, v)) => v,
+            None => panic!("commonroad_vehicles.csv has no column {name}"),
+        }
+    }
+}
+
+/// The row of CommonRoad vehicle `id`.
+fn commonroad_row(id: u8) -> Result<CommonRoadRow, SimError> {
+    let bad = |problem: String| SimError::InvalidParameter {
+        field: "commonroad id".into(),
+        problem,
+    };
+    let mut lines = COMMONROAD_VEHICLES.lines().filter(|l| !l.starts_with('#'));
+    let header: Vec<&'static str> = lines.next().unwrap_or_default().split(',').collect();
+    for line in lines {
+        let cells: Vec<&str> = line.split(',').collect();
+        if cells.first() != Some(&id.to_string().as_str()) {
+            continue;
+        }
+        let mut columns = Vec::with_capacity(header.len());
+        for (&c, v) in header.iter().zip(&cells).skip(2) {
+            let v = v
+                .parse()
+                .map_err(|_| bad(format!("commonroad_vehicles.csv: {c} = {v:?} is not a number")))?;
+            columns.push((c, v));
+        }
+        return Ok(CommonRoadRow {
+            name: cells.get(1).copied().unwrap_or_default().to_string(),
+            columns,
+        });
+    }
+    Err(bad(format!("{id} is not one of CommonRoad's vehicles 1, 2, 3")))
+}
+
 /// The sprung body's yaw inertia about its own CG that makes the model's whole-vehicle yaw
 /// inertia CommonRoad's I_z: I_z less the sprung mass's offset from the total CG, the axles as
 /// point masses at their distances from it, and the yaw inertia the model gives each beam axle
 /// (its roll inertia I_u).
-#[allow(clippy::too_many_arguments)]
-fn commonroad_sprung_yaw_inertia(
-    iz: f64,
-    ms: f64,
-    muf: f64,
-    mur: f64,
-    a: f64,
-    b: f64,
-    iuf: f64,
-    iur: f64,
-) -> f64 {
+fn commonroad_sprung_yaw_inertia(row: &CommonRoadRow) -> f64 {
+    let col = |name: &str| row.value(name);
+    let (ms, muf, mur, a, b) = (col("m_s"), col("m_uf"), col("m_ur"), col("a"), col("b"));
+    let (iz, iuf, iur) = (col("I_z"), col("I_uf"), col("I_ur"));
     let l = a + b;
     let m = ms + muf + mur;
     // Total CG behind the front axle; the sprung CG is at a.
@@ -324,7 +365,7 @@ impl VehicleParams {
     }
 
     /// CommonRoad's vehicle `id` (1: Ford Escort, 2: BMW 320i, 3: VW Vanagon) with the values of
-    /// its `parameters_vehicle{id}.yaml`: masses, sprung CG position and height, inertias, track
+    /// its `parameters_vehicle{id}.yaml` (the table `data/commonroad_vehicles.csv`): masses, sprung CG position and height, inertias, track
     /// widths, suspension spring and damper rates per side, auxiliary roll stiffness (CommonRoad's
     /// negative K_ts as a positive anti-roll stiffness), tyre stiffness and radius, wheel inertia,
     /// brake split, front/rear drive split, steering limits, camber gains, roll axes at ground
@@ -333,92 +374,42 @@ impl VehicleParams {
     /// # Errors
     /// [`SimError::InvalidParameter`] for an id other than 1, 2 or 3.
     pub fn commonroad(id: u8) -> Result<Self, SimError> {
-        // (name, m_s, m_uf, m_ur, a, b, I_phi, I_y, I_z, K_sf, K_sdf, K_sr, K_sdr, T_f, T_r,
-        //  K_tsf, K_tsr, K_zt, h_s, I_uf, I_ur, T_sb, T_se, D_f, D_r, δ_max, length, width, v_max),
-        // and the longitudinal constraints (v_switch, v_min) of the same files.
-        #[rustfmt::skip]
-        let v: (&str, [f64; 28]) = match id {
-            1 => ("commonroad1_ford_escort", [
-                1094.542720290477, 65.67256321742863, 65.67256321742863, 0.88392,
-                1.50876, 244.04723069965206, 1342.2597688480864, 1538.8533713561394,
-                21898.332429625985, 1459.3902937206362, 21898.332429625985, 1459.3902937206362,
-                1.389888, 1.423416, -12880.270509148304, 0.0,
-                189785.5477234252, 0.59436, 32.53963075995361, 32.53963075995361,
-                0.76, 1.0, -0.6233595800524934, -0.20997375328083986,
-                0.91, 4.298, 1.674, 45.8,
-            ]),
-            2 => ("commonroad2_bmw_320i", [
-                965.7108098804363, 63.7921826056784, 63.7921826056784, 1.1561957064,
-                1.4227170936, 207.26524557936952, 1565.8178787125541, 1791.5995300122856,
-                24453.137879749014, 1786.2441002440723, 19635.504745231297, 1649.0833034887382,
-                1.38684, 1.36398, -6914.881688272133, -2643.6009520155308,
-                158294.1398119115, 0.61373004, 30.673279563178017, 29.670408143156248,
-                0.66, 0.0, -0.39370078740157477, -0.905511811023622,
-                1.066, 4.508, 1.61, 50.8,
-            ]),
-            3 => ("commonroad3_vw_vanagon", [
-                1316.6086552490374, 81.14428941630796, 81.14428941630796, 1.1507916024,
-                1.3211363976000001, 479.88430581318335, 2204.322715845899, 2473.1176915564442,
-                33577.44305875984, 2405.564099800005, 39125.020607598424, 2769.727219182409,
-                1.574292, 1.5438120000000002, -33948.217142834066, -7731.374238208578,
-                212641.56722464017, 0.804490644, 50.276902138127426, 48.34891545742069,
-                0.64, 0.0, -0.32808398950131235, -0.32808398950131235,
-                1.023, 4.569, 1.844, 41.7,
-            ]),
-            _ => {
-                return Err(SimError::InvalidParameter {
-                    field: "commonroad id".into(),
-                    problem: format!("{id} is not one of CommonRoad's vehicles 1, 2, 3"),
-                });
-            }
-        };
-        let (name, p) = v;
-        let [
-            ms,
-            muf,
-            mur,
-            a,
-            b,
-            ix,
-            iy,
-            iz,
-            ksf,
-            kdf,
-            ksr,
-            kdr,
-            tf,
-            tr,
-            ktsf,
-            ktsr,
-            kzt,
-            hs,
-            iuf,
-            iur,
-            tsb,
-            tse,
-            df,
-            _dr,
-            dmax,
-            len,
-            wid,
-            vmax,
-        ] = p;
-        let (v_switch, v_min) = match id {
-            1 => (4.755, -13.9),
-            2 => (7.319, -13.6),
-            _ => (7.824, -11.2),
-        };
+        let row = commonroad_row(id)?;
+        let col = |name: &str| row.value(name);
+        let ms = col("m_s");
+        let muf = col("m_uf");
+        let mur = col("m_ur");
+        let a = col("a");
+        let b = col("b");
+        let ix = col("I_phi");
+        let iy = col("I_y");
+        let ksf = col("K_sf");
+        let kdf = col("K_sdf");
+        let ksr = col("K_sr");
+        let kdr = col("K_sdr");
+        let tf = col("T_f");
+        let tr = col("T_r");
+        let ktsf = col("K_tsf");
+        let ktsr = col("K_tsr");
+        let kzt = col("K_zt");
+        let hs = col("h_s");
+        let iuf = col("I_uf");
+        let iur = col("I_ur");
+        let tsb = col("T_sb");
+        let tse = col("T_se");
+        let df = col("D_f");
+        let dmax = col("delta_max");
+        let len = col("length");
+        let wid = col("width");
+        let vmax = col("v_max");
+        let (v_switch, v_min) = (col("v_switch"), col("v_min"));
         let mut v = Self::defender110();
-        v.name = name.into();
+        v.name = row.name.clone();
         v.mass = MassParams {
             sprung: ms,
             unsprung_front: muf,
             unsprung_rear: mur,
-            sprung_inertia: [
-                ix,
-                iy,
-                commonroad_sprung_yaw_inertia(iz, ms, muf, mur, a, b, iuf, iur),
-            ],
+            sprung_inertia: [ix, iy, commonroad_sprung_yaw_inertia(&row)],
             axle_roll_inertia_front: iuf,
             axle_roll_inertia_rear: iur,
         };

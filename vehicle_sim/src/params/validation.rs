@@ -5,30 +5,13 @@ use super::*;
 use crate::SimError;
 
 impl VehicleParams {
-    /// Parses and validates a JSON parameter file.
-    ///
-    /// # Errors
-    /// [`SimError::ParameterFile`] if the JSON does not parse into the schema,
-    /// [`SimError::InvalidParameter`] naming the first bad field.
-    pub fn from_json(text: &str) -> Result<Self, SimError> {
-        let p: VehicleParams =
-            serde_json::from_str(text).map_err(|e| SimError::ParameterFile(e.to_string()))?;
-        p.validate()?;
-        Ok(p)
-    }
-
     /// Checks every value: positive masses and lengths, a CG between the axles and above the
     /// wheel centres, consistent body dimensions, sane controller and integration settings.
     ///
     /// # Errors
     /// [`SimError::InvalidParameter`] naming the first bad field.
     pub fn validate(&self) -> Result<(), SimError> {
-        let bad = |field: &str, problem: &str| {
-            Err(SimError::InvalidParameter {
-                field: field.to_string(),
-                problem: problem.to_string(),
-            })
-        };
+        let bad = SimError::invalid;
         let pos = |field: &str, v: f64| -> Result<(), SimError> {
             if v.is_finite() && v > 0.0 {
                 Ok(())
@@ -43,10 +26,15 @@ impl VehicleParams {
                 bad(field, &format!("must be ≥ 0, got {v}"))
             }
         };
+        // `check!(rule, obj, "prefix": a, b)` applies `rule` to `obj.a`, `obj.b`, naming them
+        // `prefix.a`, `prefix.b` in the error.
+        macro_rules! check {
+            ($rule:ident, $obj:ident, $prefix:literal: $($field:ident),+) => {
+                $($rule(concat!($prefix, ".", stringify!($field)), $obj.$field)?;)+
+            };
+        }
         let m = &self.mass;
-        pos("mass.sprung", m.sprung)?;
-        pos("mass.unsprung_front", m.unsprung_front)?;
-        pos("mass.unsprung_rear", m.unsprung_rear)?;
+        check!(pos, m, "mass": sprung, unsprung_front, unsprung_rear);
         for (i, &v) in m.sprung_inertia.iter().enumerate() {
             pos(
                 [
@@ -58,11 +46,7 @@ impl VehicleParams {
             )?;
         }
         let g = &self.geometry;
-        pos("geometry.wheelbase", g.wheelbase)?;
-        pos("geometry.track_front", g.track_front)?;
-        pos("geometry.track_rear", g.track_rear)?;
-        pos("geometry.body_length", g.body_length)?;
-        pos("geometry.body_width", g.body_width)?;
+        check!(pos, g, "geometry": wheelbase, track_front, track_rear, body_length, body_width);
         if !(g.sprung_cg_to_front > 0.0 && g.sprung_cg_to_front < g.wheelbase) {
             return bad(
                 "geometry.sprung_cg_to_front",
@@ -91,17 +75,13 @@ impl VehicleParams {
             );
         }
         let s = &self.suspension;
-        pos("suspension.spring_front", s.spring_front)?;
-        pos("suspension.spring_rear", s.spring_rear)?;
-        nonneg("suspension.damper_front", s.damper_front)?;
-        nonneg("suspension.damper_rear", s.damper_rear)?;
-        pos("suspension.travel", s.travel)?;
-        pos("suspension.stop_ramp", s.stop_ramp)?;
-        nonneg("suspension.stop_stiffness_factor", s.stop_stiffness_factor)?;
+        check!(pos, s, "suspension": spring_front, spring_rear);
+        check!(nonneg, s, "suspension": damper_front, damper_rear);
+        check!(pos, s, "suspension": travel, stop_ramp);
+        check!(nonneg, s, "suspension": stop_stiffness_factor);
         if s.kind == SuspensionKind::BeamAxle {
-            pos("suspension.spring_track", s.spring_track)?;
-            pos("mass.axle_roll_inertia_front", m.axle_roll_inertia_front)?;
-            pos("mass.axle_roll_inertia_rear", m.axle_roll_inertia_rear)?;
+            check!(pos, s, "suspension": spring_track);
+            check!(pos, m, "mass": axle_roll_inertia_front, axle_roll_inertia_rear);
             if s.roll_center_front < 0.0 || s.roll_center_front >= g.sprung_cg_height {
                 return bad(
                     "suspension.roll_center_front",
@@ -116,16 +96,11 @@ impl VehicleParams {
             }
         }
         let t = &self.tire;
-        pos("tire.radius", t.radius)?;
-        pos("tire.width", t.width)?;
-        pos("tire.vertical_stiffness", t.vertical_stiffness)?;
-        nonneg("tire.vertical_damping", t.vertical_damping)?;
-        pos("tire.spin_inertia", t.spin_inertia)?;
-        pos("tire.relaxation_longitudinal", t.relaxation_longitudinal)?;
-        pos("tire.relaxation_lateral", t.relaxation_lateral)?;
-        nonneg("tire.rolling_resistance", t.rolling_resistance)?;
-        nonneg("tire.low_speed_damping", t.low_speed_damping)?;
-        pos("tire.low_speed", t.low_speed)?;
+        check!(pos, t, "tire": radius, width, vertical_stiffness);
+        check!(nonneg, t, "tire": vertical_damping);
+        check!(pos, t, "tire": spin_inertia, relaxation_longitudinal, relaxation_lateral);
+        check!(nonneg, t, "tire": rolling_resistance, low_speed_damping);
+        check!(pos, t, "tire": low_speed);
         match &t.model {
             TireModel::MagicFormula(mf) => {
                 pos("tire.model.fz0", mf.fz0)?;
@@ -144,10 +119,7 @@ impl VehicleParams {
             TireModel::Coulomb { slip_speed } => pos("tire.model.slip_speed", *slip_speed)?,
         }
         let st = &self.steering;
-        pos("steering.ratio", st.ratio)?;
-        pos("steering.max_angle", st.max_angle)?;
-        pos("steering.max_rate", st.max_rate)?;
-        pos("steering.time_constant", st.time_constant)?;
+        check!(pos, st, "steering": ratio, max_angle, max_rate, time_constant);
         if !(0.0..=1.0).contains(&st.ackermann) {
             return bad("steering.ackermann", "must be in [0, 1]");
         }
@@ -165,30 +137,26 @@ impl VehicleParams {
                 if e.gears.is_empty() || e.gears.iter().any(|&r| r <= 0.0 || r.is_nan()) {
                     return bad("powertrain.gears", "needs positive ratios");
                 }
-                pos("powertrain.idle_rpm", e.idle_rpm)?;
+                check!(pos, e, "powertrain": idle_rpm);
                 if e.max_rpm <= e.idle_rpm {
                     return bad("powertrain.max_rpm", "must exceed idle_rpm");
                 }
-                pos("powertrain.transfer", e.transfer)?;
-                pos("powertrain.final_drive", e.final_drive)?;
+                check!(pos, e, "powertrain": transfer, final_drive);
                 if !(e.efficiency > 0.0 && e.efficiency <= 1.0) {
                     return bad("powertrain.efficiency", "must be in (0, 1]");
                 }
-                pos("powertrain.time_constant", e.time_constant)?;
-                pos("powertrain.inertia", e.inertia)?;
+                check!(pos, e, "powertrain": time_constant, inertia);
                 if !(e.downshift_rpm < e.upshift_rpm_light && e.upshift_rpm_light <= e.upshift_rpm_full) {
                     return bad(
                         "powertrain.downshift_rpm",
                         "shift speeds must satisfy downshift < upshift_light ≤ upshift_full",
                     );
                 }
-                nonneg("powertrain.shift_time", e.shift_time)?;
-                nonneg("powertrain.shift_dwell", e.shift_dwell)?;
+                check!(nonneg, e, "powertrain": shift_time, shift_dwell);
             }
             Powertrain::Motor(mo) => {
-                pos("powertrain.stall_torque", mo.stall_torque)?;
-                pos("powertrain.no_load_speed", mo.no_load_speed)?;
-                nonneg("powertrain.reflected_inertia", mo.reflected_inertia)?;
+                check!(pos, mo, "powertrain": stall_torque, no_load_speed);
+                check!(nonneg, mo, "powertrain": reflected_inertia);
             }
             Powertrain::Direct {
                 max_accel,
@@ -208,24 +176,16 @@ impl VehicleParams {
             }
         }
         let b = &self.brakes;
-        nonneg("brakes.max_torque", b.max_torque)?;
+        check!(nonneg, b, "brakes": max_torque);
         if !(0.0..=1.0).contains(&b.front_share) {
             return bad("brakes.front_share", "must be in [0, 1]");
         }
-        nonneg("brakes.time_constant", b.time_constant)?;
+        check!(nonneg, b, "brakes": time_constant);
         nonneg("aero.drag_area", self.aero.drag_area)?;
         nonneg("aero.air_density", self.aero.air_density)?;
         let sc = &self.speed_control;
-        for (f, v) in [
-            ("speed_control.throttle_kp", sc.throttle_kp),
-            ("speed_control.throttle_ki", sc.throttle_ki),
-            ("speed_control.brake_kp", sc.brake_kp),
-            ("speed_control.brake_ki", sc.brake_ki),
-            ("speed_control.deadband", sc.deadband),
-        ] {
-            nonneg(f, v)?;
-        }
-        pos("speed_control.period", sc.period)?;
+        check!(nonneg, sc, "speed_control": throttle_kp, throttle_ki, brake_kp, brake_ki, deadband);
+        check!(pos, sc, "speed_control": period);
         if !(self.step > 0.0 && self.step <= 2e-3) {
             return bad("step", "must be in (0, 2 ms]");
         }
@@ -234,5 +194,17 @@ impl VehicleParams {
             return bad("step", "must divide speed_control.period into whole steps");
         }
         Ok(())
+    }
+
+    /// Parses and validates a JSON parameter file.
+    ///
+    /// # Errors
+    /// [`SimError::ParameterFile`] if the JSON does not parse into the schema,
+    /// [`SimError::InvalidParameter`] naming the first bad field.
+    pub fn from_json(text: &str) -> Result<Self, SimError> {
+        let p: VehicleParams =
+            serde_json::from_str(text).map_err(|e| SimError::ParameterFile(e.to_string()))?;
+        p.validate()?;
+        Ok(p)
     }
 }

@@ -206,8 +206,11 @@ fn stop_energy(dev: f64, k: f64, m: &VehicleModel) -> f64 {
     }
 }
 
-/// Fills each unsprung body's kinematics and suspension generalized forces.
-fn unsprung_kinematics(m: &VehicleModel, x: &Continuous, steer: (f64, f64), out: &mut [BodyKin; 4]) -> usize {
+/// Fills each unsprung body's kinematics (its wheels steered to the state's angle) and
+/// suspension generalized forces.
+fn unsprung_kinematics(m: &VehicleModel, x: &Continuous, out: &mut [BodyKin; 4]) -> usize {
+    let g = &m.params.geometry;
+    let steer = steering(x.steer, g.wheelbase, g.track_front, m.params.steering.ackermann);
     for (k, body) in m.bodies.iter().enumerate() {
         let b = &mut out[k];
         match body {
@@ -649,14 +652,8 @@ pub(crate) fn derivatives(
     let g_c = rot.tmul_vec(env.gravity);
 
     out.steer = steering_rate(p, x, d);
-    let steer = steering(
-        x.steer,
-        p.geometry.wheelbase,
-        p.geometry.track_front,
-        p.steering.ackermann,
-    );
     let mut kin_buf = [BodyKin::default(); 4];
-    let nb = unsprung_kinematics(m, x, steer, &mut kin_buf);
+    let nb = unsprung_kinematics(m, x, &mut kin_buf);
     let kin = &kin_buf[..nb];
 
     let (mm, mut f) = inertia_and_body_forces(p, x, g_c, kin);
@@ -751,14 +748,8 @@ pub fn mechanical_energy(m: &VehicleModel, contacts: &[ContactPlane; WHEELS], g:
     let mut e = 0.5 * p.mass.sprung * v.norm2()
         + 0.5 * (is.x * w.x * w.x + is.y * w.y * w.y + is.z * w.z * w.z)
         + p.mass.sprung * g * x.position.z;
-    let steer = steering(
-        x.steer,
-        p.geometry.wheelbase,
-        p.geometry.track_front,
-        p.steering.ackermann,
-    );
     let mut kin = [BodyKin::default(); 4];
-    let nb = unsprung_kinematics(m, x, steer, &mut kin);
+    let nb = unsprung_kinematics(m, x, &mut kin);
     for k in 0..nb {
         let b = &kin[k];
         let qd = b.rates(x);

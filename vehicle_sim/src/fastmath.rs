@@ -24,12 +24,7 @@ pub fn atan<R: Real>(x: R) -> R {
     ];
     let a = x.abs();
     let t = a.select_gt(1.0, R::c(1.0) / a, a);
-    let t2 = t * t;
-    let mut p = R::c(C[8]);
-    for &c in C[..8].iter().rev() {
-        p = p * t2 + R::c(c);
-    }
-    let r = t * p;
+    let r = t * horner(t * t, &C);
     let r = a.select_gt(1.0, R::c(FRAC_PI_2) - r, r);
     r.copysign(x)
 }
@@ -38,11 +33,17 @@ pub fn atan<R: Real>(x: R) -> R {
 /// first reduced to [−π, π].
 #[inline]
 pub fn sin(x: f64) -> f64 {
-    sin_reduced(if x.abs() > PI {
+    sin_reduced(reduce(x))
+}
+
+/// x shifted by a multiple of 2π into [−π, π] (unchanged there).
+#[inline(always)]
+fn reduce(x: f64) -> f64 {
+    if x.abs() > PI {
         x - TAU * (x / TAU).round()
     } else {
         x
-    })
+    }
 }
 
 /// [`sin`] for arguments already in [−π, π] (lanes: no reduction).
@@ -58,23 +59,14 @@ pub fn sin_reduced<R: Real>(x: R) -> R {
         1.577_534_939_928_034e-10,
         -6.315_230_705_360_663e-13,
     ];
-    let x2 = x * x;
-    let mut p = R::c(S[7]);
-    for &c in S[..7].iter().rev() {
-        p = p * x2 + R::c(c);
-    }
-    x * p
+    x * horner(x * x, &S)
 }
 
 /// cos(x), |error| < 2e-9 for |x| ≤ π by an even polynomial of degree 14; larger arguments are
 /// first reduced to [−π, π].
 #[inline]
 pub fn cos(x: f64) -> f64 {
-    cos_reduced(if x.abs() > PI {
-        x - TAU * (x / TAU).round()
-    } else {
-        x
-    })
+    cos_reduced(reduce(x))
 }
 
 /// [`cos`] for arguments already in [−π, π] (lanes: no reduction).
@@ -90,10 +82,15 @@ pub fn cos_reduced<R: Real>(x: R) -> R {
         2.059_829_872_791_52e-9,
         -9.702_562_647_365_05e-12,
     ];
-    let x2 = x * x;
-    let mut p = R::c(K[7]);
-    for &c in K[..7].iter().rev() {
-        p = p * x2 + R::c(c);
+    horner(x * x, &K)
+}
+
+/// Σ cᵢ yⁱ by Horner's rule, highest coefficient last in `c`.
+#[inline(always)]
+fn horner<R: Real, const N: usize>(y: R, c: &[f64; N]) -> R {
+    let mut p = R::c(c[N - 1]);
+    for &ci in c[..N - 1].iter().rev() {
+        p = p * y + R::c(ci);
     }
     p
 }

@@ -5,6 +5,29 @@
 
 use std::ops::{Add, Div, Mul, Neg, Sub};
 
+/// `impl $tr for F4` as `$f`: one AVX intrinsic of the two registers, or the scalar operator
+/// lane by lane.
+macro_rules! lane_op {
+    ($tr:ident, $f:ident, intrinsic $intr:ident) => {
+        impl $tr for F4 {
+            type Output = F4;
+            #[inline(always)]
+            fn $f(self, o: F4) -> F4 {
+                F4(unsafe { $intr(self.0, o.0) })
+            }
+        }
+    };
+    ($tr:ident, $f:ident, operator $op:tt) => {
+        impl $tr for F4 {
+            type Output = F4;
+            #[inline(always)]
+            fn $f(self, o: F4) -> F4 {
+                F4([self.0[0] $op o.0[0], self.0[1] $op o.0[1], self.0[2] $op o.0[2], self.0[3] $op o.0[3]])
+            }
+        }
+    };
+}
+
 #[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
 mod imp {
     use std::arch::x86_64::*;
@@ -17,21 +40,10 @@ mod imp {
     // SAFETY (every `unsafe` block in this module): compiled only when the build enables AVX2
     // for the whole crate (`cfg(target_feature = "avx2")`, see `.cargo/config.toml`), so these
     // intrinsics are available wherever the code runs; they touch no memory but their operands.
-    macro_rules! op {
-        ($tr:ident, $f:ident, $intr:ident) => {
-            impl $tr for F4 {
-                type Output = F4;
-                #[inline(always)]
-                fn $f(self, o: F4) -> F4 {
-                    F4(unsafe { $intr(self.0, o.0) })
-                }
-            }
-        };
-    }
-    op!(Add, add, _mm256_add_pd);
-    op!(Sub, sub, _mm256_sub_pd);
-    op!(Mul, mul, _mm256_mul_pd);
-    op!(Div, div, _mm256_div_pd);
+    lane_op!(Add, add, intrinsic _mm256_add_pd);
+    lane_op!(Sub, sub, intrinsic _mm256_sub_pd);
+    lane_op!(Mul, mul, intrinsic _mm256_mul_pd);
+    lane_op!(Div, div, intrinsic _mm256_div_pd);
 
     impl Neg for F4 {
         type Output = F4;
@@ -99,21 +111,10 @@ mod imp {
     #[derive(Clone, Copy, Debug)]
     pub struct F4(pub [f64; 4]);
 
-    macro_rules! op {
-        ($tr:ident, $f:ident, $op:tt) => {
-            impl $tr for F4 {
-                type Output = F4;
-                #[inline(always)]
-                fn $f(self, o: F4) -> F4 {
-                    F4([self.0[0] $op o.0[0], self.0[1] $op o.0[1], self.0[2] $op o.0[2], self.0[3] $op o.0[3]])
-                }
-            }
-        };
-    }
-    op!(Add, add, +);
-    op!(Sub, sub, -);
-    op!(Mul, mul, *);
-    op!(Div, div, /);
+    lane_op!(Add, add, operator+);
+    lane_op!(Sub, sub, operator -);
+    lane_op!(Mul, mul, operator *);
+    lane_op!(Div, div, operator /);
 
     impl Neg for F4 {
         type Output = F4;

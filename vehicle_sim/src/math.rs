@@ -17,29 +17,13 @@ pub struct Vec3 {
 
 impl Vec3 {
     /// The zero vector.
-    pub const ZERO: Vec3 = Vec3 {
-        x: 0.0,
-        y: 0.0,
-        z: 0.0,
-    };
+    pub const ZERO: Vec3 = Vec3::new(0.0, 0.0, 0.0);
     /// Unit x.
-    pub const X: Vec3 = Vec3 {
-        x: 1.0,
-        y: 0.0,
-        z: 0.0,
-    };
+    pub const X: Vec3 = Vec3::new(1.0, 0.0, 0.0);
     /// Unit y.
-    pub const Y: Vec3 = Vec3 {
-        x: 0.0,
-        y: 1.0,
-        z: 0.0,
-    };
+    pub const Y: Vec3 = Vec3::new(0.0, 1.0, 0.0);
     /// Unit z.
-    pub const Z: Vec3 = Vec3 {
-        x: 0.0,
-        y: 0.0,
-        z: 1.0,
-    };
+    pub const Z: Vec3 = Vec3::new(0.0, 0.0, 1.0);
 
     /// A vector from components.
     #[inline]
@@ -187,23 +171,14 @@ impl Mat3 {
     /// M v.
     #[inline]
     pub fn mul_vec(&self, v: Vec3) -> Vec3 {
-        let m = &self.0;
-        Vec3::new(
-            m[0][0] * v.x + m[0][1] * v.y + m[0][2] * v.z,
-            m[1][0] * v.x + m[1][1] * v.y + m[1][2] * v.z,
-            m[2][0] * v.x + m[2][1] * v.y + m[2][2] * v.z,
-        )
+        let row = |r: [f64; 3]| r[0] * v.x + r[1] * v.y + r[2] * v.z;
+        Vec3::new(row(self.0[0]), row(self.0[1]), row(self.0[2]))
     }
 
     /// Mᵀ v.
     #[inline]
     pub fn tmul_vec(&self, v: Vec3) -> Vec3 {
-        let m = &self.0;
-        Vec3::new(
-            m[0][0] * v.x + m[1][0] * v.y + m[2][0] * v.z,
-            m[0][1] * v.x + m[1][1] * v.y + m[2][1] * v.z,
-            m[0][2] * v.x + m[1][2] * v.y + m[2][2] * v.z,
-        )
+        self.transpose().mul_vec(v)
     }
 
     /// Matrix product.

@@ -52,13 +52,11 @@ impl FieldConfig {
 
     /// The field for a 1:5 robot: every length divided by 5.
     pub fn scaled(&self, factor: f64) -> Self {
-        FieldConfig {
-            size: self.size * factor,
-            map_cell: self.map_cell * factor,
-            margin: self.margin * factor,
-            ramp: self.ramp * factor,
-            ..self.clone()
+        let mut c = self.clone();
+        for length in [&mut c.size, &mut c.map_cell, &mut c.margin, &mut c.ramp] {
+            *length *= factor;
         }
+        c
     }
 
     /// Builds the field centred at the origin, spawning at its centre heading +x.

@@ -81,15 +81,18 @@ impl TrackConfig {
 
     /// This track with every length multiplied by `factor` (e.g. 0.2 for the 1:5 robot).
     pub fn scaled(&self, factor: f64) -> Self {
-        TrackConfig {
-            scale: self.scale * factor,
-            width: self.width * factor,
-            map_cell: self.map_cell * factor,
-            margin: self.margin * factor,
-            ramp: self.ramp * factor,
-            target_length: self.target_length.map(|l| l * factor),
-            ..self.clone()
+        let mut c = self.clone();
+        let lengths = [
+            &mut c.scale,
+            &mut c.width,
+            &mut c.map_cell,
+            &mut c.margin,
+            &mut c.ramp,
+        ];
+        for length in lengths.into_iter().chain(c.target_length.as_mut()) {
+            *length *= factor;
         }
+        c
     }
 
     /// The design curves: (turn angle [deg], radius [m], moderate?) in driving order, and the

@@ -18,7 +18,7 @@ struct Reference {
     rows: Vec<Row>,
 }
 
-#[derive(Clone, Copy, Default)]
+#[derive(Clone, Copy, Default, serde::Deserialize)]
 struct Row {
     t: f64,
     u_steer_rate: f64,
@@ -49,48 +49,19 @@ fn load(name: &'static str) -> Reference {
     let text = std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
     let mut lines = text.lines();
     let header: Vec<&str> = lines.next().unwrap().split(',').collect();
-    let col = |n: &str| {
-        header
-            .iter()
-            .position(|h| *h == n)
-            .unwrap_or_else(|| panic!("{name}: no {n}"))
-    };
-    let c = [
-        col("t"),
-        col("u_steer_rate"),
-        col("u_acc"),
-        col("x"),
-        col("y"),
-        col("psi"),
-        col("vx"),
-        col("yaw_rate"),
-        col("roll"),
-        col("pitch"),
-        col("vz"),
-        col("ay"),
-        col("omega_lf"),
-        col("omega_rf"),
-        col("omega_lr"),
-        col("omega_rr"),
-    ];
+    // Each row as a JSON object keyed by the header, MB's four wheel speeds gathered into ω.
     let rows = lines
         .map(|l| {
-            let v: Vec<f64> = l.split(',').map(|x| x.parse().unwrap()).collect();
-            Row {
-                t: v[c[0]],
-                u_steer_rate: v[c[1]],
-                u_acc: v[c[2]],
-                x: v[c[3]],
-                y: v[c[4]],
-                psi: v[c[5]],
-                vx: v[c[6]],
-                yaw_rate: v[c[7]],
-                roll: v[c[8]],
-                pitch: v[c[9]],
-                vz: v[c[10]],
-                ay: v[c[11]],
-                omega: [v[c[12]], v[c[13]], v[c[14]], v[c[15]]],
-            }
+            let mut row: serde_json::Map<String, serde_json::Value> = header
+                .iter()
+                .zip(l.split(','))
+                .map(|(h, v)| (h.to_string(), v.parse::<f64>().unwrap().into()))
+                .collect();
+            let omega: Vec<serde_json::Value> = ["omega_lf", "omega_rf", "omega_lr", "omega_rr"]
+                .map(|k| row[k].clone())
+                .into();
+            row.insert("omega".into(), omega.into());
+            serde_json::from_value(row.into()).unwrap_or_else(|e| panic!("{name}: {e}"))
         })
         .collect();
     Reference { rows }

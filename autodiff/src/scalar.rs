@@ -74,43 +74,31 @@ macro_rules! impl_float {
             fn to_f64(self) -> f64 {
                 self as f64
             }
-            #[inline(always)]
-            fn exp(self) -> Self {
-                <$t>::exp(self)
-            }
-            #[inline(always)]
-            fn ln(self) -> Self {
-                <$t>::ln(self)
-            }
-            #[inline(always)]
-            fn ln_1p(self) -> Self {
-                <$t>::ln_1p(self)
-            }
-            #[inline(always)]
-            fn sqrt(self) -> Self {
-                <$t>::sqrt(self)
-            }
-            #[inline(always)]
-            fn tanh(self) -> Self {
-                <$t>::tanh(self)
-            }
-            #[inline(always)]
-            fn abs(self) -> Self {
-                <$t>::abs(self)
-            }
-            #[inline(always)]
-            fn max(self, other: Self) -> Self {
-                <$t>::max(self, other)
-            }
-            #[inline(always)]
-            fn min(self, other: Self) -> Self {
-                <$t>::min(self, other)
-            }
+            forward!($t: exp, ln, ln_1p, sqrt, tanh, abs; max, min);
             #[inline(always)]
             fn is_finite(self) -> bool {
                 <$t>::is_finite(self)
             }
         }
+    };
+}
+
+/// Inside `impl Float for T`: the methods `fn f(self) -> Self` (before `;`) and
+/// `fn f(self, other: Self) -> Self` (after it) as T's inherent ones.
+macro_rules! forward {
+    ($t:ty: $($unary:ident),+; $($binary:ident),+) => {
+        $(
+            #[inline(always)]
+            fn $unary(self) -> Self {
+                <$t>::$unary(self)
+            }
+        )+
+        $(
+            #[inline(always)]
+            fn $binary(self, other: Self) -> Self {
+                <$t>::$binary(self, other)
+            }
+        )+
     };
 }
 

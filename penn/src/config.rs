@@ -233,12 +233,7 @@ impl PennConfig {
     /// # Errors
     /// [`PennError::InvalidConfig`] naming the first bad field.
     pub fn validate(&self) -> Result<(), PennError> {
-        let bad = |field, problem: &str| {
-            Err(PennError::InvalidConfig {
-                field,
-                problem: problem.to_string(),
-            })
-        };
+        let bad = PennError::invalid;
         if self.members == 0 {
             return bad("members", "must be at least 1");
         }

@@ -94,3 +94,13 @@ pub enum PennError {
         tensor: String,
     },
 }
+
+impl PennError {
+    /// `Err(InvalidConfig)` for `field`, the validators' early return.
+    pub(crate) fn invalid<T>(field: &'static str, problem: &str) -> Result<T, PennError> {
+        Err(PennError::InvalidConfig {
+            field,
+            problem: problem.to_string(),
+        })
+    }
+}

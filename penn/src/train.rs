@@ -79,12 +79,7 @@ impl TrainConfig {
     /// # Errors
     /// [`PennError::InvalidConfig`] naming the first bad field.
     pub fn validate(&self) -> Result<(), PennError> {
-        let bad = |field, problem: &str| {
-            Err(PennError::InvalidConfig {
-                field,
-                problem: problem.to_string(),
-            })
-        };
+        let bad = PennError::invalid;
         if self.epochs == 0 {
             return bad("epochs", "must be at least 1");
         }
@@ -186,15 +181,12 @@ impl Split {
 /// [`PennError::InvalidConfig`], [`PennError::NotEnoughData`], or [`PennError::Diverged`] naming
 /// the epoch, in which case the model keeps the best weights so far (or its weights before
 /// training).
-pub fn train<F>(
+pub fn train(
     model: &mut Penn,
     data: &TransitionDataset,
     config: &TrainConfig,
-    progress: F,
-) -> Result<TrainReport, PennError>
-where
-    F: FnMut(&EpochReport) + Send,
-{
+    progress: impl FnMut(&EpochReport) + Send,
+) -> Result<TrainReport, PennError> {
     config.validate()?;
     let (train_idx, test_idx) = data.split(config.train_fraction, config.seed)?;
     train_on_split(model, data, &train_idx, &test_idx, config, progress)

@@ -121,55 +121,49 @@ impl PackedDense {
             let mr = MR.min(no - o0);
             let w = &weights[o0 * ni..][..mr * ni];
             let b = &bias[o0..o0 + mr];
-            let dst = &mut out[o0..o0 + mr];
-            dispatch_dense::<V, NR>(mr, input, w, b, self.relu, dst);
+            dispatch::<V, NR>(mr, input.iter(), (w, b), self.relu, &mut out[o0..o0 + mr], |r| r);
         }
     }
 }
 
 macro_rules! by_width {
-    ($mr:expr, $f:ident, $($arg:expr),*) => {
+    ($mr:expr, $f:ident $args:tt) => {
+        by_width!(@ $mr, $f $args; 12 11 10 9 8 7 6 5 4 3 2 1)
+    };
+    (@ $mr:expr, $f:ident $args:tt; $($n:literal)+) => {
         match $mr {
-            12 => $f::<V, 12, NR>($($arg),*),
-            11 => $f::<V, 11, NR>($($arg),*),
-            10 => $f::<V, 10, NR>($($arg),*),
-            9 => $f::<V, 9, NR>($($arg),*),
-            8 => $f::<V, 8, NR>($($arg),*),
-            7 => $f::<V, 7, NR>($($arg),*),
-            6 => $f::<V, 6, NR>($($arg),*),
-            5 => $f::<V, 5, NR>($($arg),*),
-            4 => $f::<V, 4, NR>($($arg),*),
-            3 => $f::<V, 3, NR>($($arg),*),
-            2 => $f::<V, 2, NR>($($arg),*),
-            1 => $f::<V, 1, NR>($($arg),*),
+            $($n => $f::<V, $n, NR> $args,)+
             _ => unreachable!("block widths are 1..=MR"),
         }
     };
 }
 
+/// One `mr × NR` register block: accumulates `rows` against `w` (`[rows][mr]`) from the bias
+/// `b`, applies ReLU if asked and stores accumulator row r into `out[slot(r)]`.
 #[inline(always)]
-fn dispatch_dense<V: Lanes, const NR: usize>(
+fn dispatch<'a, V: Lanes, const NR: usize>(
     mr: usize,
-    input: &[[Row; NR]],
-    w: &[f32],
-    b: &[f32],
+    rows: impl Iterator<Item = &'a [Row; NR]>,
+    (w, b): (&[f32], &[f32]),
     relu: bool,
-    dst: &mut [[Row; NR]],
+    out: &mut [[Row; NR]],
+    slot: impl Fn(usize) -> usize,
 ) {
-    by_width!(mr, dense_block, input, w, b, relu, dst)
+    by_width!(mr, register_block(rows, w, b, relu, out, slot))
 }
 
 #[inline(always)]
-fn dense_block<V: Lanes, const MR_: usize, const NR: usize>(
-    input: &[[Row; NR]],
+fn register_block<'a, V: Lanes, const MR_: usize, const NR: usize>(
+    rows: impl Iterator<Item = &'a [Row; NR]>,
     w: &[f32],
     b: &[f32],
     relu: bool,
-    dst: &mut [[Row; NR]],
+    out: &mut [[Row; NR]],
+    slot: impl Fn(usize) -> usize,
 ) {
     let (w, _) = w.as_chunks::<MR_>();
-    let acc = block::<V, MR_, NR>(input.iter(), w, b);
-    store::<V, MR_, NR>(acc, relu, dst, |r| r);
+    let acc = block::<V, MR_, NR>(rows, w, b);
+    store::<V, MR_, NR>(acc, relu, out, slot);
 }
 
 /// A 3×3 (generally k×k), stride-s, unpadded convolution of all members over a tile, as the
@@ -251,44 +245,10 @@ impl PackedConv {
             for o0 in (0..self.c_out).step_by(MR) {
                 let mr = MR.min(self.c_out - o0);
                 let w = &weights[o0 * self.taps..][..mr * self.taps];
-                dispatch_conv::<V, NR>(mr, input, idx, w, &bias[o0..o0 + mr], out, o0, pixels, p);
+                let rows = idx.iter().map(|&i| &input[i]);
+                let slot = |r| (o0 + r) * pixels + p;
+                dispatch::<V, NR>(mr, rows, (w, &bias[o0..o0 + mr]), true, out, slot);
             }
         }
     }
-}
-
-// The register block's operands (input tile, gather indices, weights, bias, output slot and
-// geometry) are separate slices of different lifetimes; a struct would only rename them.
-#[allow(clippy::too_many_arguments)]
-#[inline(always)]
-fn dispatch_conv<V: Lanes, const NR: usize>(
-    mr: usize,
-    input: &[[Row; NR]],
-    idx: &[usize],
-    w: &[f32],
-    b: &[f32],
-    out: &mut [[Row; NR]],
-    o0: usize,
-    pixels: usize,
-    p: usize,
-) {
-    by_width!(mr, conv_block, input, idx, w, b, out, o0, pixels, p)
-}
-
-// As `dispatch_conv`: the block's operands, one per argument.
-#[allow(clippy::too_many_arguments)]
-#[inline(always)]
-fn conv_block<V: Lanes, const MR_: usize, const NR: usize>(
-    input: &[[Row; NR]],
-    idx: &[usize],
-    w: &[f32],
-    b: &[f32],
-    out: &mut [[Row; NR]],
-    o0: usize,
-    pixels: usize,
-    p: usize,
-) {
-    let (w, _) = w.as_chunks::<MR_>();
-    let acc = block::<V, MR_, NR>(idx.iter().map(|&i| &input[i]), w, b);
-    store::<V, MR_, NR>(acc, true, out, |r| (o0 + r) * pixels + p);
 }

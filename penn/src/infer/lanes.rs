@@ -88,6 +88,27 @@ pub fn softplus<V: Lanes>(z: V) -> V {
     z.max(V::splat(0.0)).add(ln(e.add(V::splat(1.0))))
 }
 
+/// Inside `impl Lanes`: the lane-wise `fn f(self, o: Self) -> Self` methods, each as one
+/// AVX-512 intrinsic (`intrinsics:`) or as the portable vector's `zip` with a scalar function (`zip:`).
+macro_rules! binary_ops {
+    (intrinsics: $($f:ident $intrinsic:ident),+) => {
+        $(
+            #[inline(always)]
+            fn $f(self, o: Self) -> Self {
+                F32x16(unsafe { $intrinsic(self.0, o.0) })
+            }
+        )+
+    };
+    (zip: $($f:ident $op:expr),+) => {
+        $(
+            #[inline(always)]
+            fn $f(self, o: Self) -> Self {
+                zip(self, o, $op)
+            }
+        )+
+    };
+}
+
 #[cfg(all(target_arch = "x86_64", target_feature = "avx512f"))]
 mod avx512 {
     use super::{LANES, Lanes};
@@ -118,30 +139,9 @@ mod avx512 {
         fn mul_add(self, a: Self, b: Self) -> Self {
             F32x16(unsafe { _mm512_fmadd_ps(a.0, b.0, self.0) })
         }
-        #[inline(always)]
-        fn add(self, o: Self) -> Self {
-            F32x16(unsafe { _mm512_add_ps(self.0, o.0) })
-        }
-        #[inline(always)]
-        fn sub(self, o: Self) -> Self {
-            F32x16(unsafe { _mm512_sub_ps(self.0, o.0) })
-        }
-        #[inline(always)]
-        fn mul(self, o: Self) -> Self {
-            F32x16(unsafe { _mm512_mul_ps(self.0, o.0) })
-        }
-        #[inline(always)]
-        fn div(self, o: Self) -> Self {
-            F32x16(unsafe { _mm512_div_ps(self.0, o.0) })
-        }
-        #[inline(always)]
-        fn max(self, o: Self) -> Self {
-            F32x16(unsafe { _mm512_max_ps(self.0, o.0) })
-        }
-        #[inline(always)]
-        fn min(self, o: Self) -> Self {
-            F32x16(unsafe { _mm512_min_ps(self.0, o.0) })
-        }
+        binary_ops!(intrinsics:
+            add _mm512_add_ps, sub _mm512_sub_ps, mul _mm512_mul_ps, div _mm512_div_ps,
+            max _mm512_max_ps, min _mm512_min_ps);
         #[inline(always)]
         fn abs(self) -> Self {
             F32x16(unsafe { _mm512_abs_ps(self.0) })
@@ -213,30 +213,9 @@ mod portable {
             }
             Array16(o)
         }
-        #[inline(always)]
-        fn add(self, o: Self) -> Self {
-            zip(self, o, |a, b| a + b)
-        }
-        #[inline(always)]
-        fn sub(self, o: Self) -> Self {
-            zip(self, o, |a, b| a - b)
-        }
-        #[inline(always)]
-        fn mul(self, o: Self) -> Self {
-            zip(self, o, |a, b| a * b)
-        }
-        #[inline(always)]
-        fn div(self, o: Self) -> Self {
-            zip(self, o, |a, b| a / b)
-        }
-        #[inline(always)]
-        fn max(self, o: Self) -> Self {
-            zip(self, o, f32::max)
-        }
-        #[inline(always)]
-        fn min(self, o: Self) -> Self {
-            zip(self, o, f32::min)
-        }
+        binary_ops!(zip:
+            add |x, y| x + y, sub |x, y| x - y, mul |x, y| x * y, div |x, y| x / y,
+            max f32::max, min f32::min);
         #[inline(always)]
         fn abs(self) -> Self {
             zip(self, self, |a, _| a.abs())

@@ -61,22 +61,20 @@ impl Dynamics for KinematicBicycle {
     }
 
     fn step(&mut self, _t: usize, actions: &[f32], states: &mut [f32], uncertainty: &mut [f32]) {
-        let model = KinematicBicycle {
-            x: Vec::new(),
-            ..*self
-        };
-        for ((x, a), s) in self
-            .x
+        // The rollout states leave `self` for the loop, so `advance` can borrow it.
+        let mut rollouts = std::mem::take(&mut self.x);
+        for ((x, a), s) in rollouts
             .iter_mut()
             .zip(actions.chunks_exact(2))
             .zip(states.chunks_exact_mut(state::DIM))
         {
             let prev = *x;
-            *x = model.advance(prev, a[0], a[1]);
-            let r = (x[2] - prev[2]) / model.dt;
+            *x = self.advance(prev, a[0], a[1]);
+            let r = (x[2] - prev[2]) / self.dt;
             s.copy_from_slice(&[x[0], x[1], x[2], x[3], 0.0, r]);
         }
-        uncertainty.iter_mut().for_each(|u| *u = 0.0);
+        self.x = rollouts;
+        uncertainty.fill(0.0);
     }
 }
 

@@ -132,14 +132,11 @@ impl Dynamics for DynamicBicycle {
     }
 
     fn step(&mut self, _t: usize, actions: &[f32], states: &mut [f32], uncertainty: &mut [f32]) {
-        let model = DynamicBicycle {
-            params: self.params.clone(),
-            initial: self.initial,
-            x: Vec::new(),
-        };
         // Samples are independent: fixed chunks in parallel give the same result on any number
-        // of threads.
-        self.x
+        // of threads. The rollout states leave `self` for the loop, so `advance` can borrow it.
+        let mut rollouts = std::mem::take(&mut self.x);
+        let model = &*self;
+        rollouts
             .par_chunks_mut(CHUNK)
             .zip(actions.par_chunks(2 * CHUNK))
             .zip(states.par_chunks_mut(state::DIM * CHUNK))
@@ -153,7 +150,8 @@ impl Dynamics for DynamicBicycle {
                     s.copy_from_slice(x);
                 }
             });
-        uncertainty.iter_mut().for_each(|u| *u = 0.0);
+        self.x = rollouts;
+        uncertainty.fill(0.0);
     }
 }
 

@@ -46,9 +46,10 @@ pub struct GaussianConfig {
 
 /// Panics naming `config` unless every length is `m`, the number of action components.
 #[track_caller]
-fn one_per_component(config: &str, m: usize, lengths: &[usize]) {
+fn one_per_component(config: &str, std: &[f32], vectors: &[&[f32]]) {
+    let m = std.len();
     assert!(
-        lengths.iter().all(|&n| n == m),
+        vectors.iter().all(|v| v.len() == m),
         "{config}: every vector needs one entry per action component ({m})"
     );
 }
@@ -85,16 +86,11 @@ impl GaussianSampler {
     /// # Panics
     /// If the dimensions of the config disagree.
     pub fn new(config: GaussianConfig) -> Self {
-        let m = config.std.len();
+        let (b, c) = (&config.bounds, &config);
         one_per_component(
             "GaussianConfig",
-            m,
-            &[
-                config.bounds.lower.len(),
-                config.bounds.upper.len(),
-                config.initial.len(),
-                config.control_weight.len(),
-            ],
+            &c.std,
+            &[&b.lower, &b.upper, &c.initial, &c.control_weight],
         );
         GaussianSampler {
             inv_var: inverse_variances(&config.std),
@@ -254,19 +250,16 @@ impl SmoothSampler {
     /// If the dimensions of the config disagree.
     pub fn new(config: SmoothConfig) -> Self {
         let m = config.std.len();
-        one_per_component(
-            "SmoothConfig",
-            m,
-            &[
-                config.bounds.lower.len(),
-                config.bounds.upper.len(),
-                config.rate_bounds.lower.len(),
-                config.rate_bounds.upper.len(),
-                config.smoothing.len(),
-                config.control_weight.len(),
-                config.initial.len(),
-            ],
-        );
+        let vectors: [&[f32]; 7] = [
+            &config.bounds.lower,
+            &config.bounds.upper,
+            &config.rate_bounds.lower,
+            &config.rate_bounds.upper,
+            &config.smoothing,
+            &config.control_weight,
+            &config.initial,
+        ];
+        one_per_component("SmoothConfig", &config.std, &vectors);
         assert!(
             config.integration_step > 0.0,
             "SmoothConfig: integration_step must be positive"

@@ -98,12 +98,14 @@ impl AblateConfig {
     fn styles() -> Vec<DrivingStyle> {
         // The speed study's high-speed driver, faster and within the grip, half clockwise.
         let fast = ScriptedConfig {
+            // Half the episodes clockwise, with less steering and speed noise…
+            clockwise: 0.5,
+            steer_noise: 1.0,
+            speed_noise: 1.5,
+            // …faster on the straights, within the grip, weaving less.
             top_speed: [12.0, 20.0],
             grip_factor: [0.7, 1.0],
             weave: [0.0, 1.0],
-            steer_noise: 1.0,
-            speed_noise: 1.5,
-            clockwise: 0.5,
             ..ScriptedConfig::high_speed(1.0)
         };
         vec![

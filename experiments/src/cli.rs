@@ -142,14 +142,17 @@ pub fn run(cli: Cli) -> Result<()> {
             println!("wrote {}", store.root.join("REPORT.md").display());
             Ok(())
         }
-        Command::Explore(args) => experiment(&args, Phases::EXPLORE),
-        Command::Deploy(args) => experiment(&args, Phases::DEPLOY),
-        Command::Yardstick(args) => experiment(&args, Phases::YARDSTICK),
-        Command::Speed(args) => experiment(&args, Phases::SPEED),
-        Command::Safe(args) => experiment(&args, Phases::SAFE),
-        Command::Wheeled(args) => experiment(&args, Phases::WHEELED),
-        Command::Ablate(args) => experiment(&args, Phases::ABLATE),
-        Command::All(args) => experiment(&args, Phases::ALL),
+        Command::Explore(args) => experiment(&args, &[Phase::Explore]),
+        Command::Deploy(args) => experiment(&args, &[Phase::Deploy]),
+        Command::Yardstick(args) => experiment(&args, &[Phase::Yardstick]),
+        Command::Speed(args) => experiment(&args, &[Phase::Speed]),
+        Command::Safe(args) => experiment(&args, &[Phase::Safe]),
+        Command::Wheeled(args) => experiment(&args, &[Phase::Wheeled]),
+        Command::Ablate(args) => experiment(&args, &[Phase::Ablate]),
+        Command::All(args) => {
+            use Phase::*;
+            experiment(&args, &[Explore, Deploy, Yardstick, Speed, Safe, Wheeled, Ablate])
+        }
     }
 }
 
@@ -222,73 +225,36 @@ fn bar(args: &RunArgs, len: usize, what: &str) -> ProgressBar {
     b
 }
 
-/// Which phases an invocation runs.
-#[derive(Clone, Copy)]
-struct Phases {
-    explore: bool,
-    deploy: bool,
-    yardstick: bool,
-    speed: bool,
-    safe: bool,
-    wheeled: bool,
-    ablate: bool,
+/// One phase of an experiment run; an invocation runs a set of them.
+#[derive(Clone, Copy, PartialEq)]
+enum Phase {
+    Explore,
+    Deploy,
+    Yardstick,
+    Speed,
+    Safe,
+    Wheeled,
+    Ablate,
 }
 
-impl Phases {
-    const NONE: Phases = Phases {
-        explore: false,
-        deploy: false,
-        yardstick: false,
-        speed: false,
-        safe: false,
-        wheeled: false,
-        ablate: false,
-    };
-    const EXPLORE: Phases = Phases {
-        explore: true,
-        ..Self::NONE
-    };
-    const DEPLOY: Phases = Phases {
-        deploy: true,
-        ..Self::NONE
-    };
-    const YARDSTICK: Phases = Phases {
-        yardstick: true,
-        ..Self::NONE
-    };
-    const SPEED: Phases = Phases {
-        speed: true,
-        ..Self::NONE
-    };
-    const SAFE: Phases = Phases {
-        safe: true,
-        ..Self::NONE
-    };
-    const WHEELED: Phases = Phases {
-        wheeled: true,
-        ..Self::NONE
-    };
-    const ABLATE: Phases = Phases {
-        ablate: true,
-        ..Self::NONE
-    };
-    const ALL: Phases = Phases {
-        explore: true,
-        deploy: true,
-        yardstick: true,
-        speed: true,
-        safe: true,
-        wheeled: true,
-        ablate: true,
-    };
+/// An error naming what a phase needs from the exploration and does not find in `out`.
+fn require_explored(need: &str, out: &std::path::Path, missing: &[String]) -> Result<()> {
+    if missing.is_empty() {
+        return Ok(());
+    }
+    bail!(
+        "{need} in {}: {} (run `explore` with the same configuration)",
+        out.display(),
+        missing.join(", ")
+    )
 }
 
-fn experiment(args: &RunArgs, phases: Phases) -> Result<()> {
+fn experiment(args: &RunArgs, phases: &[Phase]) -> Result<()> {
     let start = Instant::now();
     let cfg = resolve(args)?;
     let store = Store::new(&args.out);
-    let (do_explore, do_deploy) = (phases.explore, phases.deploy);
-    if phases.speed && !do_explore && args.shard.count > 1 {
+    let (do_explore, do_deploy) = (phases.contains(&Phase::Explore), phases.contains(&Phase::Deploy));
+    if phases.contains(&Phase::Speed) && !do_explore && args.shard.count > 1 {
         bail!("`speed` runs in one process: drop --shard (it needs every method's exploration episodes)");
     }
     if do_explore && do_deploy && args.shard.count > 1 {
@@ -303,22 +269,20 @@ fn experiment(args: &RunArgs, phases: Phases) -> Result<()> {
             explore::read_progress(&cfg, &store, seed, m)?;
         }
     }
-    if phases.speed && !do_explore {
+    if phases.contains(&Phase::Speed) && !do_explore {
         let missing: Vec<String> = cfg
             .methods
             .iter()
             .filter(|m| !store.progress(cfg.seed(), **m).exists())
             .map(|m| m.name().to_string())
             .collect();
-        if !missing.is_empty() {
-            bail!(
-                "speed needs the exploration episodes first; missing in {}: {} (run `explore` with the same configuration)",
-                args.out.display(),
-                missing.join(", ")
-            );
-        }
+        require_explored(
+            "speed needs the exploration episodes first; missing",
+            &args.out,
+            &missing,
+        )?;
     }
-    if phases.yardstick && !do_explore {
+    if phases.contains(&Phase::Yardstick) && !do_explore {
         let missing: Vec<String> = cfg
             .explore_cells()
             .into_iter()
@@ -327,13 +291,11 @@ fn experiment(args: &RunArgs, phases: Phases) -> Result<()> {
             .filter(|(_, (s, m))| !store.model(*s, *m, cfg.explore.iterations).exists())
             .map(|(_, (s, m))| format!("{} seed {s}", m.name()))
             .collect();
-        if !missing.is_empty() {
-            bail!(
-                "the yardstick needs every exploration model first; unfinished in {}: {} (run `explore` with the same configuration)",
-                args.out.display(),
-                missing.join(", ")
-            );
-        }
+        require_explored(
+            "the yardstick needs every exploration model first; unfinished",
+            &args.out,
+            &missing,
+        )?;
     }
     if do_deploy && !do_explore {
         let missing: Vec<String> = deploy::cells(&cfg)
@@ -343,19 +305,17 @@ fn experiment(args: &RunArgs, phases: Phases) -> Result<()> {
             .filter(|(_, c)| !store.model(c.seed, c.method, c.iteration).exists())
             .map(|(_, c)| format!("{} seed {} iteration {}", c.method.name(), c.seed, c.iteration))
             .collect();
-        if !missing.is_empty() {
-            bail!(
-                "deploy needs the exploration models first; missing in {}: {} (run `explore` with the same configuration)",
-                args.out.display(),
-                missing.join(", ")
-            );
-        }
+        require_explored(
+            "deploy needs the exploration models first; missing",
+            &args.out,
+            &missing,
+        )?;
     }
     let source = args.from.clone().unwrap_or_else(|| args.out.clone());
-    if phases.safe && args.from.is_some() && do_explore {
+    if phases.contains(&Phase::Safe) && args.from.is_some() && do_explore {
         bail!("`all` explores into --out itself: --from is for `safe` alone");
     }
-    if phases.safe && !do_explore {
+    if phases.contains(&Phase::Safe) && !do_explore {
         // The data source and the course, checked before anything is written (unless every
         // trial or the trained model already exists).
         if !store.root.join("safe").join("model.json").exists() {
@@ -363,7 +323,7 @@ fn experiment(args: &RunArgs, phases: Phases) -> Result<()> {
         }
         safe::course(&cfg)?;
     }
-    if phases.wheeled {
+    if phases.contains(&Phase::Wheeled) {
         // Each domain's derived configuration (the scaled worlds) is valid, before any work.
         for &d in &cfg.wheeled.domains {
             crate::wheeled::domain_config(&cfg, d)?;
@@ -399,15 +359,20 @@ fn experiment(args: &RunArgs, phases: Phases) -> Result<()> {
     let mut explore_done = true;
     if do_explore {
         let mine = in_shard(&cfg.explore_cells(), args.shard);
-        timed(args, &mut timing, "explore", "cell(s) (seed × method)", || {
-            let b = bar(args, mine.len() * cfg.explore.iterations, "explore");
-            for &(seed, m) in &mine {
-                let p = explore::run_method(&cfg, &store, seed, m, args.resume, args.budget, &b)?;
-                explore_done &= p.finished == cfg.explore.iterations;
-            }
-            b.finish_and_clear();
-            Ok(mine.len())
-        })?;
+        timed(
+            args,
+            &mut timing,
+            "explore",
+            "cell(s) (seed × method)",
+            mine.len() * cfg.explore.iterations,
+            |b| {
+                for &(seed, m) in &mine {
+                    let p = explore::run_method(&cfg, &store, seed, m, args.resume, args.budget, b)?;
+                    explore_done &= p.finished == cfg.explore.iterations;
+                }
+                Ok(mine.len())
+            },
+        )?;
     }
     if do_deploy && !explore_done {
         eprintln!(
@@ -417,62 +382,57 @@ fn experiment(args: &RunArgs, phases: Phases) -> Result<()> {
         let all = deploy::cells(&cfg);
         let mine = in_shard(&all, args.shard);
         let showcase = args.shard.has(all.len());
-        timed(args, &mut timing, "deploy", "trial(s)", || {
-            let b = bar(args, mine.len() + showcase as usize, "deploy");
-            deploy::run_cells(&cfg, &store, &mine, args.resume, &b)?;
-            if showcase {
-                b.set_message("showcase laps of the last Ours model");
-                deploy::run_showcase(&cfg, &store, args.resume)?;
-                b.inc(1);
-            }
-            b.finish_and_clear();
-            Ok(mine.len())
-        })?;
+        timed(
+            args,
+            &mut timing,
+            "deploy",
+            "trial(s)",
+            mine.len() + showcase as usize,
+            |b| {
+                deploy::run_cells(&cfg, &store, &mine, args.resume, b)?;
+                if showcase {
+                    b.set_message("showcase laps of the last Ours model");
+                    deploy::run_showcase(&cfg, &store, args.resume)?;
+                    b.inc(1);
+                }
+                Ok(mine.len())
+            },
+        )?;
     }
-    if phases.yardstick && explore_done {
+    if phases.contains(&Phase::Yardstick) && explore_done {
         let mine = in_shard(&cfg.explore_cells(), args.shard);
-        timed(args, &mut timing, "yardstick", "cell(s)", || {
-            let b = bar(args, mine.len(), "yardstick");
-            crate::yardstick::run_cells(&cfg, &store, &mine, args.resume, &b)?;
-            b.finish_and_clear();
+        timed(args, &mut timing, "yardstick", "cell(s)", mine.len(), |b| {
+            crate::yardstick::run_cells(&cfg, &store, &mine, args.resume, b)?;
             Ok(mine.len())
         })?;
     }
-    if phases.speed && explore_done {
-        timed(args, &mut timing, "speed", "lap(s)", || {
-            let b = bar(args, 1, "speed");
-            let study = speed::run(&cfg, &store, args.resume, &b)?;
-            b.finish_and_clear();
+    if phases.contains(&Phase::Speed) && explore_done {
+        timed(args, &mut timing, "speed", "lap(s)", 1, |b| {
+            let study = speed::run(&cfg, &store, args.resume, b)?;
             Ok(study.models.len() + study.ablation.len())
         })?;
     }
-    if phases.safe && explore_done {
+    if phases.contains(&Phase::Safe) && explore_done {
         let mine = in_shard(&safe::cells(&cfg), args.shard);
-        timed(args, &mut timing, "safe", "trial(s)", || {
-            let b = bar(args, mine.len(), "safe");
-            safe::run_cells(&cfg, &store, &source, &mine, args.resume, &b)?;
-            b.finish_and_clear();
+        timed(args, &mut timing, "safe", "trial(s)", mine.len(), |b| {
+            safe::run_cells(&cfg, &store, &source, &mine, args.resume, b)?;
             Ok(mine.len())
         })?;
     }
-    if phases.wheeled && explore_done {
+    if phases.contains(&Phase::Wheeled) && explore_done {
         let mine = in_shard(&cfg.wheeled.domains, args.shard);
-        timed(args, &mut timing, "wheeled", "domain(s)", || {
-            let b = bar(args, mine.len(), "wheeled");
+        timed(args, &mut timing, "wheeled", "domain(s)", mine.len(), |b| {
             for d in &mine {
-                crate::wheeled::run_domain(&cfg, &store, *d, args.resume, &b)?;
+                crate::wheeled::run_domain(&cfg, &store, *d, args.resume, b)?;
             }
-            b.finish_and_clear();
             Ok(mine.len())
         })?;
     }
-    if phases.ablate && explore_done {
+    if phases.contains(&Phase::Ablate) && explore_done {
         let all: Vec<usize> = (0..crate::ablate::cells(&cfg).len()).collect();
         let mine = in_shard(&all, args.shard);
-        timed(args, &mut timing, "ablate", "model(s)", || {
-            let b = bar(args, mine.len(), "ablate");
-            crate::ablate::run_cells(&cfg, &store, &mine, args.resume, &b)?;
-            b.finish_and_clear();
+        timed(args, &mut timing, "ablate", "model(s)", mine.len(), |b| {
+            crate::ablate::run_cells(&cfg, &store, &mine, args.resume, b)?;
             Ok(mine.len())
         })?;
     }
@@ -513,17 +473,20 @@ fn in_shard<T: Clone>(all: &[T], shard: Shard) -> Vec<T> {
         .collect()
 }
 
-/// Runs one phase, records its wall time as `<name>_s` and says how long the `what` it
-/// counts took (unless quiet).
+/// Runs one phase under a progress bar of `steps` named `name`, records its wall time as
+/// `<name>_s` and says how long the `what` it counts took (unless quiet).
 fn timed(
     args: &RunArgs,
     timing: &mut serde_json::Map<String, Value>,
     name: &str,
     what: &str,
-    run: impl FnOnce() -> Result<usize>,
+    steps: usize,
+    run: impl FnOnce(&ProgressBar) -> Result<usize>,
 ) -> Result<()> {
     let t0 = Instant::now();
-    let count = run()?;
+    let b = bar(args, steps, name);
+    let count = run(&b)?;
+    b.finish_and_clear();
     let s = t0.elapsed().as_secs_f64();
     timing.insert(format!("{name}_s"), s.into());
     if !args.quiet {

@@ -35,6 +35,16 @@ pub enum ConfigError {
     Preset(String),
 }
 
+impl ConfigError {
+    /// `Err(Invalid)` for `field`, the validators' early return.
+    fn invalid<T>(field: &str, problem: &str) -> Result<T, ConfigError> {
+        Err(ConfigError::Invalid {
+            field: field.into(),
+            problem: problem.into(),
+        })
+    }
+}
+
 /// Controller settings beyond Table I.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -369,12 +379,7 @@ impl ExperimentConfig {
     /// # Errors
     /// [`ConfigError::Invalid`].
     pub fn validate(&self) -> Result<(), ConfigError> {
-        let bad = |field: &str, problem: &str| {
-            Err(ConfigError::Invalid {
-                field: field.into(),
-                problem: problem.into(),
-            })
-        };
+        let bad = ConfigError::invalid;
         if self.methods.is_empty() {
             return bad("methods", "needs at least one method");
         }

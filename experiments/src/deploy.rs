@@ -3,7 +3,7 @@
 //! information gain. A trial is one lap attempt; each (seed, method, iteration) is a cell.
 
 use crate::config::ExperimentConfig;
-use crate::driver::{Ending, Run, Sample, deployment_controller, drive, seed_for};
+use crate::driver::{Ending, Run, Sample, deployment_controller, drive, seed_for, trial_sim};
 use crate::store::{Store, read_json, write_json};
 use anyhow::{Context, Result};
 use indicatif::ProgressBar;
@@ -11,7 +11,7 @@ use mppi::strategy::Exploration;
 use penn::Penn;
 use serde::{Deserialize, Serialize};
 use std::sync::Arc;
-use vehicle_sim::{Sim, SimConfig, VehicleModel, VehicleParams, World};
+use vehicle_sim::{SimConfig, World};
 
 /// One deployment trial.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -154,16 +154,9 @@ pub fn drive_track(
     laps: usize,
     seed: u64,
 ) -> Result<Run> {
-    let vehicle = Arc::new(VehicleModel::new(VehicleParams::preset(&cfg.vehicle)?)?);
     let mut controller = deployment_controller(cfg, model, world.clone(), seed_for(seed, "mppi", 0, 0));
-    let mut sim = Sim::new(
-        vehicle,
-        world.clone(),
-        SimConfig::default(),
-        cfg.explore.noise,
-        seed_for(seed, "sim", 0, 0),
-        0.0,
-    );
+    let sim_seed = seed_for(seed, "sim", 0, 0);
+    let mut sim = trial_sim(cfg, world.clone(), SimConfig::default(), sim_seed)?;
     let seconds =
         cfg.deploy.time_limit_factor * laps as f64 * lap_length(&world) / cfg.deploy.target_speed as f64;
     Ok(drive(

@@ -5,6 +5,7 @@
 
 use crate::config::ExperimentConfig;
 use crate::deploy::Trial;
+use crate::markdown::{columns, table};
 use crate::report::{Claim, Collected, SeedSummary, rate};
 use crate::stats::Verdict;
 use crate::yardstick::{CellScores, total};
@@ -158,38 +159,20 @@ pub fn markdown(
             "Speed |v| of the collected data (true states, every seed; deployment targets {:.1} m/s), fraction of samples:\n",
             cfg.deploy.target_speed
         );
-        let head = bin_names(&SPEED_EDGES, "m/s");
-        let _ = writeln!(m, "| Method | Samples | {} |", head.join(" | "));
-        let _ = writeln!(m, "|---|---|{}", "---|".repeat(head.len()));
-        for s in &shapes {
-            let _ = writeln!(
-                m,
-                "| {} | {} | {} |",
-                s.method.name(),
-                s.samples,
-                s.speed
-                    .iter()
-                    .map(|f| format!("{f:.3}"))
-                    .collect::<Vec<_>>()
-                    .join(" | ")
-            );
-        }
-        let head = bin_names(&BETA_EDGES, "rad");
+        let head = columns(&["Method", "Samples"], bin_names(&SPEED_EDGES, "m/s"));
+        let fractions = |f: &[f64]| f.iter().map(|f| format!("{f:.3}")).collect::<Vec<_>>();
+        let speed = shapes.iter().map(|s| {
+            let cells = [s.method.name().to_string(), s.samples.to_string()];
+            cells.into_iter().chain(fractions(&s.speed)).collect()
+        });
+        table(&mut m, &head, speed);
         let _ = writeln!(m, "\nSideslip |β| of the same data, fraction of samples:\n");
-        let _ = writeln!(m, "| Method | {} |", head.join(" | "));
-        let _ = writeln!(m, "|---|{}", "---|".repeat(head.len()));
-        for s in &shapes {
-            let _ = writeln!(
-                m,
-                "| {} | {} |",
-                s.method.name(),
-                s.beta
-                    .iter()
-                    .map(|f| format!("{f:.3}"))
-                    .collect::<Vec<_>>()
-                    .join(" | ")
-            );
-        }
+        let head = columns(&["Method"], bin_names(&BETA_EDGES, "rad"));
+        let beta = shapes.iter().map(|s| {
+            let cells = [s.method.name().to_string()];
+            cells.into_iter().chain(fractions(&s.beta)).collect()
+        });
+        table(&mut m, &head, beta);
     }
     if !ends.is_empty() {
         let _ = writeln!(
@@ -197,29 +180,22 @@ pub fn markdown(
             "\nWhere the deployment trials that did not complete a lap ended (within {AT_CURVE:.0} m of a sharp curve, in driving order; \
              in the first 5 % of the lap; elsewhere):\n"
         );
-        let curve_heads: Vec<String> = (1..=n_sharp).map(|k| format!("sharp {k}")).collect();
-        let _ = writeln!(
-            m,
-            "| Method | Failed / trials | First 5 % | {} | Elsewhere |",
-            curve_heads.join(" | ")
+        let mut head = columns(
+            &["Method", "Failed / trials", "First 5 %"],
+            (1..=n_sharp).map(|k| format!("sharp {k}")),
         );
-        let _ = writeln!(m, "|---|---|---|{}---|", "---|".repeat(n_sharp));
-        for e in &ends {
-            let _ = writeln!(
-                m,
-                "| {} | {}/{} | {} | {} | {} |",
-                e.method.name(),
-                e.failed,
-                e.trials,
-                e.at_start,
-                e.sharp
-                    .iter()
-                    .map(|k| k.to_string())
-                    .collect::<Vec<_>>()
-                    .join(" | "),
-                e.elsewhere
-            );
-        }
+        head.push("Elsewhere".into());
+        let rows = ends.iter().map(|e| {
+            let mut row = vec![
+                e.method.name().to_string(),
+                format!("{}/{}", e.failed, e.trials),
+                e.at_start.to_string(),
+            ];
+            row.extend(e.sharp.iter().map(|k| k.to_string()));
+            row.push(e.elsewhere.to_string());
+            row
+        });
+        table(&mut m, &head, rows);
     }
     let reasons: Vec<(String, String)> = claims
         .iter()

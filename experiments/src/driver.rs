@@ -16,7 +16,7 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
 use std::sync::Arc;
-use vehicle_sim::{Action, Event, Sim, World};
+use vehicle_sim::{Action, Event, Sim, SimConfig, VehicleModel, VehicleParams, World};
 
 /// The world's map M for the controller's Track cost.
 pub struct WorldMap(pub Arc<World>);
@@ -171,6 +171,35 @@ impl<D: Situated> Controller<D> {
             Controller::Smooth(c) => c.sampler.nominal(),
         }
     }
+}
+
+/// The configuration's vehicle.
+///
+/// # Errors
+/// An unknown or invalid preset.
+pub fn vehicle(cfg: &ExperimentConfig) -> Result<Arc<VehicleModel>, vehicle_sim::SimError> {
+    Ok(Arc::new(VehicleModel::new(VehicleParams::preset(&cfg.vehicle)?)?))
+}
+
+/// The simulator of a trial: the configuration's vehicle at rest in `world`, with its sensor
+/// noise seeded by `seed`.
+///
+/// # Errors
+/// As [`vehicle`].
+pub fn trial_sim(
+    cfg: &ExperimentConfig,
+    world: Arc<World>,
+    config: SimConfig,
+    seed: u64,
+) -> Result<Sim, vehicle_sim::SimError> {
+    Ok(Sim::new(
+        vehicle(cfg)?,
+        world,
+        config,
+        cfg.explore.noise,
+        seed,
+        0.0,
+    ))
 }
 
 fn bounds(cfg: &ExperimentConfig) -> Bounds {

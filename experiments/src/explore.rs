@@ -6,7 +6,7 @@
 //! resumes from its file).
 
 use crate::config::ExperimentConfig;
-use crate::driver::{Run, drive, exploration_controller, seed_for};
+use crate::driver::{Run, drive, exploration_controller, seed_for, trial_sim};
 use crate::hull::convex_hull;
 use crate::store::{Store, read_json, write_bytes, write_json};
 use anyhow::{Context, Result};
@@ -15,7 +15,7 @@ use mppi::strategy::Exploration;
 use penn::{Penn, PennError, TrainConfig, TransitionDataset};
 use serde::{Deserialize, Serialize};
 use std::sync::Arc;
-use vehicle_sim::{Sim, SimConfig, VehicleModel, VehicleParams};
+use vehicle_sim::SimConfig;
 
 /// One iteration's numbers.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -161,7 +161,6 @@ pub fn run_method(
         data.push_episode(&cfg.penn, &run.episode())?;
     }
     bar.inc(progress.finished as u64);
-    let vehicle = Arc::new(VehicleModel::new(VehicleParams::preset(&cfg.vehicle)?)?);
     let world = Arc::new(cfg.explore.field.build());
     let preset = method.preset(&cfg.controller.table);
     let last = budget.map_or(cfg.explore.iterations, |b| {
@@ -179,14 +178,8 @@ pub fn run_method(
             preset.uncertainty,
             seed_for(seed, "mppi", mi, it),
         );
-        let mut sim = Sim::new(
-            vehicle.clone(),
-            world.clone(),
-            SimConfig::default(),
-            cfg.explore.noise,
-            seed_for(seed, "sim", mi, it),
-            0.0,
-        );
+        let sim_seed = seed_for(seed, "sim", mi, it);
+        let mut sim = trial_sim(cfg, world.clone(), SimConfig::default(), sim_seed)?;
         // Each episode starts at the centre with its own heading (the supervisors' reset).
         let yaw = (seed_for(seed, "spawn", mi, it) % 3600) as f64 / 3600.0 * std::f64::consts::TAU;
         sim.state_mut().x.orientation = vehicle_sim::Quat::from_euler(0.0, 0.0, yaw);

@@ -8,6 +8,7 @@ use crate::explore::Progress;
 use crate::store::write_bytes;
 use anyhow::{Context, Result};
 use mppi::strategy::Exploration;
+use plotters::coord::Shift;
 use plotters::prelude::*;
 use std::path::Path;
 use vehicle_sim::World;
@@ -27,7 +28,19 @@ fn color(m: Exploration) -> RGBColor {
 
 /// Writes a drawn figure atomically (the file is the old one or the whole new one, never a
 /// torn or empty SVG), naming it in the error.
-fn save(path: &Path, svg: &str) -> Result<()> {
+/// Draws an SVG figure of `size` pixels with `draw` on a white root and writes it to `path`.
+fn svg_figure(
+    path: &Path,
+    size: (u32, u32),
+    draw: impl FnOnce(&DrawingArea<SVGBackend<'_>, Shift>) -> Result<()>,
+) -> Result<()> {
+    let mut svg = String::new();
+    {
+        let root = SVGBackend::with_string(&mut svg, size).into_drawing_area();
+        root.fill(&WHITE).map_err(err)?;
+        draw(&root)?;
+        root.present().map_err(err)?;
+    }
     write_bytes(path, svg.as_bytes()).with_context(|| format!("writing figure {}", path.display()))
 }
 
@@ -113,10 +126,7 @@ where
 /// iteration, one line per method (mean over seeds, band min–max), two panels.
 pub fn yardstick(path: &Path, cells: &[crate::yardstick::CellScores], methods: &[Exploration]) -> Result<()> {
     use crate::yardstick::{HORIZON, Score, total};
-    let mut svg = String::new();
-    {
-        let root = SVGBackend::with_string(&mut svg, (1100, 460)).into_drawing_area();
-        root.fill(&WHITE).map_err(err)?;
+    svg_figure(path, (1100, 460), |root| {
         let panels = root.split_evenly((1, 2));
         let titles = [
             "one step ahead".to_string(),
@@ -162,18 +172,14 @@ pub fn yardstick(path: &Path, cells: &[crate::yardstick::CellScores], methods: &
             }
             legend(&mut chart)?;
         }
-        root.present().map_err(err)?;
-    }
-    save(path, &svg)
+        Ok(())
+    })
 }
 
 /// Fig. volume: hull volume against iteration, one line per method (log scale): the mean over
 /// the seeds given, with a band from the smallest to the largest seed's volume.
 pub fn hull_volume(path: &Path, runs: &[(Exploration, Vec<&Progress>)]) -> Result<()> {
-    let mut svg = String::new();
-    {
-        let root = SVGBackend::with_string(&mut svg, (800, 500)).into_drawing_area();
-        root.fill(&WHITE).map_err(err)?;
+    svg_figure(path, (800, 500), |root| {
         let lines: Vec<(Exploration, Vec<Band>)> = runs
             .iter()
             .map(|(m, ps)| {
@@ -198,7 +204,7 @@ pub fn hull_volume(path: &Path, runs: &[(Exploration, Vec<&Progress>)]) -> Resul
         } else {
             "Convex-hull volume of the collected (vx, vy, r, δ, v_des)".to_string()
         };
-        let mut chart = ChartBuilder::on(&root)
+        let mut chart = ChartBuilder::on(root)
             .caption(caption, ("sans-serif", 18))
             .margin(15)
             .x_label_area_size(45)
@@ -214,21 +220,15 @@ pub fn hull_volume(path: &Path, runs: &[(Exploration, Vec<&Progress>)]) -> Resul
         for (m, pts) in &lines {
             banded_line(&mut chart, *m, pts, seeds > 1)?;
         }
-        legend(&mut chart)?;
-        root.present().map_err(err)?;
-    }
-    save(path, &svg)
+        legend(&mut chart)
+    })
 }
 
 /// Fig. coverage: β–r scatter of all data collected up to each shown iteration, a row per
 /// method.
 pub fn coverage(path: &Path, data: &[(Exploration, Vec<Run>)], iterations: &[usize]) -> Result<()> {
     let (rows, cols) = (data.len().max(1), iterations.len().max(1));
-    let mut svg = String::new();
-    {
-        let root = SVGBackend::with_string(&mut svg, (260 * cols as u32 + 40, 230 * rows as u32 + 40))
-            .into_drawing_area();
-        root.fill(&WHITE).map_err(err)?;
+    svg_figure(path, (260 * cols as u32 + 40, 230 * rows as u32 + 40), |root| {
         let (bmax, rmax) = data
             .iter()
             .flat_map(|(_, runs)| runs.iter().flat_map(|r| r.samples.iter()))
@@ -276,9 +276,8 @@ pub fn coverage(path: &Path, data: &[(Exploration, Vec<Run>)], iterations: &[usi
                     .map_err(err)?;
             }
         }
-        root.present().map_err(err)?;
-    }
-    save(path, &svg)
+        Ok(())
+    })
 }
 
 /// Grouped bars per bin of `bin` iterations: `value(trials in bin)` per method.
@@ -291,10 +290,7 @@ fn binned_bars(
     iterations: usize,
     hit: impl Fn(&Trial) -> bool,
 ) -> Result<()> {
-    let mut svg = String::new();
-    {
-        let root = SVGBackend::with_string(&mut svg, (800, 450)).into_drawing_area();
-        root.fill(&WHITE).map_err(err)?;
+    svg_figure(path, (800, 450), |root| {
         let bins = iterations.div_ceil(bin).max(1);
         // Per method and bin: (k, n).
         let values: Vec<Vec<(usize, usize)>> = trials
@@ -311,7 +307,7 @@ fn binned_bars(
             .collect();
         let ymax = 1.05;
         let n = trials.len().max(1) as f64;
-        let mut chart = ChartBuilder::on(&root)
+        let mut chart = ChartBuilder::on(root)
             .caption(title, ("sans-serif", 20))
             .margin(15)
             .x_label_area_size(45)
@@ -330,73 +326,79 @@ fn binned_bars(
             let c = color(*m);
             let w = 0.8 / n;
             let x0 = |b: usize| b as f64 + 0.1 + mi as f64 * w;
+            // The bins with trials: (bin, trials with the event, trials).
+            let bins = || {
+                vals.iter()
+                    .enumerate()
+                    .filter(|(_, v)| v.1 > 0)
+                    .map(|(b, &(k, n))| (b, k, n))
+            };
+            let bar = |(b, k, n): (usize, usize, usize)| {
+                Rectangle::new([(x0(b), 0.0), (x0(b) + w * 0.9, k as f64 / n as f64)], c.filled())
+            };
             chart
-                .draw_series(
-                    vals.iter()
-                        .enumerate()
-                        .filter(|(_, v)| v.1 > 0)
-                        .map(|(b, &(k, n))| {
-                            Rectangle::new([(x0(b), 0.0), (x0(b) + w * 0.9, k as f64 / n as f64)], c.filled())
-                        }),
-                )
+                .draw_series(bins().map(bar))
                 .map_err(err)?
                 .label(m.name())
                 .legend(move |(x, y)| Rectangle::new([(x, y - 5), (x + 15, y + 5)], c.filled()));
             // Wilson 95 % interval of each bin's rate.
-            chart
-                .draw_series(
-                    vals.iter()
-                        .enumerate()
-                        .filter(|(_, v)| v.1 > 0)
-                        .map(|(b, &(k, n))| {
-                            let (lo, hi) = crate::stats::wilson(k, n);
-                            let x = x0(b) + w * 0.45;
-                            PathElement::new(vec![(x, lo), (x, hi)], BLACK.stroke_width(1))
-                        }),
-                )
-                .map_err(err)?;
+            let whisker = |(b, k, n): (usize, usize, usize)| {
+                let (lo, hi) = crate::stats::wilson(k, n);
+                let x = x0(b) + w * 0.45;
+                PathElement::new(vec![(x, lo), (x, hi)], BLACK.stroke_width(1))
+            };
+            chart.draw_series(bins().map(whisker)).map_err(err)?;
         }
-        legend(&mut chart)?;
-        root.present().map_err(err)?;
+        legend(&mut chart)
+    })
+}
+
+/// A per-trial event whose rate [`binned_rates`] draws.
+#[derive(Clone, Copy, Debug)]
+pub enum TrialRate {
+    /// Fig. direct_inference (b): trials that completed a lap.
+    LapCompletion,
+    /// Fig. direct_inference (d): trials whose |β| exceeded 0.3 rad.
+    SideslipViolation,
+}
+
+impl TrialRate {
+    fn title(self) -> &'static str {
+        match self {
+            TrialRate::LapCompletion => {
+                "Lap completion rate per bin of exploration iterations (Wilson 95 % CI)"
+            }
+            TrialRate::SideslipViolation => "Trials that exceeded |β| > 0.3 rad (rate, Wilson 95 % CI)",
+        }
     }
-    save(path, &svg)
+
+    fn y_desc(self) -> &'static str {
+        match self {
+            TrialRate::LapCompletion => "fraction of trials with a completed lap",
+            TrialRate::SideslipViolation => "fraction of trials",
+        }
+    }
+
+    fn hit(self, t: &Trial) -> bool {
+        match self {
+            TrialRate::LapCompletion => t.completed,
+            TrialRate::SideslipViolation => t.sideslip_violation,
+        }
+    }
 }
 
-/// Fig. direct_inference (b): the lap-completion rate per bin, with its Wilson interval.
-pub fn lap_completions(
+/// Fig. direct_inference (b) and (d): the rate of `rate`'s event per bin of `bin` exploration
+/// iterations, per method, with its Wilson interval.
+pub fn binned_rates(
     path: &Path,
+    rate: TrialRate,
     trials: &[(Exploration, Vec<Trial>)],
     bin: usize,
     iterations: usize,
 ) -> Result<()> {
-    binned_bars(
-        path,
-        "Lap completion rate per bin of exploration iterations (Wilson 95 % CI)",
-        "fraction of trials with a completed lap",
-        trials,
-        bin,
-        iterations,
-        |t| t.completed,
-    )
-}
-
-/// Fig. direct_inference (d): the rate of trials with |β| > 0.3 per bin, with its Wilson
-/// interval.
-pub fn sideslip_violations(
-    path: &Path,
-    trials: &[(Exploration, Vec<Trial>)],
-    bin: usize,
-    iterations: usize,
-) -> Result<()> {
-    binned_bars(
-        path,
-        "Trials that exceeded |β| > 0.3 rad (rate, Wilson 95 % CI)",
-        "fraction of trials",
-        trials,
-        bin,
-        iterations,
-        |t| t.sideslip_violation,
-    )
+    binned_bars(path, rate.title(), rate.y_desc(), trials, bin, iterations, |t| {
+        rate.hit(t)
+    })
 }
 
 /// Fig. direct_inference (c): mean speed cost per model with its 95 % CI band (with several
@@ -423,16 +425,13 @@ pub fn speed_cost(path: &Path, trials: &[(Exploration, Vec<Trial>)], iterations:
         })
         .collect();
     let trials = &trials[..];
-    let mut svg = String::new();
-    {
-        let root = SVGBackend::with_string(&mut svg, (800, 450)).into_drawing_area();
-        root.fill(&WHITE).map_err(err)?;
+    svg_figure(path, (800, 450), |root| {
         let ymax = trials
             .iter()
             .flat_map(|(_, ts)| ts.iter().map(|t| t.speed_cost + t.speed_cost_ci95))
             .fold(1.0, f64::max)
             * 1.1;
-        let mut chart = ChartBuilder::on(&root)
+        let mut chart = ChartBuilder::on(root)
             .caption(
                 "Speed cost per deployed model (mean ± 95 % CI)",
                 ("sans-serif", 20),
@@ -473,18 +472,13 @@ pub fn speed_cost(path: &Path, trials: &[(Exploration, Vec<Trial>)], iterations:
                 .label(m.name())
                 .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2)));
         }
-        legend(&mut chart)?;
-        root.present().map_err(err)?;
-    }
-    save(path, &svg)
+        legend(&mut chart)
+    })
 }
 
 /// Fig. direct_inference (a): the track and the showcase laps coloured by speed.
 pub fn showcase(path: &Path, world: &World, run: &Run, laps: usize) -> Result<()> {
-    let mut svg = String::new();
-    {
-        let root = SVGBackend::with_string(&mut svg, (800, 700)).into_drawing_area();
-        root.fill(&WHITE).map_err(err)?;
+    svg_figure(path, (800, 700), |root| {
         let line = world.centreline.as_ref().expect("a track");
         let half = match world.region {
             vehicle_sim::world::Region::Track { half_width } => half_width,
@@ -498,7 +492,7 @@ pub fn showcase(path: &Path, world: &World, run: &Run, laps: usize) -> Result<()
         let pad = 2.0 * half + 5.0;
         let span = (x1 - x0).max(y1 - y0) + 2.0 * pad;
         let (cx, cy) = (0.5 * (x0 + x1), 0.5 * (y0 + y1));
-        let mut chart = ChartBuilder::on(&root)
+        let mut chart = ChartBuilder::on(root)
             .caption(
                 format!(
                     "Last Ours model, {} of {laps} laps counter-clockwise, coloured by speed",
@@ -551,10 +545,8 @@ pub fn showcase(path: &Path, world: &World, run: &Run, laps: usize) -> Result<()
             (60, 60),
             ("sans-serif", 14),
         ))
-        .map_err(err)?;
-        root.present().map_err(err)?;
-    }
-    save(path, &svg)
+        .map_err(err)
+    })
 }
 
 /// `figures/deploy_speed.svg`: speed along the lap for each model of the deployment-at-speed
@@ -562,17 +554,14 @@ pub fn showcase(path: &Path, world: &World, run: &Run, laps: usize) -> Result<()
 /// (dashed); the target speed drawn, the sharp curves shaded.
 pub fn deploy_speed(path: &Path, study: &crate::speed::Study, target: f64) -> Result<()> {
     use crate::speed::{BEFORE, CHOSEN, ModelKind};
-    let mut svg = String::new();
-    {
-        let root = SVGBackend::with_string(&mut svg, (900, 480)).into_drawing_area();
-        root.fill(&WHITE).map_err(err)?;
+    svg_figure(path, (900, 480), |root| {
         let vmax = study
             .models
             .iter()
             .flat_map(|t| t.trace.iter().map(|p| p[1] as f64))
             .fold(target, f64::max)
             * 1.1;
-        let mut chart = ChartBuilder::on(&root)
+        let mut chart = ChartBuilder::on(root)
             .caption(
                 "Speed along the race track: SMPPI over three rollout models",
                 ("sans-serif", 20),
@@ -650,9 +639,8 @@ pub fn deploy_speed(path: &Path, study: &crate::speed::Study, target: f64) -> Re
             .border_style(BLACK)
             .draw()
             .map_err(err)?;
-        root.present().map_err(err)?;
-    }
-    save(path, &svg)
+        Ok(())
+    })
 }
 
 /// Fig. safe: one panel per method — the course's corridor, its bumps (ellipses at half their
@@ -691,11 +679,7 @@ pub fn safe_paths(
         .collect();
     let top = windowed.iter().flatten().flatten().copied().fold(1e-12, f64::max);
     let panel_h = ((800.0 * wid / len).round() as u32).clamp(120, 400) + 60;
-    let mut svg = String::new();
-    {
-        let root = SVGBackend::with_string(&mut svg, (900, panel_h * trials.len().max(1) as u32 + 40))
-            .into_drawing_area();
-        root.fill(&WHITE).map_err(err)?;
+    svg_figure(path, (900, panel_h * trials.len().max(1) as u32 + 40), |root| {
         root.draw(&Text::new(
             format!("roll² + pitch² rate, 3 s max, normalized by {top:.3} rad²/s²: light 0 … dark 1"),
             (20, 12),
@@ -772,9 +756,8 @@ pub fn safe_paths(
                 }
             }
         }
-        root.present().map_err(err)?;
-    }
-    save(path, &svg)
+        Ok(())
+    })
 }
 
 /// 𝔘 of the executed action against the position along the course, per method: the mean over
@@ -819,11 +802,8 @@ pub fn safe_uncertainty(
         RGBColor(31, 119, 180),
         RGBColor(44, 160, 44),
     ];
-    let mut svg = String::new();
-    {
-        let root = SVGBackend::with_string(&mut svg, (900, 420)).into_drawing_area();
-        root.fill(&WHITE).map_err(err)?;
-        let mut chart = ChartBuilder::on(&root)
+    svg_figure(path, (900, 420), |root| {
+        let mut chart = ChartBuilder::on(root)
             .caption("𝔘 of the executed action along the course", ("sans-serif", 18))
             .margin(15)
             .x_label_area_size(40)
@@ -844,23 +824,18 @@ pub fn safe_uncertainty(
                 .label(name.clone())
                 .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], col.stroke_width(2)));
         }
-        legend(&mut chart)?;
-        root.present().map_err(err)?;
-    }
-    save(path, &svg)
+        legend(&mut chart)
+    })
 }
 
 /// Appendix, Table history as a plot: the total next-state RMSE against the history length H,
 /// ours (against the observed and against the true next state) beside the paper's.
 pub fn history(path: &Path, observed: &[(usize, f64)], truth: &[(usize, f64)], paper: &[f64]) -> Result<()> {
-    let mut svg = String::new();
-    {
-        let root = SVGBackend::with_string(&mut svg, (700, 420)).into_drawing_area();
-        root.fill(&WHITE).map_err(err)?;
+    svg_figure(path, (700, 420), |root| {
         let ours = observed.iter().chain(truth);
         let hmax = ours.clone().map(|p| p.0).chain([paper.len()]).max().unwrap_or(1) as f64;
         let ymax = ours.map(|p| p.1).chain(paper.iter().copied()).fold(0.0, f64::max) * 1.15;
-        let mut chart = ChartBuilder::on(&root)
+        let mut chart = ChartBuilder::on(root)
             .caption(
                 "Total next-state RMSE against the history length H",
                 ("sans-serif", 20),
@@ -909,8 +884,6 @@ pub fn history(path: &Path, observed: &[(usize, f64)], truth: &[(usize, f64)], p
                 .draw_series(points.into_iter().map(|p| Circle::new(p, 4, c.filled())))
                 .map_err(err)?;
         }
-        legend(&mut chart)?;
-        root.present().map_err(err)?;
-    }
-    save(path, &svg)
+        legend(&mut chart)
+    })
 }

@@ -15,6 +15,7 @@ pub mod figures;
 pub mod hull;
 pub mod identify;
 pub mod lock;
+pub mod markdown;
 pub mod report;
 pub mod roofline;
 pub mod safe;

@@ -6,8 +6,9 @@ use crate::config::ExperimentConfig;
 use crate::deploy::{Trial, cells};
 use crate::driver::Run;
 use crate::explore::Progress;
-use crate::figures;
+use crate::figures::{self, TrialRate};
 use crate::hull::convex_hull;
+use crate::markdown::{columns, table};
 use crate::stats::{MeanInterval, Verdict, compare_rates, mean_interval, sign_of_mean};
 use crate::store::{Store, read_json, write_bytes, write_json};
 use anyhow::{Context, Result};
@@ -650,9 +651,14 @@ pub fn write(cfg: &ExperimentConfig, store: &Store) -> Result<Vec<Claim>> {
     }
     if !c.trials.is_empty() {
         let (bin, n) = (cfg.deploy.bin_iterations, cfg.explore.iterations);
-        figures::lap_completions(&store.figure("lap_completions.svg"), &c.trials, bin, n)?;
+        let rates = [
+            ("lap_completions.svg", TrialRate::LapCompletion),
+            ("sideslip_violations.svg", TrialRate::SideslipViolation),
+        ];
+        for (file, rate) in rates {
+            figures::binned_rates(&store.figure(file), rate, &c.trials, bin, n)?;
+        }
         figures::speed_cost(&store.figure("speed_cost.svg"), &c.trials, n)?;
-        figures::sideslip_violations(&store.figure("sideslip_violations.svg"), &c.trials, bin, n)?;
         write_bytes(
             &store.root.join("deploy").join("trials.csv"),
             trials_csv(&c).as_bytes(),
@@ -920,24 +926,32 @@ fn markdown(
         );
     }
     if cfg.seeds.len() > 1 {
-        let _ = writeln!(
-            m,
-            "\nPer seed:\n\n| Seed | Method | Iterations | Hull volume | β–r area [rad²/s] | max abs(β) [rad] | Laps / trials |\n|---|---|---|---|---|---|---|"
-        );
-        for x in per_seed {
-            let _ = writeln!(
-                m,
-                "| {} | {} | {} | {:.3e} | {:.3} | {:.3} | {}/{} |",
-                x.seed,
-                x.method,
-                x.iterations,
-                x.hull_volume,
-                x.beta_r_area,
-                x.max_abs_sideslip,
-                x.laps,
-                x.trials
-            );
-        }
+        let _ = writeln!(m, "\nPer seed:\n");
+        let head = [
+            "Seed",
+            "Method",
+            "Iterations",
+            "Hull volume",
+            "β–r area [rad²/s]",
+            "max abs(β) [rad]",
+        ];
+        let head = columns(&head, ["Laps / trials".to_string()]);
+        let rows = per_seed.iter().map(|x| {
+            let (volume, area) = (format!("{:.3e}", x.hull_volume), format!("{:.3}", x.beta_r_area));
+            let (seed, method, iterations) =
+                (x.seed.to_string(), x.method.to_string(), x.iterations.to_string());
+            let laps = format!("{}/{}", x.laps, x.trials);
+            vec![
+                seed,
+                method,
+                iterations,
+                volume,
+                area,
+                format!("{:.3}", x.max_abs_sideslip),
+                laps,
+            ]
+        });
+        table(&mut m, &head, rows);
     }
     let _ = writeln!(
         m,

@@ -30,67 +30,52 @@ use shape::{ACCUMULATORS, LANES};
 /// Fused multiply-adds executed per iteration of [`fma_peak_probe`] (2 flops each).
 pub const PROBE_FMAS_PER_ITER: usize = ACCUMULATORS * LANES;
 
-/// Runs `iterations` probe iterations and returns a value derived from the accumulators, so the
-/// work cannot be optimized away.
-#[cfg(all(target_arch = "x86_64", target_feature = "avx512f"))]
-#[inline(never)]
-pub fn fma_peak_probe(iterations: u64, seed: f32) -> f32 {
-    use std::arch::x86_64::{_mm512_add_ps, _mm512_fmadd_ps, _mm512_reduce_add_ps, _mm512_set1_ps};
-    // SAFETY: this function is compiled only when the build enables AVX-512F for the whole crate
-    // (`cfg(target_feature = "avx512f")`), so the intrinsics exist wherever it runs; they touch
-    // registers only.
-    unsafe {
-        let mut acc = [_mm512_set1_ps(0.0); ACCUMULATORS];
-        for (i, a) in acc.iter_mut().enumerate() {
-            *a = _mm512_set1_ps(seed + i as f32);
-        }
-        let (m, c) = (_mm512_set1_ps(0.999_999), _mm512_set1_ps(1e-7));
-        for _ in 0..iterations {
-            for a in acc.iter_mut() {
-                *a = _mm512_fmadd_ps(*a, m, c);
+/// [`fma_peak_probe`] over one register type, given its broadcast, fused multiply-add, add and
+/// unaligned-store intrinsics.
+#[cfg(target_arch = "x86_64")]
+macro_rules! register_probe {
+    ($set1:ident, $fmadd:ident, $add:ident, $store:ident) => {
+        /// Runs `iterations` probe iterations and returns a value derived from the accumulators,
+        /// so the work cannot be optimized away.
+        #[inline(never)]
+        pub fn fma_peak_probe(iterations: u64, seed: f32) -> f32 {
+            use std::arch::x86_64::{$add, $fmadd, $set1, $store};
+            // SAFETY: compiled only when the build enables the intrinsics' instruction set for
+            // the whole crate (the `cfg` of the invocation), so they exist wherever it runs; the
+            // store writes one register's LANES f32 into a LANES-element array.
+            unsafe {
+                let mut acc = [$set1(0.0); ACCUMULATORS];
+                for (i, a) in acc.iter_mut().enumerate() {
+                    *a = $set1(seed + i as f32);
+                }
+                let (m, c) = ($set1(0.999_999), $set1(1e-7));
+                for _ in 0..iterations {
+                    for a in acc.iter_mut() {
+                        *a = $fmadd(*a, m, c);
+                    }
+                }
+                let mut s = $set1(0.0);
+                for a in acc {
+                    s = $add(s, a);
+                }
+                let mut lanes = [0.0f32; LANES];
+                $store(lanes.as_mut_ptr(), s);
+                lanes.iter().sum()
             }
         }
-        let mut s = _mm512_set1_ps(0.0);
-        for a in acc {
-            s = _mm512_add_ps(s, a);
-        }
-        _mm512_reduce_add_ps(s)
-    }
+    };
 }
 
-/// Runs `iterations` probe iterations and returns a value derived from the accumulators, so the
-/// work cannot be optimized away.
+#[cfg(all(target_arch = "x86_64", target_feature = "avx512f"))]
+register_probe!(_mm512_set1_ps, _mm512_fmadd_ps, _mm512_add_ps, _mm512_storeu_ps);
+
 #[cfg(all(
     target_arch = "x86_64",
     target_feature = "avx2",
     target_feature = "fma",
     not(target_feature = "avx512f")
 ))]
-#[inline(never)]
-pub fn fma_peak_probe(iterations: u64, seed: f32) -> f32 {
-    use std::arch::x86_64::{_mm256_add_ps, _mm256_fmadd_ps, _mm256_set1_ps, _mm256_storeu_ps};
-    // SAFETY: compiled only when the build enables AVX2 and FMA for the whole crate, so the
-    // intrinsics exist wherever it runs; the store writes 8 f32 into an 8-element array.
-    unsafe {
-        let mut acc = [_mm256_set1_ps(0.0); ACCUMULATORS];
-        for (i, a) in acc.iter_mut().enumerate() {
-            *a = _mm256_set1_ps(seed + i as f32);
-        }
-        let (m, c) = (_mm256_set1_ps(0.999_999), _mm256_set1_ps(1e-7));
-        for _ in 0..iterations {
-            for a in acc.iter_mut() {
-                *a = _mm256_fmadd_ps(*a, m, c);
-            }
-        }
-        let mut s = _mm256_set1_ps(0.0);
-        for a in acc {
-            s = _mm256_add_ps(s, a);
-        }
-        let mut lanes = [0.0f32; LANES];
-        _mm256_storeu_ps(lanes.as_mut_ptr(), s);
-        lanes.iter().sum()
-    }
-}
+register_probe!(_mm256_set1_ps, _mm256_fmadd_ps, _mm256_add_ps, _mm256_storeu_ps);
 
 /// Runs `iterations` probe iterations and returns a value derived from the accumulators, so the
 /// work cannot be optimized away.

@@ -26,7 +26,7 @@
 //! the control period) and 𝔘 of the executed action at the vehicle's real patch.
 
 use crate::config::ExperimentConfig;
-use crate::driver::{DeployTask, Ending, Run, drive_watched, seed_for, smooth_controller_for};
+use crate::driver::{DeployTask, Ending, Run, drive_watched, seed_for, smooth_controller_for, trial_sim};
 use crate::report::Claim;
 use crate::stats::{MeanInterval, Verdict, sign_of_mean, welch_difference};
 use crate::store::{Store, read_json, write_bytes, write_json};
@@ -43,7 +43,7 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use vehicle_sim::terrain::Bump;
 use vehicle_sim::world::{ElevationMap, OffroadConfig};
-use vehicle_sim::{Sim, SimConfig, VehicleModel, VehicleParams, World};
+use vehicle_sim::{SimConfig, World};
 
 /// One method of Q3: its name and its uncertainty term (the numbers of eq. 14–15).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -622,7 +622,6 @@ pub fn run_trial(
 ) -> Result<SafeTrial> {
     let mi = cfg.safe.methods.iter().position(|x| x == m).unwrap_or(0) as u64;
     let seed = seed_for(cfg.seed(), "safe", mi, trial as u64);
-    let vehicle = Arc::new(VehicleModel::new(VehicleParams::preset(&cfg.vehicle)?)?);
     let dyn_ = dynamics(cfg, model, world.clone(), m)?;
     let mut controller = smooth_controller_for(
         cfg,
@@ -631,14 +630,8 @@ pub fn run_trial(
         world.clone(),
         seed_for(seed, "mppi", 0, 0),
     );
-    let mut sim = Sim::new(
-        vehicle,
-        world.clone(),
-        SimConfig::offroad(),
-        cfg.explore.noise,
-        seed_for(seed, "sim", 0, 0),
-        0.0,
-    );
+    let sim_seed = seed_for(seed, "sim", 0, 0);
+    let mut sim = trial_sim(cfg, world.clone(), SimConfig::offroad(), sim_seed)?;
     // 𝔘 of the executed action at the real patch, for the path figure.
     let engine = InferenceEngine::new(model);
     let mut ws = engine.workspace(1);
@@ -1210,15 +1203,11 @@ pub fn claims(
     out.push(match (un, hy, &tun, &thy) {
         (Some(un), Some(hy), Some(tun), Some(thy)) => {
             let (v, d) = larger(&tun.large, &thy.large);
-            claim(
-                c2,
-                format!(
-                    "UN {:.2} vs Hybrid {:.2} large bumps per trial; UN rollovers {}/{}",
-                    un.large_bumps_per_trial, hy.large_bumps_per_trial, un.rollovers, un.trials
-                ),
-                format!("UN − Hybrid {}: Welch 95 %", show(&d)),
-                v,
-            )
+            let ours = format!(
+                "UN {:.2} vs Hybrid {:.2} large bumps per trial; UN rollovers {}/{}",
+                un.large_bumps_per_trial, hy.large_bumps_per_trial, un.rollovers, un.trials
+            );
+            claim(c2, ours, format!("UN − Hybrid {}: Welch 95 %", show(&d)), v)
         }
         _ => Claim::missing("Q3", c2, "needs UN and Hybrid"),
     });
@@ -1253,19 +1242,13 @@ pub fn claims(
         (Some(un), Some(hy), Some(tun), Some(thy)) => {
             let (v1, d1) = larger(&tun.speed, &thy.speed);
             let (v2, d2) = larger(&thy.detour, &tun.detour);
-            claim(
-                c4,
-                format!(
-                    "mean speed Hybrid {:.2} vs UN {:.2} m/s; path per metre {:.3} vs {:.3}",
-                    hy.mean_speed, un.mean_speed, hy.detour, un.detour
-                ),
-                format!(
-                    "speed UN − Hybrid {}, path per metre Hybrid − UN {}: Welch 95 %",
-                    show(&d1),
-                    show(&d2)
-                ),
-                crate::report::all_of(&[v1, v2]),
-            )
+            let ours = format!(
+                "mean speed Hybrid {:.2} vs UN {:.2} m/s; path per metre {:.3} vs {:.3}",
+                hy.mean_speed, un.mean_speed, hy.detour, un.detour
+            );
+            let (speed, path) = (show(&d1), show(&d2));
+            let stats = format!("speed UN − Hybrid {speed}, path per metre Hybrid − UN {path}: Welch 95 %");
+            claim(c4, ours, stats, crate::report::all_of(&[v1, v2]))
         }
         _ => Claim::missing("Q3", c4, "needs UN and Hybrid"),
     });

@@ -8,14 +8,14 @@
 //! evenly, is driven clockwise.
 
 use crate::config::ExperimentConfig;
-use crate::driver::{Run, drive_policy, seed_for};
+use crate::driver::{Run, drive_policy, seed_for, trial_sim};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
 use serde::{Deserialize, Serialize};
 use std::sync::Arc;
 use vehicle_sim::world::Centreline;
-use vehicle_sim::{Sim, SimConfig, VehicleModel, VehicleParams, VehicleState, World};
+use vehicle_sim::{SimConfig, VehicleModel, VehicleParams, VehicleState, World};
 
 /// Ranges the per-episode driving style is drawn from.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -131,14 +131,8 @@ pub fn scripted_runs(
         let s0 = rng.random_range(0.0..line.length);
         let (x0, y0, h0) = line.pose_at(s0);
         let yaw0 = if dir > 0.0 { h0 } else { h0 + std::f64::consts::PI };
-        let mut sim = Sim::new(
-            vehicle.clone(),
-            world.clone(),
-            SimConfig::default(),
-            cfg.explore.noise,
-            seed_for(seed, "scripted-sim", e as u64, 0),
-            0.0,
-        );
+        let sim_seed = seed_for(seed, "scripted-sim", e as u64, 0);
+        let mut sim = trial_sim(cfg, world.clone(), SimConfig::default(), sim_seed)?;
         let ground = world.terrain.height(x0, y0);
         *sim.state_mut() = VehicleState::at_rest(&vehicle, x0, y0, ground, yaw0, 0.0);
         let noise = Normal::new(0.0, 1.0).expect("unit normal");

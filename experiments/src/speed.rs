@@ -11,7 +11,7 @@
 
 use crate::config::ExperimentConfig;
 use crate::deploy::distance_along;
-use crate::driver::{Run, drive, seed_for, smooth_controller};
+use crate::driver::{Run, drive, seed_for, smooth_controller, trial_sim};
 use crate::identify::{Identification, identify};
 use crate::scripted::{ScriptedConfig, scripted_runs};
 use crate::store::{Store, read_json, write_bytes, write_json};
@@ -22,7 +22,7 @@ use serde::{Deserialize, Serialize};
 use serde_json::{Value, json};
 use std::sync::Arc;
 use vehicle_sim::world::curves;
-use vehicle_sim::{Action, Sim, SimConfig, VehicleModel, VehicleParams, World};
+use vehicle_sim::{Action, Sim, SimConfig, World};
 
 /// Settings of the study.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -324,16 +324,8 @@ pub fn drive_track<D: Situated>(
     seconds: f64,
     laps: Option<usize>,
 ) -> Result<Run> {
-    let vehicle = Arc::new(VehicleModel::new(VehicleParams::preset(&cfg.vehicle)?)?);
     let mut controller = smooth_controller(cfg, dynamics, world.clone(), seed_for(seed, "mppi", 0, 0));
-    let mut sim = Sim::new(
-        vehicle,
-        world,
-        SimConfig::default(),
-        cfg.explore.noise,
-        seed_for(seed, "sim", 0, 0),
-        0.0,
-    );
+    let mut sim = trial_sim(cfg, world, SimConfig::default(), seed_for(seed, "sim", 0, 0))?;
     Ok(drive(cfg, &mut sim, &mut controller, seconds, laps, None, 0))
 }
 
@@ -461,7 +453,7 @@ pub const LAG_STEP: (f32, f32, usize) = (6.0, 11.0, 30);
 /// history (models: the mean over 64 rollouts, members drawn as in deployment).
 pub fn lag_check(cfg: &ExperimentConfig, models: &[(ModelKind, &Model)]) -> Result<Vec<LagCheck>> {
     let (v0, v1, steps) = LAG_STEP;
-    let vehicle = Arc::new(VehicleModel::new(VehicleParams::preset(&cfg.vehicle)?)?);
+    let vehicle = crate::driver::vehicle(cfg)?;
     let world = Arc::new(cfg.deploy.track.build()?);
     let mut sim = Sim::new(
         vehicle,

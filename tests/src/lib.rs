@@ -17,3 +17,12 @@ pub const F32_REL_TOL: f64 = 1e-4;
 pub fn close(a: f64, b: f64, rtol: f64, atol: f64) -> bool {
     (a - b).abs() <= atol + rtol * b.abs()
 }
+
+/// Asserts |got / want − 1| < rel; the panic names `what` and both values.
+#[track_caller]
+pub fn assert_rel(got: f64, want: f64, rel: f64, what: &str) {
+    assert!(
+        (got / want - 1.0).abs() < rel,
+        "{what}: {got} vs {want}, beyond the relative tolerance {rel}"
+    );
+}

@@ -65,13 +65,15 @@ fn the_penn_control_loops_allocate_nothing_once_warm() {
 fn loops() {
     let model = Penn::new(PennConfig::paper(), 2).unwrap();
     let k = 256;
+    let config = |temperature, seed| MppiConfig {
+        num_samples: k,
+        temperature,
+        seed,
+    };
+    let dynamics = |kind| PennDynamics::new(&model, k, kind, MemberChoice::PerStep).unwrap();
     let mut explore = Mppi::new(
-        MppiConfig {
-            num_samples: k,
-            temperature: 10.0,
-            seed: 1,
-        },
-        PennDynamics::new(&model, k, UncertaintyKind::Jrd, MemberChoice::PerStep).unwrap(),
+        config(10.0, 1),
+        dynamics(UncertaintyKind::Jrd),
         TaskCost::new(
             TaskCostConfig::exploration(UncertaintyTerm::InfoGain { weight: 100.0 }),
             NoMap,
@@ -93,12 +95,8 @@ fn loops() {
         threshold: 0.15,
     };
     let mut deploy = Mppi::new(
-        MppiConfig {
-            num_samples: k,
-            temperature: 45.0,
-            seed: 2,
-        },
-        PennDynamics::new(&model, k, UncertaintyKind::Sampling, MemberChoice::PerStep).unwrap(),
+        config(45.0, 2),
+        dynamics(UncertaintyKind::Sampling),
         TaskCost::new(TaskCostConfig::deployment(12.5, hybrid), NoMap, 35),
         SmoothSampler::new(SmoothConfig {
             horizon: 35,

@@ -44,11 +44,16 @@ fn experiments(args: &[&str]) -> anyhow::Result<()> {
     run(Cli::try_parse_from(argv)?)
 }
 
-fn exec(sub: &str, out: &Path, cfg: &Path, extra: &[&str]) {
+/// `experiments SUB --preset quick --config CFG --out OUT --quiet EXTRA…`.
+fn try_exec(sub: &str, out: &Path, cfg: &Path, extra: &[&str]) -> anyhow::Result<()> {
     let (o, c) = (out.to_str().unwrap(), cfg.to_str().unwrap());
     let mut args = vec![sub, "--preset", "quick", "--config", c, "--out", o, "--quiet"];
     args.extend_from_slice(extra);
-    experiments(&args).unwrap_or_else(|e| panic!("experiments {args:?}: {e:#}"));
+    experiments(&args)
+}
+
+fn exec(sub: &str, out: &Path, cfg: &Path, extra: &[&str]) {
+    try_exec(sub, out, cfg, extra).unwrap_or_else(|e| panic!("experiments {sub} {extra:?}: {e:#}"));
 }
 
 /// The uninterrupted, unsharded reference run (shared by the tests).
@@ -383,19 +388,16 @@ fn several_seeds_are_separate_cells_that_report_merges() {
     assert_eq!(summary["methods"][0]["trials"], 6);
     let report = std::fs::read_to_string(out.join("REPORT.md")).unwrap();
     assert!(report.contains("Per seed:"), "{report}");
-    let q1 = summary["claims"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .find(|c| c["claim"].as_str().unwrap().starts_with("Hull volume: US"))
-        .unwrap();
+    let claims = summary["claims"].as_array().unwrap();
+    let claim = |start: &str| {
+        claims
+            .iter()
+            .find(|c| c["claim"].as_str().unwrap().starts_with(start))
+            .unwrap_or_else(|| panic!("no claim starting {start:?}"))
+    };
+    let q1 = claim("Hull volume: US");
     assert_eq!(q1["verdict"], "not_evaluated", "JDRX was not run: {q1}");
-    let ours_rn = summary["claims"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .find(|c| c["claim"].as_str().unwrap().starts_with("Ours completes"))
-        .unwrap();
+    let ours_rn = claim("Ours completes");
     assert!(
         ours_rn["statistics"].as_str().unwrap().contains("Fisher"),
         "{ours_rn}"
@@ -527,19 +529,7 @@ fn artefacts_are_checked_not_trusted() {
     std::fs::remove_file(out.join("config.json")).unwrap();
     let e = format!(
         "{:#}",
-        experiments(&[
-            "deploy",
-            "--preset",
-            "quick",
-            "--config",
-            cfg.to_str().unwrap(),
-            "--methods",
-            "Ours,US",
-            "--out",
-            o,
-            "--quiet"
-        ])
-        .unwrap_err()
+        try_exec("deploy", Path::new(o), &cfg, &["--methods", "Ours,US"]).unwrap_err()
     );
     assert!(e.contains("another configuration"), "{e}");
     assert!(!out.join("config.json").exists());
@@ -709,13 +699,10 @@ mod safe {
                 let u = [rng.random_range(-4.0..4.0f32), rng.random_range(3.0..12.0f32)];
                 e.states.extend_from_slice(&x);
                 e.actions.extend_from_slice(&u);
-                let dx = [
-                    0.5 * (u[1] - x[0]),
-                    0.05 * u[0] * x[0] - x[1],
-                    0.02 * u[0] * x[0] - 0.5 * x[2],
-                ];
-                for d in 0..3 {
-                    x[d] += 0.1 * dx[d] + 0.02 * rng.random_range(-1.0..1.0f32);
+                let (turn, v_des) = (u[0] * x[0], u[1]);
+                let dx = [0.5 * (v_des - x[0]), 0.05 * turn - x[1], 0.02 * turn - 0.5 * x[2]];
+                for (x, dx) in x.iter_mut().zip(dx) {
+                    *x += 0.1 * dx + 0.02 * rng.random_range(-1.0..1.0f32);
                 }
             }
             e.maps = Some(vec![0.0; 250 * patch]);
@@ -778,21 +765,9 @@ mod safe {
     fn bad_q3_input_is_named_before_any_work() {
         let d = fresh_dir("safe-bad");
         let cfg = tiny_config(&d);
-        let (o, c) = (d.join("results"), cfg.to_str().unwrap().to_string());
-        let run = |out: &Path, extra: &[&str]| {
-            let mut args = vec![
-                "safe",
-                "--preset",
-                "quick",
-                "--config",
-                &c,
-                "--out",
-                out.to_str().unwrap(),
-                "--quiet",
-            ];
-            args.extend_from_slice(extra);
-            experiments(&args).map_err(|e| format!("{e:#}"))
-        };
+        let o = d.join("results");
+        let run =
+            |out: &Path, extra: &[&str]| try_exec("safe", out, &cfg, extra).map_err(|e| format!("{e:#}"));
         // A folder without Ours data (only US explored).
         let src = d.join("us-only");
         exec("explore", &src, &cfg, &["--methods", "US", "--budget", "1"]);
@@ -824,20 +799,10 @@ mod safe {
         v["safe"]["course"]["margin"] = 3.5.into();
         let bad = d.join("inside.json");
         std::fs::write(&bad, v.to_string()).unwrap();
-        let e = experiments(&[
-            "safe",
-            "--preset",
-            "quick",
-            "--config",
-            bad.to_str().unwrap(),
-            "--out",
-            d.join("r2").to_str().unwrap(),
-            "--from",
-            super::reference().to_str().unwrap(),
-            "--quiet",
-        ])
-        .map_err(|e| format!("{e:#}"))
-        .unwrap_err();
+        let from = super::reference();
+        let e = try_exec("safe", &d.join("r2"), &bad, &["--from", from.to_str().unwrap()])
+            .map_err(|e| format!("{e:#}"))
+            .unwrap_err();
         assert!(e.contains("safe.course") && e.contains("start"), "{e}");
     }
 }
@@ -862,28 +827,13 @@ mod wheeled {
         let d = fresh_dir("wheeled-bad");
         let cfg = tiny_config(&d);
         let out = d.join("results");
-        let o = out.to_str().unwrap();
-        let c = cfg.to_str().unwrap();
-        let e = experiments(&[
-            "wheeled", "--preset", "quick", "--config", c, "--out", o, "--domain", "ode", "--quiet",
-        ])
-        .unwrap_err();
+        let e = try_exec("wheeled", &out, &cfg, &["--domain", "ode"]).unwrap_err();
         assert!(format!("{e:#}").contains("unknown domain `ode`"), "{e:#}");
         let mut v: serde_json::Value = serde_json::from_str(TINY).unwrap();
         v["wheeled"]["scale"] = 0.1.into();
         let small = d.join("small.json");
         std::fs::write(&small, v.to_string()).unwrap();
-        let e = experiments(&[
-            "wheeled",
-            "--preset",
-            "quick",
-            "--config",
-            small.to_str().unwrap(),
-            "--out",
-            o,
-            "--quiet",
-        ])
-        .unwrap_err();
+        let e = try_exec("wheeled", &out, &small, &[]).unwrap_err();
         let e = format!("{e:#}");
         assert!(
             e.contains("scaled by 0.1") && e.contains("explore.field.size"),
@@ -892,10 +842,7 @@ mod wheeled {
         // The Coulomb domain's folder copied over the MF one: refused, not deployed.
         copy_dir(&r.join("wheeled/coulomb"), &out.join("wheeled/mf"));
         std::fs::remove_file(out.join("wheeled/mf/config.json")).unwrap();
-        let e = experiments(&[
-            "wheeled", "--preset", "quick", "--config", c, "--out", o, "--domain", "mf", "--quiet",
-        ])
-        .unwrap_err();
+        let e = try_exec("wheeled", &out, &cfg, &["--domain", "mf"]).unwrap_err();
         assert!(format!("{e:#}").contains("another configuration"), "{e:#}");
     }
 }
@@ -959,17 +906,7 @@ fn ablate_writes_the_dataset_both_tables_and_refuses_bad_input() {
     let path = d.join("h0.json");
     std::fs::write(&path, cfg.to_string()).unwrap();
     let o = d.join("results");
-    let e = experiments(&[
-        "ablate",
-        "--preset",
-        "quick",
-        "--config",
-        path.to_str().unwrap(),
-        "--out",
-        o.to_str().unwrap(),
-        "--quiet",
-    ])
-    .unwrap_err();
+    let e = try_exec("ablate", &o, &path, &[]).unwrap_err();
     assert!(format!("{e:#}").contains("ablate.history"), "{e:#}");
     assert!(
         !o.join("config.json").exists(),
@@ -980,17 +917,7 @@ fn ablate_writes_the_dataset_both_tables_and_refuses_bad_input() {
     let mut text = std::fs::read_to_string(out.join("ablate/dataset.csv")).unwrap();
     text = text.replacen("\n0,", "\n0,zigzag,0,0,nan,", 1);
     std::fs::write(o.join("ablate/dataset.csv"), text).unwrap();
-    let e = experiments(&[
-        "ablate",
-        "--preset",
-        "quick",
-        "--config",
-        cfg.to_str().unwrap(),
-        "--out",
-        o.to_str().unwrap(),
-        "--quiet",
-    ])
-    .unwrap_err();
+    let e = try_exec("ablate", &o, &cfg, &[]).unwrap_err();
     let msg = format!("{e:#}");
     assert!(msg.contains("dataset.csv:2:"), "{msg}");
 }

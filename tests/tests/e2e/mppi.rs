@@ -64,6 +64,11 @@ struct Goal {
     speed: f32,
 }
 
+/// Drive to `goal` at `speed`.
+fn goal_at(goal: [f32; 2], speed: f32) -> Goal {
+    Goal { goal, speed }
+}
+
 impl Cost for Goal {
     fn running(&self, _t: usize, states: &[f32], _a: &[f32], _u: &[f32], cost: &mut [f32]) {
         for (c, s) in cost.iter_mut().zip(states.chunks_exact(state::DIM)) {
@@ -185,10 +190,7 @@ fn mppi_update_is_the_weighted_mean_of_the_perturbations() {
     let mut ctl = Mppi::new(
         config(7, 4),
         bicycle([0.0; 4]),
-        Goal {
-            goal: [5.0, 5.0],
-            speed: 2.0,
-        },
+        goal_at([5.0, 5.0], 2.0),
         mppi_sampler(3),
     );
     // A non-trivial nominal first.
@@ -255,57 +257,53 @@ fn smppi_integrates_derivatives_with_the_update_period() {
 
 #[test]
 fn same_seed_gives_the_same_commands_with_one_or_two_threads() {
-    let run = |threads: usize| {
+    // `f` on a pool of `threads` threads.
+    fn on<T: Send>(threads: usize, f: impl FnOnce() -> T + Send) -> T {
         rayon::ThreadPoolBuilder::new()
             .num_threads(threads)
             .build()
             .unwrap()
-            .install(|| {
-                let ctl = Mppi::new(
-                    config(3000, 5),
-                    bicycle([0.0; 4]),
-                    Goal {
-                        goal: [20.0, 10.0],
-                        speed: 4.0,
-                    },
-                    smppi_sampler(15),
-                );
-                closed_loop(ctl, 20).1
-            })
+            .install(f)
+    }
+    let run = |threads: usize| {
+        on(threads, || {
+            let ctl = Mppi::new(
+                config(3000, 5),
+                bicycle([0.0; 4]),
+                goal_at([20.0, 10.0], 4.0),
+                smppi_sampler(15),
+            );
+            closed_loop(ctl, 20).1
+        })
     };
     assert_eq!(run(1), run(2));
     // And through the PENN adapter (parallel inference and uncertainty sampling).
     let model = Penn::new(PennConfig::paper(), 6).unwrap();
     let run_penn = |threads: usize| {
-        rayon::ThreadPoolBuilder::new()
-            .num_threads(threads)
-            .build()
-            .unwrap()
-            .install(|| {
-                let mut dynamics =
-                    PennDynamics::new(&model, 2000, UncertaintyKind::Sampling, MemberChoice::PerStep)
-                        .unwrap();
-                dynamics.set_context(
-                    &[
-                        5.0, 0.0, 0.0, 0.0, 5.0, 5.0, 0.1, 0.0, 0.0, 5.0, 5.0, 0.0, 0.0, 0.0, 5.0,
-                    ],
-                    [5.0, 0.0, 0.0],
-                    [0.0; 3],
-                );
-                let cost = TaskCost::new(
-                    TaskCostConfig::deployment(6.0, UncertaintyTerm::Naive { weight: 10.0 }),
-                    NoMap,
-                    10,
-                );
-                let mut ctl = Mppi::new(config(2000, 7), dynamics, cost, mppi_sampler(10));
-                (0..3)
-                    .map(|_| {
-                        let u = ctl.command().0.to_vec();
-                        ctl.advance();
-                        u
-                    })
-                    .collect::<Vec<_>>()
-            })
+        on(threads, || {
+            let mut dynamics =
+                PennDynamics::new(&model, 2000, UncertaintyKind::Sampling, MemberChoice::PerStep).unwrap();
+            dynamics.set_context(
+                &[
+                    5.0, 0.0, 0.0, 0.0, 5.0, 5.0, 0.1, 0.0, 0.0, 5.0, 5.0, 0.0, 0.0, 0.0, 5.0,
+                ],
+                [5.0, 0.0, 0.0],
+                [0.0; 3],
+            );
+            let cost = TaskCost::new(
+                TaskCostConfig::deployment(6.0, UncertaintyTerm::Naive { weight: 10.0 }),
+                NoMap,
+                10,
+            );
+            let mut ctl = Mppi::new(config(2000, 7), dynamics, cost, mppi_sampler(10));
+            (0..3)
+                .map(|_| {
+                    let u = ctl.command().0.to_vec();
+                    ctl.advance();
+                    u
+                })
+                .collect::<Vec<_>>()
+        })
     };
     assert_eq!(run_penn(1), run_penn(2));
 }
@@ -378,15 +376,28 @@ fn explore_synthetic(kind: UncertaintyKind) -> f32 {
         rng: rand_chacha::ChaCha8Rng::seed_from_u64(0),
     };
     let mut ctl = Mppi::new(config(1500, 8), dynamics, cost, mppi_sampler(10));
+    drive(&mut ctl, &mut car, 60, |d| &mut d.car.initial)[59][1]
+}
+
+/// `steps` control steps of `ctl` driving `car`, the rollouts starting from the car's state
+/// (`start` names it in the dynamics); the states visited.
+fn drive<D: Dynamics, C: Cost, S: Sampler>(
+    ctl: &mut Mppi<D, C, S>,
+    car: &mut KinematicBicycle,
+    steps: usize,
+    start: impl Fn(&mut D) -> &mut [f32; 4],
+) -> Vec<[f32; 4]> {
     let mut x = car.initial;
-    for _ in 0..60 {
-        ctl.dynamics.car.initial = x;
+    let mut path = Vec::with_capacity(steps);
+    for _ in 0..steps {
+        *start(&mut ctl.dynamics) = x;
         let (u, _) = ctl.command();
         x = car.advance(x, u[0], u[1]);
         car.initial = x;
         ctl.advance();
+        path.push(x);
     }
-    x[1]
+    path
 }
 
 #[test]
@@ -443,17 +454,7 @@ fn drive_past_the_patch(term: UncertaintyTerm) -> Vec<[f32; 4]> {
         cost,
         mppi_sampler(20),
     );
-    let mut x = car.initial;
-    let mut path = Vec::new();
-    for _ in 0..80 {
-        ctl.dynamics.car.initial = x;
-        let (u, _) = ctl.command();
-        x = car.advance(x, u[0], u[1]);
-        car.initial = x;
-        ctl.advance();
-        path.push(x);
-    }
-    path
+    drive(&mut ctl, &mut car, 80, |d| &mut d.car.initial)
 }
 
 /// The same controller and seed as the Hybrid test, uncertainty-neutral: it drives straight

@@ -3,6 +3,7 @@
 //! speed, gear shifts, the robot's speed loop, determinism and parameter validation.
 
 use std::sync::Arc;
+use tests::assert_rel;
 use vehicle_sim::Vec3;
 use vehicle_sim::dynamics::{ContactPlane, mechanical_energy};
 use vehicle_sim::integrate::physics_step;
@@ -65,10 +66,11 @@ fn static_load_split_equals_m_g_b_over_l() {
         let l = params.geometry.wheelbase;
         let expected_front = model.total_mass() * G * (l - a) / l;
         let front = d.wheel_load[0] + d.wheel_load[1];
-        assert!(
-            (front / expected_front - 1.0).abs() < 0.01,
-            "{}: front axle {front} N vs m g b/L {expected_front} N",
-            params.name
+        assert_rel(
+            front,
+            expected_front,
+            0.01,
+            &format!("{} front load [N]", params.name),
         );
         let total: f64 = d.wheel_load.iter().sum();
         assert!((total / (model.total_mass() * G) - 1.0).abs() < 0.005);
@@ -140,10 +142,7 @@ fn steady_state_cornering_matches_linear_single_track_theory() {
         k_theory > 1e-3,
         "the test vehicle understeers clearly ({k_theory:.5})"
     );
-    assert!(
-        (k_sim / k_theory - 1.0).abs() < 0.05,
-        "understeer gradient {k_sim:.5} vs theory {k_theory:.5} rad/(m/s²)"
-    );
+    assert_rel(k_sim, k_theory, 0.05, "understeer gradient");
 }
 
 #[test]
@@ -158,17 +157,7 @@ fn locked_wheel_stopping_distance_is_v_squared_over_two_mu_g() {
     let mut s = VehicleState::at_rest(&model, 0.0, 0.0, 0.0, 0.0, 20.0);
     let mut lock: Option<(f64, f64)> = None;
     for _ in 0..1000 {
-        control_step(
-            &model,
-            &world,
-            &SimConfig::default(),
-            &mut s,
-            Action::SteerPedals {
-                steer: 0.0,
-                throttle: 0.0,
-                brake: 1.0,
-            },
-        );
+        control_step(&model, &world, &SimConfig::default(), &mut s, pedals(0.0, 1.0));
         if lock.is_none() && s.d.brake_held.iter().all(|&h| h) {
             lock = Some((s.x.position.x, s.x.velocity.x));
         }
@@ -180,9 +169,11 @@ fn locked_wheel_stopping_distance_is_v_squared_over_two_mu_g() {
     let mu = locked_wheel_friction(&mf, model.static_wheel_loads()[0], 0.7);
     let expected = v_lock * v_lock / (2.0 * mu * G);
     let distance = s.x.position.x - x_lock;
-    assert!(
-        (distance / expected - 1.0).abs() < 0.05,
-        "stopped in {distance:.2} m after locking at {v_lock:.2} m/s; v²/(2μg) = {expected:.2} m (μ = {mu:.3})"
+    assert_rel(
+        distance,
+        expected,
+        0.05,
+        &format!("stop from {v_lock:.2} m/s, μ {mu:.3}"),
     );
 }
 
@@ -249,10 +240,7 @@ fn quarter_car_heave_and_wheel_hop_frequencies() {
         }
         let f = crossing_frequency(&trace, dt);
         let expected = omega / std::f64::consts::TAU;
-        assert!(
-            (f / expected - 1.0).abs() < 0.03,
-            "mode {mode}: {f:.3} Hz vs {expected:.3} Hz"
-        );
+        assert_rel(f, expected, 0.03, &format!("mode {mode} [Hz]"));
     }
 }
 
@@ -355,10 +343,7 @@ fn tilt_table_rollover_threshold_matches_the_static_stability_factor() {
     rigid.tire.relaxation_longitudinal = 0.02;
     rigid.step = 2e-4;
     let (tan_theta, ssf) = tilt_table(rigid);
-    assert!(
-        (tan_theta / ssf - 1.0).abs() < 0.10,
-        "rigid limit: tan θ = {tan_theta:.3} vs SSF {ssf:.3}"
-    );
+    assert_rel(tan_theta, ssf, 0.10, "rigid limit: tan θ vs SSF");
     // The compliant Defender tips earlier (body roll ≈ 6°/g, tyre deflection), as real vehicles
     // on tilt tables do, but not by more than 20 %.
     let (tan_theta, ssf) = tilt_table(VehicleParams::defender110());
@@ -432,14 +417,8 @@ fn bump_response_converges_in_grid_and_step() {
             base > 2.0,
             "{speed} m/s: the ridge must excite the body ({base:.2} m/s²)"
         );
-        assert!(
-            (fine_grid / base - 1.0).abs() < 0.10,
-            "{speed} m/s: grid {base:.3} → {fine_grid:.3} m/s²"
-        );
-        assert!(
-            (fine_step / base - 1.0).abs() < 0.10,
-            "{speed} m/s: step {base:.3} → {fine_step:.3} m/s²"
-        );
+        assert_rel(fine_grid, base, 0.10, &format!("{speed} m/s: finer grid [m/s²]"));
+        assert_rel(fine_step, base, 0.10, &format!("{speed} m/s: finer step [m/s²]"));
     }
 }
 
@@ -451,17 +430,7 @@ fn defender_accelerates_to_100_kmh_in_about_15_8_s_and_tops_out_near_145_kmh() {
     let mut t100 = None;
     let mut gears = Vec::new();
     for k in 0..20_000 {
-        control_step(
-            &model,
-            &world,
-            &SimConfig::default(),
-            &mut s,
-            Action::SteerPedals {
-                steer: 0.0,
-                throttle: 1.0,
-                brake: 0.0,
-            },
-        );
+        control_step(&model, &world, &SimConfig::default(), &mut s, pedals(1.0, 0.0));
         if t100.is_none() && s.x.velocity.x >= 100.0 / 3.6 {
             t100 = Some((k + 1) as f64 * 0.01);
         }
@@ -632,14 +601,7 @@ mod worlds_and_events {
         let model = defender();
         let world = Arc::new(TrackConfig::race(3).build().unwrap());
         let length = world.centreline.as_ref().unwrap().length;
-        let mut sim = Sim::new(
-            model.clone(),
-            world,
-            SimConfig::default(),
-            NoiseModel::none(),
-            1,
-            0.0,
-        );
+        let mut sim = noiseless(model.clone(), world);
         let ratio = model.params.steering.ratio;
         let mut lap = None;
         for _ in 0..(2.0 * length / 7.0 / 0.01) as usize {
@@ -702,11 +664,7 @@ mod worlds_and_events {
     fn an_upside_down_vehicle_has_rolled_over() {
         let mut sim = defender_on(FieldConfig::default().build(), NoiseModel::none(), 0.0);
         sim.state_mut().x.orientation = vehicle_sim::Quat::from_euler(1.5, 0.0, 0.0);
-        let r = sim.step(Action::SteerPedals {
-            steer: 0.0,
-            throttle: 0.0,
-            brake: 0.0,
-        });
+        let r = sim.step(pedals(0.0, 0.0));
         assert_eq!(terminal(&r.events), Some(Event::Rollover));
     }
 
@@ -718,14 +676,7 @@ mod worlds_and_events {
         let mut w = FieldConfig::default().build();
         w.terrain = Terrain::flat(1.5);
         let mut sim = Sim::new(defender(), Arc::new(w), config, NoiseModel::none(), 1, 0.0);
-        let r = sim.run(
-            Action::SteerPedals {
-                steer: 0.0,
-                throttle: 0.0,
-                brake: 1.0,
-            },
-            5.0,
-        );
+        let r = sim.run(pedals(0.0, 1.0), 5.0);
         let lift = r
             .events
             .iter()
@@ -742,14 +693,7 @@ mod worlds_and_events {
     #[test]
     fn throttle_against_the_brakes_is_stuck_after_five_seconds() {
         let mut sim = defender_on(FieldConfig::default().build(), NoiseModel::none(), 0.0);
-        let r = sim.run(
-            Action::SteerPedals {
-                steer: 0.0,
-                throttle: 1.0,
-                brake: 1.0,
-            },
-            8.0,
-        );
+        let r = sim.run(pedals(1.0, 1.0), 8.0);
         assert_eq!(terminal(&r.events), Some(Event::Stuck));
         assert!((sim.state().time - 5.0).abs() < 0.2, "{}", sim.state().time);
     }
@@ -892,14 +836,7 @@ mod worlds_and_events {
     fn the_robot_drives_its_scaled_race_track() {
         let model = Arc::new(VehicleModel::new(VehicleParams::autorally()).unwrap());
         let world = Arc::new(TrackConfig::race(3).scaled(0.2).build().unwrap());
-        let mut sim = Sim::new(
-            model.clone(),
-            world,
-            SimConfig::default(),
-            NoiseModel::none(),
-            1,
-            0.0,
-        );
+        let mut sim = noiseless(model.clone(), world);
         let ratio = model.params.steering.ratio;
         for _ in 0..2000 {
             let steer = pursuit(&sim, 1.6) * ratio;
@@ -1069,11 +1006,7 @@ mod robot {
             let predicted = (l + k * v * v) / delta;
             let r = steady_yaw_rate(&model, &world, delta, v);
             let radius = v / r;
-            assert!(
-                (radius / predicted - 1.0).abs() < 0.10,
-                "{}: circle radius {radius:.2} m, bicycle {predicted:.2} m",
-                params.name
-            );
+            assert_rel(radius, predicted, 0.10, &format!("{} radius [m]", params.name));
         }
     }
 
@@ -1108,5 +1041,19 @@ mod robot {
                 assert!(fy.abs() < mu * fz, "below v_ε the force is not yet saturated");
             }
         }
+    }
+}
+
+/// A simulator of `model` in `world` without sensor noise (seed 1, no start delay).
+fn noiseless(model: Arc<VehicleModel>, world: Arc<World>) -> Sim {
+    Sim::new(model, world, SimConfig::default(), NoiseModel::none(), 1, 0.0)
+}
+
+/// Straight ahead with the given throttle and brake pedals.
+fn pedals(throttle: f64, brake: f64) -> Action {
+    Action::SteerPedals {
+        steer: 0.0,
+        throttle,
+        brake,
     }
 }

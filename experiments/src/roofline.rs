@@ -32,7 +32,13 @@ pub const PROBE_FMAS_PER_ITER: usize = ACCUMULATORS * LANES;
 
 /// [`fma_peak_probe`] over one register type, given its broadcast, fused multiply-add, add and
 /// unaligned-store intrinsics.
-#[cfg(target_arch = "x86_64")]
+#[cfg(all(
+    target_arch = "x86_64",
+    any(
+        target_feature = "avx512f",
+        all(target_feature = "avx2", target_feature = "fma")
+    )
+))]
 macro_rules! register_probe {
     ($set1:ident, $fmadd:ident, $add:ident, $store:ident) => {
         /// Runs `iterations` probe iterations and returns a value derived from the accumulators,

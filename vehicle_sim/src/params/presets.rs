@@ -98,12 +98,14 @@ struct CommonRoadRow {
 }
 
 impl CommonRoadRow {
-    /// The value of column `name`; the table is compiled in and checked by a unit test, so a
-    /// missing column is a programming error.
-    fn value(&self, name: &str) -> f64 {
+    /// The value of column `name`.
+    fn value(&self, name: &str) -> Result<f64, SimError> {
         match self.columns.iter().find(|(c, _)| *c == name) {
-            Some(&(_, v)) => v,
-            None => panic!("commonroad_vehicles.csv has no column {name}"),
+            Some(&(_, v)) => Ok(v),
+            None => SimError::invalid(
+                "commonroad id",
+                &format!("commonroad_vehicles.csv has no column {name}"),
+            ),
         }
     }
 }
@@ -140,15 +142,15 @@ fn commonroad_row(id: u8) -> Result<CommonRoadRow, SimError> {
 /// inertia CommonRoad's I_z: I_z less the sprung mass's offset from the total CG, the axles as
 /// point masses at their distances from it, and the yaw inertia the model gives each beam axle
 /// (its roll inertia I_u).
-fn commonroad_sprung_yaw_inertia(row: &CommonRoadRow) -> f64 {
+fn commonroad_sprung_yaw_inertia(row: &CommonRoadRow) -> Result<f64, SimError> {
     let col = |name: &str| row.value(name);
-    let (ms, muf, mur, a, b) = (col("m_s"), col("m_uf"), col("m_ur"), col("a"), col("b"));
-    let (iz, iuf, iur) = (col("I_z"), col("I_uf"), col("I_ur"));
+    let (ms, muf, mur, a, b) = (col("m_s")?, col("m_uf")?, col("m_ur")?, col("a")?, col("b")?);
+    let (iz, iuf, iur) = (col("I_z")?, col("I_uf")?, col("I_ur")?);
     let l = a + b;
     let m = ms + muf + mur;
     // Total CG behind the front axle; the sprung CG is at a.
     let x = (ms * a + mur * l) / m;
-    iz - ms * (a - x).powi(2) - muf * x * x - mur * (l - x).powi(2) - iuf - iur
+    Ok(iz - ms * (a - x).powi(2) - muf * x * x - mur * (l - x).powi(2) - iuf - iur)
 }
 
 impl SpeedControl {
@@ -376,40 +378,40 @@ impl VehicleParams {
     pub fn commonroad(id: u8) -> Result<Self, SimError> {
         let row = commonroad_row(id)?;
         let col = |name: &str| row.value(name);
-        let ms = col("m_s");
-        let muf = col("m_uf");
-        let mur = col("m_ur");
-        let a = col("a");
-        let b = col("b");
-        let ix = col("I_phi");
-        let iy = col("I_y");
-        let ksf = col("K_sf");
-        let kdf = col("K_sdf");
-        let ksr = col("K_sr");
-        let kdr = col("K_sdr");
-        let tf = col("T_f");
-        let tr = col("T_r");
-        let ktsf = col("K_tsf");
-        let ktsr = col("K_tsr");
-        let kzt = col("K_zt");
-        let hs = col("h_s");
-        let iuf = col("I_uf");
-        let iur = col("I_ur");
-        let tsb = col("T_sb");
-        let tse = col("T_se");
-        let df = col("D_f");
-        let dmax = col("delta_max");
-        let len = col("length");
-        let wid = col("width");
-        let vmax = col("v_max");
-        let (v_switch, v_min) = (col("v_switch"), col("v_min"));
+        let ms = col("m_s")?;
+        let muf = col("m_uf")?;
+        let mur = col("m_ur")?;
+        let a = col("a")?;
+        let b = col("b")?;
+        let ix = col("I_phi")?;
+        let iy = col("I_y")?;
+        let ksf = col("K_sf")?;
+        let kdf = col("K_sdf")?;
+        let ksr = col("K_sr")?;
+        let kdr = col("K_sdr")?;
+        let tf = col("T_f")?;
+        let tr = col("T_r")?;
+        let ktsf = col("K_tsf")?;
+        let ktsr = col("K_tsr")?;
+        let kzt = col("K_zt")?;
+        let hs = col("h_s")?;
+        let iuf = col("I_uf")?;
+        let iur = col("I_ur")?;
+        let tsb = col("T_sb")?;
+        let tse = col("T_se")?;
+        let df = col("D_f")?;
+        let dmax = col("delta_max")?;
+        let len = col("length")?;
+        let wid = col("width")?;
+        let vmax = col("v_max")?;
+        let (v_switch, v_min) = (col("v_switch")?, col("v_min")?);
         let mut v = Self::defender110();
         v.name = row.name.clone();
         v.mass = MassParams {
             sprung: ms,
             unsprung_front: muf,
             unsprung_rear: mur,
-            sprung_inertia: [ix, iy, commonroad_sprung_yaw_inertia(&row)],
+            sprung_inertia: [ix, iy, commonroad_sprung_yaw_inertia(&row)?],
             axle_roll_inertia_front: iuf,
             axle_roll_inertia_rear: iur,
         };

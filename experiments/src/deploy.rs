@@ -3,7 +3,7 @@
 //! information gain. A trial is one lap attempt; each (seed, method, iteration) is a cell.
 
 use crate::config::ExperimentConfig;
-use crate::driver::{Ending, Run, Sample, deployment_controller, drive, seed_for, trial_sim};
+use crate::driver::{Ending, Run, Sample, deployment_controller, drive, seed_for, trial_sim, vehicle};
 use crate::store::{Store, read_json, write_json};
 use anyhow::{Context, Result};
 use indicatif::ProgressBar;
@@ -156,7 +156,7 @@ pub fn drive_track(
 ) -> Result<Run> {
     let mut controller = deployment_controller(cfg, model, world.clone(), seed_for(seed, "mppi", 0, 0));
     let sim_seed = seed_for(seed, "sim", 0, 0);
-    let mut sim = trial_sim(cfg, world.clone(), SimConfig::default(), sim_seed)?;
+    let mut sim = trial_sim(cfg, &vehicle(cfg)?, world.clone(), SimConfig::default(), sim_seed);
     let seconds =
         cfg.deploy.time_limit_factor * laps as f64 * lap_length(&world) / cfg.deploy.target_speed as f64;
     Ok(drive(

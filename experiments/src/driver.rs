@@ -181,25 +181,16 @@ pub fn vehicle(cfg: &ExperimentConfig) -> Result<Arc<VehicleModel>, vehicle_sim:
     Ok(Arc::new(VehicleModel::new(VehicleParams::preset(&cfg.vehicle)?)?))
 }
 
-/// The simulator of a trial: the configuration's vehicle at rest in `world`, with its sensor
+/// The simulator of a trial: `vehicle` at rest in `world`, with the configuration's sensor
 /// noise seeded by `seed`.
-///
-/// # Errors
-/// As [`vehicle`].
 pub fn trial_sim(
     cfg: &ExperimentConfig,
+    vehicle: &Arc<VehicleModel>,
     world: Arc<World>,
     config: SimConfig,
     seed: u64,
-) -> Result<Sim, vehicle_sim::SimError> {
-    Ok(Sim::new(
-        vehicle(cfg)?,
-        world,
-        config,
-        cfg.explore.noise,
-        seed,
-        0.0,
-    ))
+) -> Sim {
+    Sim::new(vehicle.clone(), world, config, cfg.explore.noise, seed, 0.0)
 }
 
 fn bounds(cfg: &ExperimentConfig) -> Bounds {

@@ -162,6 +162,7 @@ pub fn run_method(
     }
     bar.inc(progress.finished as u64);
     let world = Arc::new(cfg.explore.field.build());
+    let vehicle = crate::driver::vehicle(cfg)?;
     let preset = method.preset(&cfg.controller.table);
     let last = budget.map_or(cfg.explore.iterations, |b| {
         (progress.finished + b).min(cfg.explore.iterations)
@@ -179,7 +180,7 @@ pub fn run_method(
             seed_for(seed, "mppi", mi, it),
         );
         let sim_seed = seed_for(seed, "sim", mi, it);
-        let mut sim = trial_sim(cfg, world.clone(), SimConfig::default(), sim_seed)?;
+        let mut sim = trial_sim(cfg, &vehicle, world.clone(), SimConfig::default(), sim_seed);
         // Each episode starts at the centre with its own heading (the supervisors' reset).
         let yaw = (seed_for(seed, "spawn", mi, it) % 3600) as f64 / 3600.0 * std::f64::consts::TAU;
         sim.state_mut().x.orientation = vehicle_sim::Quat::from_euler(0.0, 0.0, yaw);

@@ -26,7 +26,9 @@
 //! the control period) and 𝔘 of the executed action at the vehicle's real patch.
 
 use crate::config::ExperimentConfig;
-use crate::driver::{DeployTask, Ending, Run, drive_watched, seed_for, smooth_controller_for, trial_sim};
+use crate::driver::{
+    DeployTask, Ending, Run, drive_watched, seed_for, smooth_controller_for, trial_sim, vehicle,
+};
 use crate::report::Claim;
 use crate::stats::{MeanInterval, Verdict, sign_of_mean, welch_difference};
 use crate::store::{Store, read_json, write_bytes, write_json};
@@ -631,7 +633,7 @@ pub fn run_trial(
         seed_for(seed, "mppi", 0, 0),
     );
     let sim_seed = seed_for(seed, "sim", 0, 0);
-    let mut sim = trial_sim(cfg, world.clone(), SimConfig::offroad(), sim_seed)?;
+    let mut sim = trial_sim(cfg, &vehicle(cfg)?, world.clone(), SimConfig::offroad(), sim_seed);
     // 𝔘 of the executed action at the real patch, for the path figure.
     let engine = InferenceEngine::new(model);
     let mut ws = engine.workspace(1);

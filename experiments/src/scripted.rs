@@ -132,7 +132,7 @@ pub fn scripted_runs(
         let (x0, y0, h0) = line.pose_at(s0);
         let yaw0 = if dir > 0.0 { h0 } else { h0 + std::f64::consts::PI };
         let sim_seed = seed_for(seed, "scripted-sim", e as u64, 0);
-        let mut sim = trial_sim(cfg, world.clone(), SimConfig::default(), sim_seed)?;
+        let mut sim = trial_sim(cfg, &vehicle, world.clone(), SimConfig::default(), sim_seed);
         let ground = world.terrain.height(x0, y0);
         *sim.state_mut() = VehicleState::at_rest(&vehicle, x0, y0, ground, yaw0, 0.0);
         let noise = Normal::new(0.0, 1.0).expect("unit normal");

@@ -11,7 +11,7 @@
 
 use crate::config::ExperimentConfig;
 use crate::deploy::distance_along;
-use crate::driver::{Run, drive, seed_for, smooth_controller, trial_sim};
+use crate::driver::{Run, drive, seed_for, smooth_controller, trial_sim, vehicle};
 use crate::identify::{Identification, identify};
 use crate::scripted::{ScriptedConfig, scripted_runs};
 use crate::store::{Store, read_json, write_bytes, write_json};
@@ -325,7 +325,8 @@ pub fn drive_track<D: Situated>(
     laps: Option<usize>,
 ) -> Result<Run> {
     let mut controller = smooth_controller(cfg, dynamics, world.clone(), seed_for(seed, "mppi", 0, 0));
-    let mut sim = trial_sim(cfg, world, SimConfig::default(), seed_for(seed, "sim", 0, 0))?;
+    let sim_seed = seed_for(seed, "sim", 0, 0);
+    let mut sim = trial_sim(cfg, &vehicle(cfg)?, world, SimConfig::default(), sim_seed);
     Ok(drive(cfg, &mut sim, &mut controller, seconds, laps, None, 0))
 }
 

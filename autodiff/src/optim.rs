@@ -3,7 +3,14 @@
 //! given their gradients, in the same order every step.
 
 use crate::{Float, Tensor};
+use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
+
+/// Below this many parameters in all, an optimizer step runs on the calling thread.
+const PAR_MIN_ELEMENTS: usize = 1 << 15;
+
+/// Elements per parallel task of an optimizer step.
+const CHUNK: usize = 1 << 13;
 
 /// Adam's hyper-parameters (Kingma & Ba 2015), with PyTorch's defaults.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
@@ -99,29 +106,47 @@ impl<T: Float> Adam<T> {
         let lr = T::from_f64(c.learning_rate * bc2 / (1.0 - c.beta1.powi(t)));
         let eps = T::from_f64(c.epsilon * bc2);
         let wd = T::from_f64(c.weight_decay);
-        for (((p, g), m), v) in params
-            .iter_mut()
-            .zip(grads)
-            .zip(&mut self.first)
-            .zip(&mut self.second)
-        {
+        for (p, m) in params.iter().zip(&self.first) {
             assert_eq!(
                 m.shape(),
                 p.shape(),
                 "Adam: parameter shape changed to {}",
                 p.shape()
             );
-            for (((p, &g), m), v) in p
-                .data_mut()
-                .iter_mut()
-                .zip(g.data())
-                .zip(m.data_mut())
-                .zip(v.data_mut())
-            {
+        }
+        // The update is element-wise, so splitting it into chunks run in parallel gives the
+        // same bits as one pass.
+        let update = |p: &mut [T], g: &[T], m: &mut [T], v: &mut [T]| {
+            for (((p, &g), m), v) in p.iter_mut().zip(g).zip(m).zip(v) {
                 let g = g + wd * *p;
                 *m = b1 * *m + one_b1 * g;
                 *v = b2 * *v + one_b2 * g * g;
                 *p -= lr * *m / (v.sqrt() + eps);
+            }
+        };
+        let total: usize = params.iter().map(|p| p.numel()).sum();
+        if total >= PAR_MIN_ELEMENTS {
+            let tensors = params
+                .par_iter_mut()
+                .zip(grads)
+                .zip(&mut self.first)
+                .zip(&mut self.second);
+            tensors.for_each(|(((p, g), m), v)| {
+                p.data_mut()
+                    .par_chunks_mut(CHUNK)
+                    .zip(g.data().par_chunks(CHUNK))
+                    .zip(m.data_mut().par_chunks_mut(CHUNK))
+                    .zip(v.data_mut().par_chunks_mut(CHUNK))
+                    .for_each(|(((p, g), m), v)| update(p, g, m, v));
+            });
+        } else {
+            for (((p, g), m), v) in params
+                .iter_mut()
+                .zip(grads)
+                .zip(&mut self.first)
+                .zip(&mut self.second)
+            {
+                update(p.data_mut(), g.data(), m.data_mut(), v.data_mut());
             }
         }
     }
@@ -225,6 +250,45 @@ mod tests {
         adam.step(&mut [&mut theta], &[&g]);
         assert!((theta.data()[0] - (1.0 - 1e-3)).abs() < 1e-9);
         assert!((theta.data()[1] - (1.0 + 1e-3)).abs() < 1e-9);
+    }
+
+    #[test]
+    fn adam_in_parallel_chunks_equals_the_sequential_update() {
+        // One Adam over a parameter set large enough for the parallel path against one Adam per
+        // 1000-element piece (each below the threshold, so sequential): three steps, same bits.
+        let n = 3 * PAR_MIN_ELEMENTS / 2 + 7;
+        let value = |i: usize, step: usize| ((i * 7919 + step * 104_729) % 2001) as f32 / 1000.0 - 1.0;
+        let config = AdamConfig {
+            weight_decay: 0.01,
+            ..AdamConfig::default()
+        };
+        let mut whole = [
+            Tensor::from_vec(&[n - 100], vec![0.5; n - 100]),
+            Tensor::from_vec(&[100], vec![0.5; 100]),
+        ];
+        let mut pieces: Vec<Tensor<f32>> = (0..n)
+            .step_by(1000)
+            .map(|i| Tensor::from_vec(&[(n - i).min(1000)], vec![0.5; (n - i).min(1000)]))
+            .collect();
+        let mut adam_whole = Adam::new(config);
+        let mut adam_pieces: Vec<Adam<f32>> = pieces.iter().map(|_| Adam::new(config)).collect();
+        for step in 0..3 {
+            let g: Vec<f32> = (0..n).map(|i| value(i, step)).collect();
+            let grads = [
+                Tensor::from_vec(&[n - 100], g[..n - 100].to_vec()),
+                Tensor::from_vec(&[100], g[n - 100..].to_vec()),
+            ];
+            let mut params: Vec<&mut Tensor<f32>> = whole.iter_mut().collect();
+            adam_whole.step(&mut params, &grads.iter().collect::<Vec<_>>());
+            for (k, (p, adam)) in pieces.iter_mut().zip(&mut adam_pieces).enumerate() {
+                let gk = Tensor::from_vec(p.dims(), g[k * 1000..][..p.numel()].to_vec());
+                adam.step(&mut [p], &[&gk]);
+            }
+        }
+        let joined: Vec<f32> = whole.iter().flat_map(|t| t.data().to_vec()).collect();
+        let split: Vec<f32> = pieces.iter().flat_map(|t| t.data().to_vec()).collect();
+        assert_eq!(joined, split);
+        assert!(joined.iter().any(|&v| v != 0.5));
     }
 
     #[test]

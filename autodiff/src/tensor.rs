@@ -330,8 +330,20 @@ impl<T: Float> Tensor<T> {
     }
 
     /// True when every element is finite.
+    ///
+    /// `0·x` is ±0 for a finite x and NaN for ±∞ or NaN, so a sum of them is 0 exactly when
+    /// every element is finite; sixteen lanes of such sums vectorize (the training loop checks
+    /// every leaf gradient each step), where a short-circuiting test would not.
     pub fn all_finite(&self) -> bool {
-        self.data.iter().all(|x| x.is_finite())
+        const LANES: usize = 16;
+        let mut acc = [T::ZERO; LANES];
+        let mut chunks = self.data.chunks_exact(LANES);
+        for c in &mut chunks {
+            for (a, &x) in acc.iter_mut().zip(c) {
+                *a += x * T::ZERO;
+            }
+        }
+        acc.iter().all(|a| *a == T::ZERO) && chunks.remainder().iter().all(|x| x.is_finite())
     }
 
     /// `self += other`, same shape.
@@ -394,6 +406,23 @@ impl<T: Float> fmt::Debug for Tensor<T> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn all_finite_finds_every_non_finite_element() {
+        // Lengths below, at and past one 16-lane block, with the bad value in a block and in
+        // the remainder; large finite values must not overflow the check.
+        for len in [1, 15, 16, 17, 40] {
+            let t = Tensor::from_vec(&[len], vec![f32::MAX; len]);
+            assert!(t.all_finite());
+            for at in 0..len {
+                for bad in [f32::INFINITY, f32::NEG_INFINITY, f32::NAN] {
+                    let mut t = t.clone();
+                    t.data_mut()[at] = bad;
+                    assert!(!t.all_finite(), "len {len}, {bad} at {at}");
+                }
+            }
+        }
+    }
 
     #[test]
     fn flat_index_round_trips() {

@@ -9,6 +9,7 @@ use rand::seq::SliceRandom;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
+use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use std::time::Instant;
 
@@ -294,16 +295,19 @@ fn run<F: FnMut(&EpochReport)>(
             g.reset();
             let vars: Vec<Var> = model.tensors().into_iter().map(|t| g.param_copy(t)).collect();
             // Member m's minibatch is rows lo..lo+rows of its own shuffle, copied into pooled
-            // graph memory.
+            // graph memory (members in parallel: the rows are scattered over the split).
             let mut x = g.alloc_any(&[b, rows, hist]);
             let mut y = g.alloc_any(&[b, rows, n]);
-            for (m, order) in orders.iter().enumerate() {
-                for (r, &i) in order[lo..lo + rows].iter().enumerate() {
-                    let row = m * rows + r;
-                    x.data_mut()[row * hist..][..hist].copy_from_slice(&train.inputs[i * hist..][..hist]);
-                    y.data_mut()[row * n..][..n].copy_from_slice(&train.targets[i * n..][..n]);
-                }
-            }
+            x.data_mut()
+                .par_chunks_mut(rows * hist)
+                .zip(y.data_mut().par_chunks_mut(rows * n))
+                .zip(&orders)
+                .for_each(|((x, y), order)| {
+                    for (r, &i) in order[lo..lo + rows].iter().enumerate() {
+                        x[r * hist..][..hist].copy_from_slice(&train.inputs[i * hist..][..hist]);
+                        y[r * n..][..n].copy_from_slice(&train.targets[i * n..][..n]);
+                    }
+                });
             let maps = match patch {
                 None => Vec::new(),
                 Some((side, len)) => orders

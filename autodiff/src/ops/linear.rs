@@ -92,14 +92,18 @@ impl<T: Float> Backward<T> for EnsembleLinearBackward {
         let (ni, no) = (d.inputs, d.outputs);
         // G' = G ⊙ act'(pre-activation); for ReLU act' = 1[y > 0], read off the output.
         let mut masked = ctx.scratch_any(g.len());
-        match self.activation {
-            Activation::Identity => masked.copy_from_slice(g),
-            Activation::Relu => {
-                for ((m, &g), &y) in masked.iter_mut().zip(g).zip(y) {
+        let relu = self.activation == Activation::Relu;
+        for_each_chunk(&mut masked, BLOCK_ROWS * no, d.parallel(), |blk, m| {
+            let at = blk * BLOCK_ROWS * no;
+            let (g, y) = (&g[at..][..m.len()], &y[at..][..m.len()]);
+            if relu {
+                for ((m, &g), &y) in m.iter_mut().zip(g).zip(y) {
                     *m = if y > T::ZERO { g } else { T::ZERO };
                 }
+            } else {
+                m.copy_from_slice(g);
             }
-        }
+        });
         let blocks = d.blocks_per_member();
         let block_of = |task: usize| (task / blocks, (task % blocks) * BLOCK_ROWS);
 
@@ -132,13 +136,18 @@ impl<T: Float> Backward<T> for EnsembleLinearBackward {
                 if !wanted {
                     continue;
                 }
+                // Each member's partials are added in block order (members in parallel).
                 let acc = ctx.grad_mut(input).data_mut();
-                for (task, p) in partial.chunks_exact(ni * no + no).enumerate() {
-                    let b = task / blocks;
-                    for (a, &v) in acc[b * width..][..width].iter_mut().zip(&p[offset..][..width]) {
-                        *a += v;
+                for_each_chunk(acc, width, d.parallel(), |b, acc| {
+                    for p in partial[b * blocks * (ni * no + no)..]
+                        .chunks_exact(ni * no + no)
+                        .take(blocks)
+                    {
+                        for (a, &v) in acc.iter_mut().zip(&p[offset..][..width]) {
+                            *a += v;
+                        }
                     }
-                }
+                });
             }
             ctx.recycle(partial);
         }

@@ -3,6 +3,10 @@
 
 use crate::tape::{Backward, BackwardCtx};
 use crate::{Float, Graph, Tensor, Var};
+use rayon::prelude::*;
+
+/// Below this many elements the NLL's forward runs on the calling thread.
+const PAR_MIN_ELEMENTS: usize = 1024;
 
 /// The PETS soft clamp of a raw log-variance into (min, max):
 /// `l₁ = max − softplus(max − raw)`, then `l = min + softplus(l₁ − min)`.
@@ -251,9 +255,8 @@ impl<T: Float> Graph<T> {
         );
         let (hi, lo) = (self.value(max_logvar).data(), self.value(min_logvar).data());
         let record = self.needs_grad(&[mean, raw_logvar, target, max_logvar, min_logvar]);
-        let mut saved = Vec::with_capacity(if record { b * n * d } else { 0 });
-        let mut total = T::ZERO;
-        for m in 0..b {
+        // Member m's sum over its elements, in element order, saving the backward's factors.
+        let member_sum = |m: usize, mut saved: Option<&mut [[T; 3]]>| {
             let mut member = T::ZERO;
             for nd in 0..n * d {
                 let i = m * n * d + nd;
@@ -262,10 +265,32 @@ impl<T: Float> Graph<T> {
                 let inv = (-lv).exp();
                 let err = mu[i] - y[layout.target_index(m, nd)];
                 member += err * err * inv + lv;
-                if record {
-                    saved.push([inv, s_hi, s_lo]);
+                if let Some(s) = saved.as_deref_mut() {
+                    s[nd] = [inv, s_hi, s_lo];
                 }
             }
+            member
+        };
+        // Members in parallel (each sum keeps its order, and they are added in member order,
+        // so the bits do not depend on the thread count).
+        let parallel = b > 1 && b * n * d >= PAR_MIN_ELEMENTS;
+        let mut saved = vec![[T::ZERO; 3]; if record { b * n * d } else { 0 }];
+        let members: Vec<T> = match (record && n * d > 0, parallel) {
+            (true, true) => saved
+                .par_chunks_mut(n * d)
+                .enumerate()
+                .map(|(m, s)| member_sum(m, Some(s)))
+                .collect(),
+            (true, false) => saved
+                .chunks_mut(n * d)
+                .enumerate()
+                .map(|(m, s)| member_sum(m, Some(s)))
+                .collect(),
+            (false, true) => (0..b).into_par_iter().map(|m| member_sum(m, None)).collect(),
+            (false, false) => (0..b).map(|m| member_sum(m, None)).collect(),
+        };
+        let mut total = T::ZERO;
+        for member in members {
             total += member / T::from_f64((n * d) as f64);
         }
         let spread: T = hi.iter().copied().sum::<T>() - lo.iter().copied().sum::<T>();
@@ -300,11 +325,13 @@ mod tests {
     fn gaussian_nll_matches_finite_differences() {
         // (B, N, D, shared target, per-member bounds); raw log-variances range past the bounds
         // so both softplus clamps are exercised.
+        // The last case has enough elements (1080) for the members to run in parallel.
         for (b, n, d, shared, member) in [
             (3, 4, 2, false, false),
             (2, 5, 3, true, false),
             (1, 1, 1, false, false),
             (5, 3, 3, false, true),
+            (3, 120, 3, false, false),
         ] {
             let mean = uniform(&[b, n, d], -1.0, 1.0, 60);
             let raw = uniform(&[b, n, d], -6.0, 3.0, 61);

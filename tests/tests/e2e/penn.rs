@@ -119,6 +119,41 @@ fn training_recovers_the_mean_and_the_injected_noise_variance() {
 }
 
 #[test]
+fn training_is_bit_identical_with_one_and_two_threads() {
+    // Large enough minibatches (5 × 256) for every parallel path of a step: the products'
+    // row blocks, the ReLU masks, the NLL's members, the weight-gradient sums and Adam.
+    let config = PennConfig::paper();
+    let data = TransitionDataset::from_episodes(&config, &noisy_episodes(3000, 5)).unwrap();
+    let run = |threads: usize| {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap()
+            .install(|| {
+                let mut model = Penn::new(config.clone(), 6).unwrap();
+                let train = TrainConfig {
+                    epochs: 2,
+                    seed: 7,
+                    ..TrainConfig::default()
+                };
+                let report = penn::train(&mut model, &data, &train, |_| {}).unwrap();
+                let losses: Vec<(f64, f64)> =
+                    report.epochs.iter().map(|e| (e.train_loss, e.test_nll)).collect();
+                let weights: Vec<f32> = model.tensors().iter().flat_map(|t| t.data().to_vec()).collect();
+                (losses, weights)
+            })
+    };
+    let (one, two) = (run(1), run(2));
+    assert!(one.0 == two.0, "losses differ: {:?} vs {:?}", one.0, two.0);
+    let first = one
+        .1
+        .iter()
+        .zip(&two.1)
+        .position(|(a, b)| a.to_bits() != b.to_bits());
+    assert_eq!(first, None, "weights differ between 1 and 2 threads");
+}
+
+#[test]
 fn training_data_with_nan_is_a_typed_error() {
     let config = PennConfig::paper();
     let mut episodes = noisy_episodes(10, 5);

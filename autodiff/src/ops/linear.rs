@@ -23,8 +23,72 @@ pub enum Activation {
 }
 
 /// Rows per task: members are split into row blocks of this size so 2 cores stay balanced with
-/// B = 5 members (10 tasks instead of 5).
-const BLOCK_ROWS: usize = 128;
+/// B = 5 members (10 tasks instead of 5). A caller that runs the layer's blocks itself (penn's
+/// fused training step) splits at the same rows, so its products are the same products.
+pub const BLOCK_ROWS: usize = 128;
+
+/// One (member, row block) of the forward, `out = act(x·w + bias)`: `x` `[len, I]`, `w` `[I, O]`,
+/// `bias` `[O]`, `out` `[len, O]`. [`Graph::ensemble_linear`] runs exactly this per block.
+pub fn block_forward<T: Float>(x: &[T], w: &[T], bias: &[T], activation: Activation, out: &mut [T]) {
+    let no = bias.len();
+    let (ni, len) = (w.len() / no, out.len() / no);
+    gemm(
+        rm_mut(out, len, no),
+        Accum::Replace,
+        rm(x, len, ni),
+        rm(w, ni, no),
+    );
+    let relu = activation == Activation::Relu;
+    for row in out.chunks_exact_mut(no) {
+        for (v, &c) in row.iter_mut().zip(bias) {
+            let s = *v + c;
+            *v = if relu { s.max(T::ZERO) } else { s };
+        }
+    }
+}
+
+/// G' = G ⊙ act′ of a block from its output `y` (for ReLU act′ = 1[y > 0]), into `masked`.
+pub fn block_mask<T: Float>(g: &[T], y: &[T], activation: Activation, masked: &mut [T]) {
+    if activation == Activation::Relu {
+        for ((m, &g), &y) in masked.iter_mut().zip(g).zip(y) {
+            *m = if y > T::ZERO { g } else { T::ZERO };
+        }
+    } else {
+        masked.copy_from_slice(g);
+    }
+}
+
+/// A block's partials of ∂L/∂W = Xᵀ G' (into `pw`, `[I, O]`) and ∂L/∂b = Σ_rows G' (into `pb`,
+/// `[O]`) from its input `x` `[len, I]` and masked gradient `masked` `[len, O]`.
+pub fn block_weight_grad<T: Float>(x: &[T], masked: &[T], pw: &mut [T], pb: &mut [T]) {
+    let no = pb.len();
+    let (ni, len) = (pw.len() / no, masked.len() / no);
+    pb.fill(T::ZERO);
+    gemm(
+        rm_mut(pw, ni, no),
+        Accum::Replace,
+        rm(x, len, ni).transpose(),
+        rm(masked, len, no),
+    );
+    for row in masked.chunks_exact(no) {
+        for (p, &v) in pb.iter_mut().zip(row) {
+            *p += v;
+        }
+    }
+}
+
+/// A block's ∂L/∂X = G' Wᵀ into `dst` `[len, I]` from `masked` `[len, O]` and `w` `[I, O]`,
+/// added to `dst` when `add` (else overwriting it).
+pub fn block_input_grad<T: Float>(masked: &[T], w: &[T], outputs: usize, add: bool, dst: &mut [T]) {
+    let (len, ni) = (masked.len() / outputs, w.len() / outputs);
+    let accum = if add { Accum::Add } else { Accum::Replace };
+    gemm(
+        rm_mut(dst, len, ni),
+        accum,
+        rm(masked, len, outputs),
+        rm(w, ni, outputs).transpose(),
+    );
+}
 
 /// Layer dimensions: `members` B, `rows` N, `inputs` I, `outputs` O.
 #[derive(Clone, Copy)]
@@ -92,17 +156,9 @@ impl<T: Float> Backward<T> for EnsembleLinearBackward {
         let (ni, no) = (d.inputs, d.outputs);
         // G' = G ⊙ act'(pre-activation); for ReLU act' = 1[y > 0], read off the output.
         let mut masked = ctx.scratch_any(g.len());
-        let relu = self.activation == Activation::Relu;
         for_each_chunk(&mut masked, BLOCK_ROWS * no, d.parallel(), |blk, m| {
             let at = blk * BLOCK_ROWS * no;
-            let (g, y) = (&g[at..][..m.len()], &y[at..][..m.len()]);
-            if relu {
-                for ((m, &g), &y) in m.iter_mut().zip(g).zip(y) {
-                    *m = if y > T::ZERO { g } else { T::ZERO };
-                }
-            } else {
-                m.copy_from_slice(g);
-            }
+            block_mask(&g[at..][..m.len()], &y[at..][..m.len()], self.activation, m);
         });
         let blocks = d.blocks_per_member();
         let block_of = |task: usize| (task / blocks, (task % blocks) * BLOCK_ROWS);
@@ -115,19 +171,7 @@ impl<T: Float> Backward<T> for EnsembleLinearBackward {
                 let len = BLOCK_ROWS.min(d.rows - r0);
                 let gb = &masked[(b * d.rows + r0) * no..][..len * no];
                 let (pw, pb) = out.split_at_mut(ni * no);
-                pb.fill(T::ZERO);
-                let xb = rm(d.x_block(x, b, r0, len), len, ni);
-                gemm(
-                    rm_mut(pw, ni, no),
-                    Accum::Replace,
-                    xb.transpose(),
-                    rm(gb, len, no),
-                );
-                for row in gb.chunks_exact(no) {
-                    for (p, &v) in pb.iter_mut().zip(row) {
-                        *p += v;
-                    }
-                }
+                block_weight_grad(d.x_block(x, b, r0, len), gb, pw, pb);
             });
             for (wanted, input, offset, width) in [
                 (ctx.wants_grad(1), 1, 0, ni * no),
@@ -154,25 +198,20 @@ impl<T: Float> Backward<T> for EnsembleLinearBackward {
         if ctx.wants_grad(0) {
             // ∂L/∂X_b = G'_b W_bᵀ (summed over members, in order, for a shared input).
             let (gx, fresh) = ctx.grad_for_write(0);
-            let first = if fresh { Accum::Replace } else { Accum::Add };
             let gx = gx.data_mut();
             if d.shared_input {
                 for_each_chunk(gx, BLOCK_ROWS * ni, d.parallel(), |blk, dst| {
                     let (r0, len) = (blk * BLOCK_ROWS, dst.len() / ni);
-                    let mut dst = rm_mut(dst, len, ni);
                     for b in 0..d.members {
-                        let gb = rm(&masked[(b * d.rows + r0) * no..][..len * no], len, no);
-                        let wb = rm(&w[b * ni * no..][..ni * no], ni, no);
-                        let accum = if b == 0 { first } else { Accum::Add };
-                        gemm(dst.as_mut(), accum, gb, wb.transpose());
+                        let gb = &masked[(b * d.rows + r0) * no..][..len * no];
+                        block_input_grad(gb, &w[b * ni * no..][..ni * no], no, b > 0 || !fresh, dst);
                     }
                 });
             } else {
                 for_each_block(gx, d, ni, |b, r0, dst| {
                     let len = dst.len() / ni;
-                    let gb = rm(&masked[(b * d.rows + r0) * no..][..len * no], len, no);
-                    let wb = rm(&w[b * ni * no..][..ni * no], ni, no);
-                    gemm(rm_mut(dst, len, ni), first, gb, wb.transpose());
+                    let gb = &masked[(b * d.rows + r0) * no..][..len * no];
+                    block_input_grad(gb, &w[b * ni * no..][..ni * no], no, !fresh, dst);
                 });
             }
         }
@@ -211,18 +250,10 @@ impl<T: Float> Graph<T> {
                 self.value(w).data(),
                 self.value(bias).data(),
             );
-            let relu = activation == Activation::Relu;
             for_each_block(out.data_mut(), dims, no, |b, r0, dst| {
                 let len = dst.len() / no;
-                let wb = rm(&wd[b * ni * no..][..ni * no], ni, no);
-                let xb = rm(dims.x_block(xd, b, r0, len), len, ni);
-                gemm(rm_mut(dst, len, no), Accum::Replace, xb, wb);
-                for row in dst.chunks_exact_mut(no) {
-                    for (v, &c) in row.iter_mut().zip(&bd[b * no..][..no]) {
-                        let s = *v + c;
-                        *v = if relu { s.max(T::ZERO) } else { s };
-                    }
-                }
+                let (wb, bb) = (&wd[b * ni * no..][..ni * no], &bd[b * no..][..no]);
+                block_forward(dims.x_block(xd, b, r0, len), wb, bb, activation, dst);
             });
         }
         self.push_op(out, &[x, w, bias], EnsembleLinearBackward { dims, activation })

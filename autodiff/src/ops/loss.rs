@@ -43,6 +43,34 @@ fn bounded_with_slopes<T: Float>(raw: T, max: T, min: T) -> (T, T, T) {
     (min + sp_lo, s_hi, s_lo)
 }
 
+/// One element of [`Graph::gaussian_nll`]'s sum, `(μ − y)² e^{−lv} + lv` with
+/// `lv = bounded_log_variance(raw, max, min)`, and the factors its gradient needs
+/// (e^{−lv}, σ(max − raw), σ(l₁ − min)). The op evaluates exactly this per element.
+#[inline]
+pub fn nll_element<T: Float>(mu: T, raw: T, y: T, max: T, min: T) -> (T, [T; 3]) {
+    let (lv, s_hi, s_lo) = bounded_with_slopes(raw, max, min);
+    let inv = (-lv).exp();
+    let err = mu - y;
+    (err * err * inv + lv, [inv, s_hi, s_lo])
+}
+
+/// The gradient of `scale` × one [`nll_element`] from its saved factors: (∂/∂μ, ∂/∂raw, ∂/∂max,
+/// ∂/∂min), with ∂/∂y = −∂/∂μ:
+///   ∂e/∂μ = 2(μ−y)e^{−lv}, ∂e/∂lv = 1 − (μ−y)²e^{−lv},
+///   ∂lv/∂raw = σ(l₁−min)·σ(max−raw), ∂lv/∂max = σ(l₁−min)·(1−σ(max−raw)),
+///   ∂lv/∂min = 1 − σ(l₁−min), with l₁ = max − softplus(max−raw).
+#[inline]
+pub fn nll_element_grad<T: Float>(mu: T, y: T, [inv, s_hi, s_lo]: [T; 3], scale: T) -> [T; 4] {
+    let err = mu - y;
+    let d_lv = scale * (T::ONE - err * err * inv);
+    [
+        scale * (err + err) * inv,
+        d_lv * s_lo * s_hi,
+        d_lv * s_lo * (T::ONE - s_hi),
+        d_lv * (T::ONE - s_lo),
+    ]
+}
+
 /// Options of [`Graph::gaussian_nll`].
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct GaussianNllOptions {
@@ -130,10 +158,7 @@ impl<T: Float> Backward<T> for GaussianNllBackward<T> {
             ctx.input(4).data(),
         );
         let len = l.b * l.n * l.d;
-        // Per element e = (μ−y)²·e^{−lv} + lv with lv = bounded(raw):
-        //   ∂e/∂μ = 2(μ−y)e^{−lv}, ∂e/∂y = −∂e/∂μ, ∂e/∂lv = 1 − (μ−y)²e^{−lv},
-        //   ∂lv/∂raw = σ(l₁−min)·σ(max−raw), ∂lv/∂max = σ(l₁−min)·(1−σ(max−raw)),
-        //   ∂lv/∂min = 1 − σ(l₁−min), with l₁ = max − softplus(max−raw).
+        // Per element, nll_element_grad; the bounds' gradients summed in element order.
         let mut d_mu = ctx.scratch_any(len);
         let mut d_raw = ctx.scratch_any(len);
         let mut d_max = vec![T::ZERO; max.len()];
@@ -142,13 +167,12 @@ impl<T: Float> Backward<T> for GaussianNllBackward<T> {
             for nd in 0..l.n * l.d {
                 let i = b * l.n * l.d + nd;
                 let k = l.bound_index(b, nd % l.d);
-                let [inv, s_hi, s_lo] = self.saved[i];
-                let err = mu[i] - y[l.target_index(b, nd)];
-                d_mu[i] = scale * (err + err) * inv;
-                let d_lv = scale * (T::ONE - err * err * inv);
-                d_raw[i] = d_lv * s_lo * s_hi;
-                d_max[k] += d_lv * s_lo * (T::ONE - s_hi);
-                d_min[k] += d_lv * (T::ONE - s_lo);
+                let [dm, dr, dhi, dlo] =
+                    nll_element_grad(mu[i], y[l.target_index(b, nd)], self.saved[i], scale);
+                d_mu[i] = dm;
+                d_raw[i] = dr;
+                d_max[k] += dhi;
+                d_min[k] += dlo;
             }
         }
         let p = g * T::from_f64(self.bound_penalty);
@@ -261,12 +285,10 @@ impl<T: Float> Graph<T> {
             for nd in 0..n * d {
                 let i = m * n * d + nd;
                 let k = layout.bound_index(m, nd % d);
-                let (lv, s_hi, s_lo) = bounded_with_slopes(raw[i], hi[k], lo[k]);
-                let inv = (-lv).exp();
-                let err = mu[i] - y[layout.target_index(m, nd)];
-                member += err * err * inv + lv;
+                let (e, factors) = nll_element(mu[i], raw[i], y[layout.target_index(m, nd)], hi[k], lo[k]);
+                member += e;
                 if let Some(s) = saved.as_deref_mut() {
-                    s[nd] = [inv, s_hi, s_lo];
+                    s[nd] = factors;
                 }
             }
             member

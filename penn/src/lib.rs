@@ -19,6 +19,7 @@
 mod config;
 mod data;
 mod error;
+mod fused;
 pub mod infer;
 mod layout;
 mod model;

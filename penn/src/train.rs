@@ -2,6 +2,7 @@
 //! Gaussian NLL with bounded log-variance, Adam; test NLL and RMSE after every epoch; the
 //! best-test-loss weights are kept, as the paper does.
 
+use crate::fused::{FusedStep, Minibatch};
 use crate::model::ForwardInput;
 use crate::{Normalizer, Penn, PennError, TransitionDataset};
 use autodiff::{Adam, AdamConfig, GaussianNllOptions, Graph, Tensor, Var, bounded_log_variance};
@@ -235,17 +236,36 @@ where
     }
     let mut result = None;
     rayon::scope(|s| {
-        s.spawn(|_| result = Some(run(model, data, train_idx, test_idx, config, progress)));
+        s.spawn(|_| {
+            result = Some(run(
+                model,
+                data,
+                (train_idx, test_idx),
+                config,
+                Step::Fused,
+                progress,
+            ))
+        });
     });
     result.expect("the training job ran")
+}
+
+/// How a training step computes its gradients.
+#[derive(Clone, Copy, PartialEq, Eq, Debug)]
+enum Step {
+    /// The fused step where the model allows it ([`FusedStep::new`]), else the tape.
+    Fused,
+    /// Always the tape (the reference the fused step is tested against).
+    #[cfg_attr(not(test), allow(dead_code))]
+    Tape,
 }
 
 fn run<F: FnMut(&EpochReport)>(
     model: &mut Penn,
     data: &TransitionDataset,
-    train_idx: &[usize],
-    test_idx: &[usize],
+    (train_idx, test_idx): (&[usize], &[usize]),
     config: &TrainConfig,
+    path: Step,
     mut progress: F,
 ) -> Result<TrainReport, PennError> {
     let hist = model.config.history_dim();
@@ -282,6 +302,10 @@ fn run<F: FnMut(&EpochReport)>(
     let mut orders: Vec<Vec<usize>> = (0..b).map(|_| (0..train.len).collect()).collect();
     let mut g = Graph::<f32>::new();
     let steps = train.len.div_ceil(config.batch_size);
+    let mut fused = match (path, config.loss) {
+        (Step::Fused, Loss::GaussianNll) => FusedStep::new(model, config.batch_size),
+        _ => None,
+    };
 
     for epoch in 1..=config.epochs {
         let start = Instant::now();
@@ -292,6 +316,23 @@ fn run<F: FnMut(&EpochReport)>(
         for step in 0..steps {
             let lo = step * config.batch_size;
             let rows = config.batch_size.min(train.len - lo);
+            if let Some(step) = fused.as_mut() {
+                let batch = Minibatch {
+                    inputs: &train.inputs,
+                    targets: &train.targets,
+                    orders: &orders,
+                    lo,
+                    rows,
+                };
+                // A step whose loss or gradients are not finite goes through the tape below,
+                // which names the op (and gives the same numbers).
+                if let Some(loss) = step.run(model, &batch, nll) {
+                    let mut params = model.parameters_mut();
+                    adam.step(&mut params, &step.grads().iter().collect::<Vec<_>>());
+                    loss_sum += loss as f64 / b as f64;
+                    continue;
+                }
+            }
             g.reset();
             let vars: Vec<Var> = model.tensors().into_iter().map(|t| g.param_copy(t)).collect();
             // Member m's minibatch is rows lo..lo+rows of its own shuffle, copied into pooled
@@ -493,4 +534,134 @@ fn evaluate<R: Rng>(
         mse_sum / per,
         sq.into_iter().map(|s| (s / test.len as f64).sqrt()).collect(),
     )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::Episode;
+    use crate::PennConfig;
+    use crate::model::tests::test_model;
+    use rand::RngExt;
+
+    /// A random walk of `steps` states and actions (any smooth data trains).
+    fn walk(steps: usize, seed: u64) -> TransitionDataset {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let mut e = Episode::default();
+        let mut x = [1.0f32, 0.0, 0.0];
+        for _ in 0..steps {
+            let u = [rng.random_range(-1.0..1.0f32), rng.random_range(0.0..2.0f32)];
+            e.states.extend_from_slice(&x);
+            e.actions.extend_from_slice(&u);
+            x = [
+                x[0] + 0.1 * (u[1] - x[0]),
+                x[1] + 0.1 * (u[0] * x[0] - x[1]),
+                0.9 * x[2] + 0.05 * u[0],
+            ];
+        }
+        TransitionDataset::from_episodes(&PennConfig::paper(), &[e]).unwrap()
+    }
+
+    #[test]
+    fn the_fused_step_trains_exactly_as_the_tape() {
+        // Minibatches of 256 (two row blocks per member) with a short last one, and of 100 (one
+        // block): the same losses every epoch and the same weights, bit for bit.
+        let data = walk(1200, 1);
+        let (train_idx, test_idx) = data.split(0.7, 2).unwrap();
+        for batch_size in [256, 100] {
+            let config = TrainConfig {
+                epochs: 2,
+                batch_size,
+                seed: 3,
+                ..TrainConfig::default()
+            };
+            let fit = |path: Step| {
+                let mut model = Penn::new(PennConfig::paper(), 4).unwrap();
+                let mut report =
+                    run(&mut model, &data, (&train_idx, &test_idx), &config, path, |_| {}).unwrap();
+                report.epochs.iter_mut().for_each(|e| e.train_seconds = 0.0);
+                let weights: Vec<u32> = model
+                    .tensors()
+                    .iter()
+                    .flat_map(|t| t.data().iter().map(|v| v.to_bits()))
+                    .collect();
+                (report, weights)
+            };
+            let (tape, fused) = (fit(Step::Tape), fit(Step::Fused));
+            assert_eq!(tape.0, fused.0, "batch {batch_size}: reports differ");
+            assert!(tape.1 == fused.1, "batch {batch_size}: weights differ");
+        }
+    }
+
+    #[test]
+    fn the_fused_gradients_match_the_f64_tape() {
+        // One step of a random ensemble (non-trivial bounds, so both soft clamps act) against the
+        // tape in f64: the loss within 1e-5 and every gradient tensor within 1e-4 of its scale.
+        let mut model = test_model(PennConfig::paper(), 5);
+        model.max_logvar.data_mut().copy_from_slice(&[0.2, -0.3, 0.1]);
+        model.min_logvar.data_mut().copy_from_slice(&[-1.0, -2.0, -1.5]);
+        let (b, hist, n) = (5, model.config.history_dim(), model.config.state_dim);
+        let mut rng = ChaCha8Rng::seed_from_u64(6);
+        let len = 400;
+        let inputs: Vec<f32> = (0..len * hist).map(|_| rng.random_range(-2.0..2.0)).collect();
+        let targets: Vec<f32> = (0..len * n).map(|_| rng.random_range(-2.0..2.0)).collect();
+        let options = GaussianNllOptions { bound_penalty: 0.01 };
+        for rows in [300, 7] {
+            let mut orders: Vec<Vec<usize>> = (0..b).map(|_| (0..len).collect()).collect();
+            for o in &mut orders {
+                o.shuffle(&mut rng);
+            }
+            let batch = Minibatch {
+                inputs: &inputs,
+                targets: &targets,
+                orders: &orders,
+                lo: 50,
+                rows,
+            };
+            let mut step = FusedStep::new(&model, 300).unwrap();
+            let loss = step.run(&model, &batch, options).unwrap();
+
+            let mut g = Graph::<f64>::new();
+            let pv = model.param_vars(&mut g, true);
+            let gather = |src: &[f32], w: usize| {
+                let mut t = Tensor::<f64>::zeros(&[b, rows, w]);
+                for (m, order) in orders.iter().enumerate() {
+                    for (r, &i) in order[50..50 + rows].iter().enumerate() {
+                        for c in 0..w {
+                            t.data_mut()[(m * rows + r) * w + c] = src[i * w + c] as f64;
+                        }
+                    }
+                }
+                t
+            };
+            let x = g.constant(gather(&inputs, hist));
+            let y = g.constant(gather(&targets, n));
+            let (mean, raw) = model.forward(
+                &mut g,
+                &pv,
+                &ForwardInput::PerMember {
+                    inputs: x,
+                    maps: Vec::new(),
+                },
+            );
+            let (max_i, min_i) = model.bound_indices();
+            let l = g.gaussian_nll(mean, raw, y, pv.0[max_i], pv.0[min_i], options);
+            let reference = g.value(l).item();
+            assert!(
+                (loss as f64 - reference).abs() < 1e-5 * reference.abs().max(1.0),
+                "rows {rows}: loss {loss} vs f64 {reference}"
+            );
+            let grads = g.backward(l).unwrap();
+            for (k, (&v, fast)) in pv.0.iter().zip(step.grads()).enumerate() {
+                let exact = grads.get(v).unwrap();
+                let scale = exact.data().iter().fold(0.0f64, |a, x| a.max(x.abs()));
+                assert!(scale > 0.0, "rows {rows}: tensor {k} has no gradient");
+                let diff = exact.max_abs_diff(&fast.cast::<f64>());
+                assert!(
+                    diff <= 1e-4 * scale,
+                    "rows {rows}: tensor {k} differs by {diff} (scale {scale})"
+                );
+            }
+        }
+    }
 }

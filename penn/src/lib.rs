@@ -9,7 +9,8 @@
 //!
 //! * [`Penn`], [`PennConfig`], [`EnsembleLinear`] — the model and its layers (eq. 18–19).
 //! * [`Episode`], [`TransitionDataset`], [`Normalizer`] — data and standardization.
-//! * [`train()`], [`TrainConfig`] — Gaussian NLL training (eq. 2) through `autodiff`.
+//! * [`train()`], [`TrainConfig`] — Gaussian NLL training (eq. 2) through `autodiff`; a dense
+//!   model's steps run fused (one parallel pass per minibatch, the tape's gradients bit for bit).
 //! * [`InferenceEngine`] — tape-free, allocation-free, multi-threaded batched inference of all
 //!   members, with the per-sample uncertainty computed in its epilogue.
 //! * [`uncertainty`] — JRD (eq. 8–9), uncertainty sampling (eq. 5), mixture variance.

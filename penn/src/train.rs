@@ -1,6 +1,8 @@
 //! Training (Methods A, eq. 2): every member on all training transitions with its own shuffle,
 //! Gaussian NLL with bounded log-variance, Adam; test NLL and RMSE after every epoch; the
-//! best-test-loss weights are kept, as the paper does.
+//! best-test-loss weights are kept, as the paper does. A step's gradients come from the fused
+//! step (`fused.rs`) where the model allows it, else from the tape; the loop around them —
+//! shuffles, minibatches, normalization, Adam, the best epoch — is this one.
 
 use crate::fused::{FusedStep, Minibatch};
 use crate::model::ForwardInput;

@@ -6,7 +6,7 @@
 //! `Ho = (H + 2p − KH)/s + 1` (and likewise `Wo`).
 
 use crate::tape::{Backward, BackwardCtx};
-use crate::{Float, Graph, Tensor, Var};
+use crate::{Float, Graph, Var};
 use faer::{Accum, MatMut, MatRef, Par};
 use rayon::prelude::*;
 
@@ -49,6 +49,22 @@ impl Geometry {
 /// cols[(i·Wo + j), (c·KH + u)·KW + v] = x[c, s·i+u−p, s·j+v−p] (0 in the padding).
 fn im2col<T: Float>(g: &Geometry, img: &[T], cols: &mut [T]) {
     let patch = g.patch();
+    if g.pad == 0 && g.kw > 0 {
+        // Unpadded (the map encoder's case): every tap is inside, so each (c, u) is a run of KW
+        // consecutive input pixels.
+        for i in 0..g.ho {
+            for j in 0..g.wo {
+                let mut runs = cols[(i * g.wo + j) * patch..][..patch].chunks_exact_mut(g.kw);
+                for c in 0..g.c {
+                    for u in 0..g.kh {
+                        let at = (c * g.h + i * g.stride + u) * g.w + j * g.stride;
+                        copy_run(runs.next().expect("C·KH runs"), &img[at..][..g.kw]);
+                    }
+                }
+            }
+        }
+        return;
+    }
     for i in 0..g.ho {
         for j in 0..g.wo {
             let row = &mut cols[(i * g.wo + j) * patch..][..patch];
@@ -66,9 +82,37 @@ fn im2col<T: Float>(g: &Geometry, img: &[T], cols: &mut [T]) {
     }
 }
 
+/// `dst = src` for a kernel row: 3 taps (the map encoder's) as one fixed-size move, which a
+/// `copy_from_slice` of a run this short would turn into a `memcpy` call.
+#[inline(always)]
+fn copy_run<T: Float>(dst: &mut [T], src: &[T]) {
+    match (<&mut [T; 3]>::try_from(&mut *dst), <&[T; 3]>::try_from(src)) {
+        (Ok(d), Ok(s)) => *d = *s,
+        _ => dst.copy_from_slice(src),
+    }
+}
+
 /// The adjoint of [`im2col`]: scatter-add columns back into an image gradient.
 fn col2im<T: Float>(g: &Geometry, cols: &[T], img: &mut [T]) {
     let patch = g.patch();
+    if g.pad == 0 && g.kw > 0 {
+        // As im2col's unpadded case, adding in the same order (pixels, then c, u, v).
+        for i in 0..g.ho {
+            for j in 0..g.wo {
+                let mut runs = cols[(i * g.wo + j) * patch..][..patch].chunks_exact(g.kw);
+                for c in 0..g.c {
+                    for u in 0..g.kh {
+                        let at = (c * g.h + i * g.stride + u) * g.w + j * g.stride;
+                        let src = runs.next().expect("C·KH runs");
+                        for (d, &v) in img[at..][..g.kw].iter_mut().zip(src) {
+                            *d += v;
+                        }
+                    }
+                }
+            }
+        }
+        return;
+    }
     for i in 0..g.ho {
         for j in 0..g.wo {
             let row = &cols[(i * g.wo + j) * patch..][..patch];
@@ -206,7 +250,8 @@ impl<T: Float> Graph<T> {
             wo: (wd + 2 * padding - kw) / stride + 1,
         };
         let (chw, fpix, patch, pix) = (c * h * wd, f * geom.pixels(), geom.patch(), geom.pixels());
-        let mut out = Tensor::zeros(&[n, f, geom.ho, geom.wo]);
+        // Every output element is written by its image's product (Accum::Replace).
+        let mut out = self.alloc_any(&[n, f, geom.ho, geom.wo]);
         {
             let xd = self.value(x).data();
             let wm = MatRef::from_row_major_slice(self.value(w).data(), f, patch);
@@ -252,6 +297,7 @@ impl<T: Float> Graph<T> {
 
 #[cfg(test)]
 mod tests {
+    use super::{Geometry, col2im, im2col};
     use crate::testing::{check, uniform};
     use crate::{Graph, Tensor};
 
@@ -274,6 +320,50 @@ mod tests {
                 &[&x, &w, &b],
             );
             check(|g, v| g.conv2d(v[0], v[1], None, stride, pad), &[&x, &w]);
+        }
+    }
+
+    #[test]
+    fn unpadded_im2col_and_col2im_equal_the_general_loops() {
+        // The unpadded fast paths against the per-tap loops (through `source`), exactly.
+        for (c, h, w, kh, kw, stride) in [(3, 7, 6, 3, 3, 1), (1, 9, 7, 3, 2, 2), (8, 15, 15, 3, 3, 2)] {
+            let g = Geometry {
+                c,
+                h,
+                w,
+                f: 1,
+                kh,
+                kw,
+                stride,
+                pad: 0,
+                ho: (h - kh) / stride + 1,
+                wo: (w - kw) / stride + 1,
+            };
+            let img = uniform(&[c * h * w], -1.0, 1.0, 7);
+            let (patch, pix) = (g.patch(), g.pixels());
+            let mut fast = vec![0.0; pix * patch];
+            im2col(&g, img.data(), &mut fast);
+            let mut slow = vec![0.0; pix * patch];
+            let mut grad = vec![0.5; c * h * w];
+            let cols = uniform(&[pix * patch], -1.0, 1.0, 8);
+            for i in 0..g.ho {
+                for j in 0..g.wo {
+                    for cc in 0..c {
+                        for u in 0..kh {
+                            for v in 0..kw {
+                                let (y, x) = g.source(i, j, u, v).unwrap();
+                                let k = (i * g.wo + j) * patch + (cc * kh + u) * kw + v;
+                                slow[k] = img.data()[(cc * h + y) * w + x];
+                                grad[(cc * h + y) * w + x] += cols.data()[k];
+                            }
+                        }
+                    }
+                }
+            }
+            assert_eq!(fast, slow);
+            let mut fast_grad = vec![0.5; c * h * w];
+            col2im(&g, cols.data(), &mut fast_grad);
+            assert_eq!(fast_grad, grad);
         }
     }
 

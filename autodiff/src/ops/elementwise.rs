@@ -5,6 +5,13 @@ use super::broadcast::{broadcast_shape, sum_to, zip_map};
 use crate::scalar::{sigmoid, softplus};
 use crate::tape::{Backward, BackwardCtx};
 use crate::{Float, Graph, Var};
+use rayon::prelude::*;
+
+/// Below this many elements a unary op runs on the calling thread.
+const PAR_MIN_ELEMENTS: usize = 1 << 12;
+
+/// Elements per parallel task of a unary op.
+const CHUNK: usize = 1 << 11;
 
 #[derive(Clone, Copy)]
 enum Binary {
@@ -98,10 +105,27 @@ impl<T: Float> Graph<T> {
         &mut self,
         a: Var,
         name: &'static str,
-        f: impl Fn(T) -> T,
+        f: impl Fn(T) -> T + Sync,
         deriv: impl Fn(T, T) -> T + Send + Sync + 'static,
     ) -> Var {
-        let value = self.value(a).map(f);
+        // Element-wise, so fixed chunks in parallel give the bits of one pass (the recurrent
+        // cells' sigmoid and tanh are libm calls over every gate).
+        let mut value = self.alloc_any(self.value(a).dims());
+        let src = self.value(a).data();
+        let apply = |(dst, src): (&mut [T], &[T])| {
+            for (d, &x) in dst.iter_mut().zip(src) {
+                *d = f(x);
+            }
+        };
+        if src.len() >= PAR_MIN_ELEMENTS {
+            value
+                .data_mut()
+                .par_chunks_mut(CHUNK)
+                .zip(src.par_chunks(CHUNK))
+                .for_each(apply);
+        } else {
+            apply((value.data_mut(), src));
+        }
         self.push_op(value, &[a], UnaryBackward { name, deriv })
     }
 
@@ -204,6 +228,7 @@ impl<T: Float> Graph<T> {
 
 #[cfg(test)]
 mod tests {
+    use super::{PAR_MIN_ELEMENTS, sigmoid};
     use crate::testing::{away_from_zero, check, uniform};
     use crate::{Graph, Tensor};
 
@@ -251,6 +276,17 @@ mod tests {
             check(|g, v| g.square(v[0]), &[&x]);
             check(|g, v| g.sqrt(v[0]), &[&pos]);
         }
+    }
+
+    #[test]
+    fn large_unary_ops_in_parallel_chunks_equal_the_scalar_function() {
+        // Above the parallel threshold, with a short last chunk: every element is f(x) exactly.
+        let x = uniform(&[3, PAR_MIN_ELEMENTS + 123], -3.0, 3.0, 9);
+        let mut g = Graph::<f64>::untracked();
+        let v = g.constant(x.clone());
+        let (s, t) = (g.sigmoid(v), g.tanh(v));
+        assert_eq!(*g.value(s), x.map(sigmoid));
+        assert_eq!(*g.value(t), x.map(|x| x.tanh()));
     }
 
     #[test]

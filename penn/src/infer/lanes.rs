@@ -226,8 +226,12 @@ mod portable {
         }
         #[inline(always)]
         fn scale_pow2(self, n: Self) -> Self {
+            // 2ⁿ's biased exponent n + 127 read off the mantissa of 2²³ + 127 + n (exact for
+            // integral n in the normal range), so no float-to-int conversion is needed: `as i32`
+            // saturates, which the compiler does not vectorize.
             zip(self, n, |a, n| {
-                a * f32::from_bits(((n as i32 + 127) as u32) << 23)
+                let biased = (n + 8_388_735.0).to_bits() & 0x007f_ffff;
+                a * f32::from_bits(biased << 23)
             })
         }
         #[inline(always)]
@@ -316,5 +320,21 @@ mod tests {
     #[test]
     fn vector_math_matches_f64_for_the_portable_vector() {
         check_math::<Portable>();
+    }
+
+    #[test]
+    fn scale_pow2_is_exact_over_the_normal_exponent_range() {
+        // Every integral n in [−126, 127], for mantissas in [0.75, 1.5) (exp's and ln's range).
+        fn check<V: Lanes>() {
+            let a: [f32; LANES] = std::array::from_fn(|i| 0.75 + i as f32 * 0.046);
+            for n in -126..=127 {
+                let got = V::load(&a).scale_pow2(V::splat(n as f32)).to_array();
+                for (g, &x) in got.iter().zip(&a) {
+                    assert_eq!(*g, (x as f64 * 2f64.powi(n)) as f32, "{x} · 2^{n}");
+                }
+            }
+        }
+        check::<Vf>();
+        check::<Portable>();
     }
 }

@@ -318,7 +318,7 @@ fn run<F: FnMut(&EpochReport)>(
         for step in 0..steps {
             let lo = step * config.batch_size;
             let rows = config.batch_size.min(train.len - lo);
-            if let Some(step) = fused.as_mut() {
+            if let Some(fast) = fused.as_mut() {
                 let batch = Minibatch {
                     inputs: &train.inputs,
                     targets: &train.targets,
@@ -328,9 +328,9 @@ fn run<F: FnMut(&EpochReport)>(
                 };
                 // A step whose loss or gradients are not finite goes through the tape below,
                 // which names the op (and gives the same numbers).
-                if let Some(loss) = step.run(model, &batch, nll) {
+                if let Some(loss) = fast.run(model, &batch, nll) {
                     let mut params = model.parameters_mut();
-                    adam.step(&mut params, &step.grads().iter().collect::<Vec<_>>());
+                    adam.step(&mut params, &fast.grads().iter().collect::<Vec<_>>());
                     loss_sum += loss as f64 / b as f64;
                     continue;
                 }

@@ -50,19 +50,9 @@ impl Geometry {
 fn im2col<T: Float>(g: &Geometry, img: &[T], cols: &mut [T]) {
     let patch = g.patch();
     if g.pad == 0 && g.kw > 0 {
-        // Unpadded (the map encoder's case): every tap is inside, so each (c, u) is a run of KW
-        // consecutive input pixels.
-        for i in 0..g.ho {
-            for j in 0..g.wo {
-                let mut runs = cols[(i * g.wo + j) * patch..][..patch].chunks_exact_mut(g.kw);
-                for c in 0..g.c {
-                    for u in 0..g.kh {
-                        let at = (c * g.h + i * g.stride + u) * g.w + j * g.stride;
-                        copy_run(runs.next().expect("C·KH runs"), &img[at..][..g.kw]);
-                    }
-                }
-            }
-        }
+        unpadded_runs(g, |col, at| {
+            copy_run(&mut cols[col..][..g.kw], &img[at..][..g.kw])
+        });
         return;
     }
     for i in 0..g.ho {
@@ -76,6 +66,24 @@ fn im2col<T: Float>(g: &Geometry, img: &[T], cols: &mut [T]) {
                             None => T::ZERO,
                         };
                     }
+                }
+            }
+        }
+    }
+}
+
+/// Without padding every tap is inside the image, so each (output pixel, c, u) is a run of KW
+/// consecutive input pixels: calls `f(column offset, image offset)` of every run, pixels in
+/// order, then c, u (the im2col row's order).
+#[inline(always)]
+fn unpadded_runs(g: &Geometry, mut f: impl FnMut(usize, usize)) {
+    let mut col = 0;
+    for i in 0..g.ho {
+        for j in 0..g.wo {
+            for c in 0..g.c {
+                for u in 0..g.kh {
+                    f(col, (c * g.h + i * g.stride + u) * g.w + j * g.stride);
+                    col += g.kw;
                 }
             }
         }
@@ -96,21 +104,12 @@ fn copy_run<T: Float>(dst: &mut [T], src: &[T]) {
 fn col2im<T: Float>(g: &Geometry, cols: &[T], img: &mut [T]) {
     let patch = g.patch();
     if g.pad == 0 && g.kw > 0 {
-        // As im2col's unpadded case, adding in the same order (pixels, then c, u, v).
-        for i in 0..g.ho {
-            for j in 0..g.wo {
-                let mut runs = cols[(i * g.wo + j) * patch..][..patch].chunks_exact(g.kw);
-                for c in 0..g.c {
-                    for u in 0..g.kh {
-                        let at = (c * g.h + i * g.stride + u) * g.w + j * g.stride;
-                        let src = runs.next().expect("C·KH runs");
-                        for (d, &v) in img[at..][..g.kw].iter_mut().zip(src) {
-                            *d += v;
-                        }
-                    }
-                }
+        // The same runs, added in the same order as the loops below (pixels, then c, u, v).
+        unpadded_runs(g, |col, at| {
+            for (d, &v) in img[at..][..g.kw].iter_mut().zip(&cols[col..][..g.kw]) {
+                *d += v;
             }
-        }
+        });
         return;
     }
     for i in 0..g.ho {

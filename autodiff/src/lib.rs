@@ -41,7 +41,9 @@ mod testing;
 pub use error::Error;
 pub use gradcheck::{GradcheckOptions, GradcheckReport, gradcheck};
 pub use ops::linear::Activation;
-pub use ops::loss::{GaussianNllOptions, bounded_log_variance, nll_element, nll_element_grad};
+pub use ops::loss::{
+    GaussianNllOptions, bounded_log_variance, nll_element, nll_element_grad, nll_penalty_grad, nll_total,
+};
 pub use ops::recurrent::CellWeights;
 pub use optim::{Adam, AdamConfig, Sgd};
 pub use scalar::{Float, sigmoid, softplus};

@@ -12,7 +12,9 @@
 
 use crate::Penn;
 use autodiff::ops::linear::{BLOCK_ROWS, block_forward, block_input_grad, block_mask, block_weight_grad};
-use autodiff::{Activation, GaussianNllOptions, Tensor, nll_element, nll_element_grad};
+use autodiff::{
+    Activation, GaussianNllOptions, Tensor, nll_element, nll_element_grad, nll_penalty_grad, nll_total,
+};
 use rayon::prelude::*;
 
 /// One step's minibatch: member m trains on rows `orders[m][lo..lo + rows]` of the split's
@@ -136,19 +138,18 @@ impl FusedStep {
         });
         let block_len = |blk: usize| BLOCK_ROWS.min(rows - blk * BLOCK_ROWS);
 
-        // The loss, members in order, each its elements in order (the op's sum).
-        let mut total = 0.0f32;
-        for m in 0..b {
+        // The loss: each member's elements summed in order, as the op sums them.
+        let tasks = &self.tasks;
+        let member_sums = (0..b).map(|m| {
             let mut member = 0.0f32;
             for blk in 0..blocks {
-                for &e in &self.tasks[m * blocks + blk].terms[..block_len(blk) * n] {
+                for &e in &tasks[m * blocks + blk].terms[..block_len(blk) * n] {
                     member += e;
                 }
             }
-            total += member / ((rows * n) as f64) as f32;
-        }
-        let spread: f32 = hi.iter().copied().sum::<f32>() - lo.iter().copied().sum::<f32>();
-        total += options.bound_penalty as f32 * spread;
+            member
+        });
+        let total = nll_total(member_sums, rows * n, hi, lo, options);
         if !total.is_finite() {
             return None;
         }
@@ -189,9 +190,7 @@ impl FusedStep {
                 }
             }
         }
-        let p = options.bound_penalty as f32;
-        d_max.iter_mut().for_each(|v| *v += p);
-        d_min.iter_mut().for_each(|v| *v -= p);
+        nll_penalty_grad(1.0, options, d_max, d_min);
         self.grads.iter().all(Tensor::all_finite).then_some(total)
     }
 }

@@ -71,6 +71,34 @@ pub fn nll_element_grad<T: Float>(mu: T, y: T, [inv, s_hi, s_lo]: [T; 3], scale:
     ]
 }
 
+/// [`Graph::gaussian_nll`]'s value from each member's sum of [`nll_element`]s over its
+/// `elements` (N·D) terms: `Σ_b sum_b / (N·D) + c·(Σ max − Σ min)`, members in order.
+pub fn nll_total<T: Float>(
+    member_sums: impl IntoIterator<Item = T>,
+    elements: usize,
+    max: &[T],
+    min: &[T],
+    options: GaussianNllOptions,
+) -> T {
+    let mut total = T::ZERO;
+    for member in member_sums {
+        total += member / T::from_f64(elements as f64);
+    }
+    let spread: T = max.iter().copied().sum::<T>() - min.iter().copied().sum::<T>();
+    total + T::from_f64(options.bound_penalty) * spread
+}
+
+/// Adds the bound penalty's gradient, ±c times the loss's gradient `g`, to the bounds' gradients.
+pub fn nll_penalty_grad<T: Float>(g: T, options: GaussianNllOptions, d_max: &mut [T], d_min: &mut [T]) {
+    let p = g * T::from_f64(options.bound_penalty);
+    for v in d_max {
+        *v += p;
+    }
+    for v in d_min {
+        *v -= p;
+    }
+}
+
 /// Options of [`Graph::gaussian_nll`].
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct GaussianNllOptions {
@@ -137,7 +165,7 @@ impl NllLayout {
 
 struct GaussianNllBackward<T> {
     layout: NllLayout,
-    bound_penalty: f64,
+    options: GaussianNllOptions,
     /// Per element (e^{−lv}, σ(max − raw), σ(l₁ − min)), saved by the forward pass.
     saved: Vec<[T; 3]>,
 }
@@ -175,13 +203,7 @@ impl<T: Float> Backward<T> for GaussianNllBackward<T> {
                 d_min[k] += dlo;
             }
         }
-        let p = g * T::from_f64(self.bound_penalty);
-        for v in &mut d_max {
-            *v += p;
-        }
-        for v in &mut d_min {
-            *v -= p;
-        }
+        nll_penalty_grad(g, self.options, &mut d_max, &mut d_min);
         if ctx.wants_grad(2) {
             let acc = ctx.grad_mut(2).data_mut();
             for b in 0..l.b {
@@ -311,15 +333,10 @@ impl<T: Float> Graph<T> {
             (false, true) => (0..b).into_par_iter().map(|m| member_sum(m, None)).collect(),
             (false, false) => (0..b).map(|m| member_sum(m, None)).collect(),
         };
-        let mut total = T::ZERO;
-        for member in members {
-            total += member / T::from_f64((n * d) as f64);
-        }
-        let spread: T = hi.iter().copied().sum::<T>() - lo.iter().copied().sum::<T>();
-        total += T::from_f64(options.bound_penalty) * spread;
+        let total = nll_total(members, n * d, hi, lo, options);
         let op = GaussianNllBackward {
             layout,
-            bound_penalty: options.bound_penalty,
+            options,
             saved,
         };
         self.push_op(

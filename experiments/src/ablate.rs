@@ -6,7 +6,7 @@
 //! manoeuvres in both directions, 70 minutes at 10 Hz. Here the scripted driver of
 //! [`crate::scripted`] drives the same three styles on the appendix track (1016 m, two moderate
 //! and four sharp curves), each for its share of the minutes, half the episodes clockwise, with
-//! the run's 10 % observation noise. The dataset is written to `ablate/dataset.csv` (format in
+//! the run's observation noise. The dataset is written to `ablate/dataset.csv` (format in
 //! [`write_dataset`]) and every model trains on what is read back from that file.
 //!
 //! **One split for all.** Every model predicts the same transitions: each episode is cut so that
@@ -14,11 +14,17 @@
 //! dropped for history H), so all datasets line up row for row and one seeded 7:3 random split
 //! serves every model.
 //!
-//! **Scores.** The RMSE of the predicted next state per component, physical units
-//! (Δt · the RMSE of ẋ), at the best epoch on the test split (lowest test MSE for the L2 models,
-//! lowest test NLL for the PENNs), and "Total", the RMSE over all three components pooled
-//! (√ of the mean of the three squared RMSEs; the paper's Totals agree with this reading to
-//! rounding, e.g. H = 3: √((0.0548² + 0.0373² + 0.0319²)/3) = 0.0425 vs 0.0423).
+//! **Scores.** The RMSE of the predicted next state per component in the paper's units, the
+//! scaled next state x/s with s = (10 m/s, 5 m/s, 1 rad/s) ([`penn::ResidualSpace`]: the error
+//! of x̃_t + Δt·ẋ̂ divided by s), at the best epoch on the test split (lowest test MSE for the
+//! L2 models, lowest test NLL for the PENNs), and "Total", the RMSE over all three components
+//! pooled (√ of the mean of the three squared RMSEs; the paper's Totals agree with this reading
+//! to rounding, e.g. H = 3: √((0.0548² + 0.0373² + 0.0319²)/3) = 0.0425 vs 0.0423). Three
+//! scores: the ensemble mean against the observed next state (the test targets) and against the
+//! true one, and — as the first author's training code scores its test split
+//! (`dynamics/nn_vehicle.py`, `test`) — a *sample* x̃ ~ N(μ_b, σ_b²) drawn from each member's
+//! Gaussian against the observed next state, its squared error averaged over the members.
+//! Physical units (m/s, rad/s) stay in the CSV as extra columns.
 //!
 //! Cells: one per model (MLP, GRU, LSTM) and one per history length; each writes
 //! `ablate/cells/<cell>.json`, `--resume` skips written cells, `--shard` splits them.
@@ -229,7 +235,8 @@ pub struct CellResult {
     pub members: usize,
     /// `L2` or `GaussianNll`.
     pub loss: String,
-    /// Next-state RMSE of (v_x [m/s], v_y [m/s], r [rad/s]) at the best epoch.
+    /// RMSE of the ensemble mean's scaled next state (v_x/10, v_y/5, r/1) against the observed
+    /// one at the best epoch (the paper's units, see the module docs).
     pub rmse: [f64; 3],
     /// The pooled RMSE of the three (see the module docs).
     pub total: f64,
@@ -237,6 +244,15 @@ pub struct CellResult {
     pub true_rmse: [f64; 3],
     /// Their pooled RMSE.
     pub true_total: f64,
+    /// RMSE of a sample of each member's Gaussian against the observed next state (the
+    /// authors' test metric; equal to `rmse` for the deterministic L2 models).
+    pub sample_rmse: [f64; 3],
+    /// Its pooled RMSE.
+    pub sample_total: f64,
+    /// `rmse` in physical units (m/s, m/s, rad/s).
+    pub physical_rmse: [f64; 3],
+    /// `true_rmse` in physical units.
+    pub physical_true_rmse: [f64; 3],
     /// The best epoch (1-based) and the epochs run.
     pub best_epoch: usize,
     /// Epochs run.
@@ -245,7 +261,7 @@ pub struct CellResult {
     pub curve: Vec<f64>,
     /// Transitions in the training and test splits.
     pub split: [usize; 2],
-    /// Mean squared error against the true next state, pooled over (v_x, v_y, r), in each of
+    /// Mean squared error of the scaled next state against the true one, pooled over (v_x, v_y, r), in each of
     /// [`TEST_BLOCKS`] consecutive blocks of the test split (the split is the same for every
     /// cell, so blocks pair across cells: the claims' paired t intervals).
     #[serde(default)]
@@ -535,21 +551,41 @@ fn aligned(
     Ok((d, truth_next))
 }
 
-/// Next-state RMSE per component of the model's mean prediction x̃_t + Δt·ẋ̂ on the rows
-/// `idx`: against the observed next state (the test targets, which carry the target's own
-/// observation noise) and against the true next state.
-fn next_state_rmse(
+/// The scores of a model on the test rows, per component, in the paper's scaled units.
+struct Scores {
+    /// Ensemble mean vs the observed next state.
+    observed: [f64; 3],
+    /// Ensemble mean vs the true next state.
+    truth: [f64; 3],
+    /// One sample per member vs the observed next state, averaged over members.
+    sample: [f64; 3],
+    /// MSE vs the true next state pooled over components, per test block.
+    block_mse: Vec<f64>,
+}
+
+/// Next-state RMSE per component of the model's prediction x̃_t + Δt·ẋ on the rows `idx`,
+/// scaled by s ([`penn::ResidualSpace`]): the ensemble mean against the observed next state (the
+/// test targets, which carry the target's own observation noise) and against the true one, and
+/// (with `stochastic`) one draw of each member's Gaussian, from `seed`, against the observed one.
+fn next_state_scores(
     model: &Penn,
     data: &TransitionDataset,
     truth_next: &[f32],
     idx: &[usize],
-) -> ([f64; 3], [f64; 3], Vec<f64>) {
+    stochastic: bool,
+    seed: u64,
+) -> Scores {
     use autodiff::{Graph, Tensor};
+    use rand::SeedableRng;
+    use rand_distr::Distribution;
     let c = model.config();
     let (hist, n, b) = (c.history_dim(), c.state_dim, c.members);
+    let space = penn::ResidualSpace::of(c);
     let newest = c.layout().newest_state();
     let norm = model.normalizer();
-    let (mut obs, mut tru) = ([0.0f64; 3], [0.0f64; 3]);
+    let (hi, lo) = model.logvar_bounds();
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    let (mut obs, mut tru, mut smp) = ([0.0f64; 3], [0.0f64; 3], [0.0f64; 3]);
     let mut blocks = vec![(0.0f64, 0usize); TEST_BLOCKS];
     for (c_index, chunk) in idx.chunks(4096).enumerate() {
         let mut x = Vec::with_capacity(chunk.len() * hist);
@@ -561,34 +597,49 @@ fn next_state_rmse(
         let mut g = Graph::<f32>::untracked();
         let pv = model.param_vars(&mut g, false);
         let inputs = g.constant(Tensor::from_vec(&[chunk.len(), hist], x));
-        let (mean, _) = model.forward(&mut g, &pv, &penn::ForwardInput::Shared { inputs, maps: None });
-        let mean = g.value(mean).data();
+        let (mean, raw) = model.forward(&mut g, &pv, &penn::ForwardInput::Shared { inputs, maps: None });
+        let (mean, raw) = (g.value(mean).data(), g.value(raw).data());
         for (r, &i) in chunk.iter().enumerate() {
             let current = &data.input(i)[newest.clone()];
             for d in 0..n {
-                let z: f64 = (0..b)
-                    .map(|m| mean[(m * chunk.len() + r) * n + d] as f64)
-                    .sum::<f64>()
-                    / b as f64;
-                let rate = z * norm.target_std[d] + norm.target_mean[d];
-                let pred = current[d] as f64 + c.dt * rate;
-                let observed_next = current[d] as f64 + c.dt * data.target(i)[d] as f64;
-                obs[d] += (pred - observed_next).powi(2);
-                let e = (pred - truth_next[i * n + d] as f64).powi(2);
+                let (sd, m0) = (norm.target_std[d], norm.target_mean[d]);
+                let at = |m: usize| (m * chunk.len() + r) * n + d;
+                let z: f64 = (0..b).map(|m| mean[at(m)] as f64).sum::<f64>() / b as f64;
+                // Errors of the next state are Δt times errors of ẋ: scaled, Δt/s times them.
+                let observed_rate = data.target(i)[d] as f64;
+                let true_rate = (truth_next[i * n + d] as f64 - current[d] as f64) / c.dt;
+                let rate = z * sd + m0;
+                obs[d] += space.residual(d, rate - observed_rate).powi(2);
+                let e = space.residual(d, rate - true_rate).powi(2);
                 tru[d] += e;
                 let blk = &mut blocks[(c_index * 4096 + r) * TEST_BLOCKS / idx.len()];
                 blk.0 += e;
                 blk.1 += 1;
+                smp[d] += if stochastic {
+                    (0..b)
+                        .map(|m| {
+                            let lv =
+                                autodiff::bounded_log_variance(raw[at(m)], hi.data()[d], lo.data()[d]) as f64;
+                            let eps: f64 = rand_distr::StandardNormal.sample(&mut rng);
+                            let draw = (mean[at(m)] as f64 + (0.5 * lv).exp() * eps) * sd + m0;
+                            space.residual(d, draw - observed_rate).powi(2)
+                        })
+                        .sum::<f64>()
+                        / b as f64
+                } else {
+                    space.residual(d, rate - observed_rate).powi(2)
+                };
             }
         }
     }
     let k = idx.len().max(1) as f64;
-    let block_mse = blocks.iter().map(|&(e, c)| e / c.max(1) as f64).collect();
-    (
-        obs.map(|v| (v / k).sqrt()),
-        tru.map(|v| (v / k).sqrt()),
-        block_mse,
-    )
+    let rms = |v: [f64; 3]| v.map(|v| (v / k).sqrt());
+    Scores {
+        observed: rms(obs),
+        truth: rms(tru),
+        sample: rms(smp),
+        block_mse: blocks.iter().map(|&(e, c)| e / c.max(1) as f64).collect(),
+    }
 }
 
 /// The model and training of a cell.
@@ -637,29 +688,42 @@ pub fn run_cell(cfg: &ExperimentConfig, episodes: &[DatasetEpisode], cell: Cell)
     let mut model = Penn::new(pc.clone(), seed_for(cfg.seed(), "ablate-init", 0, 0))?;
     let report = train_on_split(&mut model, &data, &train_idx, &test_idx, &tc, |_| {})
         .with_context(|| format!("ablate: training {}", cell.name()))?;
-    let next_state = |r: &[f64]| -> [f64; 3] { [r[0] * pc.dt, r[1] * pc.dt, r[2] * pc.dt] };
+    let space = penn::ResidualSpace::of(&pc);
+    let scaled = |r: &[f64]| -> [f64; 3] { std::array::from_fn(|d| space.residual(d, r[d])) };
+    let physical = |r: &[f64; 3]| -> [f64; 3] { std::array::from_fn(|d| r[d] * pc.state_scale[d]) };
     let total = |r: &[f64; 3]| (r.iter().map(|v| v * v).sum::<f64>() / 3.0).sqrt();
-    let rmse = next_state(&report.best().test_rmse);
-    let (_, true_rmse, true_block_mse) = next_state_rmse(&model, &data, &truth_next, &test_idx);
+    let stochastic = tc.loss == Loss::GaussianNll;
+    let scores = next_state_scores(
+        &model,
+        &data,
+        &truth_next,
+        &test_idx,
+        stochastic,
+        seed_for(cfg.seed(), "ablate-sample", 0, 0),
+    );
     Ok(CellResult {
         cell: cell.name(),
         model: pc.first_layer.name().into(),
         history: pc.history,
         members: pc.members,
         loss: format!("{:?}", tc.loss),
-        total: total(&rmse),
-        rmse,
-        true_total: total(&true_rmse),
-        true_rmse,
+        total: total(&scores.observed),
+        rmse: scores.observed,
+        true_total: total(&scores.truth),
+        true_rmse: scores.truth,
+        sample_total: total(&scores.sample),
+        sample_rmse: scores.sample,
+        physical_rmse: physical(&scores.observed),
+        physical_true_rmse: physical(&scores.truth),
         best_epoch: report.best_epoch,
         epochs: report.epochs.len(),
         curve: report
             .epochs
             .iter()
-            .map(|e| total(&next_state(&e.test_rmse)))
+            .map(|e| total(&scaled(&e.test_rmse)))
             .collect(),
         split: [train_idx.len(), test_idx.len()],
-        true_block_mse,
+        true_block_mse: scores.block_mse,
     })
 }
 
@@ -837,14 +901,24 @@ pub fn claims(results: &[CellResult]) -> Vec<Claim> {
 /// # Errors
 /// A failed write.
 pub fn write_outputs(store: &Store, results: &[CellResult]) -> Result<()> {
-    const SCORES: &str = "total,vx,vy,r,true_total,true_vx,true_vy,true_r,best_epoch,epochs,paper_total,paper_vx,paper_vy,paper_r";
-    // The columns after the leading ones: ours (observed, true), the epochs, the paper's.
+    const SCORES: &str = "total,vx,vy,r,true_total,true_vx,true_vy,true_r,paper_total,paper_vx,paper_vy,paper_r,\
+                          sample_total,sample_vx,sample_vy,sample_r,physical_vx,physical_vy,physical_r,\
+                          physical_true_vx,physical_true_vy,physical_true_r,best_epoch,epochs";
+    // The columns after the leading ones: ours in the paper's units (observed, true), the
+    // paper's, the sampled score, ours in physical units (observed, true), the epochs.
     let row = |lead: String, r: &CellResult, paper: Option<&[f64; 4]>| {
         let p = paper.map_or(",,,".into(), |p| format!("{},{},{},{}", p[0], p[1], p[2], p[3]));
-        let (o, t) = (r.rmse, r.true_rmse);
+        let four = |t: f64, c: [f64; 3]| format!("{t},{},{},{}", c[0], c[1], c[2]);
+        let three = |c: [f64; 3]| format!("{},{},{}", c[0], c[1], c[2]);
         format!(
-            "{lead},{},{},{},{},{},{},{},{},{},{},{p}\n",
-            r.total, o[0], o[1], o[2], r.true_total, t[0], t[1], t[2], r.best_epoch, r.epochs
+            "{lead},{},{},{p},{},{},{},{},{}\n",
+            four(r.total, r.rmse),
+            four(r.true_total, r.true_rmse),
+            four(r.sample_total, r.sample_rmse),
+            three(r.physical_rmse),
+            three(r.physical_true_rmse),
+            r.best_epoch,
+            r.epochs
         )
     };
     let mut m = format!("model,history,{SCORES}\n");
@@ -876,6 +950,21 @@ pub fn write_outputs(store: &Store, results: &[CellResult]) -> Result<()> {
     Ok(())
 }
 
+/// How the noise model reads in the REPORT.
+pub fn noise_name(noise: &vehicle_sim::NoiseModel) -> String {
+    match *noise {
+        vehicle_sim::NoiseModel::Additive { std } => {
+            format!(
+                "additive, σ = ({} m/s, {} m/s, {} rad/s) on (v_x, v_y, r)",
+                std[0], std[1], std[2]
+            )
+        }
+        vehicle_sim::NoiseModel::Proportional { fraction, floor } => {
+            format!("{:.0} % of each value with a {floor} floor", 100.0 * fraction)
+        }
+    }
+}
+
 /// The REPORT.md section: both tables with the paper's values in brackets.
 pub fn markdown(cfg: &ExperimentConfig, store: &Store, results: &[CellResult]) -> String {
     let a = &cfg.ablate;
@@ -897,37 +986,47 @@ pub fn markdown(cfg: &ExperimentConfig, store: &Store, results: &[CellResult]) -
         s,
         "\n## Appendix: ablations of the learned dynamics\n\n\
          Dataset: the scripted driver on the appendix track ({} styles: {}), {minutes:.0} minutes at 10 Hz \
-         ({samples} samples in `ablate/dataset.csv`), 10 % observation noise; every model predicts the same \
-         transitions, split 7:3 at random once ({} train, {} test). RMSE of the next state at the best test \
-         epoch of {} (paper: 1000); Total pools the three components. The paper's values in brackets. \
-         The observation noise of the dataset is itself RMS {:.4} m/s, {:.4} m/s, {:.4} rad/s on (v_x, v_y, r): \
-         an RMSE against the observed next state cannot fall below it.\n",
+         ({samples} samples in `ablate/dataset.csv`), observation noise {}; every model predicts the same \
+         transitions, split 7:3 at random once ({} train, {} test). RMSE of the scaled next state \
+         (v_x/10, v_y/5, r/1: the paper's units) at the best test epoch of {} (paper: 1000); Total pools the three \
+         components. The paper's values in brackets. The observation noise of the dataset is itself RMS {:.4}, {:.4}, \
+         {:.4} in these units on (v_x, v_y, r): an RMSE against the observed next state cannot fall below it, and a \
+         prediction built on the observed current state carries that noise too (√2 times it in all). Physical units: \
+         `ablate/model.csv`, `ablate/history.csv`.\n",
         a.styles.len(),
         a.styles
             .iter()
             .map(|x| x.name.as_str())
             .collect::<Vec<_>>()
             .join(", "),
+        noise_name(&cfg.explore.noise),
         split[0],
         split[1],
         a.epochs,
-        noise[0],
-        noise[1],
-        noise[2],
+        noise[0] / cfg.penn.state_scale[0],
+        noise[1] / cfg.penn.state_scale[1],
+        noise[2] / cfg.penn.state_scale[2],
     );
-    let rows = ["Total", "v_x [m/s]", "v_y [m/s]", "r [rad/s]"];
+    let rows = ["Total", "v_x / 10", "v_y / 5", "r / 1"];
     let value = |r: &CellResult, truth: bool, row: usize| match (truth, row) {
         (false, 0) => r.total,
         (false, k) => r.rmse[k - 1],
         (true, 0) => r.true_total,
         (true, k) => r.true_rmse[k - 1],
     };
+    let sampled = |r: &CellResult, row: usize| {
+        if row == 0 {
+            r.sample_total
+        } else {
+            r.sample_rmse[row - 1]
+        }
+    };
     let ms = models(results);
     if !ms.is_empty() {
         let _ = writeln!(
             s,
             "**Table model** — deterministic (B = 1), L2 loss, H = {}; GRU/LSTM replace the first layer by a cell of its width. \
-             Against the observed next state (the test targets: what the paper's table measures, here with the target's own 10 % \
+             Against the observed next state (the test targets: what the paper's table measures, with the target's own \
              noise in it) and against the true next state.\n",
             a.model_history
         );
@@ -962,8 +1061,9 @@ pub fn markdown(cfg: &ExperimentConfig, store: &Store, results: &[CellResult]) -
     if !hs.is_empty() {
         let _ = writeln!(
             s,
-            "**Table history** — the PENN (B = {}, Gaussian NLL), RMSE of the ensemble mean, against the observed next state \
-             (paper in brackets) and against the true next state. ![history](figures/history.svg)\n",
+            "**Table history** — the PENN (B = {}, Gaussian NLL): the RMSE of the ensemble mean against the observed next \
+             state (paper in brackets) and against the true next state, and of a sample of each member's Gaussian against the \
+             observed next state (the authors' test metric). ![history](figures/history.svg)\n",
             cfg.penn.members
         );
         let _ = writeln!(
@@ -975,19 +1075,21 @@ pub fn markdown(cfg: &ExperimentConfig, store: &Store, results: &[CellResult]) -
                 .join(" | ")
         );
         let _ = writeln!(s, "|---|{}", "---|".repeat(hs.len()));
-        for truth in [false, true] {
+        for which in ["observed", "true", "sampled"] {
             for (row, label) in rows.iter().enumerate() {
                 let cells: Vec<String> = hs
                     .iter()
                     .map(|r| {
-                        let ours = value(r, truth, row);
+                        let ours = match which {
+                            "sampled" => sampled(r, row),
+                            w => value(r, w == "true", row),
+                        };
                         match PAPER_HISTORY.get(r.history.wrapping_sub(1)) {
-                            Some(p) if !truth => format!("{ours:.4} ({:.4})", p[row]),
+                            Some(p) if which != "true" => format!("{ours:.4} ({:.4})", p[row]),
                             _ => format!("{ours:.4}"),
                         }
                     })
                     .collect();
-                let which = if truth { "true" } else { "observed" };
                 let _ = writeln!(s, "| {label}, {which} | {} |", cells.join(" | "));
             }
         }

@@ -109,7 +109,9 @@ pub struct ExploreConfig {
     pub target_speed: f32,
     /// The field.
     pub field: FieldConfig,
-    /// Observation noise. Paper: 10 %.
+    /// Observation noise on (v_x, v_y, r) of every experiment. Paper: 10 %, read as the first
+    /// author's code does: additive σ = (0.6 m/s, 0.3 m/s, 0.06 rad/s) ([`NoiseModel::paper`];
+    /// `{"kind": "proportional", "fraction": 0.1, "floor": 0.01}` is 10 % of each value).
     pub noise: NoiseModel,
     /// Iterations shown in the β–r coverage figure. Paper: 10, 30, 100, 300.
     pub coverage_iterations: Vec<usize>,
@@ -494,8 +496,9 @@ impl ExperimentConfig {
                 "margin and ramp must be ≥ 0 and leave free ground inside the field",
             );
         }
-        if !(non_negative(e.noise.fraction) && non_negative(e.noise.floor)) {
-            return bad("explore.noise", "fraction and floor must be ≥ 0");
+        // 100 in each component's units: far beyond any sensor, short of numbers that overflow.
+        if let Some(p) = e.noise.problem(100.0) {
+            return bad("explore.noise", &p);
         }
         if e.coverage_iterations.contains(&0) {
             return bad("explore.coverage_iterations", "iterations are counted from 1");
@@ -698,6 +701,14 @@ fn seeds_key(overrides: &Value) -> Value {
 /// Deep merge of `patch` into `base`.
 fn merge(base: &mut Value, patch: &Value) {
     match (base, patch) {
+        // A tagged choice (`"kind"`, e.g. the noise model) switched to another kind is replaced
+        // whole: the old kind's fields do not belong to the new one.
+        (Value::Object(b), Value::Object(p))
+            if p.get("kind")
+                .is_some_and(|k| b.get("kind").is_some_and(|o| o != k)) =>
+        {
+            *b = p.clone();
+        }
         (Value::Object(b), Value::Object(p)) => {
             for (k, v) in p {
                 match b.get_mut(k) {
@@ -801,7 +812,11 @@ mod tests {
                 "deploy.speed_weight",
             ),
             (
-                serde_json::json!({"explore": {"noise": {"fraction": -0.1}}}),
+                serde_json::json!({"explore": {"noise": {"std": [0.6, -0.3, 0.06]}}}),
+                "explore.noise",
+            ),
+            (
+                serde_json::json!({"explore": {"noise": {"kind": "proportional", "fraction": 1e30, "floor": 0.0}}}),
                 "explore.noise",
             ),
             (
@@ -872,6 +887,24 @@ mod tests {
             let e = problem(o.clone());
             assert!(e.contains("unknown field"), "{o}: {e}");
         }
+    }
+
+    #[test]
+    fn the_noise_model_switches_kind_and_keeps_the_papers_by_default() {
+        let quick = ExperimentConfig::resolve("quick", None).unwrap();
+        assert_eq!(quick.explore.noise, NoiseModel::paper());
+        let o = serde_json::json!({"explore": {"noise": {"kind": "proportional", "fraction": 0.1, "floor": 0.01}}});
+        let c = ExperimentConfig::resolve("quick", Some(&o)).unwrap();
+        assert_eq!(c.explore.noise, NoiseModel::ten_percent_of_value());
+        // Within a kind, a field merges into the preset's.
+        let o = serde_json::json!({"explore": {"noise": {"std": [0.3, 0.15, 0.03]}}});
+        let c = ExperimentConfig::resolve("quick", Some(&o)).unwrap();
+        assert_eq!(
+            c.explore.noise,
+            NoiseModel::Additive {
+                std: [0.3, 0.15, 0.03]
+            }
+        );
     }
 
     #[test]

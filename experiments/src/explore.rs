@@ -44,6 +44,39 @@ pub struct IterationRow {
     pub test_nll: Option<f64>,
     /// Test RMSE of ẋ (v̇_x, v̇_y, ṙ) of the kept epoch (None: not trained).
     pub test_rmse: Option<[f64; 3]>,
+    /// Median over the episode's executed steps of the JRD (eq. 8–9) of the model that drove
+    /// it (None: no full window) — Ours' information gain, whatever the method.
+    #[serde(default)]
+    pub jrd_median: Option<f64>,
+    /// The same for uncertainty sampling 𝔘 (eq. 5, in the paper's space Δx̃ = ẋ·Δt/s) — US's.
+    #[serde(default)]
+    pub sampling_median: Option<f64>,
+}
+
+/// The medians of the JRD and of 𝔘 that `model` assigns to the executed steps of `run` (each
+/// step's window of the last H observed pairs, its own action newest): the magnitudes behind the
+/// paper's "the quantified information gain in both methods is of similar magnitude" (w_D = 100
+/// for both). 𝔘's draws come from `seed`.
+///
+/// # Errors
+/// The episode's arrays do not fit the model.
+pub fn bonus_medians(model: &Penn, run: &Run, seed: u64) -> Result<(Option<f64>, Option<f64>)> {
+    let mut data = TransitionDataset::new(model.config());
+    data.push_episode(model.config(), &run.episode())?;
+    if data.is_empty() {
+        return Ok((None, None));
+    }
+    let engine = penn::InferenceEngine::new(model);
+    let mut ws = engine.workspace(data.len());
+    let mut measure = |mode| -> Option<f64> {
+        let p = engine.predict(data.inputs(), None, mode, &mut ws);
+        let u: Vec<f64> = p.uncertainty.iter().map(|&v| v as f64).collect();
+        crate::stats::median(&u)
+    };
+    Ok((
+        measure(penn::Uncertainty::Jrd),
+        measure(penn::Uncertainty::Sampling { seed }),
+    ))
 }
 
 /// A method's progress: the commit point of every iteration.
@@ -193,6 +226,7 @@ pub fn run_method(
             preset.execution_noise,
             seed_for(seed, "rn", mi, it),
         );
+        let (jrd_median, sampling_median) = bonus_medians(&model, &run, seed_for(seed, "bonus", mi, it))?;
         data.push_episode(&cfg.penn, &run.episode())?;
         // Grow the hull from its previous vertices and the new (x, u).
         let mut pts: Vec<f64> = progress
@@ -272,6 +306,8 @@ pub fn run_method(
             train_loss,
             test_nll,
             test_rmse,
+            jrd_median,
+            sampling_median,
         });
         // Commit: model and episode first, then the progress that points at them.
         write_bytes(&store.model(seed, method, i), &model.to_json())?;
@@ -287,17 +323,22 @@ pub fn run_method(
 /// The rows as CSV.
 pub fn csv(rows: &[IterationRow]) -> String {
     let mut s = String::from(
-        "iteration,transitions,steps,ending,mean_speed,max_abs_sideslip,max_abs_yaw_rate,hull_volume,train_loss,test_nll,test_rmse_vx,test_rmse_vy,test_rmse_r\n",
+        "iteration,transitions,steps,ending,mean_speed,max_abs_sideslip,max_abs_yaw_rate,hull_volume,train_loss,test_nll,test_rmse_vx,test_rmse_vy,test_rmse_r,jrd_median,sampling_median\n",
     );
     // An empty cell for a value that does not exist (not trained) or is not finite.
     let cell = |v: Option<f64>| {
         v.filter(|x| x.is_finite())
             .map_or(String::new(), |x| format!("{x:.6}"))
     };
+    // The bonuses span decades: six significant digits.
+    let sci = |v: Option<f64>| {
+        v.filter(|x| x.is_finite())
+            .map_or(String::new(), |x| format!("{x:.6e}"))
+    };
     for r in rows {
         let rmse = |d: usize| cell(r.test_rmse.map(|e| e[d]));
         s.push_str(&format!(
-            "{},{},{},{},{:.6},{:.6},{:.6},{:.6e},{},{},{},{},{}\n",
+            "{},{},{},{},{:.6},{:.6},{:.6},{:.6e},{},{},{},{},{},{},{}\n",
             r.iteration,
             r.transitions,
             r.steps,
@@ -310,7 +351,9 @@ pub fn csv(rows: &[IterationRow]) -> String {
             cell(r.test_nll),
             rmse(0),
             rmse(1),
-            rmse(2)
+            rmse(2),
+            sci(r.jrd_median),
+            sci(r.sampling_median)
         ));
     }
     s

@@ -23,5 +23,6 @@ pub mod scripted;
 pub mod speed;
 pub mod stats;
 pub mod store;
+pub mod units;
 pub mod wheeled;
 pub mod yardstick;

@@ -702,12 +702,12 @@ pub fn write(cfg: &ExperimentConfig, store: &Store) -> Result<Vec<Claim>> {
         ));
     }
     let mut missing = c.missing.clone();
+    let mech: Option<crate::safe::Mechanism> = read_json(&store.root.join("safe").join("mechanism.json"))?;
+    let units_text = crate::units::write(cfg, store, &c.explored, mech.as_ref())?;
     let mut safe_text = String::new();
     if !safe_trials.is_empty() {
         crate::safe::write_outputs(store, &safe_summary)?;
         claims.extend(crate::safe::claims(cfg, &safe_summary, &safe_trials));
-        let mech: Option<crate::safe::Mechanism> =
-            read_json(&store.root.join("safe").join("mechanism.json"))?;
         safe_text = crate::safe::markdown(cfg, &safe_summary, mech.as_ref());
         let world = crate::safe::course(cfg)?;
         figures::safe_paths(&store.figure("safe.svg"), cfg, &world, &safe_trials)?;
@@ -801,7 +801,8 @@ pub fn write(cfg: &ExperimentConfig, store: &Store) -> Result<Vec<Claim>> {
     let wheeled_sums: Vec<crate::wheeled::DomainSummary> = wheeled.iter().map(|w| w.0.clone()).collect();
     let diagnosis =
         crate::diagnose::markdown(cfg, &c, &per_seed, &yard, &claims, &safe_trials, &wheeled_sums)?;
-    let speed = diagnosis
+    let speed = units_text
+        + &diagnosis
         + &yard_text
         + &study.as_ref().map_or(String::new(), |st| speed_markdown(cfg, st))
         + &safe_text
@@ -955,7 +956,7 @@ fn markdown(
     }
     let _ = writeln!(
         m,
-        "\nHull volume is in (m/s)²·(rad/s)·rad·(m/s) (v_x, v_y, r, steering-wheel angle, v_des), over the true states the vehicle visited (the 10 % observation noise would inflate a hull by its tails); β–r likewise."
+        "\nHull volume is in (m/s)²·(rad/s)·rad·(m/s) (v_x, v_y, r, steering-wheel angle, v_des), over the true states the vehicle visited (the observation noise would inflate a hull by its tails); β–r likewise."
     );
     m.push_str(speed);
     if !figs.is_empty() {
@@ -976,7 +977,7 @@ fn markdown(
     let _ = writeln!(
         m,
         "\n## Data\n\n`explore/seed_S/<method>/iterations.csv` (per iteration: transitions, episode statistics, hull volume, \
-         training losses), `explore/seed_S/<method>/models/` (every iteration's PENN), `deploy/trials.csv` (per trial: seed, lap, \
+         training losses, the medians of the JRD and of 𝔘 along the episode), `explore/seed_S/<method>/models/` (every iteration's PENN), `deploy/trials.csv` (per trial: seed, lap, \
          speed cost with 95 % CI, sideslip), `speed/models.csv` and `speed/ablation.csv` (per lap of the \
          deployment-at-speed study), `summary.json` (the numbers above)."
     );

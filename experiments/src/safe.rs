@@ -16,9 +16,10 @@
 //! Track + Speed + Stable and its uncertainty term:
 //! UN none, NP w₁·𝔘 (eq. 14), Hybrid and Conservative w₁·𝔘 + w₂·I(𝔘 > ξ) (eq. 15).
 //! 𝔘 is uncertainty sampling, eq. (5): per sample and rollout step, one draw x̃_b ~ N(μ_b, σ_b²)
-//! of ẋ from each of the B members' Gaussians (in the standardized output space of the model,
-//! ẋ divided by its training standard deviation per component), the unbiased variance of the B
-//! draws per component, summed over (v̇_x, v̇_y, ṙ) — [`penn::uncertainty::uncertainty_sampling`].
+//! from each of the B members' Gaussians, the unbiased variance of the B draws per component,
+//! summed over (v_x, v_y, r) — [`penn::uncertainty::uncertainty_sampling`] — in the paper's space
+//! of the scaled next-state residual Δx̃ = ẋ·Δt/s, s = (10 m/s, 5 m/s, 1 rad/s)
+//! ([`penn::ResidualSpace`]), where the paper's thresholds ξ = 0.02 and 0.15 live.
 //!
 //! Every trial records, at the simulator's 100 Hz, the true vertical velocity (world frame) and
 //! acceleration, roll and pitch rates (body frame) and their accelerations (finite differences
@@ -747,27 +748,62 @@ fn crossed(bumps: &[Bump], path: &[PathPoint]) -> Vec<usize> {
         .collect()
 }
 
-/// The mechanism of Q3, measured on the trained model: 𝔘 (the mean of 64 uncertainty-sampling
-/// draws) and its epistemic part (the variance of the members' means, standardized, summed
-/// over components) for a vehicle driving straight at the target speed over flat ground, over a
-/// patch of training noise, and over the course's bumps (at the top and half a radius before
+/// 𝔘 and its parts over one class of terrain, in the paper's space Δx̃ = ẋ·Δt/s
+/// ([`penn::ResidualSpace`]), the space of the thresholds ξ.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct TerrainUncertainty {
+    /// `flat`, `noise` (a patch of the training noise), `moderate bumps`, `large bumps`.
+    pub terrain: String,
+    /// Patches measured.
+    pub patches: usize,
+    /// Mean 𝔘 over the patches (each the mean of [`MECHANISM_DRAWS`] uncertainty-sampling draws).
+    pub u: f64,
+    /// Largest per-patch 𝔘.
+    pub u_max: f64,
+    /// Aleatoric part: the members' mean predicted variance, summed over components.
+    pub aleatoric: f64,
+    /// Epistemic part: the unbiased variance of the members' means, summed over components.
+    /// The expectation of 𝔘 is aleatoric + epistemic.
+    pub epistemic: f64,
+}
+
+/// Uncertainty-sampling draws averaged per patch in [`mechanism`].
+pub const MECHANISM_DRAWS: u64 = 64;
+
+/// The mechanism of Q3, measured on the trained model: 𝔘 and its aleatoric and epistemic parts
+/// for a vehicle driving straight at the target speed over flat ground, over a patch of training
+/// noise, and over the course's moderate and large bumps (at the top and half a radius before
 /// it, heading +x).
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct Mechanism {
-    /// 𝔘 on flat ground.
-    pub flat: f64,
-    /// 𝔘 on a N(0, σ²) training-noise patch.
-    pub noise: f64,
-    /// Mean 𝔘 over the bump patches.
-    pub bumps: f64,
-    /// Mean 𝔘 over the patches of the large bumps.
-    pub large_bumps: f64,
-    /// Largest 𝔘 over the bump patches.
-    pub bumps_max: f64,
-    /// Epistemic part on flat ground.
-    pub flat_epistemic: f64,
-    /// Mean epistemic part over the bump patches.
-    pub bumps_epistemic: f64,
+    /// The speed of the history window [m/s].
+    pub speed: f64,
+    /// One row per terrain class, in the order of [`TerrainUncertainty::terrain`]'s list;
+    /// a bump class the course lacks is left out.
+    pub terrain: Vec<TerrainUncertainty>,
+}
+
+impl Mechanism {
+    /// The row of a terrain class.
+    pub fn class(&self, terrain: &str) -> Option<&TerrainUncertainty> {
+        self.terrain.iter().find(|t| t.terrain == terrain)
+    }
+
+    /// Mean 𝔘 over every bump patch, and the largest (None without bumps).
+    pub fn bumps(&self) -> Option<(f64, f64)> {
+        let rows: Vec<&TerrainUncertainty> = self
+            .terrain
+            .iter()
+            .filter(|t| t.terrain.ends_with("bumps"))
+            .collect();
+        let n: usize = rows.iter().map(|t| t.patches).sum();
+        (n > 0).then(|| {
+            (
+                rows.iter().map(|t| t.u * t.patches as f64).sum::<f64>() / n as f64,
+                rows.iter().map(|t| t.u_max).fold(0.0, f64::max),
+            )
+        })
+    }
 }
 
 /// Measures [`Mechanism`] for `model` on `world` (the course).
@@ -787,61 +823,109 @@ pub fn mechanism(cfg: &ExperimentConfig, model: &Penn, world: Arc<World>) -> Res
     for pair in window.chunks_exact_mut(cfg.penn.pair_dim()) {
         pair.copy_from_slice(&[v, 0.0, 0.0, 0.0, v]);
     }
-    let std = model.normalizer().target_std.clone();
-    let mut eval = |patch: &[f32]| -> (f64, f64) {
-        let draws = 64;
+    let space = penn::ResidualSpace::of(model.config());
+    // (𝔘, aleatoric, epistemic) of one patch.
+    let mut eval = |patch: &[f32]| -> [f64; 3] {
         let mut u = 0.0;
-        for seed in 0..draws {
+        for seed in 0..MECHANISM_DRAWS {
             u += engine
                 .predict(&window, Some(patch), Uncertainty::Sampling { seed }, &mut ws)
                 .uncertainty[0] as f64;
         }
         let p = engine.predict(&window, Some(patch), Uncertainty::None, &mut ws);
-        let mut epi = 0.0;
+        let (mut alea, mut epi) = (0.0, 0.0);
         for d in 0..n {
-            let x: Vec<f64> = (0..b).map(|m| p.member_mean(0, m)[d] as f64 / std[d]).collect();
+            let x: Vec<f64> = (0..b)
+                .map(|m| space.residual(d, p.member_mean(0, m)[d] as f64))
+                .collect();
             let mean = x.iter().sum::<f64>() / b as f64;
             epi += x.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (b as f64 - 1.0).max(1.0);
+            alea += (0..b)
+                .map(|m| space.variance(d, p.member_variance(0, m)[d] as f64))
+                .sum::<f64>()
+                / b as f64;
         }
-        (u / draws as f64, epi)
+        [u / MECHANISM_DRAWS as f64, alea, epi]
+    };
+    let row = |terrain: &str, values: &[[f64; 3]]| -> TerrainUncertainty {
+        let k = values.len().max(1) as f64;
+        let mean = |i: usize| values.iter().map(|v| v[i]).sum::<f64>() / k;
+        TerrainUncertainty {
+            terrain: terrain.into(),
+            patches: values.len(),
+            u: mean(0),
+            u_max: values.iter().map(|v| v[0]).fold(0.0, f64::max),
+            aleatoric: mean(1),
+            epistemic: mean(2),
+        }
     };
     let flat = vec![0.0f32; engine.patch_len()];
-    let (u_flat, e_flat) = eval(&flat);
+    let mut rows = vec![row("flat", &[eval(&flat)])];
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed_for(cfg.seed(), "safe-noise", 0, 0));
     let normal = rand_distr::Normal::new(0.0f32, cfg.safe.map_noise_std).expect("validated");
     let noise: Vec<f32> = (0..engine.patch_len()).map(|_| normal.sample(&mut rng)).collect();
-    let (u_noise, _) = eval(&noise);
+    rows.push(row("noise", &[eval(&noise)]));
     let large = cfg.safe.large_bump * cfg.safe.course.scale;
     let mut patch = vec![0.0f32; engine.patch_len()];
-    let (mut all, mut big, mut epi) = (Vec::new(), Vec::new(), Vec::new());
+    let (mut moderate, mut big) = (Vec::new(), Vec::new());
     for bump in cfg.safe.course.bumps() {
         for offset in [-0.5, 0.0] {
             let x = bump.x + offset * bump.radius * bump.stretch;
             patches.fill(x as f32, bump.y as f32, 0.0, &mut patch);
-            let (u, e) = eval(&patch);
-            all.push(u);
-            epi.push(e);
+            let e = eval(&patch);
             if bump.height >= large {
-                big.push(u);
+                big.push(e)
+            } else {
+                moderate.push(e)
             }
         }
     }
-    let mean = |v: &[f64]| {
-        if v.is_empty() {
-            0.0
-        } else {
-            v.iter().sum::<f64>() / v.len() as f64
+    for (terrain, values) in [("moderate bumps", &moderate), ("large bumps", &big)] {
+        if !values.is_empty() {
+            rows.push(row(terrain, values));
         }
-    };
+    }
     Ok(Mechanism {
-        flat: u_flat,
-        noise: u_noise,
-        bumps: mean(&all),
-        large_bumps: mean(&big),
-        bumps_max: all.iter().copied().fold(0.0, f64::max),
-        flat_epistemic: e_flat,
-        bumps_epistemic: mean(&epi),
+        speed: v as f64,
+        terrain: rows,
     })
+}
+
+/// The mechanism as a markdown table, each class's 𝔘 against the thresholds `xis`.
+pub fn mechanism_table(k: &Mechanism, xis: &[f64]) -> String {
+    let mut head = vec![
+        "terrain".to_string(),
+        "patches".into(),
+        "𝔘".into(),
+        "max 𝔘".into(),
+    ];
+    head.extend(["aleatoric".into(), "epistemic".into()]);
+    head.extend(xis.iter().map(|x| format!("𝔘 vs ξ = {x}")));
+    let rows: Vec<Vec<String>> = k
+        .terrain
+        .iter()
+        .map(|t| {
+            let mut r = vec![
+                t.terrain.clone(),
+                t.patches.to_string(),
+                format!("{:.4}", t.u),
+                format!("{:.4}", t.u_max),
+                format!("{:.4}", t.aleatoric),
+                format!("{:.4}", t.epistemic),
+            ];
+            r.extend(xis.iter().map(|&x| {
+                if t.u > x {
+                    "above".into()
+                } else {
+                    "below".to_string()
+                }
+            }));
+            r
+        })
+        .collect();
+    let mut m = String::new();
+    crate::markdown::table(&mut m, &head, rows);
+    m
 }
 
 /// Reads a trial file, checked; `None` if absent.
@@ -1293,7 +1377,7 @@ pub fn markdown(cfg: &ExperimentConfig, s: &[SafeSummary], mech: Option<&Mechani
          The terrain-aware PENN (the run's MLP with a {p}×{p} patch encoder, conv 1→{c1}→{c2}, kernel 3, stride 2) was \
          trained for {e} epochs on Ours' exploration transitions with every patch replaced by N(0, {sd}²) noise; SMPPI, \
          T = {t}, K = {k}, target {v:.1} km/h, {n} trial(s) per method on a {len:.0} m × {wid:.0} m course ({b} bumps, \
-         obstacles in M). 𝔘 is uncertainty sampling (eq. 5) in the model's standardized output space.\n",
+         obstacles in M). 𝔘 is uncertainty sampling (eq. 5) in the paper's space of the scaled next-state residual Δx̃ = ẋ·Δt/s (see Units).\n",
         p = sc.encoder.patch_cells,
         c1 = sc.encoder.conv1_channels,
         c2 = sc.encoder.conv2_channels,
@@ -1365,28 +1449,23 @@ pub fn markdown(cfg: &ExperimentConfig, s: &[SafeSummary], mech: Option<&Mechani
         );
     }
     if let Some(k) = mech {
+        let flat = k.class("flat").map_or(0.0, |t| t.u);
+        let (bumps, bumps_max) = k.bumps().unwrap_or((0.0, 0.0));
         let _ = write!(
             m,
-            "\n**The mechanism.** Driving straight at {:.1} m/s, the trained model's 𝔘 (mean of 64 draws) is {:.3} on flat \
-             ground, {:.3} on a patch of training noise, {:.3} on the course's bumps on average ({:.3} on the large ones, \
-             at most {:.3}); its epistemic part (the members' disagreement) is {:.4} on flat ground and {:.4} on the bumps.",
-            sc.target_speed,
-            k.flat,
-            k.noise,
-            k.bumps,
-            k.large_bumps,
-            k.bumps_max,
-            k.flat_epistemic,
-            k.bumps_epistemic
+            "\n**The mechanism.** Driving straight at {:.1} m/s, the trained model's 𝔘 (mean of {MECHANISM_DRAWS} draws, \
+             in the paper's space of the scaled next-state residual: see Units) is {flat:.4} on flat ground and {bumps:.4} \
+             on the course's bumps on average (at most {bumps_max:.4}); the table per terrain class is in the Units section.",
+            k.speed,
         );
         for sm in &sc.methods {
             if let UncertaintyTerm::Hybrid { threshold, .. } = sm.term {
                 let xi = threshold as f64;
-                let what = if xi < k.flat {
+                let what = if xi < flat {
                     "lies below 𝔘 on flat ground: the hard term is on nearly everywhere and penalizes every sample alike"
-                } else if xi < k.bumps {
+                } else if xi < bumps {
                     "lies between flat ground and the average bump: the hard term separates them"
-                } else if xi < k.bumps_max {
+                } else if xi < bumps_max {
                     "is exceeded only on the roughest bump patches"
                 } else {
                     "is above 𝔘 on every bump patch: the hard term never fires on the bumps"

@@ -282,8 +282,32 @@ pub fn welch_difference(a: &[f64], b: &[f64]) -> MeanInterval {
     }
 }
 
+/// The median of the finite values (the mean of the middle two for an even count); None if
+/// there are none.
+pub fn median(xs: &[f64]) -> Option<f64> {
+    let mut v: Vec<f64> = xs.iter().copied().filter(|x| x.is_finite()).collect();
+    if v.is_empty() {
+        return None;
+    }
+    v.sort_by(f64::total_cmp);
+    let h = v.len() / 2;
+    Some(if v.len() % 2 == 1 {
+        v[h]
+    } else {
+        0.5 * (v[h - 1] + v[h])
+    })
+}
+
 #[cfg(test)]
 mod tests {
+    #[test]
+    fn median_of_odd_even_and_non_finite_values() {
+        assert_eq!(super::median(&[3.0, 1.0, 2.0]), Some(2.0));
+        assert_eq!(super::median(&[4.0, 1.0, 3.0, 2.0]), Some(2.5));
+        assert_eq!(super::median(&[f64::NAN, 5.0, f64::INFINITY]), Some(5.0));
+        assert_eq!(super::median(&[]), None);
+    }
+
     use super::*;
 
     #[test]

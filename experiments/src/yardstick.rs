@@ -5,7 +5,7 @@
 //!
 //! The set is the appendix's scripted driving (`ablate/dataset.csv`, built by
 //! [`crate::ablate::dataset`] if it does not exist yet: zig-zag at low speed, high-speed laps and
-//! drifts at the sharp curves, both directions, on the appendix track, with the run's 10 %
+//! drifts at the sharp curves, both directions, on the appendix track, with the run's
 //! observation noise). No exploration model ever trains on it.
 //!
 //! From every [`STRIDE`]-th step t of each episode with a full history window (observed states

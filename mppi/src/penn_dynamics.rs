@@ -4,7 +4,8 @@
 //! needs the step's uncertainty, only each sample's drawn member when it does not — and its
 //! planar pose is integrated from the new velocities, `ψ += r Δt`, `p += R(ψ)(v_x, v_y) Δt`
 //! (semi-implicit Euler). The step's uncertainty (JRD, sampling or mixture variance, in the
-//! standardized output space) goes to the cost.
+//! paper's space of the scaled next-state residual Δx̃ = ẋ·Δt/s, `penn::ResidualSpace`) goes to
+//! the cost.
 //!
 //! Each sample keeps its own history window of the last H (x, u) pairs, oldest first; the first
 //! step's window is the real history with the sample's first action as the newest action. All

@@ -37,6 +37,16 @@ pub struct PennConfig {
     /// Scales used to standardize inputs and targets before any data exist (the first
     /// exploration iteration drives an untrained model).
     pub fallback_scales: PhysicalScales,
+    /// The fixed state scale s of the paper's space, one value per state component [its units]:
+    /// the uncertainty measures and the appendix's RMSEs are taken over Δx̃ = ẋ·Δt/s
+    /// ([`crate::ResidualSpace`]). Paper: (10 m/s, 5 m/s, 1 rad/s). Model files written before
+    /// it existed read back with the paper's.
+    #[serde(default = "paper_state_scale")]
+    pub state_scale: Vec<f64>,
+}
+
+fn paper_state_scale() -> Vec<f64> {
+    crate::space::PAPER_STATE_SCALE.to_vec()
 }
 
 /// What the first hidden layer is.
@@ -167,6 +177,7 @@ impl PennConfig {
                 action: vec![4.0, 10.0],
                 state_rate: vec![3.0, 3.0, 1.0],
             },
+            state_scale: paper_state_scale(),
         }
     }
 
@@ -269,6 +280,11 @@ impl PennConfig {
             .any(|&v| !(v.is_finite() && v > 0.0))
         {
             return bad("fallback_scales", "must all be positive");
+        }
+        if self.state_scale.len() != self.state_dim
+            || !self.state_scale.iter().all(|&v| v.is_finite() && v > 0.0)
+        {
+            return bad("state_scale", "needs one positive scale per state component");
         }
         if !self.first_layer.is_dense() && self.map_encoder.is_some() {
             return bad("first_layer", "a recurrent first layer takes no map encoder");

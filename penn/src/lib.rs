@@ -13,6 +13,8 @@
 //!   model's steps run fused (one parallel pass per minibatch, the tape's gradients bit for bit).
 //! * [`InferenceEngine`] — tape-free, allocation-free, multi-threaded batched inference of all
 //!   members, with the per-sample uncertainty computed in its epilogue.
+//! * [`ResidualSpace`] — the paper's space: the fixed state scale s and Δx̃ = ẋ·Δt/s, where
+//!   the uncertainty measures and the appendix's RMSEs are taken.
 //! * [`uncertainty`] — JRD (eq. 8–9), uncertainty sampling (eq. 5), mixture variance.
 //! * [`Penn::save`] / [`Penn::load`] — versioned JSON model files, written atomically.
 #![warn(missing_docs)]
@@ -27,6 +29,7 @@ mod model;
 mod normalize;
 pub mod persist;
 pub mod seed;
+mod space;
 mod train;
 pub mod uncertainty;
 
@@ -38,4 +41,5 @@ pub use infer::{InferenceEngine, Prediction, Uncertainty, Workspace};
 pub use layout::InputLayout;
 pub use model::{EnsembleLinear, ForwardInput, MapEncoder, ParamVars, Penn, TrainingMeta};
 pub use normalize::Normalizer;
+pub use space::{PAPER_STATE_SCALE, ResidualSpace};
 pub use train::{EpochReport, Loss, TrainConfig, TrainReport, train, train_on_split};

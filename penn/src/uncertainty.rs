@@ -1,9 +1,10 @@
-//! Epistemic and total uncertainty of the ensemble's prediction for one input, computed in the
-//! **standardized output space** (ẋ divided by the training-split standard deviation per
-//! component), so that the components are comparable and the weights w_D, w₁, ξ of the paper do
-//! not depend on units.
+//! Epistemic and total uncertainty of the ensemble's prediction for one input.
 //!
-//! Each member b predicts a diagonal Gaussian N(μ_b, diag v_b) with v_b = e^{lv_b}.
+//! Each member b predicts a diagonal Gaussian N(μ_b, diag v_b) with v_b = e^{lv_b}. The
+//! functions take the members in whatever space the caller chooses; the inference engine
+//! evaluates them in the paper's space, the scaled next-state residual Δx̃ = ẋ·Δt/s
+//! ([`crate::ResidualSpace`]), where the paper's weights w_D, w₁ and thresholds ξ live. The JRD
+//! is the same number in every space (see [`jrd`]); the variance measures scale with it.
 //!
 //! * [`jrd`] — the closed-form Jensen-Rényi divergence of order α = 2 of the uniform mixture,
 //!   eq. (8)–(9) (Wang et al. 2009):
@@ -30,6 +31,10 @@ use crate::infer::lanes::{self, Lanes};
 /// Closed-form α = 2 Jensen-Rényi divergence of B diagonal Gaussians with means `mean` and
 /// log-variances `logvar`, both `[B][n]` row-major: the f64 reference, evaluated directly from
 /// the formula of the module docs. See [`jrd_lanes`] for the fast f32 form.
+///
+/// Invariant under a per-component affine map y_d = a_d x_d + b_d of every member: each
+/// 𝔇(E_i, E_j) is multiplied by Π_d |a_d|⁻¹ (Δ and √Φ both scale by a_d), so the log of the
+/// mixture term and the mean log of the self terms shift by the same Σ_d ln |a_d| and cancel.
 ///
 /// ```
 /// // Two members that agree: D = 0. Moving them apart raises D.
@@ -157,12 +162,15 @@ pub(crate) fn jrd_lanes<V: Lanes>(mu: &[V], lv: &[V], members: usize, n: usize) 
         .sub(lanes::ln(sum.div(V::splat(b * b))))
 }
 
-/// [`uncertainty_sampling`] for 16 samples at once.
+/// [`uncertainty_sampling`] for 16 samples at once, each component's variance multiplied by
+/// `weight[d]` (the squared factor of a per-component scale: the variance of c·x is c² times
+/// that of x, so the members need not be rescaled).
 #[inline]
 pub(crate) fn sampling_variance_lanes<V: Lanes>(
     mu: &[V],
     lv: &[V],
     eps: &[V],
+    weight: &[f32],
     members: usize,
     n: usize,
 ) -> V {
@@ -179,20 +187,29 @@ pub(crate) fn sampling_variance_lanes<V: Lanes>(
             mean = mean.add(*xm);
         }
         mean = mean.mul(V::splat(1.0 / members as f32));
+        let w = V::splat(weight[d] / (members - 1) as f32);
         for xm in &x[..members] {
             let e = xm.sub(mean);
-            total = total.mul_add(e, e.mul(V::splat(1.0 / (members - 1) as f32)));
+            total = total.mul_add(e, e.mul(w));
         }
     }
     total
 }
 
-/// [`mixture_variance`] for 16 samples at once.
+/// [`mixture_variance`] for 16 samples at once, each component's variance multiplied by
+/// `weight[d]` (as [`sampling_variance_lanes`]).
 #[inline]
-pub(crate) fn mixture_variance_lanes<V: Lanes>(mu: &[V], lv: &[V], members: usize, n: usize) -> V {
+pub(crate) fn mixture_variance_lanes<V: Lanes>(
+    mu: &[V],
+    lv: &[V],
+    weight: &[f32],
+    members: usize,
+    n: usize,
+) -> V {
     let inv_b = V::splat(1.0 / members as f32);
     let mut total = V::splat(0.0);
     for d in 0..n {
+        let w = V::splat(weight[d] / members as f32);
         let mut mean = V::splat(0.0);
         for m in 0..members {
             mean = mean.add(mu[m * n + d]);
@@ -201,7 +218,7 @@ pub(crate) fn mixture_variance_lanes<V: Lanes>(mu: &[V], lv: &[V], members: usiz
         for m in 0..members {
             let i = m * n + d;
             let e = mu[i].sub(mean);
-            total = total.add(lanes::exp(lv[i]).mul_add(e, e).mul(inv_b));
+            total = total.add(lanes::exp(lv[i]).mul_add(e, e).mul(w));
         }
     }
     total
@@ -304,6 +321,71 @@ mod tests {
             (0..b * n).map(|_| rng.random_range(-2.0..1.0)).collect()
         };
         (mean, lv)
+    }
+
+    #[test]
+    fn jrd_is_invariant_under_a_per_component_scale_and_shift() {
+        // The map from ẋ (or its standardized form) to the paper's Δx̃ = ẋ·Δt/s is
+        // y_d = a_d x_d + b_d per component: every member's mean maps by it, every variance by
+        // a_d². The divergence must not move.
+        let mut rng = ChaCha8Rng::seed_from_u64(41);
+        for _ in 0..500 {
+            let (m, lv) = random_ensemble(&mut rng, 5, 3, false);
+            let (m, lv) = (f64s(&m), f64s(&lv));
+            let a: Vec<f64> = (0..3).map(|_| 10f64.powf(rng.random_range(-3.0..2.0))).collect();
+            let shift: Vec<f64> = (0..3).map(|_| rng.random_range(-5.0..5.0)).collect();
+            let scaled_mean: Vec<f64> = m
+                .iter()
+                .enumerate()
+                .map(|(i, v)| a[i % 3] * v + shift[i % 3])
+                .collect();
+            let scaled_lv: Vec<f64> = lv
+                .iter()
+                .enumerate()
+                .map(|(i, l)| l + 2.0 * a[i % 3].ln())
+                .collect();
+            let (before, after) = (jrd(&m, &lv, 5, 3), jrd(&scaled_mean, &scaled_lv, 5, 3));
+            assert!(
+                (before - after).abs() < 1e-12,
+                "JRD {before} before, {after} after scaling by {a:?}"
+            );
+        }
+    }
+
+    #[test]
+    fn weighted_lane_variances_equal_the_scalar_ones_of_the_scaled_members() {
+        // Weighting each component's variance by c² is rescaling the members by c.
+        let mut rng = ChaCha8Rng::seed_from_u64(43);
+        let c = [0.01f64, 0.02, 0.1];
+        let weight = c.map(|v| (v * v) as f32);
+        for _ in 0..50 {
+            let (m, lv) = random_ensemble(&mut rng, 5, 3, false);
+            let eps: Vec<f32> = (0..15).map(|_| StandardNormal.sample(&mut rng)).collect();
+            let splat = |x: &[f32]| x.iter().map(|&v| lanes::Portable::splat(v)).collect::<Vec<_>>();
+            let scaled_m: Vec<f32> = m
+                .iter()
+                .enumerate()
+                .map(|(i, v)| (c[i % 3] * *v as f64) as f32)
+                .collect();
+            let scaled_lv: Vec<f32> = lv
+                .iter()
+                .enumerate()
+                .map(|(i, l)| (*l as f64 + 2.0 * c[i % 3].ln()) as f32)
+                .collect();
+            let fast =
+                sampling_variance_lanes(&splat(&m), &splat(&lv), &splat(&eps), &weight, 5, 3).to_array()[0];
+            let slow = uncertainty_sampling(&scaled_m, &scaled_lv, &eps, 5, 3);
+            assert!(
+                (fast as f64 - slow).abs() <= 1e-4 * slow + 1e-9,
+                "sampling {fast} vs {slow}"
+            );
+            let fast = mixture_variance_lanes(&splat(&m), &splat(&lv), &weight, 5, 3).to_array()[0];
+            let slow = mixture_variance(&scaled_m, &scaled_lv, 5, 3);
+            assert!(
+                (fast as f64 - slow).abs() <= 1e-4 * slow + 1e-9,
+                "mixture {fast} vs {slow}"
+            );
+        }
     }
 
     #[test]

@@ -1,10 +1,16 @@
 //! Observations: the paper's noisy (vx, vy, r), the true state, an IMU, and the motion
 //! quantities the Q3 table reports. Noise is applied to the observation only, never fed back.
 //!
-//! **Noise form** ("10 % i.i.d. Gaussian on each observed state"): ỹ = y + ε with
-//! ε ~ N(0, σ²), σ = fraction·|y| + floor, per component, independently each period. The floor
-//! (default 0.01 in the component's units: m/s for vx, vy, rad/s for r) keeps a zero reading
-//! noisy too, as a real sensor's is.
+//! **Noise forms** ([`NoiseModel`]), each drawn independently per component and control period:
+//!
+//! * [`NoiseModel::Additive`] (the paper's, [`NoiseModel::paper`]): ỹ = y + ε, ε ~ N(0, σ²) with
+//!   a fixed σ per component. The paper says "10 % i.i.d. Gaussian noise"; the first author's
+//!   PENN package (GitHub `tkkim-robot/safe_control`, `position_control/probabilistic_ensemble_nn/
+//!   module/module.py`, `inject_sensor_noise`) reads it as 10 % of each component's *range*
+//!   (0–10 m/s for v_x: 3σ = 1 m/s), doubled: σ = (0.6 m/s, 0.3 m/s, 0.06 rad/s) on (v_x, v_y, r).
+//! * [`NoiseModel::Proportional`]: σ = fraction·|y| + floor per component — "10 % of each value"
+//!   with a floor that keeps a zero reading noisy. Kept as a choice; it was this crate's reading
+//!   of the paper before the authors' code pinned the additive one down.
 
 use crate::dynamics::Diagnostics;
 use crate::math::Vec3;
@@ -15,20 +21,35 @@ use rand::Rng;
 use rand_distr::{Distribution, StandardNormal};
 use serde::{Deserialize, Serialize};
 
-/// Observation noise on (vx, vy, r).
+/// Observation noise on (vx, vy, r), tagged by `kind` in files (`"additive"`, `"proportional"`).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct NoiseModel {
-    /// Multiplicative standard deviation (paper: 0.10).
-    pub fraction: f64,
-    /// Additive floor of the standard deviation [units of each component].
-    pub floor: f64,
+#[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
+pub enum NoiseModel {
+    /// ε ~ N(0, std²) per component, independent of the value.
+    Additive {
+        /// Standard deviation of (v_x [m/s], v_y [m/s], r [rad/s]).
+        std: [f64; 3],
+    },
+    /// ε ~ N(0, (fraction·|y| + floor)²) per component.
+    Proportional {
+        /// Multiplicative standard deviation (e.g. 0.10).
+        fraction: f64,
+        /// Additive floor of the standard deviation [units of each component].
+        floor: f64,
+    },
 }
 
 impl NoiseModel {
-    /// The paper's 10 % noise with a 0.01 floor.
+    /// The paper's noise: additive, σ = (0.6 m/s, 0.3 m/s, 0.06 rad/s) (see the module docs).
     pub fn paper() -> Self {
-        NoiseModel {
+        NoiseModel::Additive {
+            std: [0.6, 0.3, 0.06],
+        }
+    }
+
+    /// 10 % of each value with a 0.01 floor.
+    pub fn ten_percent_of_value() -> Self {
+        NoiseModel::Proportional {
             fraction: 0.1,
             floor: 0.01,
         }
@@ -36,9 +57,31 @@ impl NoiseModel {
 
     /// No noise.
     pub fn none() -> Self {
-        NoiseModel {
-            fraction: 0.0,
-            floor: 0.0,
+        NoiseModel::Additive { std: [0.0; 3] }
+    }
+
+    /// The standard deviation of component `d` (0 v_x, 1 v_y, 2 r) at the true value `y`.
+    #[inline]
+    pub fn std(&self, d: usize, y: f64) -> f64 {
+        match *self {
+            NoiseModel::Additive { std } => std[d],
+            NoiseModel::Proportional { fraction, floor } => fraction * y.abs() + floor,
+        }
+    }
+
+    /// Why the numbers cannot be used (each standard deviation must be finite, ≥ 0 and at most
+    /// `limit` in its component's units, a fraction at most 10), or `None`.
+    pub fn problem(&self, limit: f64) -> Option<String> {
+        let fine = |v: f64, max: f64| v.is_finite() && (0.0..=max).contains(&v);
+        match *self {
+            NoiseModel::Additive { std } => (!std.iter().all(|&v| fine(v, limit)))
+                .then(|| format!("std must be three values in [0, {limit}], got {std:?}")),
+            NoiseModel::Proportional { fraction, floor } => (!(fine(fraction, 10.0) && fine(floor, limit)))
+                .then(|| {
+                    format!(
+                        "fraction must be in [0, 10] and floor in [0, {limit}], got {fraction} and {floor}"
+                    )
+                }),
         }
     }
 }
@@ -117,8 +160,8 @@ impl Sensors {
         let rot = x.orientation.to_matrix();
         let truth = [v.x, v.y, w.z];
         let mut noisy = truth;
-        for y in &mut noisy {
-            let sigma = self.noise.fraction * y.abs() + self.noise.floor;
+        for (d, y) in noisy.iter_mut().enumerate() {
+            let sigma = self.noise.std(d, *y);
             let e: f64 = StandardNormal.sample(rng);
             *y += sigma * e;
         }

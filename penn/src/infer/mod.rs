@@ -6,7 +6,8 @@
 //! kernel of [`kernel`] with bias and ReLU fused into its stores. Input standardization is folded
 //! into the first layer's weights; the epilogue bounds the log-variance, converts to physical
 //! units and computes the per-sample uncertainty (JRD, uncertainty sampling or mixture variance)
-//! vectorized across the tile.
+//! vectorized across the tile, in the paper's space of the scaled next-state residual
+//! Δx̃ = ẋ·Δt/s ([`crate::ResidualSpace`]).
 //!
 //! All memory lives in a [`Workspace`] allocated once; [`InferenceEngine::predict`] allocates
 //! nothing. Work is split into fixed chunks of tiles run in parallel by rayon (for uncertainty
@@ -43,7 +44,10 @@ pub const CHUNK: usize = 96;
 pub const CHUNK_TILES: usize = CHUNK / TILE;
 const _: () = assert!(CHUNK.is_multiple_of(TILE));
 
-/// The per-sample uncertainty to compute with the prediction, all in standardized output space.
+/// The per-sample uncertainty to compute with the prediction, all in the paper's space of the
+/// scaled next-state residual Δx̃ = ẋ·Δt/s ([`crate::ResidualSpace`]): the JRD, invariant
+/// under that map, is taken over the standardized outputs; the two variances are weighted per
+/// component by the squared factor from the standardized output to Δx̃.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Uncertainty {
     /// None (zeros).
@@ -71,6 +75,9 @@ pub struct InferenceEngine {
     encoder: Option<PackedEncoder>,
     target_mean: Vec<f32>,
     target_std: Vec<f32>,
+    /// (c_d σ_d)² per component: the variance of Δx̃_d per unit variance of the standardized
+    /// output ([`crate::ResidualSpace::from_standardized`]).
+    residual_weight: Vec<f32>,
     max_logvar: Vec<f32>,
     min_logvar: Vec<f32>,
     widest: usize,
@@ -123,7 +130,8 @@ pub struct Prediction<'w> {
     pub mean: &'w [f32],
     /// Per-member variance of ẋ in physical units, `[K][B][n]`.
     pub variance: &'w [f32],
-    /// Per-sample uncertainty (standardized space), `[K]`; zeros for [`Uncertainty::None`].
+    /// Per-sample uncertainty (the paper's space, see [`Uncertainty`]), `[K]`; zeros for
+    /// [`Uncertainty::None`].
     pub uncertainty: &'w [f32],
 }
 
@@ -235,6 +243,11 @@ impl InferenceEngine {
             encoder,
             target_mean: norm.target_mean.iter().map(|&v| v as f32).collect(),
             target_std: norm.target_std.iter().map(|&v| v as f32).collect(),
+            residual_weight: crate::ResidualSpace::of(c)
+                .from_standardized(&norm.target_std)
+                .iter()
+                .map(|&v| (v * v) as f32)
+                .collect(),
             max_logvar: model.max_logvar.data().to_vec(),
             min_logvar: model.min_logvar.data().to_vec(),
         }
@@ -565,7 +578,7 @@ impl InferenceEngine {
                 Uncertainty::None => Vf::splat(0.0),
                 Uncertainty::Jrd => jrd_lanes::<Vf>(&mu[..b * n], &lv[..b * n], b, n),
                 Uncertainty::MixtureVariance => {
-                    mixture_variance_lanes::<Vf>(&mu[..b * n], &lv[..b * n], b, n)
+                    mixture_variance_lanes::<Vf>(&mu[..b * n], &lv[..b * n], &self.residual_weight, b, n)
                 }
                 Uncertainty::Sampling { .. } => {
                     for (i, e) in eps.iter_mut().enumerate().take(b * n) {
@@ -575,7 +588,8 @@ impl InferenceEngine {
                         }
                         *e = Vf::load(&a);
                     }
-                    sampling_variance_lanes::<Vf>(&mu[..b * n], &lv[..b * n], &eps[..b * n], b, n)
+                    let w = &self.residual_weight;
+                    sampling_variance_lanes::<Vf>(&mu[..b * n], &lv[..b * n], &eps[..b * n], w, b, n)
                 }
             }
             .to_array();
@@ -640,14 +654,22 @@ mod tests {
         (0..k * width).map(|_| rng.random_range(-3.0..3.0)).collect()
     }
 
-    /// Per-member physical mean and variance from the f64 autodiff graph, `[K][B][n]`, plus the
-    /// standardized means and bounded log-variances.
-    fn reference(
-        model: &Penn,
-        inputs: &[f32],
-        maps: Option<&[f32]>,
-    ) -> (Vec<f64>, Vec<f64>, Vec<f32>, Vec<f32>) {
+    /// Per-member predictions from the f64 autodiff graph, each `[K][B][n]`.
+    struct Reference {
+        /// Physical mean and variance of ẋ.
+        mean: Vec<f64>,
+        variance: Vec<f64>,
+        /// Standardized means and bounded log-variances.
+        std_mean: Vec<f32>,
+        std_logvar: Vec<f32>,
+        /// Means and log-variances of the paper's Δx̃ = ẋ·Δt/s.
+        residual_mean: Vec<f32>,
+        residual_logvar: Vec<f32>,
+    }
+
+    fn reference(model: &Penn, inputs: &[f32], maps: Option<&[f32]>) -> Reference {
         let c = model.config();
+        let space = crate::ResidualSpace::of(c);
         let (b, n, f) = (c.members, c.state_dim, c.history_dim());
         let k = inputs.len() / f;
         let mut std_in = inputs.to_vec();
@@ -676,6 +698,7 @@ mod tests {
             vec![0.0; k * b * n],
             vec![0.0; k * b * n],
         );
+        let (mut rm, mut rl) = (vec![0.0; k * b * n], vec![0.0; k * b * n]);
         for s in 0..k {
             for m in 0..b {
                 for d in 0..n {
@@ -691,10 +714,19 @@ mod tests {
                     pv_[o] = lv.exp() * norm.target_std[d].powi(2);
                     sm[o] = mu as f32;
                     sl[o] = lv as f32;
+                    rm[o] = space.residual(d, pm[o]) as f32;
+                    rl[o] = space.variance(d, pv_[o]).ln() as f32;
                 }
             }
         }
-        (pm, pv_, sm, sl)
+        Reference {
+            mean: pm,
+            variance: pv_,
+            std_mean: sm,
+            std_logvar: sl,
+            residual_mean: rm,
+            residual_logvar: rl,
+        }
     }
 
     fn assert_close(fast: &[f32], reference: &[f64], what: &str) {
@@ -716,12 +748,25 @@ mod tests {
         let inputs = random_inputs(k, 20, 12);
         let mut ws = engine.workspace(k);
         let p = engine.predict(&inputs, None, Uncertainty::Jrd, &mut ws);
-        let (mean, var, sm, sl) = reference(&model, &inputs, None);
+        let Reference {
+            mean,
+            variance: var,
+            std_mean: sm,
+            std_logvar: sl,
+            residual_mean: rm,
+            residual_logvar: rl,
+        } = reference(&model, &inputs, None);
         assert_close(p.mean, &mean, "mean");
         assert_close(p.variance, &var, "variance");
         for s in 0..k {
             let f64s = |x: &[f32]| x.iter().map(|&v| v as f64).collect::<Vec<f64>>();
             let jrd = uncertainty::jrd(&f64s(&sm[s * 15..][..15]), &f64s(&sl[s * 15..][..15]), 5, 3);
+            // The same number in the paper's space (the invariance the engine relies on).
+            let jrd_residual = uncertainty::jrd(&f64s(&rm[s * 15..][..15]), &f64s(&rl[s * 15..][..15]), 5, 3);
+            assert!(
+                (jrd - jrd_residual).abs() < 1e-5 * jrd.abs().max(1.0),
+                "{jrd} vs {jrd_residual}"
+            );
             assert!(
                 (p.uncertainty[s] as f64 - jrd).abs() < 1e-4 * jrd.abs().max(1.0),
                 "JRD of sample {s}: {} vs {jrd}",
@@ -741,12 +786,22 @@ mod tests {
         let maps = random_inputs(k, 144, 15);
         let mut ws = engine.workspace(k);
         let p = engine.predict(&inputs, Some(&maps), Uncertainty::MixtureVariance, &mut ws);
-        let (mean, var, sm, sl) = reference(&model, &inputs, Some(&maps));
+        let Reference {
+            mean,
+            variance: var,
+            residual_mean: rm,
+            residual_logvar: rl,
+            ..
+        } = reference(&model, &inputs, Some(&maps));
         assert_close(p.mean, &mean, "mean");
         assert_close(p.variance, &var, "variance");
         for s in 0..k {
-            let mv = uncertainty::mixture_variance(&sm[s * 15..][..15], &sl[s * 15..][..15], 5, 3);
-            assert!((p.uncertainty[s] as f64 - mv).abs() < 1e-4 * mv.max(1.0));
+            let mv = uncertainty::mixture_variance(&rm[s * 15..][..15], &rl[s * 15..][..15], 5, 3);
+            assert!(
+                (p.uncertainty[s] as f64 - mv).abs() < 1e-4 * mv,
+                "mixture variance of sample {s}: {} vs {mv}",
+                p.uncertainty[s]
+            );
         }
     }
 
@@ -762,17 +817,21 @@ mod tests {
         // The draws of chunk 0, tile 0, in sample-major order.
         let mut rng = ChaCha8Rng::seed_from_u64(chunk_seed(seed, 0));
         let normals: Vec<f32> = (0..TILE * 15).map(|_| StandardNormal.sample(&mut rng)).collect();
-        let (_, _, sm, sl) = reference(&model, &inputs, None);
+        let Reference {
+            residual_mean: rm,
+            residual_logvar: rl,
+            ..
+        } = reference(&model, &inputs, None);
         for s in 0..k {
             let us = uncertainty::uncertainty_sampling(
-                &sm[s * 15..][..15],
-                &sl[s * 15..][..15],
+                &rm[s * 15..][..15],
+                &rl[s * 15..][..15],
                 &normals[s * 15..][..15],
                 5,
                 3,
             );
             assert!(
-                (p.uncertainty[s] as f64 - us).abs() < 1e-4 * us.max(1.0),
+                (p.uncertainty[s] as f64 - us).abs() < 1e-4 * us + 1e-9,
                 "sample {s}: {} vs {us}",
                 p.uncertainty[s]
             );
@@ -875,7 +934,7 @@ mod tests {
         }
         let mut ws = engine.workspace(k);
         let p = engine.predict(&inputs, None, Uncertainty::None, &mut ws);
-        let (mean, _, _, _) = reference(&model, &inputs, None);
+        let mean = reference(&model, &inputs, None).mean;
         assert_close(p.mean, &mean, "mean");
         assert!(p.uncertainty.iter().all(|&u| u == 0.0));
     }

@@ -144,7 +144,9 @@ fn tiny_explore_and_deploy_write_valid_files() {
                 "test_nll",
                 "test_rmse_vx",
                 "test_rmse_vy",
-                "test_rmse_r"
+                "test_rmse_r",
+                "jrd_median",
+                "sampling_median"
             ]
         );
         assert_eq!(rows.len(), 3, "{m}: one row per iteration");
@@ -158,6 +160,12 @@ fn tiny_explore_and_deploy_write_valid_files() {
                 if h != "ending" && !(v.is_empty() && (h.starts_with("test_") || h == "train_loss")) {
                     let x: f64 = v.parse().unwrap_or_else(|_| panic!("{m} {h} = {v}"));
                     assert!(x.is_finite(), "{m} iteration {}: {h} = {v}", i + 1);
+                    // Both bonuses are measured on every episode; 𝔘 is a variance.
+                    assert!(
+                        h != "sampling_median" || x > 0.0,
+                        "{m} iteration {}: 𝔘 median {v}",
+                        i + 1
+                    );
                 }
             }
             let (t, vol): (usize, f64) = (r[1].parse().unwrap(), r[7].parse().unwrap());
@@ -720,7 +728,21 @@ mod safe {
         let m = experiments::safe::mechanism(&cfg, &model, world).unwrap();
         // The members' disagreement rises over the bumps (uncertainty sampling also carries
         // the aleatoric variance, which is not tied to the patch: see the REPORT's mechanism).
-        assert!(m.bumps_epistemic > 2.0 * m.flat_epistemic, "{m:?}");
+        let (flat, bumps) = (
+            m.class("flat").unwrap(),
+            m.class("moderate bumps").or(m.class("large bumps")).unwrap(),
+        );
+        assert!(bumps.epistemic > 2.0 * flat.epistemic, "{m:?}");
+        // 𝔘's expectation is the sum of its parts (64 draws of five members: within 25 %).
+        for t in &m.terrain {
+            let parts = t.aleatoric + t.epistemic;
+            assert!(
+                (t.u - parts).abs() < 0.25 * parts,
+                "{}: 𝔘 {} vs parts {parts}",
+                t.terrain,
+                t.u
+            );
+        }
     }
 
     /// `safe` cells: shards merged and an interrupted run resumed equal one uninterrupted,
@@ -864,7 +886,9 @@ fn ablate_writes_the_dataset_both_tables_and_refuses_bad_input() {
         header[..7],
         ["model", "history", "total", "vx", "vy", "r", "true_total"]
     );
-    assert_eq!(header[12], "paper_total");
+    assert_eq!(header[10], "paper_total");
+    assert_eq!(header[14], "sample_total");
+    assert_eq!(header[18], "physical_vx");
     assert!(
         rows.iter().all(|r| r.len() == header.len()),
         "{header:?} {rows:?}"
@@ -879,7 +903,15 @@ fn ablate_writes_the_dataset_both_tables_and_refuses_bad_input() {
             "{r:?}"
         );
         // The paper's values beside ours.
-        assert!(!r[12].is_empty(), "{r:?}");
+        assert!(!r[10].is_empty(), "{r:?}");
+        // The L2 models are deterministic: their sampled score is their mean's. The physical
+        // columns are the scaled ones times s = (10, 5, 1).
+        assert_eq!(r[14], r[2], "{r:?}");
+        let (scaled_vx, physical_vx): (f64, f64) = (r[3].parse().unwrap(), r[18].parse().unwrap());
+        assert!(
+            (physical_vx - 10.0 * scaled_vx).abs() <= 1e-9 * physical_vx,
+            "{r:?}"
+        );
     }
     let (header, rows) = csv(&out.join("ablate/history.csv"));
     assert!(

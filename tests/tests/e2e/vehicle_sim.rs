@@ -698,8 +698,9 @@ mod worlds_and_events {
         assert!((sim.state().time - 5.0).abs() < 0.2, "{}", sim.state().time);
     }
 
-    #[test]
-    fn observation_noise_is_ten_percent_with_a_floor() {
+    /// Drives straight at 15 m/s with `noise` and returns, per component, the mean and standard
+    /// deviation of (noisy − true) / σ(true): 0 and 1 when the sensor draws what the model says.
+    fn standardized_noise(noise: NoiseModel) -> [(f64, f64); 3] {
         let world = Arc::new(
             FieldConfig {
                 size: 2000.0,
@@ -707,35 +708,83 @@ mod worlds_and_events {
             }
             .build(),
         );
-        let mut sim = Sim::new(
-            defender(),
-            world,
-            SimConfig::default(),
-            NoiseModel::paper(),
-            3,
-            15.0,
-        );
-        let mut err = Vec::new();
+        let mut sim = Sim::new(defender(), world, SimConfig::default(), noise, 3, 15.0);
+        let mut err = [Vec::new(), Vec::new(), Vec::new()];
         for _ in 0..4000 {
             let r = sim.step(Action::SteerSpeed {
                 steer: 0.0,
                 speed: 15.0,
             });
             let o = r.observation;
-            err.push((
-                (o.noisy[0] - o.true_state[0]) / (0.1 * o.true_state[0].abs() + 0.01),
-                (o.noisy[1] - o.true_state[1]) / (0.1 * o.true_state[1].abs() + 0.01),
-            ));
+            for (d, e) in err.iter_mut().enumerate() {
+                e.push((o.noisy[d] - o.true_state[d]) / noise.std(d, o.true_state[d]));
+            }
         }
-        for k in 0..2 {
-            let e: Vec<f64> = err.iter().map(|p| if k == 0 { p.0 } else { p.1 }).collect();
+        err.map(|e| {
             let m = e.iter().sum::<f64>() / e.len() as f64;
             let sd = (e.iter().map(|v| (v - m).powi(2)).sum::<f64>() / e.len() as f64).sqrt();
+            (m, sd)
+        })
+    }
+
+    #[test]
+    fn observation_noise_is_the_papers_additive_model() {
+        // The authors' sensor noise: σ = (0.6 m/s, 0.3 m/s, 0.06 rad/s), whatever the value.
+        let paper = NoiseModel::paper();
+        assert_eq!(
+            paper,
+            NoiseModel::Additive {
+                std: [0.6, 0.3, 0.06]
+            }
+        );
+        assert_eq!(paper.std(0, 15.0), 0.6);
+        assert_eq!(paper.std(0, 0.0), 0.6);
+        for (k, (m, sd)) in standardized_noise(paper).into_iter().enumerate() {
             assert!(
                 m.abs() < 0.05 && (sd - 1.0).abs() < 0.05,
                 "component {k}: standardized noise mean {m:.3}, sd {sd:.3}"
             );
         }
+    }
+
+    #[test]
+    fn proportional_noise_is_ten_percent_with_a_floor() {
+        let noise = NoiseModel::ten_percent_of_value();
+        assert!((noise.std(0, 15.0) - 1.51).abs() < 1e-12);
+        // v_x and v_y: r is near zero driving straight, where the floor alone is too small for
+        // 4000 draws to pin the ratio down through the true state's own wobble.
+        for (k, (m, sd)) in standardized_noise(noise).into_iter().enumerate().take(2) {
+            assert!(
+                m.abs() < 0.05 && (sd - 1.0).abs() < 0.05,
+                "component {k}: standardized noise mean {m:.3}, sd {sd:.3}"
+            );
+        }
+    }
+
+    #[test]
+    fn noise_models_read_back_tagged_and_bad_numbers_are_named() {
+        for noise in [NoiseModel::paper(), NoiseModel::ten_percent_of_value()] {
+            let text = serde_json::to_string(&noise).unwrap();
+            assert_eq!(
+                serde_json::from_str::<NoiseModel>(&text).unwrap(),
+                noise,
+                "{text}"
+            );
+        }
+        let additive: NoiseModel =
+            serde_json::from_str(r#"{"kind": "additive", "std": [0.6, 0.3, 0.06]}"#).unwrap();
+        assert_eq!(additive, NoiseModel::paper());
+        assert!(serde_json::from_str::<NoiseModel>(r#"{"kind": "additive", "fraction": 0.1}"#).is_err());
+        assert!(NoiseModel::paper().problem(100.0).is_none());
+        let huge = NoiseModel::Proportional {
+            fraction: 1e30,
+            floor: 0.0,
+        };
+        assert!(huge.problem(100.0).unwrap().contains("fraction"));
+        let negative = NoiseModel::Additive {
+            std: [0.6, -0.3, 0.06],
+        };
+        assert!(negative.problem(100.0).unwrap().contains("std"));
     }
 
     #[test]

@@ -43,7 +43,11 @@ pub struct TrackConfig {
     pub jitter: f64,
     /// Cell of the map M [m].
     pub map_cell: f64,
-    /// Margin inside the track edge where M = 1 [m] (≈ half the vehicle's width).
+    /// Margin inside the track edge where M = 1 [m]: the centre of gravity is kept this far
+    /// from the edge. Default 1.5 m, the lateral half-extent of the Defender's footprint
+    /// (4.64 m × 1.79 m) at 0.27 rad of heading off the track, hw·cos θ + hl·sin θ: with half
+    /// its width (0.9 m) a vehicle that the cost lets drive along the band's edge puts a corner
+    /// over the track's edge at any heading error.
     pub margin: f64,
     /// Width of a band inside the margin over which M rises linearly from 0 to 1 [m] (0: M is
     /// binary, 0 on the drivable band and 1 beyond it).
@@ -64,7 +68,7 @@ impl TrackConfig {
             target_length: None,
             jitter: 0.1,
             map_cell: 0.25,
-            margin: 0.9,
+            margin: 1.5,
             ramp: 0.0,
             seed,
         }
@@ -452,12 +456,14 @@ mod tests {
         for k in 0..100 {
             let (x, y, h) = line.pose_at(k as f64 * line.length / 100.0);
             assert_eq!(w.map.value(x, y), 0.0);
-            // 6 m to the side is off an 8 m track.
+            // 6 m to the side is off an 8 m track; 3 m is inside the 1.5 m margin.
             assert_eq!(w.map.value(x - 6.0 * h.sin(), y + 6.0 * h.cos()), 1.0);
+            assert_eq!(w.map.value(x - 3.0 * h.sin(), y + 3.0 * h.cos()), 1.0);
         }
         // With a ramp, M is 0 on the centreline, rises toward the band's edge, and is 1 beyond.
         let ramped = TrackConfig {
             ramp: 1.5,
+            margin: 0.9,
             ..TrackConfig::race(2)
         }
         .build()

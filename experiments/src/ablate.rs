@@ -1095,6 +1095,41 @@ pub fn markdown(cfg: &ExperimentConfig, store: &Store, results: &[CellResult]) -
         }
         let _ = writeln!(s);
     }
+    // Which of our scores has the paper's magnitudes: the mean |ln(ours / paper)| of the Totals.
+    let distance = |pairs: &[(f64, f64)]| pairs.iter().map(|(o, p)| (o / p).ln().abs()).sum::<f64>() / pairs.len() as f64;
+    let model_pairs = |f: fn(&CellResult) -> f64| -> Vec<(f64, f64)> {
+        ms.iter()
+            .filter_map(|r| PAPER_MODEL.iter().find(|(n, _)| *n == r.model).map(|p| (f(r), p.1[0])))
+            .collect()
+    };
+    let history_pairs = |f: fn(&CellResult) -> f64| -> Vec<(f64, f64)> {
+        hs.iter()
+            .filter_map(|r| PAPER_HISTORY.get(r.history.wrapping_sub(1)).map(|p| (f(r), p[0])))
+            .collect()
+    };
+    let scores: [(&str, fn(&CellResult) -> f64); 3] = [
+        ("ensemble mean vs observed", |r| r.total),
+        ("ensemble mean vs true", |r| r.true_total),
+        ("sample vs observed", |r| r.sample_total),
+    ];
+    for (table_name, pairs) in [("Table model", &model_pairs as &dyn Fn(_) -> _), ("Table history", &history_pairs)] {
+        let found: Vec<(&str, f64)> = scores
+            .iter()
+            .filter(|(name, _)| table_name == "Table history" || !name.starts_with("sample"))
+            .map(|&(name, f)| (name, pairs(f)))
+            .filter(|(_, p)| !p.is_empty())
+            .map(|(name, p)| (name, distance(&p)))
+            .collect();
+        if let Some(best) = found.iter().min_by(|a, b| a.1.total_cmp(&b.1)) {
+            let listed: Vec<String> = found.iter().map(|(n, d)| format!("{n} {d:.2}")).collect();
+            let _ = writeln!(
+                s,
+                "{table_name}: closest to the paper's Totals is the {} (mean |ln(ours/paper)|: {}; 0.69 is a factor 2).\n",
+                best.0,
+                listed.join(", ")
+            );
+        }
+    }
     s
 }
 

@@ -736,17 +736,38 @@ mod tests {
         assert_ne!(ExperimentConfig::quick().hash(), ExperimentConfig::paper().hash());
     }
 
+    /// Settings the committed `study` run predates (the paper's units: the authors' additive
+    /// sensor noise and the fixed state scale; the race track's 1.5 m margin), as JSON paths.
+    /// `docs/reference-run/README.md` says so; regenerating the study run empties this list.
+    const STUDY_PREDATES: &[&[&str]] = &[
+        &["explore", "noise"],
+        &["penn", "state_scale"],
+        &["deploy", "track", "margin"],
+        &["ablate", "track", "margin"],
+    ];
+
     /// `study` derives from `quick`: retuning `quick` must not change the configuration of the
-    /// committed reference run (it would no longer be what `all --preset study` produces).
+    /// committed reference run (it would no longer be what `all --preset study` produces), but
+    /// for the settings listed in [`STUDY_PREDATES`], which must differ (once the run is
+    /// regenerated the list goes).
     #[test]
     fn study_is_the_committed_reference_runs_configuration() {
         let file = concat!(
             env!("CARGO_MANIFEST_DIR"),
             "/../docs/reference-run/study/config.json"
         );
-        let committed: Value = serde_json::from_str(&std::fs::read_to_string(file).unwrap()).unwrap();
-        let study = serde_json::to_string(&ExperimentConfig::study()).unwrap();
-        assert_eq!(serde_json::from_str::<Value>(&study).unwrap(), committed);
+        let mut committed: Value = serde_json::from_str(&std::fs::read_to_string(file).unwrap()).unwrap();
+        let mut study: Value = serde_json::to_value(ExperimentConfig::study()).unwrap();
+        for path in STUDY_PREDATES {
+            let (parents, last) = path.split_at(path.len() - 1);
+            let mut removed = [&mut committed, &mut study].map(|v| {
+                let parent = parents.iter().fold(Some(&mut *v), |v, k| v.and_then(|v| v.get_mut(*k)));
+                parent.and_then(|p| p.as_object_mut()).and_then(|o| o.remove(last[0]))
+            });
+            let [old, new] = &mut removed;
+            assert_ne!(old, new, "{path:?} is the same in the committed study run: drop it from STUDY_PREDATES");
+        }
+        assert_eq!(study, committed);
     }
 
     #[test]

@@ -900,7 +900,8 @@ pub fn mechanism_table(k: &Mechanism, xis: &[f64]) -> String {
         "max 𝔘".into(),
     ];
     head.extend(["aleatoric".into(), "epistemic".into()]);
-    head.extend(xis.iter().map(|x| format!("𝔘 vs ξ = {x}")));
+    // The thresholds are f32 in the config: shown as written there.
+    head.extend(xis.iter().map(|&x| format!("𝔘 vs ξ = {}", x as f32)));
     let rows: Vec<Vec<String>> = k
         .terrain
         .iter()

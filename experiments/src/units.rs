@@ -84,7 +84,7 @@ pub fn write(
         "\n## Units\n\nObservation noise: {} (the first author's `inject_sensor_noise`; the paper's \"10 %\" is 10 % of each \
          component's range, 3σ, doubled). The uncertainty measures and the appendix's RMSEs are taken in the paper's space, \
          the scaled next-state residual Δx̃ = ẋ·Δt/s with s = ({} m/s, {} m/s, {} rad/s), Δt = {} s, as the authors' \
-         network predicts it ([`penn::ResidualSpace`]); the JRD is the same number in every per-component scale. The network itself trains on ẋ \
+         network predicts it (`penn::ResidualSpace`); the JRD is the same number in every per-component scale. The network itself trains on ẋ \
          standardized by its training split (an affine map of Δx̃ per component, so the Gaussian NLL has the same optimum).",
         crate::ablate::noise_name(&cfg.explore.noise),
         s[0],

@@ -1096,10 +1096,17 @@ pub fn markdown(cfg: &ExperimentConfig, store: &Store, results: &[CellResult]) -
         let _ = writeln!(s);
     }
     // Which of our scores has the paper's magnitudes: the mean |ln(ours / paper)| of the Totals.
-    let distance = |pairs: &[(f64, f64)]| pairs.iter().map(|(o, p)| (o / p).ln().abs()).sum::<f64>() / pairs.len() as f64;
+    let distance = |pairs: &[(f64, f64)]| {
+        pairs.iter().map(|(o, p)| (o / p).ln().abs()).sum::<f64>() / pairs.len() as f64
+    };
     let model_pairs = |f: fn(&CellResult) -> f64| -> Vec<(f64, f64)> {
         ms.iter()
-            .filter_map(|r| PAPER_MODEL.iter().find(|(n, _)| *n == r.model).map(|p| (f(r), p.1[0])))
+            .filter_map(|r| {
+                PAPER_MODEL
+                    .iter()
+                    .find(|(n, _)| *n == r.model)
+                    .map(|p| (f(r), p.1[0]))
+            })
             .collect()
     };
     let history_pairs = |f: fn(&CellResult) -> f64| -> Vec<(f64, f64)> {
@@ -1112,7 +1119,10 @@ pub fn markdown(cfg: &ExperimentConfig, store: &Store, results: &[CellResult]) -
         ("ensemble mean vs true", |r| r.true_total),
         ("sample vs observed", |r| r.sample_total),
     ];
-    for (table_name, pairs) in [("Table model", &model_pairs as &dyn Fn(_) -> _), ("Table history", &history_pairs)] {
+    for (table_name, pairs) in [
+        ("Table model", &model_pairs as &dyn Fn(_) -> _),
+        ("Table history", &history_pairs),
+    ] {
         let found: Vec<(&str, f64)> = scores
             .iter()
             .filter(|(name, _)| table_name == "Table history" || !name.starts_with("sample"))

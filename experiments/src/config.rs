@@ -757,15 +757,24 @@ mod tests {
             "/../docs/reference-run/study/config.json"
         );
         let mut committed: Value = serde_json::from_str(&std::fs::read_to_string(file).unwrap()).unwrap();
-        let mut study: Value = serde_json::to_value(ExperimentConfig::study()).unwrap();
+        // Through text, as the file was written (an f32 reads back as its shortest decimal).
+        let text = serde_json::to_string(&ExperimentConfig::study()).unwrap();
+        let mut study: Value = serde_json::from_str(&text).unwrap();
         for path in STUDY_PREDATES {
             let (parents, last) = path.split_at(path.len() - 1);
             let mut removed = [&mut committed, &mut study].map(|v| {
-                let parent = parents.iter().fold(Some(&mut *v), |v, k| v.and_then(|v| v.get_mut(*k)));
-                parent.and_then(|p| p.as_object_mut()).and_then(|o| o.remove(last[0]))
+                let parent = parents
+                    .iter()
+                    .fold(Some(&mut *v), |v, k| v.and_then(|v| v.get_mut(*k)));
+                parent
+                    .and_then(|p| p.as_object_mut())
+                    .and_then(|o| o.remove(last[0]))
             });
             let [old, new] = &mut removed;
-            assert_ne!(old, new, "{path:?} is the same in the committed study run: drop it from STUDY_PREDATES");
+            assert_ne!(
+                old, new,
+                "{path:?} is the same in the committed study run: drop it from STUDY_PREDATES"
+            );
         }
         assert_eq!(study, committed);
     }

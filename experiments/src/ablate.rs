@@ -950,6 +950,43 @@ pub fn write_outputs(store: &Store, results: &[CellResult]) -> Result<()> {
     Ok(())
 }
 
+/// A score of a cell in the REPORT: its name and its Total.
+type Score = (&'static str, fn(&CellResult) -> f64);
+
+/// The three scores compared with the paper's Totals.
+const SCORES: [Score; 3] = [
+    ("ensemble mean vs observed", |r| r.total),
+    ("ensemble mean vs true", |r| r.true_total),
+    ("sample vs observed", |r| r.sample_total),
+];
+
+/// Which of `scores` is closest to the paper's Totals over `cells`, by the mean |ln(ours /
+/// paper)| over the cells with a paper value; None without any.
+fn closest_score(
+    table: &str,
+    cells: &[&CellResult],
+    scores: &[Score],
+    paper: impl Fn(&CellResult) -> Option<f64>,
+) -> Option<String> {
+    let found: Vec<(&str, f64)> = scores
+        .iter()
+        .filter_map(|&(name, ours)| {
+            let d: Vec<f64> = cells
+                .iter()
+                .filter_map(|r| paper(r).map(|p| (ours(r) / p).ln().abs()))
+                .collect();
+            (!d.is_empty()).then(|| (name, d.iter().sum::<f64>() / d.len() as f64))
+        })
+        .collect();
+    let best = found.iter().min_by(|a, b| a.1.total_cmp(&b.1))?;
+    let listed: Vec<String> = found.iter().map(|(n, d)| format!("{n} {d:.2}")).collect();
+    Some(format!(
+        "{table}: closest to the paper's Totals is the {} (mean |ln(ours/paper)|: {}; 0.69 is a factor 2).",
+        best.0,
+        listed.join(", ")
+    ))
+}
+
 /// How the noise model reads in the REPORT.
 pub fn noise_name(noise: &vehicle_sim::NoiseModel) -> String {
     match *noise {
@@ -1095,50 +1132,16 @@ pub fn markdown(cfg: &ExperimentConfig, store: &Store, results: &[CellResult]) -
         }
         let _ = writeln!(s);
     }
-    // Which of our scores has the paper's magnitudes: the mean |ln(ours / paper)| of the Totals.
-    let distance = |pairs: &[(f64, f64)]| {
-        pairs.iter().map(|(o, p)| (o / p).ln().abs()).sum::<f64>() / pairs.len() as f64
-    };
-    let model_pairs = |f: fn(&CellResult) -> f64| -> Vec<(f64, f64)> {
-        ms.iter()
-            .filter_map(|r| {
-                PAPER_MODEL
-                    .iter()
-                    .find(|(n, _)| *n == r.model)
-                    .map(|p| (f(r), p.1[0]))
-            })
-            .collect()
-    };
-    let history_pairs = |f: fn(&CellResult) -> f64| -> Vec<(f64, f64)> {
-        hs.iter()
-            .filter_map(|r| PAPER_HISTORY.get(r.history.wrapping_sub(1)).map(|p| (f(r), p[0])))
-            .collect()
-    };
-    let scores: [(&str, fn(&CellResult) -> f64); 3] = [
-        ("ensemble mean vs observed", |r| r.total),
-        ("ensemble mean vs true", |r| r.true_total),
-        ("sample vs observed", |r| r.sample_total),
+    // Which of our scores has the paper's magnitudes.
+    let model_paper = |r: &CellResult| PAPER_MODEL.iter().find(|(n, _)| *n == r.model).map(|p| p.1[0]);
+    let history_paper = |r: &CellResult| PAPER_HISTORY.get(r.history.wrapping_sub(1)).map(|p| p[0]);
+    // The L2 models' sampled score is their mean's: not a score of its own.
+    let sentences = [
+        closest_score("Table model", &ms, &SCORES[..2], model_paper),
+        closest_score("Table history", &hs, &SCORES, history_paper),
     ];
-    for (table_name, pairs) in [
-        ("Table model", &model_pairs as &dyn Fn(_) -> _),
-        ("Table history", &history_pairs),
-    ] {
-        let found: Vec<(&str, f64)> = scores
-            .iter()
-            .filter(|(name, _)| table_name == "Table history" || !name.starts_with("sample"))
-            .map(|&(name, f)| (name, pairs(f)))
-            .filter(|(_, p)| !p.is_empty())
-            .map(|(name, p)| (name, distance(&p)))
-            .collect();
-        if let Some(best) = found.iter().min_by(|a, b| a.1.total_cmp(&b.1)) {
-            let listed: Vec<String> = found.iter().map(|(n, d)| format!("{n} {d:.2}")).collect();
-            let _ = writeln!(
-                s,
-                "{table_name}: closest to the paper's Totals is the {} (mean |ln(ours/paper)|: {}; 0.69 is a factor 2).\n",
-                best.0,
-                listed.join(", ")
-            );
-        }
+    for line in sentences.into_iter().flatten() {
+        let _ = writeln!(s, "{line}\n");
     }
     s
 }

@@ -763,9 +763,7 @@ mod tests {
         for path in STUDY_PREDATES {
             let (parents, last) = path.split_at(path.len() - 1);
             let mut removed = [&mut committed, &mut study].map(|v| {
-                let parent = parents
-                    .iter()
-                    .fold(Some(&mut *v), |v, k| v.and_then(|v| v.get_mut(*k)));
+                let parent = parents.iter().try_fold(&mut *v, |v, k| v.get_mut(*k));
                 parent
                     .and_then(|p| p.as_object_mut())
                     .and_then(|o| o.remove(last[0]))

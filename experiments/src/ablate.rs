@@ -987,21 +987,6 @@ fn closest_score(
     ))
 }
 
-/// How the noise model reads in the REPORT.
-pub fn noise_name(noise: &vehicle_sim::NoiseModel) -> String {
-    match *noise {
-        vehicle_sim::NoiseModel::Additive { std } => {
-            format!(
-                "additive, σ = ({} m/s, {} m/s, {} rad/s) on (v_x, v_y, r)",
-                std[0], std[1], std[2]
-            )
-        }
-        vehicle_sim::NoiseModel::Proportional { fraction, floor } => {
-            format!("{:.0} % of each value with a {floor} floor", 100.0 * fraction)
-        }
-    }
-}
-
 /// The REPORT.md section: both tables with the paper's values in brackets.
 pub fn markdown(cfg: &ExperimentConfig, store: &Store, results: &[CellResult]) -> String {
     let a = &cfg.ablate;
@@ -1036,7 +1021,7 @@ pub fn markdown(cfg: &ExperimentConfig, store: &Store, results: &[CellResult]) -
             .map(|x| x.name.as_str())
             .collect::<Vec<_>>()
             .join(", "),
-        noise_name(&cfg.explore.noise),
+        cfg.explore.noise,
         split[0],
         split[1],
         a.epochs,

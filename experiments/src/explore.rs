@@ -320,6 +320,13 @@ pub fn run_method(
     Ok(progress)
 }
 
+/// A CSV cell of a value spanning decades (the bonuses), six significant digits; empty for
+/// a value that does not exist or is not finite.
+pub(crate) fn sci_cell(v: Option<f64>) -> String {
+    v.filter(|x| x.is_finite())
+        .map_or(String::new(), |x| format!("{x:.6e}"))
+}
+
 /// The rows as CSV.
 pub fn csv(rows: &[IterationRow]) -> String {
     let mut s = String::from(
@@ -329,11 +336,6 @@ pub fn csv(rows: &[IterationRow]) -> String {
     let cell = |v: Option<f64>| {
         v.filter(|x| x.is_finite())
             .map_or(String::new(), |x| format!("{x:.6}"))
-    };
-    // The bonuses span decades: six significant digits.
-    let sci = |v: Option<f64>| {
-        v.filter(|x| x.is_finite())
-            .map_or(String::new(), |x| format!("{x:.6e}"))
     };
     for r in rows {
         let rmse = |d: usize| cell(r.test_rmse.map(|e| e[d]));
@@ -352,8 +354,8 @@ pub fn csv(rows: &[IterationRow]) -> String {
             rmse(0),
             rmse(1),
             rmse(2),
-            sci(r.jrd_median),
-            sci(r.sampling_median)
+            sci_cell(r.jrd_median),
+            sci_cell(r.sampling_median)
         ));
     }
     s

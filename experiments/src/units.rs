@@ -23,7 +23,6 @@ use std::fmt::Write as _;
 /// `explore/bonus.csv`: one row per (seed, method, iteration) with both medians.
 pub fn bonus_csv(explored: &[Explored]) -> String {
     let mut s = String::from("seed,method,iteration,jrd_median,sampling_median\n");
-    let cell = |v: Option<f64>| v.map_or(String::new(), |x| format!("{x:.6e}"));
     for e in explored {
         for r in &e.progress.rows {
             let _ = writeln!(
@@ -32,8 +31,8 @@ pub fn bonus_csv(explored: &[Explored]) -> String {
                 e.seed,
                 e.method.name(),
                 r.iteration,
-                cell(r.jrd_median),
-                cell(r.sampling_median)
+                crate::explore::sci_cell(r.jrd_median),
+                crate::explore::sci_cell(r.sampling_median)
             );
         }
     }
@@ -86,11 +85,7 @@ pub fn write(
          the scaled next-state residual Δx̃ = ẋ·Δt/s with s = ({} m/s, {} m/s, {} rad/s), Δt = {} s, as the authors' \
          network predicts it (`penn::ResidualSpace`); the JRD is the same number in every per-component scale. The network itself trains on ẋ \
          standardized by its training split (an affine map of Δx̃ per component, so the Gaussian NLL has the same optimum).",
-        crate::ablate::noise_name(&cfg.explore.noise),
-        s[0],
-        s[1],
-        s[2],
-        cfg.penn.dt,
+        cfg.explore.noise, s[0], s[1], s[2], cfg.penn.dt,
     );
     if let vehicle_sim::NoiseModel::Additive { std } = cfg.explore.noise {
         // A target Δx̃ = (x̃_{t+1} − x̃_t)/s carries both readings' noise: variance 2(σ/s)².

@@ -86,6 +86,23 @@ impl NoiseModel {
     }
 }
 
+/// How a report reads the model: "additive, σ = (0.6 m/s, 0.3 m/s, 0.06 rad/s) on (v_x, v_y, r)"
+/// or "10 % of each value with a 0.01 floor".
+impl std::fmt::Display for NoiseModel {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match *self {
+            NoiseModel::Additive { std } => write!(
+                f,
+                "additive, σ = ({} m/s, {} m/s, {} rad/s) on (v_x, v_y, r)",
+                std[0], std[1], std[2]
+            ),
+            NoiseModel::Proportional { fraction, floor } => {
+                write!(f, "{:.0} % of each value with a {floor} floor", 100.0 * fraction)
+            }
+        }
+    }
+}
+
 /// Everything the vehicle reports in one control period.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct Observation {

@@ -2,7 +2,7 @@
 //! `cargo run --release -p experiments --example deploy_probe -- MODEL.json [OVERRIDES.json]`.
 
 use experiments::config::ExperimentConfig;
-use experiments::deploy::drive_track;
+use experiments::phases::deploy::drive_track;
 use std::sync::Arc;
 
 fn main() -> anyhow::Result<()> {

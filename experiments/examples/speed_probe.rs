@@ -1,7 +1,7 @@
 //! Runs the deployment-at-speed study's laps for one set of overrides:
 //! `speed_probe RESULTS_DIR MODELS(bicycle,pooled,scripted) [OVERRIDES.json]`.
 use experiments::config::ExperimentConfig;
-use experiments::speed::{self, Model, ModelKind};
+use experiments::phases::speed::{self, Model, ModelKind};
 use experiments::store::{Store, read_json};
 use std::sync::Arc;
 

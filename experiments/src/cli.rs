@@ -2,8 +2,10 @@
 
 use crate::bench::{self, BenchArgs};
 use crate::config::ExperimentConfig;
+use crate::phases::{deploy, explore, safe, speed};
+use crate::report;
+use crate::store::lock;
 use crate::store::{Shard, Store, read_json, write_json};
-use crate::{deploy, explore, lock, report, safe, speed};
 use anyhow::{Context, Result, bail};
 use clap::{Args, Parser, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
@@ -199,7 +201,7 @@ pub fn resolve(args: &RunArgs) -> Result<ExperimentConfig> {
         o.insert("methods".into(), serde_json::to_value(methods)?);
     }
     if let Some(d) = &args.domain {
-        let domains = crate::wheeled::Domain::parse_list(d)?;
+        let domains = crate::phases::wheeled::Domain::parse_list(d)?;
         let w = o
             .entry("wheeled")
             .or_insert_with(|| Value::Object(Default::default()));
@@ -326,7 +328,7 @@ fn experiment(args: &RunArgs, phases: &[Phase]) -> Result<()> {
     if phases.contains(&Phase::Wheeled) {
         // Each domain's derived configuration (the scaled worlds) is valid, before any work.
         for &d in &cfg.wheeled.domains {
-            crate::wheeled::domain_config(&cfg, d)?;
+            crate::phases::wheeled::domain_config(&cfg, d)?;
         }
     }
     // One writer per shard of the folder, for the whole run (released on exit, however it ends).
@@ -402,7 +404,7 @@ fn experiment(args: &RunArgs, phases: &[Phase]) -> Result<()> {
     if phases.contains(&Phase::Yardstick) && explore_done {
         let mine = in_shard(&cfg.explore_cells(), args.shard);
         timed(args, &mut timing, "yardstick", "cell(s)", mine.len(), |b| {
-            crate::yardstick::run_cells(&cfg, &store, &mine, args.resume, b)?;
+            crate::phases::yardstick::run_cells(&cfg, &store, &mine, args.resume, b)?;
             Ok(mine.len())
         })?;
     }
@@ -423,16 +425,16 @@ fn experiment(args: &RunArgs, phases: &[Phase]) -> Result<()> {
         let mine = in_shard(&cfg.wheeled.domains, args.shard);
         timed(args, &mut timing, "wheeled", "domain(s)", mine.len(), |b| {
             for d in &mine {
-                crate::wheeled::run_domain(&cfg, &store, *d, args.resume, b)?;
+                crate::phases::wheeled::run_domain(&cfg, &store, *d, args.resume, b)?;
             }
             Ok(mine.len())
         })?;
     }
     if phases.contains(&Phase::Ablate) && explore_done {
-        let all: Vec<usize> = (0..crate::ablate::cells(&cfg).len()).collect();
+        let all: Vec<usize> = (0..crate::phases::ablate::cells(&cfg).len()).collect();
         let mine = in_shard(&all, args.shard);
         timed(args, &mut timing, "ablate", "model(s)", mine.len(), |b| {
-            crate::ablate::run_cells(&cfg, &store, &mine, args.resume, b)?;
+            crate::phases::ablate::run_cells(&cfg, &store, &mine, args.resume, b)?;
             Ok(mine.len())
         })?;
     }

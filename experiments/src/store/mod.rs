@@ -12,6 +12,7 @@
 //! ```
 
 mod atomic;
+pub mod lock;
 
 use anyhow::{Context, Result};
 pub use atomic::sweep_stale_temps;

@@ -590,18 +590,21 @@ fn a_bad_config_value_is_rejected_before_any_work() {
 #[test]
 fn deployment_holds_speed_over_the_fitted_bicycle() {
     use experiments::config::ExperimentConfig;
-    use experiments::driver::Ending;
+    use experiments::drive::Ending;
     use std::sync::Arc;
     const THRESHOLD: f64 = 8.0;
     let cfg = ExperimentConfig::quick();
-    let id =
-        experiments::identify::identify(&cfg.vehicle, cfg.deploy.track.mu, cfg.controller.table.dt as f64)
-            .unwrap();
+    let id = experiments::drive::identify::identify(
+        &cfg.vehicle,
+        cfg.deploy.track.mu,
+        cfg.controller.table.dt as f64,
+    )
+    .unwrap();
     let world = Arc::new(cfg.deploy.track.build().unwrap());
     let mean_speed = |patch: serde_json::Value| {
         let c = cfg.with_overrides(&patch).unwrap();
         let bike = mppi::DynamicBicycle::new(id.params.clone());
-        let run = experiments::speed::drive_track(&c, bike, world.clone(), 11, 25.0, None).unwrap();
+        let run = experiments::phases::speed::drive_track(&c, bike, world.clone(), 11, 25.0, None).unwrap();
         let n = run.samples.len() as f64;
         let v = run.samples.iter().map(|s| s.speed()).sum::<f64>() / n;
         (v, run.ending)
@@ -621,7 +624,7 @@ fn deployment_holds_speed_over_the_fitted_bicycle() {
 mod safe {
     use super::*;
     use experiments::config::ExperimentConfig;
-    use experiments::safe::{ElevationPatches, terrain_config};
+    use experiments::phases::safe::{ElevationPatches, terrain_config};
     use mppi::{Dynamics, MemberChoice, PatchSource, PennDynamics, Situated, UncertaintyKind};
     use penn::{Episode, Penn, TrainConfig, TransitionDataset};
     use rand::{RngExt, SeedableRng};
@@ -637,7 +640,7 @@ mod safe {
     #[test]
     fn the_patch_sensor_equals_the_rollout_patches() {
         let cfg = tiny_cfg();
-        let world = experiments::safe::course(&cfg).unwrap();
+        let world = experiments::phases::safe::course(&cfg).unwrap();
         let vehicle = Arc::new(VehicleModel::new(VehicleParams::defender110()).unwrap());
         let mut sim = Sim::new(
             vehicle,
@@ -724,8 +727,8 @@ mod safe {
             ..TrainConfig::default()
         };
         penn::train(&mut model, &data, &train, |_| {}).unwrap();
-        let world = experiments::safe::course(&cfg).unwrap();
-        let m = experiments::safe::mechanism(&cfg, &model, world).unwrap();
+        let world = experiments::phases::safe::course(&cfg).unwrap();
+        let m = experiments::phases::safe::mechanism(&cfg, &model, world).unwrap();
         // The members' disagreement rises over the bumps (uncertainty sampling also carries
         // the aleatoric variance, which is not tied to the patch: see the REPORT's mechanism).
         let (flat, bumps) = (
@@ -875,7 +878,7 @@ mod wheeled {
 #[test]
 fn ablate_writes_the_dataset_both_tables_and_refuses_bad_input() {
     let out = reference();
-    let episodes = experiments::ablate::read_dataset(&out.join("ablate/dataset.csv")).unwrap();
+    let episodes = experiments::phases::ablate::read_dataset(&out.join("ablate/dataset.csv")).unwrap();
     let styles: std::collections::BTreeSet<&str> = episodes.iter().map(|e| e.style.as_str()).collect();
     assert_eq!(
         styles.into_iter().collect::<Vec<_>>(),

@@ -3,12 +3,12 @@
 //! and, per claim that is contradicted or inconclusive, the reason found in those numbers (and
 //! in the yardstick and the per-seed values), stated with the numbers it rests on.
 
+use crate::analysis::stats::Verdict;
 use crate::config::ExperimentConfig;
-use crate::deploy::Trial;
-use crate::markdown::{columns, table};
+use crate::phases::deploy::Trial;
+use crate::phases::yardstick::{CellScores, total};
+use crate::render::markdown::{columns, table};
 use crate::report::{Claim, Collected, SeedSummary, rate};
-use crate::stats::Verdict;
-use crate::yardstick::{CellScores, total};
 use mppi::strategy::Exploration;
 use std::fmt::Write as _;
 use vehicle_sim::world::curves;
@@ -48,7 +48,7 @@ pub fn data_shapes(cfg: &ExperimentConfig, c: &Collected) -> Vec<DataShape> {
     cfg.methods
         .iter()
         .filter_map(|&m| {
-            let samples: Vec<&crate::driver::Sample> = c
+            let samples: Vec<&crate::drive::Sample> = c
                 .explored
                 .iter()
                 .filter(|e| e.method == m)
@@ -143,8 +143,8 @@ pub fn markdown(
     per_seed: &[SeedSummary],
     yard: &[CellScores],
     claims: &[Claim],
-    safe: &crate::safe::MethodTrials,
-    wheeled: &[crate::wheeled::DomainSummary],
+    safe: &crate::phases::safe::MethodTrials,
+    wheeled: &[crate::phases::wheeled::DomainSummary],
 ) -> anyhow::Result<String> {
     let mut m = String::new();
     let shapes = data_shapes(cfg, c);
@@ -223,8 +223,8 @@ pub fn markdown(
 /// what their trials did.
 fn other_reasons(
     claims: &[Claim],
-    safe: &crate::safe::MethodTrials,
-    wheeled: &[crate::wheeled::DomainSummary],
+    safe: &crate::phases::safe::MethodTrials,
+    wheeled: &[crate::phases::wheeled::DomainSummary],
 ) -> Vec<String> {
     let failing = |exp: &str| {
         claims
@@ -233,7 +233,7 @@ fn other_reasons(
             .any(|k| matches!(k.verdict, Verdict::Contradicted | Verdict::Inconclusive))
     };
     let mut out = Vec::new();
-    let trials: Vec<&crate::safe::SafeTrial> = safe.iter().flat_map(|(_, ts)| ts).collect();
+    let trials: Vec<&crate::phases::safe::SafeTrial> = safe.iter().flat_map(|(_, ts)| ts).collect();
     if failing("Q3") && !trials.is_empty() {
         let n = trials.len();
         let done = trials.iter().filter(|t| t.completed).count();
@@ -385,7 +385,7 @@ fn reason(
                 " Each ordering is the same in all {seeds} seeds, but the seed-to-seed spread of the ratio is large for \
                  {seeds} seeds (the t quantile with {} degrees of freedom is {:.1}): more seeds would decide it.",
                 seeds - 1,
-                crate::stats::student_t_975((seeds - 1) as f64)
+                crate::analysis::stats::student_t_975((seeds - 1) as f64)
             )
         } else {
             " The ordering differs between seeds: at this scale the seed decides it.".to_string()

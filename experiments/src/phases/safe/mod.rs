@@ -26,12 +26,12 @@
 //! over 10 ms), and at 10 Hz the path, the speed, the rotational impact p² + q² (the maximum over
 //! the control period) and 𝔘 of the executed action at the vehicle's real patch.
 
+use crate::analysis::stats::{MeanInterval, Verdict, sign_of_mean, welch_difference};
 use crate::config::ExperimentConfig;
-use crate::driver::{
+use crate::drive::{
     DeployTask, Ending, Run, drive_watched, seed_for, smooth_controller_for, trial_sim, vehicle,
 };
 use crate::report::Claim;
-use crate::stats::{MeanInterval, Verdict, sign_of_mean, welch_difference};
 use crate::store::{Store, read_json, write_bytes, write_json};
 use anyhow::{Context, Result, bail};
 use indicatif::ProgressBar;
@@ -455,7 +455,7 @@ pub fn source_episodes(cfg: &ExperimentConfig, source: &Path) -> Result<Vec<Epis
             cfg.penn.dt
         );
     }
-    let progress = crate::explore::read_progress(&src_cfg, &src, src_cfg.seed(), Exploration::Ours)?
+    let progress = crate::phases::explore::read_progress(&src_cfg, &src, src_cfg.seed(), Exploration::Ours)?
         .filter(|p| p.finished > 0)
         .with_context(|| {
             format!(
@@ -925,7 +925,7 @@ pub fn mechanism_table(k: &Mechanism, xis: &[f64]) -> String {
         })
         .collect();
     let mut m = String::new();
-    crate::markdown::table(&mut m, &head, rows);
+    crate::render::markdown::table(&mut m, &head, rows);
     m
 }
 

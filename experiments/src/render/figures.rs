@@ -2,9 +2,9 @@
 //! Fig. direct_inference (lap completions, speed cost with 95 % CI, |β| > 0.3 violations, the
 //! last Ours model's laps coloured by speed).
 
-use crate::deploy::Trial;
-use crate::driver::Run;
-use crate::explore::Progress;
+use crate::drive::Run;
+use crate::phases::deploy::Trial;
+use crate::phases::explore::Progress;
 use crate::store::write_bytes;
 use anyhow::{Context, Result};
 use mppi::strategy::Exploration;
@@ -124,8 +124,12 @@ where
 
 /// The yardstick: one-step and 10-step prediction RMSE on the held-out driving set against
 /// iteration, one line per method (mean over seeds, band min–max), two panels.
-pub fn yardstick(path: &Path, cells: &[crate::yardstick::CellScores], methods: &[Exploration]) -> Result<()> {
-    use crate::yardstick::{HORIZON, Score, total};
+pub fn yardstick(
+    path: &Path,
+    cells: &[crate::phases::yardstick::CellScores],
+    methods: &[Exploration],
+) -> Result<()> {
+    use crate::phases::yardstick::{HORIZON, Score, total};
     svg_figure(path, (1100, 460), |root| {
         let panels = root.split_evenly((1, 2));
         let titles = [
@@ -343,7 +347,7 @@ fn binned_bars(
                 .legend(move |(x, y)| Rectangle::new([(x, y - 5), (x + 15, y + 5)], c.filled()));
             // Wilson 95 % interval of each bin's rate.
             let whisker = |(b, k, n): (usize, usize, usize)| {
-                let (lo, hi) = crate::stats::wilson(k, n);
+                let (lo, hi) = crate::analysis::stats::wilson(k, n);
                 let x = x0(b) + w * 0.45;
                 PathElement::new(vec![(x, lo), (x, hi)], BLACK.stroke_width(1))
             };
@@ -552,8 +556,8 @@ pub fn showcase(path: &Path, world: &World, run: &Run, laps: usize) -> Result<()
 /// `figures/deploy_speed.svg`: speed along the lap for each model of the deployment-at-speed
 /// study (its first lap), with the chosen settings (solid) and the settings before the fix
 /// (dashed); the target speed drawn, the sharp curves shaded.
-pub fn deploy_speed(path: &Path, study: &crate::speed::Study, target: f64) -> Result<()> {
-    use crate::speed::{BEFORE, CHOSEN, ModelKind};
+pub fn deploy_speed(path: &Path, study: &crate::phases::speed::Study, target: f64) -> Result<()> {
+    use crate::phases::speed::{BEFORE, CHOSEN, ModelKind};
     svg_figure(path, (900, 480), |root| {
         let vmax = study
             .models
@@ -651,7 +655,7 @@ pub fn safe_paths(
     path: &Path,
     cfg: &crate::config::ExperimentConfig,
     world: &World,
-    trials: &[(mppi::strategy::Deployment, Vec<crate::safe::SafeTrial>)],
+    trials: &[(mppi::strategy::Deployment, Vec<crate::phases::safe::SafeTrial>)],
 ) -> Result<()> {
     let c = &cfg.safe.course;
     let (len, wid) = (c.length * c.scale, c.width * c.scale);
@@ -764,7 +768,7 @@ pub fn safe_paths(
 /// the method's trials in 2 m bins of x.
 pub fn safe_uncertainty(
     path: &Path,
-    trials: &[(mppi::strategy::Deployment, Vec<crate::safe::SafeTrial>)],
+    trials: &[(mppi::strategy::Deployment, Vec<crate::phases::safe::SafeTrial>)],
 ) -> Result<()> {
     let bin = 2.0f64;
     let series: Vec<(String, Vec<(f64, f64)>)> = trials

@@ -5,9 +5,9 @@
 //! results (every random stream is seeded per seed, method and iteration, and the model
 //! resumes from its file).
 
+use crate::analysis::hull::convex_hull;
 use crate::config::ExperimentConfig;
-use crate::driver::{Run, drive, exploration_controller, seed_for, trial_sim};
-use crate::hull::convex_hull;
+use crate::drive::{Run, drive, exploration_controller, seed_for, trial_sim};
 use crate::store::{Store, read_json, write_bytes, write_json};
 use anyhow::{Context, Result};
 use indicatif::ProgressBar;
@@ -71,7 +71,7 @@ pub fn bonus_medians(model: &Penn, run: &Run, seed: u64) -> Result<(Option<f64>,
     let mut measure = |mode| -> Option<f64> {
         let p = engine.predict(data.inputs(), None, mode, &mut ws);
         let u: Vec<f64> = p.uncertainty.iter().map(|&v| v as f64).collect();
-        crate::stats::median(&u)
+        crate::analysis::stats::median(&u)
     };
     Ok((
         measure(penn::Uncertainty::Jrd),
@@ -195,7 +195,7 @@ pub fn run_method(
     }
     bar.inc(progress.finished as u64);
     let world = Arc::new(cfg.explore.field.build());
-    let vehicle = crate::driver::vehicle(cfg)?;
+    let vehicle = crate::drive::vehicle(cfg)?;
     let preset = method.preset(&cfg.controller.table);
     let last = budget.map_or(cfg.explore.iterations, |b| {
         (progress.finished + b).min(cfg.explore.iterations)

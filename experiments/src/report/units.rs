@@ -7,14 +7,14 @@
 //! author's code, the scaled next-state residual Δx̃ = ẋ·Δt/s with s = (10 m/s, 5 m/s,
 //! 1 rad/s) ([`penn::ResidualSpace`]); this section shows where ours fall in it: per method, the
 //! medians of both measures along the exploration episodes (each iteration's median over its
-//! executed steps, under the model that drove it: [`crate::explore::bonus_medians`]), and Q3's
-//! 𝔘 per terrain class against the thresholds ([`crate::safe::Mechanism`]).
+//! executed steps, under the model that drove it: [`crate::phases::explore::bonus_medians`]), and Q3's
+//! 𝔘 per terrain class against the thresholds ([`crate::phases::safe::Mechanism`]).
 
+use crate::analysis::stats::median;
 use crate::config::ExperimentConfig;
-use crate::markdown::table;
+use crate::phases::safe::Mechanism;
+use crate::render::markdown::table;
 use crate::report::Explored;
-use crate::safe::Mechanism;
-use crate::stats::median;
 use crate::store::{Store, write_bytes};
 use anyhow::Result;
 use mppi::UncertaintyTerm;
@@ -31,8 +31,8 @@ pub fn bonus_csv(explored: &[Explored]) -> String {
                 e.seed,
                 e.method.name(),
                 r.iteration,
-                crate::explore::sci_cell(r.jrd_median),
-                crate::explore::sci_cell(r.sampling_median)
+                crate::phases::explore::sci_cell(r.jrd_median),
+                crate::phases::explore::sci_cell(r.sampling_median)
             );
         }
     }
@@ -144,9 +144,9 @@ pub fn write(
              uncertainty-sampling draws per patch), its aleatoric part (the members' mean predicted variance) and its \
              epistemic part (the members' disagreement), summed over the three components, against the thresholds.\n",
             k.speed,
-            crate::safe::MECHANISM_DRAWS
+            crate::phases::safe::MECHANISM_DRAWS
         );
-        m.push_str(&crate::safe::mechanism_table(k, &xis));
+        m.push_str(&crate::phases::safe::mechanism_table(k, &xis));
     }
     Ok(m)
 }

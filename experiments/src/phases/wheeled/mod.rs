@@ -12,12 +12,12 @@
 //! Each domain's results live in `wheeled/<domain>/`, laid out as a results folder of its own
 //! (its `config.json` is the derived configuration): the same code explores and deploys there.
 
+use crate::analysis::stats::Verdict;
 use crate::config::ExperimentConfig;
-use crate::deploy::{self, Trial};
-use crate::driver::Run;
-use crate::explore::{self, Progress};
+use crate::drive::Run;
+use crate::phases::deploy::{self, Trial};
+use crate::phases::explore::{self, Progress};
 use crate::report::Claim;
-use crate::stats::Verdict;
 use crate::store::{Store, read_json, write_json};
 use anyhow::{Context, Result, bail};
 use indicatif::ProgressBar;
@@ -267,7 +267,7 @@ pub fn collect(cfg: &ExperimentConfig, root: &Store) -> Result<(Vec<DomainResult
             events += (now && !above) as usize;
             above = now;
         }
-        let off = |e: &crate::driver::Ending| matches!(e, crate::driver::Ending::Event(x) if x.starts_with("OutOfBounds"));
+        let off = |e: &crate::drive::Ending| matches!(e, crate::drive::Ending::Event(x) if x.starts_with("OutOfBounds"));
         out.push((
             DomainSummary {
                 domain: d,

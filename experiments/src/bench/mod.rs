@@ -1,7 +1,9 @@
 //! `experiments bench`: the performance figures the issues ask for, each measured in the same run
 //! as the machine's FMA peak (the roofline), best of several repetitions.
 
-use crate::roofline::{PROBE_FMAS_PER_ITER, fma_peak_probe};
+pub mod roofline;
+
+use crate::bench::roofline::{PROBE_FMAS_PER_ITER, fma_peak_probe};
 use anyhow::Result;
 use penn::ISA;
 use penn::{Episode, InferenceEngine, Penn, PennConfig, TrainConfig, TransitionDataset, Uncertainty};
@@ -286,7 +288,7 @@ fn hull_100k(repeats: usize) -> f64 {
         .map(|_| rand_distr::Distribution::<f64>::sample(&normal, &mut rng))
         .collect();
     best_of(repeats.max(1), || {
-        black_box(crate::hull::convex_hull(black_box(&pts), 5));
+        black_box(crate::analysis::hull::convex_hull(black_box(&pts), 5));
     })
 }
 
@@ -312,7 +314,7 @@ fn breakdown(ms: f64, t: mppi::StepTimes) -> Value {
 /// The fastest of `repeats` bench steps of `c` [ms], with where that step's time went.
 fn best_step<D: mppi::Situated>(
     repeats: usize,
-    c: &mut crate::driver::Controller<D>,
+    c: &mut crate::drive::Controller<D>,
     past: &[f32],
 ) -> (f64, mppi::StepTimes) {
     let mut best = (f64::INFINITY, mppi::StepTimes::default());
@@ -333,7 +335,7 @@ fn best_step<D: mppi::Situated>(
 /// paper's PENN.
 fn controllers(repeats: usize) -> [(f64, mppi::StepTimes); 3] {
     use crate::config::ExperimentConfig;
-    use crate::driver::{DeployTask, exploration_controller, smooth_controller_for};
+    use crate::drive::{DeployTask, exploration_controller, smooth_controller_for};
     use mppi::*;
     use std::sync::Arc;
     // The paper's configuration, the controllers built as `explore` and `deploy` build them, on
@@ -385,7 +387,7 @@ fn controllers(repeats: usize) -> [(f64, mppi::StepTimes); 3] {
     let e = best_step(repeats, &mut explore, &past);
     let d = best_step(repeats, &mut deploy, &past);
     // Q2's deployment controller (no uncertainty term: each sample's drawn member only).
-    let mut q2 = crate::driver::deployment_controller(&cfg, &model, world, 3);
+    let mut q2 = crate::drive::deployment_controller(&cfg, &model, world, 3);
     [e, d, best_step(repeats, &mut q2, &past)]
 }
 
@@ -395,8 +397,8 @@ fn controllers(repeats: usize) -> [(f64, mppi::StepTimes); 3] {
 /// multiply-adds (encoder + MLP, all members).
 fn safe_step(repeats: usize) -> Result<(f64, f64, f64)> {
     use crate::config::ExperimentConfig;
-    use crate::driver::smooth_controller_for;
-    use crate::safe::{self, ElevationPatches, terrain_config};
+    use crate::drive::smooth_controller_for;
+    use crate::phases::safe::{self, ElevationPatches, terrain_config};
     use mppi::PatchSource;
     use std::sync::Arc;
     let cfg = ExperimentConfig::paper();

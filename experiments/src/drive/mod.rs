@@ -6,6 +6,9 @@
 //! modelled), and returns u = (steering-wheel angle, desired speed); the simulator holds u for
 //! 0.1 s, with its PI speed loop at 100 Hz inside.
 
+pub mod identify;
+pub mod scripted;
+
 use crate::config::ExperimentConfig;
 use mppi::{
     Bounds, CostMap, GaussianConfig, GaussianSampler, MemberChoice, Mppi, MppiConfig, PennDynamics, Sampler,
@@ -67,9 +70,9 @@ impl Sample {
         (self.truth[0] as f64).hypot(self.truth[1] as f64)
     }
 
-    /// True sideslip β ([`crate::explore::sideslip`] of the true velocity) [rad].
+    /// True sideslip β ([`crate::phases::explore::sideslip`] of the true velocity) [rad].
     pub fn sideslip(&self) -> f64 {
-        crate::explore::sideslip(self.truth[0], self.truth[1])
+        crate::phases::explore::sideslip(self.truth[0], self.truth[1])
     }
 }
 

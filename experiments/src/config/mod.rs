@@ -4,10 +4,10 @@
 //! Every number an experiment uses is here, resolved and written to `config.json` before any
 //! work starts.
 
-use crate::ablate::AblateConfig;
-use crate::safe::SafeConfig;
-use crate::speed::{ModelKind, SpeedConfig};
-use crate::wheeled::WheeledConfig;
+use crate::phases::ablate::AblateConfig;
+use crate::phases::safe::SafeConfig;
+use crate::phases::speed::{ModelKind, SpeedConfig};
+use crate::phases::wheeled::WheeledConfig;
 use mppi::MemberChoice;
 use mppi::strategy::{Exploration, TableI};
 use penn::{PennConfig, TrainConfig};

@@ -1,8 +1,8 @@
 //! Deployment at speed: is it the controller or the model? The deployment controller of Q2
 //! (SMPPI, T = 35, Track + Speed + Stable) drives one lap of the race track with three rollout
-//! models — (a) the analytic dynamic bicycle fitted to the vehicle ([`crate::identify`]), (b) a
+//! models — (a) the analytic dynamic bicycle fitted to the vehicle ([`crate::drive::identify`]), (b) a
 //! PENN trained on every exploration episode of the run pooled, (c) a PENN trained on scripted
-//! high-speed driving on the race track ([`crate::scripted`]) — and then with each suspect of
+//! high-speed driving on the race track ([`crate::drive::scripted`]) — and then with each suspect of
 //! the controller changed one at a time ([`VARIANTS`]). If (a) cannot hold the target speed,
 //! the controller or the cost is at fault; if (a) can and (b), (c) cannot, the model is.
 //!
@@ -10,10 +10,10 @@
 //! with what the simulator's PI loop does ([`lag_check`]).
 
 use crate::config::ExperimentConfig;
-use crate::deploy::distance_along;
-use crate::driver::{Run, drive, seed_for, smooth_controller, trial_sim, vehicle};
-use crate::identify::{Identification, identify};
-use crate::scripted::{ScriptedConfig, scripted_runs};
+use crate::drive::identify::{Identification, identify};
+use crate::drive::scripted::{ScriptedConfig, scripted_runs};
+use crate::drive::{Run, drive, seed_for, smooth_controller, trial_sim, vehicle};
+use crate::phases::deploy::distance_along;
 use crate::store::{Store, read_json, write_bytes, write_json};
 use anyhow::Result;
 use mppi::{DynamicBicycle, Dynamics, PennDynamics, Situated, UncertaintyKind};
@@ -352,7 +352,7 @@ pub fn lap<D: Situated>(
 pub fn measure(world: &World, model: ModelKind, variant: &str, run: &Run, along: &[f64]) -> SpeedTrial {
     let line = world.centreline.as_ref().expect("a track");
     let n = run.samples.len().max(1) as f64;
-    let speed = |s: &crate::driver::Sample| s.speed();
+    let speed = |s: &crate::drive::Sample| s.speed();
     let betas: Vec<f64> = run.samples.iter().map(|s| s.sideslip().abs()).collect();
     let corner_min_speed = curves(line, 1.0)
         .iter()
@@ -454,7 +454,7 @@ pub const LAG_STEP: (f32, f32, usize) = (6.0, 11.0, 30);
 /// history (models: the mean over 64 rollouts, members drawn as in deployment).
 pub fn lag_check(cfg: &ExperimentConfig, models: &[(ModelKind, &Model)]) -> Result<Vec<LagCheck>> {
     let (v0, v1, steps) = LAG_STEP;
-    let vehicle = crate::driver::vehicle(cfg)?;
+    let vehicle = crate::drive::vehicle(cfg)?;
     let world = Arc::new(cfg.deploy.track.build()?);
     let mut sim = Sim::new(
         vehicle,

@@ -4,7 +4,7 @@
 //! deployment trials.
 //!
 //! The set is the appendix's scripted driving (`ablate/dataset.csv`, built by
-//! [`crate::ablate::dataset`] if it does not exist yet: zig-zag at low speed, high-speed laps and
+//! [`crate::phases::ablate::dataset`] if it does not exist yet: zig-zag at low speed, high-speed laps and
 //! drifts at the sharp curves, both directions, on the appendix track, with the run's
 //! observation noise). No exploration model ever trains on it.
 //!
@@ -21,8 +21,8 @@
 //! count that correction as an error. Each exploration cell (seed,
 //! method) is a cell here: `yardstick/seed_S/<method>.json` holds one row per iteration.
 
-use crate::ablate::{DatasetEpisode, dataset};
 use crate::config::ExperimentConfig;
+use crate::phases::ablate::{DatasetEpisode, dataset};
 use crate::store::{Store, read_json, write_bytes, write_json};
 use anyhow::{Context, Result};
 use indicatif::ProgressBar;

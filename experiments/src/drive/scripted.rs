@@ -8,7 +8,7 @@
 //! evenly, is driven clockwise.
 
 use crate::config::ExperimentConfig;
-use crate::driver::{Run, drive_policy, seed_for, trial_sim};
+use crate::drive::{Run, drive_policy, seed_for, trial_sim};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};

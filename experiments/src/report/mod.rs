@@ -2,14 +2,17 @@
 //! CSV and `REPORT.md`: our numbers beside the paper's claims, each claim marked supported or
 //! not supported by this run.
 
+pub mod diagnose;
+pub mod units;
+
+use crate::analysis::hull::convex_hull;
+use crate::analysis::stats::{MeanInterval, Verdict, compare_rates, mean_interval, sign_of_mean};
 use crate::config::ExperimentConfig;
-use crate::deploy::{Trial, cells};
-use crate::driver::Run;
-use crate::explore::Progress;
-use crate::figures::{self, TrialRate};
-use crate::hull::convex_hull;
-use crate::markdown::{columns, table};
-use crate::stats::{MeanInterval, Verdict, compare_rates, mean_interval, sign_of_mean};
+use crate::drive::Run;
+use crate::phases::deploy::{Trial, cells};
+use crate::phases::explore::Progress;
+use crate::render::figures::{self, TrialRate};
+use crate::render::markdown::{columns, table};
 use crate::store::{Store, read_json, write_bytes, write_json};
 use anyhow::{Context, Result};
 use mppi::strategy::Exploration;
@@ -52,7 +55,7 @@ pub fn collect(cfg: &ExperimentConfig, store: &Store) -> Result<Collected> {
         missing: Vec::new(),
     };
     for (seed, m) in cfg.explore_cells() {
-        match crate::explore::read_progress(cfg, store, seed, m)? {
+        match crate::phases::explore::read_progress(cfg, store, seed, m)? {
             Some(p) => {
                 if p.finished < cfg.explore.iterations {
                     c.missing.push(format!(
@@ -86,7 +89,7 @@ pub fn collect(cfg: &ExperimentConfig, store: &Store) -> Result<Collected> {
     for &m in &cfg.methods {
         let mut ts = Vec::new();
         for cell in cells(cfg).into_iter().filter(|cell| cell.method == m) {
-            match crate::deploy::read_trial(&store.trial(cell.seed, m, cell.iteration))? {
+            match crate::phases::deploy::read_trial(&store.trial(cell.seed, m, cell.iteration))? {
                 Some(t) => ts.push(t),
                 None => c.missing.push(format!(
                     "deploy {} seed {} model {}",
@@ -221,8 +224,8 @@ fn summaries(cfg: &ExperimentConfig, c: &Collected, per_seed: &[SeedSummary]) ->
         };
         let laps = ts.iter().filter(|t| t.completed).count();
         let violations = ts.iter().filter(|t| t.sideslip_violation).count();
-        let (a, b) = crate::stats::wilson(laps, ts.len());
-        let (va, vb) = crate::stats::wilson(violations, ts.len());
+        let (a, b) = crate::analysis::stats::wilson(laps, ts.len());
+        let (va, vb) = crate::analysis::stats::wilson(violations, ts.len());
         let times: Vec<f64> = ts.iter().filter_map(|t| t.lap_time).collect();
         out.push(MethodSummary {
             method: m.name().into(),
@@ -278,7 +281,7 @@ impl Claim {
 
 /// "k/n (lo–hi)": a rate with its Wilson interval.
 pub fn rate(k: usize, n: usize) -> String {
-    let (lo, hi) = crate::stats::wilson(k, n);
+    let (lo, hi) = crate::analysis::stats::wilson(k, n);
     format!("{k}/{n} ({lo:.2}–{hi:.2})")
 }
 
@@ -466,7 +469,7 @@ fn claims(
     let claim = "JDRX completes no lap";
     match deployed(Jdrx) {
         Some(j) => {
-            let (_, hi) = crate::stats::wilson(j.laps, j.trials);
+            let (_, hi) = crate::analysis::stats::wilson(j.laps, j.trials);
             let v = if j.laps > 0 {
                 Verdict::Contradicted
             } else if hi < 0.2 {
@@ -574,7 +577,7 @@ pub fn trials_csv(c: &Collected) -> String {
     for (m, ts) in &c.trials {
         for t in ts {
             let ending = match &t.ending {
-                crate::driver::Ending::Event(e) => {
+                crate::drive::Ending::Event(e) => {
                     e.split(['{', ' ', '(']).next().unwrap_or("Event").to_string()
                 }
                 other => format!("{other:?}"),
@@ -606,13 +609,13 @@ pub fn trials_csv(c: &Collected) -> String {
 pub fn write(cfg: &ExperimentConfig, store: &Store) -> Result<Vec<Claim>> {
     let c = collect(cfg, store)?;
     for e in &c.explored {
-        crate::explore::write_iterations_csv(store, e.seed, e.method, &e.progress, true)?;
+        crate::phases::explore::write_iterations_csv(store, e.seed, e.method, &e.progress, true)?;
     }
     let per_seed = seed_summaries(&c);
     let s = summaries(cfg, &c, &per_seed);
     let mut claims = claims(cfg, &c, &per_seed, &s);
-    let (safe_trials, safe_missing) = crate::safe::collect(cfg, store)?;
-    let safe_summary = crate::safe::summarize(cfg, &safe_trials);
+    let (safe_trials, safe_missing) = crate::phases::safe::collect(cfg, store)?;
+    let safe_summary = crate::phases::safe::summarize(cfg, &safe_trials);
     let mut figs: Vec<(&str, &str)> = Vec::new();
     if !c.explored.is_empty() {
         let progress: Vec<(Exploration, Vec<&Progress>)> = cfg
@@ -689,7 +692,7 @@ pub fn write(cfg: &ExperimentConfig, store: &Store) -> Result<Vec<Claim>> {
             "Fig. direct_inference (a): the last Ours model's laps, coloured by speed",
         ));
     }
-    let study: Option<crate::speed::Study> = read_json(&store.root.join("speed").join("study.json"))?;
+    let study: Option<crate::phases::speed::Study> = read_json(&store.root.join("speed").join("study.json"))?;
     if let Some(st) = &study {
         figures::deploy_speed(
             &store.figure("deploy_speed.svg"),
@@ -702,14 +705,15 @@ pub fn write(cfg: &ExperimentConfig, store: &Store) -> Result<Vec<Claim>> {
         ));
     }
     let mut missing = c.missing.clone();
-    let mech: Option<crate::safe::Mechanism> = read_json(&store.root.join("safe").join("mechanism.json"))?;
-    let units_text = crate::units::write(cfg, store, &c.explored, mech.as_ref())?;
+    let mech: Option<crate::phases::safe::Mechanism> =
+        read_json(&store.root.join("safe").join("mechanism.json"))?;
+    let units_text = crate::report::units::write(cfg, store, &c.explored, mech.as_ref())?;
     let mut safe_text = String::new();
     if !safe_trials.is_empty() {
-        crate::safe::write_outputs(store, &safe_summary)?;
-        claims.extend(crate::safe::claims(cfg, &safe_summary, &safe_trials));
-        safe_text = crate::safe::markdown(cfg, &safe_summary, mech.as_ref());
-        let world = crate::safe::course(cfg)?;
+        crate::phases::safe::write_outputs(store, &safe_summary)?;
+        claims.extend(crate::phases::safe::claims(cfg, &safe_summary, &safe_trials));
+        safe_text = crate::phases::safe::markdown(cfg, &safe_summary, mech.as_ref());
+        let world = crate::phases::safe::course(cfg)?;
         figures::safe_paths(&store.figure("safe.svg"), cfg, &world, &safe_trials)?;
         figs.push((
             "safe.svg",
@@ -726,15 +730,15 @@ pub fn write(cfg: &ExperimentConfig, store: &Store) -> Result<Vec<Claim>> {
     } else {
         missing.push("safe: no trials yet".into());
     }
-    let (wheeled, wheeled_missing) = crate::wheeled::collect(cfg, store)?;
+    let (wheeled, wheeled_missing) = crate::phases::wheeled::collect(cfg, store)?;
     let mut wheeled_text = String::new();
     if !wheeled.is_empty() {
-        let sums: Vec<crate::wheeled::DomainSummary> = wheeled.iter().map(|w| w.0.clone()).collect();
-        claims.extend(crate::wheeled::claims(&sums));
-        wheeled_text = crate::wheeled::markdown(cfg, &sums);
+        let sums: Vec<crate::phases::wheeled::DomainSummary> = wheeled.iter().map(|w| w.0.clone()).collect();
+        claims.extend(crate::phases::wheeled::claims(&sums));
+        wheeled_text = crate::phases::wheeled::markdown(cfg, &sums);
         for (sum, progress, run) in &wheeled {
             let name = sum.domain.name();
-            let dc = crate::wheeled::domain_config(cfg, sum.domain)?;
+            let dc = crate::phases::wheeled::domain_config(cfg, sum.domain)?;
             figures::hull_volume(
                 &store.figure(&format!("wheeled_{name}_hull.svg")),
                 &[(Exploration::Ours, vec![progress])],
@@ -749,14 +753,14 @@ pub fn write(cfg: &ExperimentConfig, store: &Store) -> Result<Vec<Claim>> {
                 )?;
                 figs.push((
                     match sum.domain {
-                        crate::wheeled::Domain::Coulomb => "wheeled_coulomb.svg",
-                        crate::wheeled::Domain::Mf => "wheeled_mf.svg",
+                        crate::phases::wheeled::Domain::Coulomb => "wheeled_coulomb.svg",
+                        crate::phases::wheeled::Domain::Mf => "wheeled_mf.svg",
                     },
                     match sum.domain {
-                        crate::wheeled::Domain::Coulomb => {
+                        crate::phases::wheeled::Domain::Coulomb => {
                             "Fig. wheeled (c): the 1:5 robot's last model on the scaled track, Coulomb domain"
                         }
-                        crate::wheeled::Domain::Mf => {
+                        crate::phases::wheeled::Domain::Mf => {
                             "Fig. wheeled (f): the 1:5 robot's last model on the scaled track, Magic-Formula domain"
                         }
                     },
@@ -765,7 +769,7 @@ pub fn write(cfg: &ExperimentConfig, store: &Store) -> Result<Vec<Claim>> {
         }
     }
     missing.extend(wheeled_missing);
-    let yard = crate::yardstick::collect(cfg, store)?;
+    let yard = crate::phases::yardstick::collect(cfg, store)?;
     let mut yard_text = String::new();
     if !yard.is_empty() {
         figures::yardstick(&store.figure("yardstick.svg"), &yard, &cfg.methods)?;
@@ -773,34 +777,35 @@ pub fn write(cfg: &ExperimentConfig, store: &Store) -> Result<Vec<Claim>> {
             "yardstick.svg",
             "Yardstick: one-step and 10-step prediction RMSE of every saved model on held-out driving",
         ));
-        yard_text = crate::yardstick::markdown(cfg, &yard);
+        yard_text = crate::phases::yardstick::markdown(cfg, &yard);
     }
     for (seed, m) in cfg.explore_cells() {
         if !yard.iter().any(|c| c.seed == seed && c.method == m) {
             missing.push(format!("yardstick {} seed {seed}", m.name()));
         }
     }
-    let (ablated, ablate_missing) = crate::ablate::collect(cfg, store)?;
+    let (ablated, ablate_missing) = crate::phases::ablate::collect(cfg, store)?;
     let mut ablate_text = String::new();
     if !ablated.is_empty() {
-        crate::ablate::write_outputs(store, &ablated)?;
-        claims.extend(crate::ablate::claims(&ablated));
-        ablate_text = crate::ablate::markdown(cfg, store, &ablated);
+        crate::phases::ablate::write_outputs(store, &ablated)?;
+        claims.extend(crate::phases::ablate::claims(&ablated));
+        ablate_text = crate::phases::ablate::markdown(cfg, store, &ablated);
     }
     missing.extend(ablate_missing);
     let speed_summary = study.as_ref().map(|st| {
         serde_json::json!({
-            "models": crate::speed::summarize(&st.models),
-            "ablation": crate::speed::summarize(&st.ablation),
+            "models": crate::phases::speed::summarize(&st.models),
+            "ablation": crate::phases::speed::summarize(&st.ablation),
         })
     });
     write_json(
         &store.root.join("summary.json"),
         &serde_json::json!({ "config_hash": cfg.hash(), "methods": s, "seeds": per_seed, "yardstick": yard, "claims": claims, "missing": missing, "speed": speed_summary, "safe": safe_summary, "ablate": ablated }),
     )?;
-    let wheeled_sums: Vec<crate::wheeled::DomainSummary> = wheeled.iter().map(|w| w.0.clone()).collect();
+    let wheeled_sums: Vec<crate::phases::wheeled::DomainSummary> =
+        wheeled.iter().map(|w| w.0.clone()).collect();
     let diagnosis =
-        crate::diagnose::markdown(cfg, &c, &per_seed, &yard, &claims, &safe_trials, &wheeled_sums)?;
+        crate::report::diagnose::markdown(cfg, &c, &per_seed, &yard, &claims, &safe_trials, &wheeled_sums)?;
     let speed = units_text
         + &diagnosis
         + &yard_text
@@ -985,8 +990,8 @@ fn markdown(
 }
 
 /// The deployment-at-speed section of REPORT.md.
-fn speed_markdown(cfg: &ExperimentConfig, st: &crate::speed::Study) -> String {
-    use crate::speed::{LAG_STEP, summarize, summary_table};
+fn speed_markdown(cfg: &ExperimentConfig, st: &crate::phases::speed::Study) -> String {
+    use crate::phases::speed::{LAG_STEP, summarize, summary_table};
     let mut m = String::new();
     let c = &cfg.controller;
     let _ = writeln!(
@@ -1036,7 +1041,7 @@ fn speed_markdown(cfg: &ExperimentConfig, st: &crate::speed::Study) -> String {
         m,
         "\nOpen-loop prediction of a held-out scripted drive over the deployment horizon ({} steps, 3.5 s), from every 25th step:\n\n\
          | Model | Position error [m] | Speed bias [m/s] | Starts |\n|---|---|---|---|",
-        crate::speed::HORIZON_STEPS
+        crate::phases::speed::HORIZON_STEPS
     );
     for h in &st.horizon {
         let _ = writeln!(
@@ -1048,12 +1053,14 @@ fn speed_markdown(cfg: &ExperimentConfig, st: &crate::speed::Study) -> String {
     if !st.ablation.is_empty() {
         let _ = writeln!(m, "\n### Ablation: each suspect changed alone from `chosen`\n");
         let _ = writeln!(m, "| Variant | What changes |\n|---|---|");
-        for v in crate::speed::VARIANTS {
+        for v in crate::phases::speed::VARIANTS {
             let _ = writeln!(m, "| {} | {} |", v.name, v.suspect);
         }
         let _ = writeln!(m);
         let mut rows = summarize(&st.models);
-        rows.retain(|r| r.variant == crate::speed::CHOSEN && cfg.speed.ablation_models.contains(&r.model));
+        rows.retain(|r| {
+            r.variant == crate::phases::speed::CHOSEN && cfg.speed.ablation_models.contains(&r.model)
+        });
         rows.extend(summarize(&st.ablation));
         m.push_str(&summary_table(&rows));
     }

@@ -4,7 +4,7 @@
 //!
 //! **The dataset.** The paper's human drove zig-zag at low speed, high-speed laps and sliding
 //! manoeuvres in both directions, 70 minutes at 10 Hz. Here the scripted driver of
-//! [`crate::scripted`] drives the same three styles on the appendix track (1016 m, two moderate
+//! [`crate::drive::scripted`] drives the same three styles on the appendix track (1016 m, two moderate
 //! and four sharp curves), each for its share of the minutes, half the episodes clockwise, with
 //! the run's observation noise. The dataset is written to `ablate/dataset.csv` (format in
 //! [`write_dataset`]) and every model trains on what is read back from that file.
@@ -29,11 +29,11 @@
 //! Cells: one per model (MLP, GRU, LSTM) and one per history length; each writes
 //! `ablate/cells/<cell>.json`, `--resume` skips written cells, `--shard` splits them.
 
+use crate::analysis::stats::{MeanInterval, mean_interval, sign_of_mean};
 use crate::config::ExperimentConfig;
-use crate::driver::{Run, seed_for};
+use crate::drive::scripted::{ScriptedConfig, scripted_runs};
+use crate::drive::{Run, seed_for};
 use crate::report::Claim;
-use crate::scripted::{ScriptedConfig, scripted_runs};
-use crate::stats::{MeanInterval, mean_interval, sign_of_mean};
 use crate::store::{Store, read_json, write_bytes, write_json};
 use anyhow::{Context, Result};
 use indicatif::ProgressBar;
@@ -940,7 +940,7 @@ pub fn write_outputs(store: &Store, results: &[CellResult]) -> Result<()> {
     if !hs.is_empty() {
         let observed: Vec<(usize, f64)> = hs.iter().map(|r| (r.history, r.total)).collect();
         let truth: Vec<(usize, f64)> = hs.iter().map(|r| (r.history, r.true_total)).collect();
-        crate::figures::history(
+        crate::render::figures::history(
             &store.figure("history.svg"),
             &observed,
             &truth,

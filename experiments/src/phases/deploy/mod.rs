@@ -3,7 +3,7 @@
 //! information gain. A trial is one lap attempt; each (seed, method, iteration) is a cell.
 
 use crate::config::ExperimentConfig;
-use crate::driver::{Ending, Run, Sample, deployment_controller, drive, seed_for, trial_sim, vehicle};
+use crate::drive::{Ending, Run, Sample, deployment_controller, drive, seed_for, trial_sim, vehicle};
 use crate::store::{Store, read_json, write_json};
 use anyhow::{Context, Result};
 use indicatif::ProgressBar;

@@ -1,0 +1,4 @@
+//! Computations on results that know no experiment: statistics and verdicts, convex hulls.
+
+pub mod hull;
+pub mod stats;

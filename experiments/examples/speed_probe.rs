@@ -1,7 +1,8 @@
 //! Runs the deployment-at-speed study's laps for one set of overrides:
 //! `speed_probe RESULTS_DIR MODELS(bicycle,pooled,scripted) [OVERRIDES.json]`.
 use experiments::config::ExperimentConfig;
-use experiments::phases::speed::{self, Model, ModelKind};
+use experiments::config::ModelKind;
+use experiments::phases::speed::{self, Model};
 use experiments::store::{Store, read_json};
 use std::sync::Arc;
 

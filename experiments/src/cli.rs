@@ -201,7 +201,7 @@ pub fn resolve(args: &RunArgs) -> Result<ExperimentConfig> {
         o.insert("methods".into(), serde_json::to_value(methods)?);
     }
     if let Some(d) = &args.domain {
-        let domains = crate::phases::wheeled::Domain::parse_list(d)?;
+        let domains = crate::config::Domain::parse_list(d)?;
         let w = o
             .entry("wheeled")
             .or_insert_with(|| Value::Object(Default::default()));
@@ -497,7 +497,7 @@ fn timed(
     Ok(())
 }
 
-fn print_claims(claims: &[report::Claim]) {
+fn print_claims(claims: &[crate::analysis::claims::Claim]) {
     for c in claims {
         let v = c.verdict.label();
         println!("{} {:<70} {:<14} {}", c.experiment, c.claim, v, c.ours);

@@ -4,17 +4,24 @@
 //! Every number an experiment uses is here, resolved and written to `config.json` before any
 //! work starts.
 
-use crate::phases::ablate::AblateConfig;
-use crate::phases::safe::SafeConfig;
-use crate::phases::speed::{ModelKind, SpeedConfig};
-use crate::phases::wheeled::WheeledConfig;
+pub mod ablate;
+pub mod safe;
+pub mod scripted;
+pub mod speed;
+pub mod wheeled;
+
+pub use ablate::{AblateConfig, DrivingStyle};
 use mppi::MemberChoice;
 use mppi::strategy::{Exploration, TableI};
 use penn::{PennConfig, TrainConfig};
+pub use safe::{SafeConfig, SafeMethod};
+pub use scripted::ScriptedConfig;
 use serde::{Deserialize, Serialize};
 use serde_json::Value;
+pub use speed::{ModelKind, SpeedConfig};
 use vehicle_sim::NoiseModel;
 use vehicle_sim::world::{FieldConfig, TrackConfig};
+pub use wheeled::{Domain, WheeledConfig};
 
 /// A configuration problem, named by its field.
 #[derive(Debug, thiserror::Error)]

@@ -1,5 +1,5 @@
 //! Fitting the analytic [`DynamicBicycle`] to a `vehicle_sim` preset by driving the simulator:
-//! the reference model of the deployment-at-speed study ([`crate::phases::speed`]).
+//! the reference model of the deployment-at-speed study (the deployment-at-speed study).
 //!
 //! * **Geometry and inertia** from the preset: total mass, CG position, steering ratio, and the
 //!   yaw inertia of the whole vehicle (the sprung body's I_zz, its offset from the total CG, and

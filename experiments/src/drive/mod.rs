@@ -70,10 +70,15 @@ impl Sample {
         (self.truth[0] as f64).hypot(self.truth[1] as f64)
     }
 
-    /// True sideslip β ([`crate::phases::explore::sideslip`] of the true velocity) [rad].
+    /// True sideslip β ([`sideslip`] of the true velocity) [rad].
     pub fn sideslip(&self) -> f64 {
-        crate::phases::explore::sideslip(self.truth[0], self.truth[1])
+        sideslip(self.truth[0], self.truth[1])
     }
+}
+
+/// β = −atan(v_y/|v_x|), the paper's sideslip.
+pub fn sideslip(vx: f32, vy: f32) -> f64 {
+    -(vy as f64 / (vx.abs() as f64).max(1e-3)).atan()
 }
 
 /// How a run ended.

@@ -557,7 +557,8 @@ pub fn showcase(path: &Path, world: &World, run: &Run, laps: usize) -> Result<()
 /// study (its first lap), with the chosen settings (solid) and the settings before the fix
 /// (dashed); the target speed drawn, the sharp curves shaded.
 pub fn deploy_speed(path: &Path, study: &crate::phases::speed::Study, target: f64) -> Result<()> {
-    use crate::phases::speed::{BEFORE, CHOSEN, ModelKind};
+    use crate::config::ModelKind;
+    use crate::phases::speed::{BEFORE, CHOSEN};
     svg_figure(path, (900, 480), |root| {
         let vmax = study
             .models

@@ -3,12 +3,13 @@
 //! and, per claim that is contradicted or inconclusive, the reason found in those numbers (and
 //! in the yardstick and the per-seed values), stated with the numbers it rests on.
 
+use crate::analysis::claims::{Claim, rate};
 use crate::analysis::stats::Verdict;
 use crate::config::ExperimentConfig;
 use crate::phases::deploy::Trial;
 use crate::phases::yardstick::{CellScores, total};
 use crate::render::markdown::{columns, table};
-use crate::report::{Claim, Collected, SeedSummary, rate};
+use crate::report::{Collected, SeedSummary};
 use mppi::strategy::Exploration;
 use std::fmt::Write as _;
 use vehicle_sim::world::curves;

@@ -5,6 +5,7 @@
 pub mod diagnose;
 pub mod units;
 
+use crate::analysis::claims::{Claim, all_of, rate};
 use crate::analysis::hull::convex_hull;
 use crate::analysis::stats::{MeanInterval, Verdict, compare_rates, mean_interval, sign_of_mean};
 use crate::config::ExperimentConfig;
@@ -251,40 +252,6 @@ fn summaries(cfg: &ExperimentConfig, c: &Collected, per_seed: &[SeedSummary]) ->
     out
 }
 
-/// A claim of the paper and what this run says about it.
-#[derive(Clone, Debug, Serialize, Deserialize)]
-pub struct Claim {
-    /// Experiment (Q1, Q2, …).
-    pub experiment: String,
-    /// The paper's claim.
-    pub claim: String,
-    /// Our numbers.
-    pub ours: String,
-    /// The test or interval that decides it.
-    pub statistics: String,
-    /// Supported, contradicted, inconclusive, or not evaluated (cells missing).
-    pub verdict: Verdict,
-}
-
-impl Claim {
-    /// A claim whose cells are missing.
-    pub fn missing(experiment: &str, claim: &str, what: &str) -> Claim {
-        Claim {
-            experiment: experiment.into(),
-            claim: claim.into(),
-            ours: what.into(),
-            statistics: "–".into(),
-            verdict: Verdict::NotEvaluated,
-        }
-    }
-}
-
-/// "k/n (lo–hi)": a rate with its Wilson interval.
-pub fn rate(k: usize, n: usize) -> String {
-    let (lo, hi) = crate::analysis::stats::wilson(k, n);
-    format!("{k}/{n} ({lo:.2}–{hi:.2})")
-}
-
 /// The per-seed ratios a/b of a Q1 quantity, for the seeds where both methods finished, and
 /// the t interval of their mean logarithm.
 fn seed_ratios(
@@ -329,19 +296,6 @@ fn ratio_text(ratios: &[f64], m: &MeanInterval) -> String {
 /// The statistic of a seed-ratio claim.
 fn seeds_statistic(m: &MeanInterval) -> String {
     format!("t interval of the mean log ratio over {} seed(s)", m.n)
-}
-
-/// Several verdicts that must all hold: supported if every one is, contradicted if any is.
-pub(crate) fn all_of(vs: &[Verdict]) -> Verdict {
-    if vs.contains(&Verdict::NotEvaluated) {
-        Verdict::NotEvaluated
-    } else if vs.contains(&Verdict::Contradicted) {
-        Verdict::Contradicted
-    } else if vs.iter().all(|v| *v == Verdict::Supported) {
-        Verdict::Supported
-    } else {
-        Verdict::Inconclusive
-    }
 }
 
 fn claims(
@@ -753,14 +707,14 @@ pub fn write(cfg: &ExperimentConfig, store: &Store) -> Result<Vec<Claim>> {
                 )?;
                 figs.push((
                     match sum.domain {
-                        crate::phases::wheeled::Domain::Coulomb => "wheeled_coulomb.svg",
-                        crate::phases::wheeled::Domain::Mf => "wheeled_mf.svg",
+                        crate::config::Domain::Coulomb => "wheeled_coulomb.svg",
+                        crate::config::Domain::Mf => "wheeled_mf.svg",
                     },
                     match sum.domain {
-                        crate::phases::wheeled::Domain::Coulomb => {
+                        crate::config::Domain::Coulomb => {
                             "Fig. wheeled (c): the 1:5 robot's last model on the scaled track, Coulomb domain"
                         }
-                        crate::phases::wheeled::Domain::Mf => {
+                        crate::config::Domain::Mf => {
                             "Fig. wheeled (f): the 1:5 robot's last model on the scaled track, Magic-Formula domain"
                         }
                     },

@@ -155,11 +155,6 @@ pub fn write_iterations_csv(
     Ok(())
 }
 
-/// β = −atan(v_y/|v_x|), the paper's sideslip.
-pub fn sideslip(vx: f32, vy: f32) -> f64 {
-    -(vy as f64 / (vx.abs() as f64).max(1e-3)).atan()
-}
-
 /// Runs the exploration cell of `method` with `seed` (resuming from its progress if `resume`).
 /// `budget` caps the iterations finished in this call (None: run to the end).
 pub fn run_method(

@@ -26,12 +26,12 @@
 //! over 10 ms), and at 10 Hz the path, the speed, the rotational impact p² + q² (the maximum over
 //! the control period) and 𝔘 of the executed action at the vehicle's real patch.
 
+use crate::analysis::claims::Claim;
 use crate::analysis::stats::{MeanInterval, Verdict, sign_of_mean, welch_difference};
-use crate::config::ExperimentConfig;
+use crate::config::{ExperimentConfig, SafeMethod};
 use crate::drive::{
     DeployTask, Ending, Run, drive_watched, seed_for, smooth_controller_for, trial_sim, vehicle,
 };
-use crate::report::Claim;
 use crate::store::{Store, read_json, write_bytes, write_json};
 use anyhow::{Context, Result, bail};
 use indicatif::ProgressBar;
@@ -45,158 +45,8 @@ use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use vehicle_sim::terrain::Bump;
-use vehicle_sim::world::{ElevationMap, OffroadConfig};
+use vehicle_sim::world::ElevationMap;
 use vehicle_sim::{SimConfig, World};
-
-/// One method of Q3: its name and its uncertainty term (the numbers of eq. 14–15).
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct SafeMethod {
-    /// UN, NP, Hybrid or Conservative.
-    pub method: Deployment,
-    /// The cost's uncertainty term.
-    pub term: UncertaintyTerm,
-}
-
-/// Settings of Q3.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct SafeConfig {
-    /// The off-road course.
-    pub course: OffroadConfig,
-    /// v_target [m/s]. Paper: 30 km/h.
-    pub target_speed: f32,
-    /// Sampled sequences K. Paper: 5000.
-    pub samples: usize,
-    /// Trials per method (each with its own seeds).
-    pub trials: usize,
-    /// The map encoder of the terrain-aware PENN.
-    pub encoder: MapEncoderConfig,
-    /// σ [m] of the N(0, σ²) noise that replaces every patch in training (see the module docs).
-    pub map_noise_std: f32,
-    /// Training epochs of the terrain-aware PENN (the best test-NLL epoch is kept).
-    pub train_epochs: usize,
-    /// A trial ends after this multiple of course length / target speed.
-    pub time_limit_factor: f64,
-    /// The goal line lies this far before the course's end [m, full scale]: reaching it
-    /// completes the trial.
-    pub goal_margin: f64,
-    /// Penalty while heading backwards along the course (see `TaskCostConfig`).
-    pub wrong_way_penalty: f32,
-    /// The methods and their terms.
-    pub methods: Vec<SafeMethod>,
-    /// Bumps at least this high [m, full scale] are "large" in the claims.
-    pub large_bump: f64,
-    /// What 𝔘 is in the rollouts of the methods with an uncertainty term: `Sampling` (the
-    /// paper's eq. 5), or `Jrd` / `MixtureVariance` to try other measures.
-    pub uncertainty: UncertaintyKind,
-}
-
-impl SafeConfig {
-    /// The paper's numbers: 30 km/h, K = 5000, 10 trials per method, the four methods of eq.
-    /// (14)–(15) with the paper's weights.
-    pub fn paper() -> Self {
-        SafeConfig {
-            course: OffroadConfig::default(),
-            target_speed: 30.0 / 3.6,
-            samples: 5000,
-            trials: 10,
-            encoder: MapEncoderConfig::default(),
-            map_noise_std: 0.2,
-            train_epochs: 50,
-            time_limit_factor: 2.5,
-            goal_margin: 10.0,
-            wrong_way_penalty: 10_000.0,
-            methods: Deployment::ALL
-                .iter()
-                .map(|&method| SafeMethod {
-                    method,
-                    term: method.preset().0,
-                })
-                .collect(),
-            large_bump: 0.6,
-            uncertainty: UncertaintyKind::Sampling,
-        }
-    }
-
-    /// Checks every value, naming the first bad one.
-    ///
-    /// # Errors
-    /// The field and what is wrong.
-    pub fn validate(&self) -> std::result::Result<(), (String, String)> {
-        let bad = |f: &str, p: &str| Err((format!("safe.{f}"), p.to_string()));
-        let pos = |x: f64| x.is_finite() && x > 0.0;
-        if self.samples == 0 || self.trials == 0 || self.train_epochs == 0 {
-            return bad("samples", "samples, trials and train_epochs must be positive");
-        }
-        if !pos(self.target_speed as f64) {
-            return bad("target_speed", "must be positive");
-        }
-        if !(pos(self.map_noise_std as f64)) {
-            return bad("map_noise_std", "must be positive");
-        }
-        if !(self.time_limit_factor.is_finite() && self.time_limit_factor >= 1.0) {
-            return bad("time_limit_factor", "must be at least 1");
-        }
-        if !(self.goal_margin.is_finite()
-            && self.goal_margin >= 0.0
-            && self.goal_margin < 0.8 * self.course.length)
-        {
-            return bad("goal_margin", "must be ≥ 0 and well inside the course");
-        }
-        if !(self.wrong_way_penalty.is_finite() && self.wrong_way_penalty >= 0.0) {
-            return bad("wrong_way_penalty", "must be ≥ 0");
-        }
-        if self.methods.is_empty() {
-            return bad("methods", "needs at least one method");
-        }
-        for (i, m) in self.methods.iter().enumerate() {
-            if self.methods[..i].iter().any(|o| o.method == m.method) {
-                return bad("methods", &format!("{} is listed twice", m.method.name()));
-            }
-            let ok = match m.term {
-                UncertaintyTerm::None => true,
-                UncertaintyTerm::Naive { weight } => weight.is_finite() && weight >= 0.0,
-                UncertaintyTerm::Hybrid {
-                    weight,
-                    hard_weight,
-                    threshold,
-                } => [weight, hard_weight, threshold]
-                    .iter()
-                    .all(|v| v.is_finite() && *v >= 0.0),
-                UncertaintyTerm::InfoGain { .. } => false,
-            };
-            if !ok {
-                return bad(
-                    "methods",
-                    &format!(
-                        "{}: the term must be None, Naive or Hybrid with finite weights ≥ 0",
-                        m.method.name()
-                    ),
-                );
-            }
-        }
-        let c = &self.course;
-        let sizes = [c.length, c.width, c.grid_cell, c.scale, c.map_cell, c.mu];
-        let margins = [c.margin, c.obstacle_margin];
-        if !sizes.iter().all(|&v| pos(v)) || !margins.iter().all(|m| m.is_finite() && *m >= 0.0) {
-            return bad(
-                "course",
-                "lengths, cells, scale and friction must be positive, margin ≥ 0",
-            );
-        }
-        if c.length < 20.0 || c.width < 4.0 * c.margin + 2.0 {
-            return bad(
-                "course",
-                "needs a length of at least 20 m and room inside the margins",
-            );
-        }
-        if !(pos(self.large_bump)) {
-            return bad("large_bump", "must be positive");
-        }
-        Ok(())
-    }
-}
 
 /// One trial's recorded path, at the control rate.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
@@ -1280,7 +1130,7 @@ pub fn claims(
                     "Welch 95 % interval per statistic over {} trial(s) per method; a pair holds with ≥ 10 lower, fails with > 2 higher",
                     un.speed.len()
                 ),
-                crate::report::all_of(&pairs.map(|p| p.1.2)),
+                crate::analysis::claims::all_of(&pairs.map(|p| p.1.2)),
             )
         }
         _ => Claim::missing("Q3", c1, "needs all four methods"),
@@ -1318,7 +1168,7 @@ pub fn claims(
                     "UN − NP moderate {}: Welch 95 %; \"crosses some\" holds once an NP trial crosses a large bump",
                     show(&d)
                 ),
-                crate::report::all_of(&[v, crosses]),
+                crate::analysis::claims::all_of(&[v, crosses]),
             )
         }
         _ => Claim::missing("Q3", c3, "needs UN and NP"),
@@ -1335,7 +1185,7 @@ pub fn claims(
             );
             let (speed, path) = (show(&d1), show(&d2));
             let stats = format!("speed UN − Hybrid {speed}, path per metre Hybrid − UN {path}: Welch 95 %");
-            claim(c4, ours, stats, crate::report::all_of(&[v1, v2]))
+            claim(c4, ours, stats, crate::analysis::claims::all_of(&[v1, v2]))
         }
         _ => Claim::missing("Q3", c4, "needs UN and Hybrid"),
     });
@@ -1360,7 +1210,7 @@ pub fn claims(
                     .collect::<Vec<_>>()
                     .join(", "),
                 format!("per-trial means, Welch 95 %: {}", stats.join(", ")),
-                crate::report::all_of(&vs),
+                crate::analysis::claims::all_of(&vs),
             )
         }
         _ => Claim::missing("Q3", c5, "needs all four methods"),

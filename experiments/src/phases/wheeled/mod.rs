@@ -12,112 +12,18 @@
 //! Each domain's results live in `wheeled/<domain>/`, laid out as a results folder of its own
 //! (its `config.json` is the derived configuration): the same code explores and deploys there.
 
+use crate::analysis::claims::Claim;
 use crate::analysis::stats::Verdict;
-use crate::config::ExperimentConfig;
+use crate::config::{Domain, ExperimentConfig};
 use crate::drive::Run;
 use crate::phases::deploy::{self, Trial};
 use crate::phases::explore::{self, Progress};
-use crate::report::Claim;
 use crate::store::{Store, read_json, write_json};
 use anyhow::{Context, Result, bail};
 use indicatif::ProgressBar;
 use mppi::strategy::Exploration;
 use serde::{Deserialize, Serialize};
 use std::fmt::Write as _;
-
-/// A simulator domain of Q4.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "lowercase")]
-pub enum Domain {
-    /// Regularized Coulomb tyre contact (the Gazebo stand-in).
-    Coulomb,
-    /// Magic-Formula tyres (the Isaac Sim stand-in).
-    Mf,
-}
-
-impl Domain {
-    /// Both, in the paper's order (Gazebo, then Isaac Sim).
-    pub const ALL: [Domain; 2] = [Domain::Coulomb, Domain::Mf];
-
-    /// Short name (folder and figure names).
-    pub fn name(self) -> &'static str {
-        match self {
-            Domain::Coulomb => "coulomb",
-            Domain::Mf => "mf",
-        }
-    }
-
-    /// The `vehicle_sim` preset of the robot in this domain.
-    pub fn vehicle(self) -> &'static str {
-        match self {
-            Domain::Coulomb => "autorally-coulomb",
-            Domain::Mf => "autorally",
-        }
-    }
-
-    /// The domains of a `--domain` value: `coulomb`, `mf` or `both`.
-    ///
-    /// # Errors
-    /// An unknown name.
-    pub fn parse_list(s: &str) -> Result<Vec<Domain>> {
-        match s.trim().to_ascii_lowercase().as_str() {
-            "coulomb" => Ok(vec![Domain::Coulomb]),
-            "mf" => Ok(vec![Domain::Mf]),
-            "both" => Ok(Domain::ALL.to_vec()),
-            other => bail!("unknown domain `{other}` in --domain (use coulomb, mf or both)"),
-        }
-    }
-}
-
-/// Settings of Q4.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct WheeledConfig {
-    /// The domains to run.
-    pub domains: Vec<Domain>,
-    /// v_target of exploration and deployment [m/s]. Paper: 15 km/h.
-    pub target_speed: f32,
-    /// Scale of the field and the race track. Paper: 1:5.
-    pub scale: f64,
-    /// Exploration iterations per domain. Paper: 300.
-    pub iterations: usize,
-    /// Laps of the last model's run. Paper: 10.
-    pub showcase_laps: usize,
-}
-
-impl WheeledConfig {
-    /// The paper's numbers.
-    pub fn paper() -> Self {
-        WheeledConfig {
-            domains: Domain::ALL.to_vec(),
-            target_speed: 15.0 / 3.6,
-            scale: 0.2,
-            iterations: 300,
-            showcase_laps: 10,
-        }
-    }
-
-    /// Checks every value.
-    ///
-    /// # Errors
-    /// The field and what is wrong.
-    pub fn validate(&self) -> std::result::Result<(), (String, String)> {
-        let bad = |f: &str, p: &str| Err((format!("wheeled.{f}"), p.to_string()));
-        if self.domains.is_empty() {
-            return bad("domains", "needs at least one domain");
-        }
-        if !(self.target_speed.is_finite() && self.target_speed > 0.0) {
-            return bad("target_speed", "must be positive");
-        }
-        if !(self.scale.is_finite() && self.scale > 0.0 && self.scale <= 1.0) {
-            return bad("scale", "must lie in (0, 1]");
-        }
-        if self.iterations == 0 || self.showcase_laps == 0 {
-            return bad("iterations", "iterations and showcase_laps must be at least 1");
-        }
-        Ok(())
-    }
-}
 
 /// The configuration a domain runs: `cfg` with the robot of the domain, Ours only, the target
 /// speed and the worlds' scale of Q4 — nothing else changed.
@@ -325,7 +231,7 @@ pub fn claims(s: &[DomainSummary]) -> Vec<Claim> {
                 statistics: format!(
                     "one run: contradicted if the hull grows ≤ 2× or the last model completes no lap, inconclusive if some of its {} laps; deployed models' lap rate {}",
                     x.showcase_requested,
-                    crate::report::rate(x.deployed_laps, x.deployed)
+                    crate::analysis::claims::rate(x.deployed_laps, x.deployed)
                 ),
                 verdict,
             }

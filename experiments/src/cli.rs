@@ -2,60 +2,101 @@
 
 use crate::bench::{self, BenchArgs};
 use crate::config::ExperimentConfig;
-use crate::phases::{deploy, explore, safe, speed};
+use crate::phases::{self, Invocation, Phase, Ran, explore};
 use crate::report;
+use crate::store::cells::Cells;
 use crate::store::lock;
 use crate::store::{Shard, Store, read_json, write_json};
 use anyhow::{Context, Result, bail};
-use clap::{Args, Parser, Subcommand};
+use clap::{ArgMatches, Args, CommandFactory, FromArgMatches, Parser};
 use indicatif::{ProgressBar, ProgressStyle};
 use mppi::strategy::Exploration;
 use serde_json::Value;
 use std::path::PathBuf;
 use std::time::Instant;
 
-/// Reproduce the experiments of the PENN exploration/deployment paper.
-#[derive(Parser, Debug)]
-#[command(name = "experiments", version)]
+/// The parsed command line: `experiments <phase>|all|report|bench [options]`.
+#[derive(Debug)]
 pub struct Cli {
     /// What to run.
-    #[command(subcommand)]
     pub command: Command,
 }
 
-/// The subcommands.
-#[derive(Subcommand, Debug)]
+/// The subcommands: one per [`phases::ALL`] entry, then `all`, `report` and `bench`.
 pub enum Command {
-    /// Q1: active exploration on the field (Ours, US, JDRX, RN), retraining after every episode.
-    Explore(RunArgs),
-    /// Q2: every saved exploration model drives the race track with SMPPI.
-    Deploy(RunArgs),
-    /// A yardstick beyond the paper: every saved exploration model's one-step and 10-step
-    /// prediction error on a held-out driving set (the appendix's scripted driving; needs
-    /// `explore` first).
-    Yardstick(RunArgs),
-    /// Deployment at speed: SMPPI over (a) a dynamic bicycle fitted to the vehicle, (b) a PENN
-    /// on the run's pooled exploration data, (c) a PENN on scripted high-speed driving, and
-    /// the ablation of the controller's settings (needs `explore` first).
-    Speed(RunArgs),
-    /// Q3: the terrain-aware PENN (trained on Ours' exploration data with noise patches)
-    /// deploys with UN, NP, Hybrid and Conservative on the off-road course (needs `explore` of
-    /// Ours first, here or in `--from DIR`).
-    Safe(RunArgs),
-    /// Q4: Ours explores and its models deploy on the 1:5 robot in two simulator domains
-    /// (`--domain coulomb|mf|both`), target 15 km/h, worlds scaled by 0.2.
-    Wheeled(RunArgs),
-    /// Appendix: a scripted driving dataset on the appendix track, then MLP vs GRU vs LSTM
-    /// (deterministic, L2) and the PENN with history lengths H = 1 … 10.
-    Ablate(RunArgs),
-    /// explore, then deploy, then the yardstick, then the speed study, then safe, then wheeled,
-    /// then ablate, then report.
+    /// One experiment.
+    Phase(&'static dyn Phase, RunArgs),
+    /// Every phase in order, then the report.
     All(RunArgs),
     /// Merge whatever cells a results folder holds into figures and REPORT.md.
     Report(ReportArgs),
     /// Performance figures, each beside the FMA peak measured in the same run.
     Bench(BenchArgs),
 }
+
+impl std::fmt::Debug for Command {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Command::Phase(p, a) => f.debug_tuple(p.name()).field(a).finish(),
+            Command::All(a) => f.debug_tuple("all").field(a).finish(),
+            Command::Report(a) => f.debug_tuple("report").field(a).finish(),
+            Command::Bench(a) => f.debug_tuple("bench").field(a).finish(),
+        }
+    }
+}
+
+impl CommandFactory for Cli {
+    fn command() -> clap::Command {
+        let names: Vec<&str> = phases::ALL.iter().map(|p| p.name()).collect();
+        let mut c = clap::Command::new("experiments")
+            .version(env!("CARGO_PKG_VERSION"))
+            .about("Reproduce the experiments of the PENN exploration/deployment paper.")
+            .subcommand_required(true)
+            .arg_required_else_help(true);
+        for p in phases::ALL {
+            c = c.subcommand(RunArgs::augment_args(
+                clap::Command::new(p.name()).about(p.about()),
+            ));
+        }
+        let all = format!("{}, then report.", names.join(", then "));
+        c.subcommand(RunArgs::augment_args(clap::Command::new("all").about(all)))
+            .subcommand(ReportArgs::augment_args(clap::Command::new("report").about(
+                "Merge whatever cells a results folder holds into figures and REPORT.md.",
+            )))
+            .subcommand(BenchArgs::augment_args(clap::Command::new("bench").about(
+                "Performance figures, each beside the FMA peak measured in the same run.",
+            )))
+    }
+
+    fn command_for_update() -> clap::Command {
+        Self::command()
+    }
+}
+
+impl FromArgMatches for Cli {
+    fn from_arg_matches(m: &ArgMatches) -> Result<Self, clap::Error> {
+        let Some((name, sub)) = m.subcommand() else {
+            return Err(clap::Error::new(clap::error::ErrorKind::MissingSubcommand));
+        };
+        let command = match name {
+            "all" => Command::All(RunArgs::from_arg_matches(sub)?),
+            "report" => Command::Report(ReportArgs::from_arg_matches(sub)?),
+            "bench" => Command::Bench(BenchArgs::from_arg_matches(sub)?),
+            n => match phases::by_name(n) {
+                Some(p) => Command::Phase(p, RunArgs::from_arg_matches(sub)?),
+                None => return Err(clap::Error::new(clap::error::ErrorKind::InvalidSubcommand)),
+            },
+        };
+        Ok(Cli { command })
+    }
+
+    fn update_from_arg_matches(&mut self, m: &ArgMatches) -> Result<(), clap::Error> {
+        *self = Self::from_arg_matches(m)?;
+        Ok(())
+    }
+}
+
+impl Parser for Cli {}
 
 /// Options of the experiment subcommands.
 #[derive(Args, Debug, Clone)]
@@ -144,17 +185,8 @@ pub fn run(cli: Cli) -> Result<()> {
             println!("wrote {}", store.root.join("REPORT.md").display());
             Ok(())
         }
-        Command::Explore(args) => experiment(&args, &[Phase::Explore]),
-        Command::Deploy(args) => experiment(&args, &[Phase::Deploy]),
-        Command::Yardstick(args) => experiment(&args, &[Phase::Yardstick]),
-        Command::Speed(args) => experiment(&args, &[Phase::Speed]),
-        Command::Safe(args) => experiment(&args, &[Phase::Safe]),
-        Command::Wheeled(args) => experiment(&args, &[Phase::Wheeled]),
-        Command::Ablate(args) => experiment(&args, &[Phase::Ablate]),
-        Command::All(args) => {
-            use Phase::*;
-            experiment(&args, &[Explore, Deploy, Yardstick, Speed, Safe, Wheeled, Ablate])
-        }
+        Command::Phase(p, args) => experiment(&args, &[p]),
+        Command::All(args) => experiment(&args, &phases::ALL),
     }
 }
 
@@ -227,109 +259,41 @@ fn bar(args: &RunArgs, len: usize, what: &str) -> ProgressBar {
     b
 }
 
-/// One phase of an experiment run; an invocation runs a set of them.
-#[derive(Clone, Copy, PartialEq)]
-enum Phase {
-    Explore,
-    Deploy,
-    Yardstick,
-    Speed,
-    Safe,
-    Wheeled,
-    Ablate,
-}
-
-/// An error naming what a phase needs from the exploration and does not find in `out`.
-fn require_explored(need: &str, out: &std::path::Path, missing: &[String]) -> Result<()> {
-    if missing.is_empty() {
-        return Ok(());
-    }
-    bail!(
-        "{need} in {}: {} (run `explore` with the same configuration)",
-        out.display(),
-        missing.join(", ")
-    )
-}
-
-fn experiment(args: &RunArgs, phases: &[Phase]) -> Result<()> {
+/// Runs `phases` in order over one results folder: every check before anything is written,
+/// then the folder's writer lock and configuration, each phase under its progress bar (a phase
+/// that needs the exploration waits for it to finish), `timing.json`, the report.
+fn experiment(args: &RunArgs, phases: &[&'static dyn Phase]) -> Result<()> {
     let start = Instant::now();
     let cfg = resolve(args)?;
     let store = Store::new(&args.out);
-    let (do_explore, do_deploy) = (phases.contains(&Phase::Explore), phases.contains(&Phase::Deploy));
-    if phases.contains(&Phase::Speed) && !do_explore && args.shard.count > 1 {
-        bail!("`speed` runs in one process: drop --shard (it needs every method's exploration episodes)");
-    }
-    if do_explore && do_deploy && args.shard.count > 1 {
+    let explore: &dyn Phase = &explore::Explore;
+    let explores = phases.iter().any(|p| p.name() == explore.name());
+    if phases.len() > 1 && args.shard.count > 1 {
         bail!(
             "`all` cannot be sharded (deploy needs every method's models): run `explore --shard I/N` on each machine, then `deploy --shard I/N`, then `report`"
         );
     }
-    // Whatever exists must belong to this configuration, `config.json` or not (checked before
-    // anything is written).
-    if !do_explore {
-        for (seed, m) in cfg.explore_cells() {
-            explore::read_progress(&cfg, &store, seed, m)?;
-        }
+    let inv = Invocation {
+        cfg: &cfg,
+        store: &store,
+        cells: Cells {
+            shard: args.shard,
+            resume: args.resume,
+        },
+        budget: args.budget,
+        from: args.from.clone(),
+        explores,
+    };
+    // Whatever exists must belong to this configuration, `config.json` or not, and every phase
+    // must find what it needs (checked before anything is written).
+    for p in phases::ALL
+        .iter()
+        .filter(|p| !phases.iter().any(|q| q.name() == p.name()))
+    {
+        p.check_results(&inv)?;
     }
-    if phases.contains(&Phase::Speed) && !do_explore {
-        let missing: Vec<String> = cfg
-            .methods
-            .iter()
-            .filter(|m| !store.progress(cfg.seed(), **m).exists())
-            .map(|m| m.name().to_string())
-            .collect();
-        require_explored(
-            "speed needs the exploration episodes first; missing",
-            &args.out,
-            &missing,
-        )?;
-    }
-    if phases.contains(&Phase::Yardstick) && !do_explore {
-        let missing: Vec<String> = cfg
-            .explore_cells()
-            .into_iter()
-            .enumerate()
-            .filter(|(c, _)| args.shard.has(*c))
-            .filter(|(_, (s, m))| !store.model(*s, *m, cfg.explore.iterations).exists())
-            .map(|(_, (s, m))| format!("{} seed {s}", m.name()))
-            .collect();
-        require_explored(
-            "the yardstick needs every exploration model first; unfinished",
-            &args.out,
-            &missing,
-        )?;
-    }
-    if do_deploy && !do_explore {
-        let missing: Vec<String> = deploy::cells(&cfg)
-            .into_iter()
-            .enumerate()
-            .filter(|(c, _)| args.shard.has(*c))
-            .filter(|(_, c)| !store.model(c.seed, c.method, c.iteration).exists())
-            .map(|(_, c)| format!("{} seed {} iteration {}", c.method.name(), c.seed, c.iteration))
-            .collect();
-        require_explored(
-            "deploy needs the exploration models first; missing",
-            &args.out,
-            &missing,
-        )?;
-    }
-    let source = args.from.clone().unwrap_or_else(|| args.out.clone());
-    if phases.contains(&Phase::Safe) && args.from.is_some() && do_explore {
-        bail!("`all` explores into --out itself: --from is for `safe` alone");
-    }
-    if phases.contains(&Phase::Safe) && !do_explore {
-        // The data source and the course, checked before anything is written (unless every
-        // trial or the trained model already exists).
-        if !store.root.join("safe").join("model.json").exists() {
-            safe::source_episodes(&cfg, &source).map(|_| ())?;
-        }
-        safe::course(&cfg)?;
-    }
-    if phases.contains(&Phase::Wheeled) {
-        // Each domain's derived configuration (the scaled worlds) is valid, before any work.
-        for &d in &cfg.wheeled.domains {
-            crate::phases::wheeled::domain_config(&cfg, d)?;
-        }
+    for p in phases {
+        p.check(&inv)?;
     }
     // One writer per shard of the folder, for the whole run (released on exit, however it ends).
     let _writer = lock::writer(&store.root, args.shard, args.wait)?;
@@ -358,85 +322,23 @@ fn experiment(args: &RunArgs, phases: &[Phase]) -> Result<()> {
         }
     })?;
     let mut timing = serde_json::Map::new();
-    let mut explore_done = true;
-    if do_explore {
-        let mine = in_shard(&cfg.explore_cells(), args.shard);
-        timed(
-            args,
-            &mut timing,
-            "explore",
-            "cell(s) (seed × method)",
-            mine.len() * cfg.explore.iterations,
-            |b| {
-                for &(seed, m) in &mine {
-                    let p = explore::run_method(&cfg, &store, seed, m, args.resume, args.budget, b)?;
-                    explore_done &= p.finished == cfg.explore.iterations;
-                }
-                Ok(mine.len())
-            },
-        )?;
+    let mut explored = true;
+    let mut waiting = Vec::new();
+    for p in phases {
+        if p.needs_exploration() && !explored {
+            waiting.push(p.name());
+            continue;
+        }
+        let ran = timed(args, &mut timing, *p, &inv)?;
+        if !p.needs_exploration() {
+            explored &= ran.finished;
+        }
     }
-    if do_deploy && !explore_done {
+    if !waiting.is_empty() {
         eprintln!(
-            "explore stopped at its --budget: deploy is skipped until it finishes (rerun with --resume)"
+            "explore stopped at its --budget: {} skipped until it finishes (rerun with --resume)",
+            waiting.join(", ")
         );
-    } else if do_deploy {
-        let all = deploy::cells(&cfg);
-        let mine = in_shard(&all, args.shard);
-        let showcase = args.shard.has(all.len());
-        timed(
-            args,
-            &mut timing,
-            "deploy",
-            "trial(s)",
-            mine.len() + showcase as usize,
-            |b| {
-                deploy::run_cells(&cfg, &store, &mine, args.resume, b)?;
-                if showcase {
-                    b.set_message("showcase laps of the last Ours model");
-                    deploy::run_showcase(&cfg, &store, args.resume)?;
-                    b.inc(1);
-                }
-                Ok(mine.len())
-            },
-        )?;
-    }
-    if phases.contains(&Phase::Yardstick) && explore_done {
-        let mine = in_shard(&cfg.explore_cells(), args.shard);
-        timed(args, &mut timing, "yardstick", "cell(s)", mine.len(), |b| {
-            crate::phases::yardstick::run_cells(&cfg, &store, &mine, args.resume, b)?;
-            Ok(mine.len())
-        })?;
-    }
-    if phases.contains(&Phase::Speed) && explore_done {
-        timed(args, &mut timing, "speed", "lap(s)", 1, |b| {
-            let study = speed::run(&cfg, &store, args.resume, b)?;
-            Ok(study.models.len() + study.ablation.len())
-        })?;
-    }
-    if phases.contains(&Phase::Safe) && explore_done {
-        let mine = in_shard(&safe::cells(&cfg), args.shard);
-        timed(args, &mut timing, "safe", "trial(s)", mine.len(), |b| {
-            safe::run_cells(&cfg, &store, &source, &mine, args.resume, b)?;
-            Ok(mine.len())
-        })?;
-    }
-    if phases.contains(&Phase::Wheeled) && explore_done {
-        let mine = in_shard(&cfg.wheeled.domains, args.shard);
-        timed(args, &mut timing, "wheeled", "domain(s)", mine.len(), |b| {
-            for d in &mine {
-                crate::phases::wheeled::run_domain(&cfg, &store, *d, args.resume, b)?;
-            }
-            Ok(mine.len())
-        })?;
-    }
-    if phases.contains(&Phase::Ablate) && explore_done {
-        let all: Vec<usize> = (0..crate::phases::ablate::cells(&cfg).len()).collect();
-        let mine = in_shard(&all, args.shard);
-        timed(args, &mut timing, "ablate", "model(s)", mine.len(), |b| {
-            crate::phases::ablate::run_cells(&cfg, &store, &mine, args.resume, b)?;
-            Ok(mine.len())
-        })?;
     }
     timing.insert("total_s".into(), start.elapsed().as_secs_f64().into());
     let name = if args.shard.count == 1 {
@@ -466,35 +368,25 @@ fn experiment(args: &RunArgs, phases: &[Phase]) -> Result<()> {
     Ok(())
 }
 
-/// The cells of `all` that belong to `shard` (cell c when c mod N = I).
-fn in_shard<T: Clone>(all: &[T], shard: Shard) -> Vec<T> {
-    all.iter()
-        .enumerate()
-        .filter(|(c, _)| shard.has(*c))
-        .map(|(_, x)| x.clone())
-        .collect()
-}
-
-/// Runs one phase under a progress bar of `steps` named `name`, records its wall time as
-/// `<name>_s` and says how long the `what` it counts took (unless quiet).
+/// Runs one phase under a progress bar, records its wall time as `<name>_s` and says how long
+/// the things it counts took (unless quiet).
 fn timed(
     args: &RunArgs,
     timing: &mut serde_json::Map<String, Value>,
-    name: &str,
-    what: &str,
-    steps: usize,
-    run: impl FnOnce(&ProgressBar) -> Result<usize>,
-) -> Result<()> {
+    phase: &dyn Phase,
+    inv: &Invocation,
+) -> Result<Ran> {
     let t0 = Instant::now();
-    let b = bar(args, steps, name);
-    let count = run(&b)?;
+    let name = phase.name();
+    let b = bar(args, phase.steps(inv), name);
+    let ran = phase.run(inv, &b)?;
     b.finish_and_clear();
     let s = t0.elapsed().as_secs_f64();
     timing.insert(format!("{name}_s"), s.into());
     if !args.quiet {
-        eprintln!("{name}: {count} {what} in {s:.0} s");
+        eprintln!("{name}: {} {} in {s:.0} s", ran.count, phase.counts());
     }
-    Ok(())
+    Ok(ran)
 }
 
 fn print_claims(claims: &[crate::analysis::claims::Claim]) {

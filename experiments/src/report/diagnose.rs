@@ -7,9 +7,10 @@ use crate::analysis::claims::{Claim, rate};
 use crate::analysis::stats::Verdict;
 use crate::config::ExperimentConfig;
 use crate::phases::deploy::Trial;
+use crate::phases::deploy::report::Collected;
+use crate::phases::explore::report::SeedSummary;
 use crate::phases::yardstick::{CellScores, total};
 use crate::render::markdown::{columns, table};
-use crate::report::{Collected, SeedSummary};
 use mppi::strategy::Exploration;
 use std::fmt::Write as _;
 use vehicle_sim::world::curves;
@@ -144,7 +145,7 @@ pub fn markdown(
     per_seed: &[SeedSummary],
     yard: &[CellScores],
     claims: &[Claim],
-    safe: &crate::phases::safe::MethodTrials,
+    safe: &[(mppi::strategy::Deployment, Vec<crate::phases::safe::SafeTrial>)],
     wheeled: &[crate::phases::wheeled::DomainSummary],
 ) -> anyhow::Result<String> {
     let mut m = String::new();
@@ -224,7 +225,7 @@ pub fn markdown(
 /// what their trials did.
 fn other_reasons(
     claims: &[Claim],
-    safe: &crate::phases::safe::MethodTrials,
+    safe: &[(mppi::strategy::Deployment, Vec<crate::phases::safe::SafeTrial>)],
     wheeled: &[crate::phases::wheeled::DomainSummary],
 ) -> Vec<String> {
     let failing = |exp: &str| {

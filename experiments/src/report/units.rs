@@ -12,9 +12,9 @@
 
 use crate::analysis::stats::median;
 use crate::config::ExperimentConfig;
+use crate::phases::explore::report::Explored;
 use crate::phases::safe::Mechanism;
 use crate::render::markdown::table;
-use crate::report::Explored;
 use crate::store::{Store, write_bytes};
 use anyhow::Result;
 use mppi::UncertaintyTerm;

@@ -12,6 +12,7 @@
 //! ```
 
 mod atomic;
+pub mod cells;
 pub mod lock;
 
 use anyhow::{Context, Result};

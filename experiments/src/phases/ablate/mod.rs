@@ -35,6 +35,8 @@ use crate::config::ExperimentConfig;
 use crate::config::ScriptedConfig;
 use crate::drive::scripted::scripted_runs;
 use crate::drive::{Run, seed_for};
+use crate::phases::{Invocation, Phase, Ran, Report};
+use crate::store::cells::Cells;
 use crate::store::{Store, read_json, write_bytes, write_json};
 use anyhow::{Context, Result};
 use indicatif::ProgressBar;
@@ -577,36 +579,26 @@ pub fn run_cell(cfg: &ExperimentConfig, episodes: &[DatasetEpisode], cell: Cell)
     })
 }
 
-/// Runs the given cells (indices into [`cells`]), skipping written ones under `resume`.
+/// Runs `cells`' shard of [`cells`], skipping written ones under `resume`; returns how many the
+/// shard holds.
 ///
 /// # Errors
 /// As [`dataset`] and [`run_cell`], or a failed write.
-pub fn run_cells(
-    cfg: &ExperimentConfig,
-    store: &Store,
-    mine: &[usize],
-    resume: bool,
-    bar: &ProgressBar,
-) -> Result<()> {
-    let all = cells(cfg);
-    let todo: Vec<Cell> = mine
-        .iter()
-        .map(|&i| all[i])
-        .filter(|&c| !(resume && cell_path(store, c).exists()))
-        .collect();
-    bar.inc((mine.len() - todo.len()) as u64);
-    if todo.is_empty() {
-        return Ok(());
-    }
-    bar.set_message("driving the dataset");
-    let episodes = dataset(cfg, store)?;
-    for cell in todo {
-        bar.set_message(cell.name());
-        let result = run_cell(cfg, &episodes, cell)?;
-        write_json(&cell_path(store, cell), &result)?;
-        bar.inc(1);
-    }
-    Ok(())
+pub fn run_cells(cfg: &ExperimentConfig, store: &Store, cells: Cells, bar: &ProgressBar) -> Result<usize> {
+    cells.run(
+        &self::cells(cfg),
+        bar,
+        |&c| Ok(cell_path(store, c).exists()),
+        |bar| {
+            bar.set_message("driving the dataset");
+            dataset(cfg, store).map(Some)
+        },
+        |c| c.name(),
+        |episodes, &cell| {
+            let result = run_cell(cfg, episodes, cell)?;
+            write_json(&cell_path(store, cell), &result)
+        },
+    )
 }
 
 /// The written cells of this configuration, in [`cells`] order, and the missing ones.
@@ -979,6 +971,50 @@ pub fn markdown(cfg: &ExperimentConfig, store: &Store, results: &[CellResult]) -
         let _ = writeln!(s, "{line}\n");
     }
     s
+}
+
+/// Writes the ablation's tables and figures, adds its claims, section and `summary.json`'s
+/// `ablate`.
+///
+/// # Errors
+/// Unreadable cells or unwritable files.
+pub fn report(r: &mut Report) -> Result<()> {
+    let (cfg, store) = (r.cfg, r.store);
+    let (ablated, missing) = collect(cfg, store)?;
+    if !ablated.is_empty() {
+        write_outputs(store, &ablated)?;
+        r.claims.extend(claims(&ablated));
+        r.sections.push(markdown(cfg, store, &ablated));
+    }
+    r.missing.extend(missing);
+    r.summarize("ablate", &ablated)
+}
+
+/// The appendix's ablations as a phase: one cell per model and per history length.
+pub struct Ablate;
+
+impl Phase for Ablate {
+    fn name(&self) -> &'static str {
+        "ablate"
+    }
+    fn about(&self) -> &'static str {
+        "Appendix: a scripted driving dataset on the appendix track, then MLP vs GRU vs LSTM (deterministic, L2) and the PENN with history lengths H = 1 … 10."
+    }
+    fn config_section(&self) -> &'static str {
+        "ablate"
+    }
+    fn counts(&self) -> &'static str {
+        "model(s)"
+    }
+    fn steps(&self, inv: &Invocation) -> usize {
+        inv.cells.mine(&cells(inv.cfg)).len()
+    }
+    fn run(&self, inv: &Invocation, bar: &ProgressBar) -> Result<Ran> {
+        run_cells(inv.cfg, inv.store, inv.cells, bar).map(Ran::done)
+    }
+    fn report(&self, r: &mut Report) -> Result<()> {
+        report(r)
+    }
 }
 
 #[cfg(test)]

@@ -2,8 +2,12 @@
 //! the race track counter-clockwise with SMPPI, T = 35, 45 km/h, Track + Speed + Stable and no
 //! information gain. A trial is one lap attempt; each (seed, method, iteration) is a cell.
 
+pub mod report;
+
 use crate::config::ExperimentConfig;
 use crate::drive::{Ending, Run, Sample, deployment_controller, drive, seed_for, trial_sim, vehicle};
+use crate::phases::{Invocation, Phase, Ran, Report};
+use crate::store::cells::Cells;
 use crate::store::{Store, read_json, write_json};
 use anyhow::{Context, Result};
 use indicatif::ProgressBar;
@@ -220,32 +224,23 @@ pub fn run_trial(cfg: &ExperimentConfig, store: &Store, world: Arc<World>, cell:
     })
 }
 
-/// Runs the deploy cells of this shard (skipping finished ones when resuming).
-pub fn run_cells(
-    cfg: &ExperimentConfig,
-    store: &Store,
-    cells: &[Cell],
-    resume: bool,
-    bar: &ProgressBar,
-) -> Result<()> {
-    let world = Arc::new(cfg.deploy.track.build()?);
-    for &cell in cells {
-        bar.set_message(format!(
-            "{} seed {} model {}",
-            cell.method.name(),
-            cell.seed,
-            cell.iteration
-        ));
-        let path = store.trial(cell.seed, cell.method, cell.iteration);
-        if resume && read_trial(&path)?.is_some() {
-            bar.inc(1);
-            continue;
-        }
-        let trial = run_trial(cfg, store, world.clone(), cell)?;
-        write_json(&path, &trial)?;
-        bar.inc(1);
-    }
-    Ok(())
+/// Runs the deploy cells of `cells`' shard (skipping finished ones when resuming); returns
+/// how many the shard holds.
+///
+/// # Errors
+/// An unbuildable track, unreadable models, failed writes.
+pub fn run_cells(cfg: &ExperimentConfig, store: &Store, cells: Cells, bar: &ProgressBar) -> Result<usize> {
+    cells.run(
+        &self::cells(cfg),
+        bar,
+        |c| Ok(read_trial(&store.trial(c.seed, c.method, c.iteration))?.is_some()),
+        |_| Ok(Some(Arc::new(cfg.deploy.track.build()?))),
+        |c| format!("{} seed {} model {}", c.method.name(), c.seed, c.iteration),
+        |world, &cell| {
+            let trial = run_trial(cfg, store, world.clone(), cell)?;
+            write_json(&store.trial(cell.seed, cell.method, cell.iteration), &trial)
+        },
+    )
 }
 
 /// The showcase: the first seed's last Ours model driving `showcase_laps` laps; None without
@@ -268,4 +263,57 @@ pub fn run_showcase(cfg: &ExperimentConfig, store: &Store, resume: bool) -> Resu
     )?;
     write_json(&store.showcase(), &run)?;
     Ok(Some(run))
+}
+
+/// Q2 as a phase: one cell per (seed, method, deployed model), plus the showcase laps.
+pub struct Deploy;
+
+impl Phase for Deploy {
+    fn name(&self) -> &'static str {
+        "deploy"
+    }
+    fn about(&self) -> &'static str {
+        "Q2: every saved exploration model drives the race track with SMPPI."
+    }
+    fn config_section(&self) -> &'static str {
+        "deploy"
+    }
+    fn counts(&self) -> &'static str {
+        "trial(s)"
+    }
+    fn check(&self, inv: &Invocation) -> Result<()> {
+        if inv.explores {
+            return Ok(());
+        }
+        let missing: Vec<String> = inv
+            .cells
+            .mine(&cells(inv.cfg))
+            .into_iter()
+            .filter(|c| !inv.store.model(c.seed, c.method, c.iteration).exists())
+            .map(|c| format!("{} seed {} iteration {}", c.method.name(), c.seed, c.iteration))
+            .collect();
+        super::require_explored(
+            "deploy needs the exploration models first; missing",
+            inv,
+            &missing,
+        )
+    }
+    fn steps(&self, inv: &Invocation) -> usize {
+        let all = cells(inv.cfg);
+        inv.cells.mine(&all).len() + inv.cells.shard.has(all.len()) as usize
+    }
+    fn run(&self, inv: &Invocation, bar: &ProgressBar) -> Result<Ran> {
+        let (cfg, store) = (inv.cfg, inv.store);
+        let n = run_cells(cfg, store, inv.cells, bar)?;
+        // The showcase is the cell after the last trial.
+        if inv.cells.shard.has(cells(cfg).len()) {
+            bar.set_message("showcase laps of the last Ours model");
+            run_showcase(cfg, store, inv.cells.resume)?;
+            bar.inc(1);
+        }
+        Ok(Ran::done(n))
+    }
+    fn report(&self, r: &mut Report) -> Result<()> {
+        report::report(r)
+    }
 }

@@ -5,6 +5,9 @@
 //! results (every random stream is seeded per seed, method and iteration, and the model
 //! resumes from its file).
 
+use crate::phases::{Invocation, Phase, Ran, Report};
+pub mod report;
+
 use crate::analysis::hull::convex_hull;
 use crate::config::ExperimentConfig;
 use crate::drive::{Run, drive, exploration_controller, seed_for, trial_sim};
@@ -354,4 +357,50 @@ pub fn csv(rows: &[IterationRow]) -> String {
         ));
     }
     s
+}
+
+/// Q1 as a phase: one cell per (seed, method), its progress bar counting iterations.
+pub struct Explore;
+
+impl Phase for Explore {
+    fn name(&self) -> &'static str {
+        "explore"
+    }
+    fn about(&self) -> &'static str {
+        "Q1: active exploration on the field (Ours, US, JDRX, RN), retraining after every episode."
+    }
+    fn config_section(&self) -> &'static str {
+        "explore"
+    }
+    fn counts(&self) -> &'static str {
+        "cell(s) (seed × method)"
+    }
+    fn needs_exploration(&self) -> bool {
+        false
+    }
+    fn check_results(&self, inv: &Invocation) -> Result<()> {
+        for (seed, m) in inv.cfg.explore_cells() {
+            read_progress(inv.cfg, inv.store, seed, m)?;
+        }
+        Ok(())
+    }
+    fn steps(&self, inv: &Invocation) -> usize {
+        inv.cells.mine(&inv.cfg.explore_cells()).len() * inv.cfg.explore.iterations
+    }
+    fn run(&self, inv: &Invocation, bar: &ProgressBar) -> Result<Ran> {
+        let cfg = inv.cfg;
+        let mine = inv.cells.mine(&cfg.explore_cells());
+        let mut finished = true;
+        for &(seed, m) in &mine {
+            let p = run_method(cfg, inv.store, seed, m, inv.cells.resume, inv.budget, bar)?;
+            finished &= p.finished == cfg.explore.iterations;
+        }
+        Ok(Ran {
+            count: mine.len(),
+            finished,
+        })
+    }
+    fn report(&self, r: &mut Report) -> Result<()> {
+        report::report(r)
+    }
 }

@@ -32,6 +32,9 @@ use crate::config::{ExperimentConfig, SafeMethod};
 use crate::drive::{
     DeployTask, Ending, Run, drive_watched, seed_for, smooth_controller_for, trial_sim, vehicle,
 };
+use crate::phases::{Invocation, Phase, Ran, Report};
+use crate::render::figures;
+use crate::store::cells::Cells;
 use crate::store::{Store, read_json, write_bytes, write_json};
 use anyhow::{Context, Result, bail};
 use indicatif::ProgressBar;
@@ -793,8 +796,9 @@ pub fn read_trial(path: &Path) -> Result<Option<SafeTrial>> {
     Ok(Some(t))
 }
 
-/// Runs the given cells (skipping finished ones when resuming): trains or loads the
-/// terrain-aware PENN first.
+/// Runs `cells`' shard of [`cells`] (skipping finished ones when resuming): trains or loads
+/// the terrain-aware PENN first, from Ours' exploration data in `source`; returns how many the
+/// shard holds.
 ///
 /// # Errors
 /// See [`terrain_model`], [`course`], [`run_trial`]; failed writes.
@@ -802,46 +806,37 @@ pub fn run_cells(
     cfg: &ExperimentConfig,
     store: &Store,
     source: &Path,
-    mine: &[(usize, usize)],
-    resume: bool,
+    cells: Cells,
     bar: &ProgressBar,
-) -> Result<()> {
+) -> Result<usize> {
     let world = course(cfg)?;
-    let todo: Vec<(usize, usize)> = mine
-        .iter()
-        .copied()
-        .filter(|&(m, t)| !(resume && trial_path(store, cfg.safe.methods[m].method, t).exists()))
-        .collect();
-    for &(m, t) in mine {
-        if !todo.contains(&(m, t)) {
-            read_trial(&trial_path(store, cfg.safe.methods[m].method, t))?;
-            bar.inc(1);
-        }
-    }
-    if todo.is_empty() {
-        return Ok(());
-    }
-    bar.set_message("training the terrain-aware PENN");
-    let model = match terrain_model(cfg, store, source)? {
-        Ok(m) => m,
-        Err(why) => {
-            write_json(&dir(store).join("skipped.json"), &why)?;
-            return Ok(());
-        }
-    };
-    let _ = std::fs::remove_file(dir(store).join("skipped.json"));
-    write_json(
-        &dir(store).join("mechanism.json"),
-        &mechanism(cfg, &model, world.clone())?,
-    )?;
-    for (m, t) in todo {
-        let method = &cfg.safe.methods[m];
-        bar.set_message(format!("{} trial {}", method.method.name(), t + 1));
-        let trial = run_trial(cfg, &model, world.clone(), method, t)?;
-        write_json(&trial_path(store, method.method, t), &trial)?;
-        bar.inc(1);
-    }
-    Ok(())
+    let method = |m: usize| &cfg.safe.methods[m];
+    cells.run(
+        &self::cells(cfg),
+        bar,
+        |&(m, t)| Ok(read_trial(&trial_path(store, method(m).method, t))?.is_some()),
+        |bar| {
+            bar.set_message("training the terrain-aware PENN");
+            let model = match terrain_model(cfg, store, source)? {
+                Ok(m) => m,
+                Err(why) => {
+                    write_json(&dir(store).join("skipped.json"), &why)?;
+                    return Ok(None);
+                }
+            };
+            let _ = std::fs::remove_file(dir(store).join("skipped.json"));
+            write_json(
+                &dir(store).join("mechanism.json"),
+                &mechanism(cfg, &model, world.clone())?,
+            )?;
+            Ok(Some(model))
+        },
+        |&(m, t)| format!("{} trial {}", method(m).method.name(), t + 1),
+        |model, &(m, t)| {
+            let trial = run_trial(cfg, model, world.clone(), method(m), t)?;
+            write_json(&trial_path(store, method(m).method, t), &trial)
+        },
+    )
 }
 
 /// Per-method numbers of Q3.
@@ -1342,4 +1337,89 @@ pub fn markdown(cfg: &ExperimentConfig, s: &[SafeSummary], mech: Option<&Mechani
 pub fn write_outputs(store: &Store, s: &[SafeSummary]) -> Result<()> {
     write_bytes(&dir(store).join("table.csv"), table_csv(s).as_bytes())?;
     write_json(&dir(store).join("summary.json"), &s)
+}
+
+/// What safe's report read: the trials and the mechanism measured on the model.
+pub struct SafeFound {
+    /// Trials per method.
+    pub trials: MethodTrials,
+    /// 𝔘 per terrain class, if the model was trained.
+    pub mechanism: Option<Mechanism>,
+}
+
+/// Writes Table safe and Fig. safe, adds Q3's claims, section and `summary.json`'s `safe`;
+/// shares [`SafeFound`].
+///
+/// # Errors
+/// Unreadable cells or unwritable files.
+pub fn report(r: &mut Report) -> Result<()> {
+    let (cfg, store) = (r.cfg, r.store);
+    let (trials, missing) = collect(cfg, store)?;
+    let summary = summarize(cfg, &trials);
+    let mechanism: Option<Mechanism> = read_json(&dir(store).join("mechanism.json"))?;
+    if !trials.is_empty() {
+        write_outputs(store, &summary)?;
+        r.claims.extend(claims(cfg, &summary, &trials));
+        r.sections.push(markdown(cfg, &summary, mechanism.as_ref()));
+        let world = course(cfg)?;
+        figures::safe_paths(&store.figure("safe.svg"), cfg, &world, &trials)?;
+        r.figure(
+            "safe.svg",
+            "Fig. safe: each method's trials on the off-road course, coloured by roll² + pitch² rate (max over 3 s, normalized by the maximum of all trials)",
+        );
+        figures::safe_uncertainty(&store.figure("safe_uncertainty.svg"), &trials)?;
+        r.figure(
+            "safe_uncertainty.svg",
+            "𝔘 of the executed action along the course, per method (mean over trials in 2 m bins)",
+        );
+        r.missing.extend(missing);
+    } else if let Some(why) = read_json::<String>(&dir(store).join("skipped.json"))? {
+        r.missing.push(format!("safe: not run — {why}"));
+    } else {
+        r.missing.push("safe: no trials yet".into());
+    }
+    r.summarize("safe", &summary)?;
+    r.put(SafeFound { trials, mechanism });
+    Ok(())
+}
+
+/// Q3 as a phase: one cell per (method, trial), after the terrain-aware PENN.
+pub struct Safe;
+
+impl Phase for Safe {
+    fn name(&self) -> &'static str {
+        "safe"
+    }
+    fn about(&self) -> &'static str {
+        "Q3: the terrain-aware PENN (trained on Ours' exploration data with noise patches) deploys with UN, NP, Hybrid and Conservative on the off-road course (needs `explore` of Ours first, here or in `--from DIR`)."
+    }
+    fn config_section(&self) -> &'static str {
+        "safe"
+    }
+    fn counts(&self) -> &'static str {
+        "trial(s)"
+    }
+    fn check(&self, inv: &Invocation) -> Result<()> {
+        if inv.explores {
+            if inv.from.is_some() {
+                bail!("`all` explores into --out itself: --from is for `safe` alone");
+            }
+            return Ok(());
+        }
+        // The data source and the course, checked before anything is written (unless every
+        // trial or the trained model already exists).
+        if !dir(inv.store).join("model.json").exists() {
+            source_episodes(inv.cfg, inv.source())?;
+        }
+        course(inv.cfg).map(|_| ())
+    }
+    fn steps(&self, inv: &Invocation) -> usize {
+        inv.cells.mine(&cells(inv.cfg)).len()
+    }
+    fn run(&self, inv: &Invocation, bar: &ProgressBar) -> Result<Ran> {
+        run_cells(inv.cfg, inv.store, inv.source(), inv.cells, bar).map(Ran::done)
+    }
+    fn report(&self, r: &mut Report) -> Result<()> {
+        report(r)
+    }
 }

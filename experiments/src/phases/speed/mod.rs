@@ -9,12 +9,15 @@
 //! A second, open-loop check compares how each model's predicted speed follows a step of v_des
 //! with what the simulator's PI loop does ([`lag_check`]).
 
+pub mod report;
+
 use crate::config::ExperimentConfig;
 use crate::config::{ModelKind, ScriptedConfig};
 use crate::drive::identify::{Identification, identify};
 use crate::drive::scripted::scripted_runs;
 use crate::drive::{Run, drive, seed_for, smooth_controller, trial_sim, vehicle};
 use crate::phases::deploy::distance_along;
+use crate::phases::{Invocation, Phase, Ran, Report};
 use crate::store::{Store, read_json, write_bytes, write_json};
 use anyhow::Result;
 use mppi::{DynamicBicycle, Dynamics, PennDynamics, Situated, UncertaintyKind};
@@ -819,4 +822,54 @@ pub fn summary_table(rows: &[CellSummary]) -> String {
         ));
     }
     s
+}
+
+/// The deployment-at-speed study as a phase: one process, its bar one step.
+pub struct Speed;
+
+impl Phase for Speed {
+    fn name(&self) -> &'static str {
+        "speed"
+    }
+    fn about(&self) -> &'static str {
+        "Deployment at speed: SMPPI over (a) a dynamic bicycle fitted to the vehicle, (b) a PENN on the run's pooled exploration data, (c) a PENN on scripted high-speed driving, and the ablation of the controller's settings (needs `explore` first)."
+    }
+    fn config_section(&self) -> &'static str {
+        "speed"
+    }
+    fn counts(&self) -> &'static str {
+        "lap(s)"
+    }
+    fn check(&self, inv: &Invocation) -> Result<()> {
+        if inv.explores {
+            return Ok(());
+        }
+        if inv.cells.shard.count > 1 {
+            anyhow::bail!(
+                "`speed` runs in one process: drop --shard (it needs every method's exploration episodes)"
+            );
+        }
+        let cfg = inv.cfg;
+        let missing: Vec<String> = cfg
+            .methods
+            .iter()
+            .filter(|m| !inv.store.progress(cfg.seed(), **m).exists())
+            .map(|m| m.name().to_string())
+            .collect();
+        super::require_explored(
+            "speed needs the exploration episodes first; missing",
+            inv,
+            &missing,
+        )
+    }
+    fn steps(&self, _inv: &Invocation) -> usize {
+        1
+    }
+    fn run(&self, inv: &Invocation, bar: &indicatif::ProgressBar) -> Result<Ran> {
+        let study = run(inv.cfg, inv.store, inv.cells.resume, bar)?;
+        Ok(Ran::done(study.models.len() + study.ablation.len()))
+    }
+    fn report(&self, r: &mut Report) -> Result<()> {
+        report::report(r)
+    }
 }

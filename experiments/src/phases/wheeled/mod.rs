@@ -18,7 +18,10 @@ use crate::config::{Domain, ExperimentConfig};
 use crate::drive::Run;
 use crate::phases::deploy::{self, Trial};
 use crate::phases::explore::{self, Progress};
-use crate::store::{Store, read_json, write_json};
+use crate::phases::{Invocation, Phase, Ran, Report};
+use crate::render::figures;
+use crate::store::cells::Cells;
+use crate::store::{Shard, Store, read_json, write_json};
 use anyhow::{Context, Result, bail};
 use indicatif::ProgressBar;
 use mppi::strategy::Exploration;
@@ -95,10 +98,13 @@ pub fn run_domain(
     )?;
     anyhow::ensure!(p.finished == dc.explore.iterations, "exploration stopped early");
     bar.set_message(format!("{}: deploying", d.name()));
-    deploy::run_cells(&dc, &st, &deploy::cells(&dc), resume, &ProgressBar::hidden())?;
+    let cells = Cells {
+        shard: Shard::ALL,
+        resume,
+    };
+    deploy::run_cells(&dc, &st, cells, &ProgressBar::hidden())?;
     bar.set_message(format!("{}: {} laps", d.name(), dc.deploy.showcase_laps));
     deploy::run_showcase(&dc, &st, resume)?;
-    bar.inc(1);
     Ok(())
 }
 
@@ -281,4 +287,89 @@ pub fn markdown(cfg: &ExperimentConfig, s: &[DomainSummary]) -> String {
          `figures/wheeled_<domain>.svg` (the last model's laps) and `figures/wheeled_<domain>_hull.svg`."
     );
     m
+}
+
+/// Adds Q4's claims and section, and draws each domain's hull and last model's laps; shares
+/// the [`DomainSummary`]s.
+///
+/// # Errors
+/// Unreadable cells or unwritable figures.
+pub fn report(r: &mut Report) -> Result<()> {
+    let (cfg, store) = (r.cfg, r.store);
+    let (wheeled, missing) = collect(cfg, store)?;
+    let sums: Vec<DomainSummary> = wheeled.iter().map(|w| w.0.clone()).collect();
+    if !wheeled.is_empty() {
+        r.claims.extend(claims(&sums));
+        r.sections.push(markdown(cfg, &sums));
+        for (sum, progress, run) in &wheeled {
+            let name = sum.domain.name();
+            let dc = domain_config(cfg, sum.domain)?;
+            figures::hull_volume(
+                &store.figure(&format!("wheeled_{name}_hull.svg")),
+                &[(Exploration::Ours, vec![progress])],
+            )?;
+            if let Some(run) = run {
+                let world = dc.deploy.track.build()?;
+                let file = format!("wheeled_{name}.svg");
+                figures::showcase(&store.figure(&file), &world, run, dc.deploy.showcase_laps)?;
+                let (panel, label) = match sum.domain {
+                    Domain::Coulomb => ("c", "Coulomb"),
+                    Domain::Mf => ("f", "Magic-Formula"),
+                };
+                r.figure(
+                    file,
+                    format!(
+                        "Fig. wheeled ({panel}): the 1:5 robot's last model on the scaled track, {label} domain"
+                    ),
+                );
+            }
+        }
+    }
+    r.missing.extend(missing);
+    r.put(sums);
+    Ok(())
+}
+
+/// Q4 as a phase: one cell per simulator domain, each a results folder of its own.
+pub struct Wheeled;
+
+impl Phase for Wheeled {
+    fn name(&self) -> &'static str {
+        "wheeled"
+    }
+    fn about(&self) -> &'static str {
+        "Q4: Ours explores and its models deploy on the 1:5 robot in two simulator domains (`--domain coulomb|mf|both`), target 15 km/h, worlds scaled by 0.2."
+    }
+    fn config_section(&self) -> &'static str {
+        "wheeled"
+    }
+    fn counts(&self) -> &'static str {
+        "domain(s)"
+    }
+    fn check(&self, inv: &Invocation) -> Result<()> {
+        // Each domain's derived configuration (the scaled worlds) is valid, before any work.
+        for &d in &inv.cfg.wheeled.domains {
+            domain_config(inv.cfg, d)?;
+        }
+        Ok(())
+    }
+    fn steps(&self, inv: &Invocation) -> usize {
+        inv.cells.mine(&inv.cfg.wheeled.domains).len()
+    }
+    fn run(&self, inv: &Invocation, bar: &ProgressBar) -> Result<Ran> {
+        // A domain resumes inside (its exploration and trials): it is never skipped whole.
+        inv.cells
+            .run(
+                &inv.cfg.wheeled.domains,
+                bar,
+                |_| Ok(false),
+                |_| Ok(Some(())),
+                |d| d.name().to_string(),
+                |_, &d| run_domain(inv.cfg, inv.store, d, inv.cells.resume, bar),
+            )
+            .map(Ran::done)
+    }
+    fn report(&self, r: &mut Report) -> Result<()> {
+        report(r)
+    }
 }

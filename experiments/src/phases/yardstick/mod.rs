@@ -23,6 +23,9 @@
 
 use crate::config::ExperimentConfig;
 use crate::phases::ablate::{DatasetEpisode, dataset};
+use crate::phases::{Invocation, Phase, Ran, Report};
+use crate::render::figures;
+use crate::store::cells::Cells;
 use crate::store::{Store, read_json, write_bytes, write_json};
 use anyhow::{Context, Result};
 use indicatif::ProgressBar;
@@ -146,54 +149,45 @@ pub fn score(model: &Penn, episodes: &[DatasetEpisode], iteration: usize) -> Sco
     }
 }
 
-/// Scores every saved model of the given exploration cells (skipping finished cells under
-/// `resume`; a cell's file is rewritten once all its models are scored).
+/// Scores every saved model of `cells`' shard of the exploration cells (skipping finished
+/// cells under `resume`; a cell's file is rewritten once all its models are scored); returns
+/// how many cells the shard holds.
 ///
 /// # Errors
 /// The dataset, an unreadable model, or a failed write.
-pub fn run_cells(
-    cfg: &ExperimentConfig,
-    store: &Store,
-    cells: &[(u64, Exploration)],
-    resume: bool,
-    bar: &ProgressBar,
-) -> Result<()> {
-    let todo: Vec<(u64, Exploration)> = cells
-        .iter()
-        .copied()
-        .filter(|&(s, m)| !(resume && read(cfg, store, s, m).ok().flatten().is_some()))
-        .collect();
-    bar.inc((cells.len() - todo.len()) as u64);
-    if todo.is_empty() {
-        return Ok(());
-    }
-    bar.set_message("the held-out driving set");
-    let episodes = dataset(cfg, store)?;
-    for (seed, m) in todo {
-        bar.set_message(format!("scoring {} seed {seed}", m.name()));
-        let mut scores = Vec::with_capacity(cfg.explore.iterations);
-        for i in 1..=cfg.explore.iterations {
-            let p = store.model(seed, m, i);
-            let model = Penn::load(&p).with_context(|| {
-                format!(
-                    "the model of {} seed {seed} iteration {i} (run explore first)",
-                    m.name()
-                )
-            })?;
-            scores.push(score(&model, &episodes, i));
-        }
-        write_json(
-            &path(store, seed, m),
-            &CellScores {
-                config_hash: cfg.hash(),
-                seed,
-                method: m,
-                scores,
-            },
-        )?;
-        bar.inc(1);
-    }
-    Ok(())
+pub fn run_cells(cfg: &ExperimentConfig, store: &Store, cells: Cells, bar: &ProgressBar) -> Result<usize> {
+    cells.run(
+        &cfg.explore_cells(),
+        bar,
+        |&(s, m)| Ok(read(cfg, store, s, m).ok().flatten().is_some()),
+        |bar| {
+            bar.set_message("the held-out driving set");
+            dataset(cfg, store).map(Some)
+        },
+        |(seed, m)| format!("scoring {} seed {seed}", m.name()),
+        |episodes, &(seed, m)| {
+            let mut scores = Vec::with_capacity(cfg.explore.iterations);
+            for i in 1..=cfg.explore.iterations {
+                let p = store.model(seed, m, i);
+                let model = Penn::load(&p).with_context(|| {
+                    format!(
+                        "the model of {} seed {seed} iteration {i} (run explore first)",
+                        m.name()
+                    )
+                })?;
+                scores.push(score(&model, episodes, i));
+            }
+            write_json(
+                &path(store, seed, m),
+                &CellScores {
+                    config_hash: cfg.hash(),
+                    seed,
+                    method: m,
+                    scores,
+                },
+            )
+        },
+    )
 }
 
 /// A cell's scores if written for this configuration and complete.
@@ -308,6 +302,77 @@ pub fn markdown(cfg: &ExperimentConfig, scores: &[CellScores]) -> String {
         );
     }
     m
+}
+
+/// The yardstick as a phase: one cell per exploration cell.
+pub struct Yardstick;
+
+impl Phase for Yardstick {
+    fn name(&self) -> &'static str {
+        "yardstick"
+    }
+    fn about(&self) -> &'static str {
+        "A yardstick beyond the paper: every saved exploration model's one-step and 10-step prediction error on a held-out driving set (the appendix's scripted driving; needs `explore` first)."
+    }
+    fn config_section(&self) -> &'static str {
+        "ablate"
+    }
+    fn counts(&self) -> &'static str {
+        "cell(s)"
+    }
+    fn check(&self, inv: &Invocation) -> Result<()> {
+        if inv.explores {
+            return Ok(());
+        }
+        let cfg = inv.cfg;
+        let missing: Vec<String> = inv
+            .cells
+            .mine(&cfg.explore_cells())
+            .into_iter()
+            .filter(|&(s, m)| !inv.store.model(s, m, cfg.explore.iterations).exists())
+            .map(|(s, m)| format!("{} seed {s}", m.name()))
+            .collect();
+        super::require_explored(
+            "the yardstick needs every exploration model first; unfinished",
+            inv,
+            &missing,
+        )
+    }
+    fn steps(&self, inv: &Invocation) -> usize {
+        inv.cells.mine(&inv.cfg.explore_cells()).len()
+    }
+    fn run(&self, inv: &Invocation, bar: &ProgressBar) -> Result<Ran> {
+        run_cells(inv.cfg, inv.store, inv.cells, bar).map(Ran::done)
+    }
+    fn report(&self, r: &mut Report) -> Result<()> {
+        report(r)
+    }
+}
+
+/// Draws every model's scores, adds the yardstick's section and `summary.json`'s `yardstick`;
+/// shares the [`CellScores`].
+///
+/// # Errors
+/// Unreadable cells or an unwritable figure.
+pub fn report(r: &mut Report) -> Result<()> {
+    let (cfg, store) = (r.cfg, r.store);
+    let yard = collect(cfg, store)?;
+    if !yard.is_empty() {
+        figures::yardstick(&store.figure("yardstick.svg"), &yard, &cfg.methods)?;
+        r.figure(
+            "yardstick.svg",
+            "Yardstick: one-step and 10-step prediction RMSE of every saved model on held-out driving",
+        );
+        r.sections.push(markdown(cfg, &yard));
+    }
+    for (seed, m) in cfg.explore_cells() {
+        if !yard.iter().any(|c| c.seed == seed && c.method == m) {
+            r.missing.push(format!("yardstick {} seed {seed}", m.name()));
+        }
+    }
+    r.summarize("yardstick", &yard)?;
+    r.put(yard);
+    Ok(())
 }
 
 #[cfg(test)]

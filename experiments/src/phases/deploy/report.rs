@@ -1,0 +1,451 @@
+//! Q2's part of the report: every deployment trial read back, the per-method and per-seed
+//! tables beside Q1's numbers, the lap-completion and sideslip claims, Fig. direct_inference
+//! and `deploy/trials.csv`.
+
+use crate::analysis::claims::{Claim, all_of, rate};
+use crate::analysis::stats::{Verdict, compare_rates, wilson};
+use crate::config::ExperimentConfig;
+use crate::drive::Run;
+use crate::phases::Report;
+use crate::phases::deploy::Trial;
+use crate::phases::explore::report::{Explorations, Explored, SeedSummary};
+use crate::render::figures::{self, TrialRate};
+use crate::render::markdown::{columns, table};
+use crate::store::{Store, read_json, write_bytes};
+use anyhow::Result;
+use mppi::strategy::Exploration;
+use serde::{Deserialize, Serialize};
+use std::fmt::Write as _;
+
+/// Deployment trials per method, every seed's, in cell order (seed, then iteration).
+pub type MethodTrials = Vec<(Exploration, Vec<Trial>)>;
+
+/// What deploy's report read: the trials, the showcase laps, and the Q1/Q2 numbers.
+pub struct Deployments {
+    /// Trials per method.
+    pub trials: MethodTrials,
+    /// The first seed's last Ours model's laps.
+    pub showcase: Option<Run>,
+    /// Every exploration cell's numbers with its deployments counted.
+    pub per_seed: Vec<SeedSummary>,
+    /// Per-method numbers.
+    pub methods: Vec<MethodSummary>,
+}
+
+/// The exploration cells and the deployment trials together, as the report's analyses read
+/// them.
+pub struct Collected<'a> {
+    /// Every exploration cell found.
+    pub explored: &'a [Explored],
+    /// Trials per method.
+    pub trials: &'a [(Exploration, Vec<Trial>)],
+}
+
+/// Reads every deployment trial of `cfg` in `store` and the showcase laps, and names the
+/// missing ones.
+///
+/// # Errors
+/// A file that exists but cannot be read or parsed.
+pub fn collect(cfg: &ExperimentConfig, store: &Store) -> Result<(MethodTrials, Option<Run>, Vec<String>)> {
+    let mut trials = Vec::new();
+    let mut missing = Vec::new();
+    for &m in &cfg.methods {
+        let mut ts = Vec::new();
+        for cell in super::cells(cfg).into_iter().filter(|cell| cell.method == m) {
+            match super::read_trial(&store.trial(cell.seed, m, cell.iteration))? {
+                Some(t) => ts.push(t),
+                None => missing.push(format!(
+                    "deploy {} seed {} model {}",
+                    m.name(),
+                    cell.seed,
+                    cell.iteration
+                )),
+            }
+        }
+        if !ts.is_empty() {
+            trials.push((m, ts));
+        }
+    }
+    let showcase = read_json::<Run>(&store.showcase())?;
+    if showcase.is_none() && cfg.methods.contains(&Exploration::Ours) {
+        missing.push("deploy showcase (last Ours model)".into());
+    }
+    Ok((trials, showcase, missing))
+}
+
+/// Per-method numbers behind the claims: Q1 averaged over the seeds that finished, Q2 pooled
+/// over every seed's trials.
+#[derive(Clone, Debug, Default, Serialize, Deserialize)]
+pub struct MethodSummary {
+    /// The method.
+    pub method: String,
+    /// Seeds whose exploration finished.
+    pub seeds: usize,
+    /// Finished exploration iterations (the smallest over its seeds).
+    pub iterations: usize,
+    /// Transitions collected (mean over seeds).
+    pub transitions: f64,
+    /// Final 5-D hull volume (mean over seeds).
+    pub hull_volume: f64,
+    /// Area of the 2-D convex hull of all (β, r) collected [rad·rad/s] (mean over seeds).
+    pub beta_r_area: f64,
+    /// Largest |β| collected [rad] (over every seed).
+    pub max_abs_sideslip: f64,
+    /// Deployment trials found.
+    pub trials: usize,
+    /// Completed laps.
+    pub laps: usize,
+    /// Wilson 95 % interval of the lap-completion rate.
+    pub lap_rate_ci95: [f64; 2],
+    /// Mean over trials of the mean speed cost [m²/s²].
+    pub mean_speed_cost: f64,
+    /// Trials that reached |β| > 0.3.
+    pub sideslip_violations: usize,
+    /// Wilson 95 % interval of that rate.
+    pub sideslip_rate_ci95: [f64; 2],
+    /// Mean lap time of completed laps [s].
+    pub mean_lap_time: Option<f64>,
+}
+
+/// Per-method numbers: Q1 averaged over the seeds that finished, Q2 pooled over every seed.
+pub fn summaries(
+    cfg: &ExperimentConfig,
+    trials: &[(Exploration, Vec<Trial>)],
+    per_seed: &[SeedSummary],
+) -> Vec<MethodSummary> {
+    let mut out = Vec::new();
+    for &m in &cfg.methods {
+        let mine: Vec<&SeedSummary> = per_seed.iter().filter(|x| x.method == m.name()).collect();
+        let done: Vec<&&SeedSummary> = mine
+            .iter()
+            .filter(|x| x.iterations == cfg.explore.iterations)
+            .collect();
+        let ts: &[Trial] = trials
+            .iter()
+            .find(|(tm, _)| *tm == m)
+            .map_or(&[], |(_, ts)| ts.as_slice());
+        if mine.is_empty() && ts.is_empty() {
+            continue;
+        }
+        let mean = |f: &dyn Fn(&SeedSummary) -> f64| {
+            if done.is_empty() {
+                0.0
+            } else {
+                done.iter().map(|x| f(x)).sum::<f64>() / done.len() as f64
+            }
+        };
+        let laps = ts.iter().filter(|t| t.completed).count();
+        let violations = ts.iter().filter(|t| t.sideslip_violation).count();
+        let (a, b) = wilson(laps, ts.len());
+        let (va, vb) = wilson(violations, ts.len());
+        let times: Vec<f64> = ts.iter().filter_map(|t| t.lap_time).collect();
+        out.push(MethodSummary {
+            method: m.name().into(),
+            seeds: done.len(),
+            iterations: mine.iter().map(|x| x.iterations).min().unwrap_or(0),
+            transitions: mean(&|x| x.transitions as f64),
+            hull_volume: mean(&|x| x.hull_volume),
+            beta_r_area: mean(&|x| x.beta_r_area),
+            max_abs_sideslip: mine.iter().map(|x| x.max_abs_sideslip).fold(0.0, f64::max),
+            trials: ts.len(),
+            laps,
+            lap_rate_ci95: [a, b],
+            mean_speed_cost: if ts.is_empty() {
+                0.0
+            } else {
+                ts.iter().map(|t| t.speed_cost).sum::<f64>() / ts.len() as f64
+            },
+            sideslip_violations: violations,
+            sideslip_rate_ci95: [va, vb],
+            mean_lap_time: (!times.is_empty()).then(|| times.iter().sum::<f64>() / times.len() as f64),
+        });
+    }
+    out
+}
+
+/// Q2's claims, from the trials of every seed pooled.
+pub fn claims(
+    cfg: &ExperimentConfig,
+    trials: &[(Exploration, Vec<Trial>)],
+    s: &[MethodSummary],
+) -> Vec<Claim> {
+    use Exploration::*;
+    let get = |m: Exploration| s.iter().find(|x| x.method == m.name());
+    let deployed = |m: Exploration| get(m).filter(|x| x.trials > 0);
+    let mut out = Vec::new();
+    let mut push = |exp: &str, claim: &str, ours: String, statistics: String, verdict: Verdict| {
+        out.push(Claim {
+            experiment: exp.into(),
+            claim: claim.into(),
+            ours,
+            statistics,
+            verdict,
+        });
+    };
+    let na = "not evaluated: cells missing";
+    let claim = "Ours completes the most laps";
+    let all_deployed = cfg.methods.iter().all(|&m| deployed(m).is_some());
+    match deployed(Ours) {
+        Some(o) if all_deployed && cfg.methods.len() > 1 => {
+            let mut vs = Vec::new();
+            let mut ps = Vec::new();
+            for x in s.iter().filter(|x| x.method != "Ours" && x.trials > 0) {
+                let (v, p, _) = compare_rates(o.laps, o.trials, x.laps, x.trials);
+                vs.push(v);
+                ps.push(format!("Ours > {} p = {p:.3}", x.method));
+            }
+            push(
+                "Q2",
+                claim,
+                s.iter()
+                    .filter(|x| x.trials > 0)
+                    .map(|x| format!("{} {}", x.method, rate(x.laps, x.trials)))
+                    .collect::<Vec<_>>()
+                    .join(", "),
+                format!("one-sided Fisher exact: {}", ps.join(", ")),
+                all_of(&vs),
+            );
+        }
+        _ => push("Q2", claim, na.into(), "–".into(), Verdict::NotEvaluated),
+    }
+    let claim = "JDRX completes no lap";
+    match deployed(Jdrx) {
+        Some(j) => {
+            let (_, hi) = wilson(j.laps, j.trials);
+            let v = if j.laps > 0 {
+                Verdict::Contradicted
+            } else if hi < 0.2 {
+                Verdict::Supported
+            } else {
+                Verdict::Inconclusive
+            };
+            push(
+                "Q2",
+                claim,
+                format!("JDRX {}", rate(j.laps, j.trials)),
+                "a completed lap contradicts it; no lap supports it once the Wilson upper bound is below 0.2"
+                    .into(),
+                v,
+            );
+        }
+        None => push("Q2", claim, na.into(), "–".into(), Verdict::NotEvaluated),
+    }
+    // US degrades after ~100 of 300 iterations: its lap rate over the models of the first third
+    // against the rate of the last two thirds, every seed pooled.
+    let claim = "US degrades after ~1/3 of the iterations (paper: ~100 of 300)";
+    let third = cfg.explore.iterations as f64 / 3.0;
+    match trials.iter().find(|(m, _)| *m == Us) {
+        Some((_, ts)) => {
+            let count = |early: bool| {
+                let sel: Vec<&Trial> = ts
+                    .iter()
+                    .filter(|t| ((t.iteration as f64) <= third) == early)
+                    .collect();
+                (sel.iter().filter(|t| t.completed).count(), sel.len())
+            };
+            let ((a, na_), (b, nb)) = (count(true), count(false));
+            let (v, p, q) = compare_rates(a, na_, b, nb);
+            push(
+                "Q2",
+                claim,
+                format!(
+                    "US laps {} for models ≤ {third:.0}, {} after",
+                    rate(a, na_),
+                    rate(b, nb)
+                ),
+                format!("one-sided Fisher exact: early > late p = {p:.3} (late > early p = {q:.3})"),
+                v,
+            );
+        }
+        None => push("Q2", claim, na.into(), "–".into(), Verdict::NotEvaluated),
+    }
+    let claim = "RN exceeds |β| > 0.3 more often than Ours";
+    match (deployed(Rn), deployed(Ours)) {
+        (Some(r), Some(o)) => {
+            let (v, p, q) = compare_rates(r.sideslip_violations, r.trials, o.sideslip_violations, o.trials);
+            push(
+                "Q2",
+                claim,
+                format!(
+                    "RN {}, Ours {} trials",
+                    rate(r.sideslip_violations, r.trials),
+                    rate(o.sideslip_violations, o.trials)
+                ),
+                format!("one-sided Fisher exact: RN > Ours p = {p:.3} (Ours > RN p = {q:.3})"),
+                v,
+            );
+        }
+        _ => push("Q2", claim, na.into(), "–".into(), Verdict::NotEvaluated),
+    }
+    out
+}
+
+/// The deploy trials as CSV.
+pub fn trials_csv(trials: &[(Exploration, Vec<Trial>)]) -> String {
+    let mut s = String::from(
+        "seed,method,iteration,completed,lap_time,progress,speed_cost,speed_cost_ci95,sideslip_violation,max_abs_sideslip,ending\n",
+    );
+    for (m, ts) in trials {
+        for t in ts {
+            let ending = match &t.ending {
+                crate::drive::Ending::Event(e) => {
+                    e.split(['{', ' ', '(']).next().unwrap_or("Event").to_string()
+                }
+                other => format!("{other:?}"),
+            };
+            let _ = writeln!(
+                s,
+                "{},{},{},{},{},{:.4},{:.6},{:.6},{},{:.6},{}",
+                t.seed,
+                m.name(),
+                t.iteration,
+                t.completed,
+                t.lap_time.map_or(String::new(), |x| format!("{x:.2}")),
+                t.progress,
+                t.speed_cost,
+                t.speed_cost_ci95,
+                t.sideslip_violation,
+                t.max_abs_sideslip,
+                ending
+            );
+        }
+    }
+    s
+}
+
+/// The REPORT's per-method section (Q1 and Q2 side by side, and per seed).
+pub fn markdown(cfg: &ExperimentConfig, s: &[MethodSummary], per_seed: &[SeedSummary]) -> String {
+    let mut m = String::new();
+    let _ = writeln!(m, "\n## Per method\n");
+    let _ = writeln!(
+        m,
+        "Q1 columns are means over the {} seed(s) whose exploration finished; Q2 pools every seed's trials.\n\n\
+         | Method | Seeds | Iterations | Transitions | Hull volume | β–r area [rad²/s] | max abs(β) [rad] | Laps / trials (Wilson 95 %) | Mean speed cost [m²/s²] | abs(β) > 0.3 trials | Mean lap time [s] |\n|---|---|---|---|---|---|---|---|---|---|---|",
+        cfg.seeds.len()
+    );
+    for x in s {
+        let _ = writeln!(
+            m,
+            "| {} | {} | {} | {:.0} | {:.3e} | {:.3} | {:.3} | {} | {:.2} | {} | {} |",
+            x.method,
+            x.seeds,
+            x.iterations,
+            x.transitions,
+            x.hull_volume,
+            x.beta_r_area,
+            x.max_abs_sideslip,
+            rate(x.laps, x.trials),
+            x.mean_speed_cost,
+            rate(x.sideslip_violations, x.trials),
+            x.mean_lap_time.map_or("–".to_string(), |t| format!("{t:.1}"))
+        );
+    }
+    if cfg.seeds.len() > 1 {
+        let _ = writeln!(m, "\nPer seed:\n");
+        let head = [
+            "Seed",
+            "Method",
+            "Iterations",
+            "Hull volume",
+            "β–r area [rad²/s]",
+            "max abs(β) [rad]",
+        ];
+        let head = columns(&head, ["Laps / trials".to_string()]);
+        let rows = per_seed.iter().map(|x| {
+            let (volume, area) = (format!("{:.3e}", x.hull_volume), format!("{:.3}", x.beta_r_area));
+            let (seed, method, iterations) =
+                (x.seed.to_string(), x.method.to_string(), x.iterations.to_string());
+            let laps = format!("{}/{}", x.laps, x.trials);
+            vec![
+                seed,
+                method,
+                iterations,
+                volume,
+                area,
+                format!("{:.3}", x.max_abs_sideslip),
+                laps,
+            ]
+        });
+        table(&mut m, &head, rows);
+    }
+    let _ = writeln!(
+        m,
+        "\nHull volume is in (m/s)²·(rad/s)·rad·(m/s) (v_x, v_y, r, steering-wheel angle, v_des), over the true states the vehicle visited (the observation noise would inflate a hull by its tails); β–r likewise."
+    );
+    m
+}
+
+/// Writes `deploy/trials.csv` and Fig. direct_inference, adds Q2's claims, the per-method
+/// section and `summary.json`'s `methods` and `seeds`; shares [`Deployments`].
+///
+/// # Errors
+/// Unreadable cells or unwritable files.
+pub fn report(r: &mut Report) -> Result<()> {
+    let (cfg, store) = (r.cfg, r.store);
+    let (trials, showcase, missing) = collect(cfg, store)?;
+    r.missing.extend(missing);
+    let mut per_seed = r
+        .get::<Explorations>()
+        .map_or_else(Vec::new, |e| e.per_seed.clone());
+    for x in &mut per_seed {
+        let mine: Vec<&Trial> = trials
+            .iter()
+            .filter(|(m, _)| m.name() == x.method)
+            .flat_map(|(_, ts)| ts.iter().filter(|t| t.seed == x.seed))
+            .collect();
+        x.trials = mine.len();
+        x.laps = mine.iter().filter(|t| t.completed).count();
+    }
+    let s = summaries(cfg, &trials, &per_seed);
+    r.claims.extend(claims(cfg, &trials, &s));
+    if !trials.is_empty() {
+        let (bin, n) = (cfg.deploy.bin_iterations, cfg.explore.iterations);
+        let rates = [
+            ("lap_completions.svg", TrialRate::LapCompletion),
+            ("sideslip_violations.svg", TrialRate::SideslipViolation),
+        ];
+        for (file, rate) in rates {
+            figures::binned_rates(&store.figure(file), rate, &trials, bin, n)?;
+        }
+        figures::speed_cost(&store.figure("speed_cost.svg"), &trials, n)?;
+        write_bytes(
+            &store.root.join("deploy").join("trials.csv"),
+            trials_csv(&trials).as_bytes(),
+        )?;
+        r.figure(
+            "lap_completions.svg",
+            "Fig. direct_inference (b): completed laps per bin",
+        );
+        r.figure(
+            "speed_cost.svg",
+            "Fig. direct_inference (c): speed cost per model, 95 % CI",
+        );
+        r.figure(
+            "sideslip_violations.svg",
+            "Fig. direct_inference (d): trials with |β| > 0.3",
+        );
+    }
+    if let Some(run) = &showcase {
+        let world = cfg.deploy.track.build()?;
+        figures::showcase(
+            &store.figure("showcase.svg"),
+            &world,
+            run,
+            cfg.deploy.showcase_laps,
+        )?;
+        r.figure(
+            "showcase.svg",
+            "Fig. direct_inference (a): the last Ours model's laps, coloured by speed",
+        );
+    }
+    r.sections.push(markdown(cfg, &s, &per_seed));
+    r.summarize("methods", &s)?;
+    r.summarize("seeds", &per_seed)?;
+    r.put(Deployments {
+        trials,
+        showcase,
+        per_seed,
+        methods: s,
+    });
+    Ok(())
+}

@@ -6,6 +6,7 @@
 //! modelled), and returns u = (steering-wheel angle, desired speed); the simulator holds u for
 //! 0.1 s, with its PI speed loop at 100 Hz inside.
 
+pub mod dataset;
 pub mod identify;
 pub mod scripted;
 

@@ -1,4 +1,4 @@
 //! Presentation: markdown tables and SVG figures.
 
-pub mod figures;
 pub mod markdown;
+pub mod plot;

@@ -2,6 +2,7 @@
 //! the race track counter-clockwise with SMPPI, T = 35, 45 km/h, Track + Speed + Stable and no
 //! information gain. A trial is one lap attempt; each (seed, method, iteration) is a cell.
 
+pub mod figures;
 pub mod report;
 
 use crate::config::ExperimentConfig;

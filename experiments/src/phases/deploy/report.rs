@@ -2,6 +2,7 @@
 //! tables beside Q1's numbers, the lap-completion and sideslip claims, Fig. direct_inference
 //! and `deploy/trials.csv`.
 
+use super::figures::{self, TrialRate};
 use crate::analysis::claims::{Claim, all_of, rate};
 use crate::analysis::stats::{Verdict, compare_rates, wilson};
 use crate::config::ExperimentConfig;
@@ -9,7 +10,6 @@ use crate::drive::Run;
 use crate::phases::Report;
 use crate::phases::deploy::Trial;
 use crate::phases::explore::report::{Explorations, Explored, SeedSummary};
-use crate::render::figures::{self, TrialRate};
 use crate::render::markdown::{columns, table};
 use crate::store::{Store, read_json, write_bytes};
 use anyhow::Result;

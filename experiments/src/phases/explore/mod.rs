@@ -5,6 +5,7 @@
 //! results (every random stream is seeded per seed, method and iteration, and the model
 //! resumes from its file).
 
+pub mod figures;
 use crate::phases::{Invocation, Phase, Ran, Report};
 pub mod report;
 

@@ -1,6 +1,7 @@
 //! Q1's part of the report: every exploration cell read back, its numbers per seed, the
 //! hull-volume and β–r claims from the per-seed ratios, Fig. volume and Fig. coverage.
 
+use super::figures;
 use crate::analysis::claims::{Claim, all_of};
 use crate::analysis::hull::convex_hull;
 use crate::analysis::stats::{MeanInterval, Verdict, mean_interval, sign_of_mean};
@@ -8,7 +9,6 @@ use crate::config::ExperimentConfig;
 use crate::drive::Run;
 use crate::phases::Report;
 use crate::phases::explore::{Progress, write_iterations_csv};
-use crate::render::figures;
 use crate::store::{Store, read_json};
 use anyhow::{Context, Result};
 use mppi::strategy::Exploration;

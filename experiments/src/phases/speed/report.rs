@@ -1,10 +1,10 @@
 //! The deployment-at-speed study's part of the report: its tables, the speed-along-the-lap
 //! figure and `summary.json`'s `speed`.
 
+use super::figures;
 use super::{CHOSEN, HORIZON_STEPS, LAG_STEP, Study, VARIANTS, summarize, summary_table};
 use crate::config::ExperimentConfig;
 use crate::phases::Report;
-use crate::render::figures;
 use crate::store::read_json;
 use anyhow::Result;
 use std::fmt::Write as _;

@@ -19,7 +19,6 @@ use crate::drive::Run;
 use crate::phases::deploy::{self, Trial};
 use crate::phases::explore::{self, Progress};
 use crate::phases::{Invocation, Phase, Ran, Report};
-use crate::render::figures;
 use crate::store::cells::Cells;
 use crate::store::{Shard, Store, read_json, write_json};
 use anyhow::{Context, Result, bail};
@@ -304,14 +303,14 @@ pub fn report(r: &mut Report) -> Result<()> {
         for (sum, progress, run) in &wheeled {
             let name = sum.domain.name();
             let dc = domain_config(cfg, sum.domain)?;
-            figures::hull_volume(
+            explore::figures::hull_volume(
                 &store.figure(&format!("wheeled_{name}_hull.svg")),
                 &[(Exploration::Ours, vec![progress])],
             )?;
             if let Some(run) = run {
                 let world = dc.deploy.track.build()?;
                 let file = format!("wheeled_{name}.svg");
-                figures::showcase(&store.figure(&file), &world, run, dc.deploy.showcase_laps)?;
+                deploy::figures::showcase(&store.figure(&file), &world, run, dc.deploy.showcase_laps)?;
                 let (panel, label) = match sum.domain {
                     Domain::Coulomb => ("c", "Coulomb"),
                     Domain::Mf => ("f", "Magic-Formula"),

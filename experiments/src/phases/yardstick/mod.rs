@@ -21,10 +21,10 @@
 //! count that correction as an error. Each exploration cell (seed,
 //! method) is a cell here: `yardstick/seed_S/<method>.json` holds one row per iteration.
 
+pub mod figures;
 use crate::config::ExperimentConfig;
-use crate::phases::ablate::{DatasetEpisode, dataset};
+use crate::drive::dataset::{DatasetEpisode, dataset};
 use crate::phases::{Invocation, Phase, Ran, Report};
-use crate::render::figures;
 use crate::store::cells::Cells;
 use crate::store::{Store, read_json, write_bytes, write_json};
 use anyhow::{Context, Result};

@@ -191,12 +191,12 @@ impl PennConfig {
 
     /// Width of one (x, u) pair.
     pub fn pair_dim(&self) -> usize {
-        self.state_dim + self.action_dim
+        self.layout().pair()
     }
 
     /// Number of history features, H · (n + m).
     pub fn history_dim(&self) -> usize {
-        self.history * self.pair_dim()
+        self.layout().window()
     }
 
     /// The layout of an input window (the one owner of the blocks' offsets).
@@ -205,11 +205,11 @@ impl PennConfig {
             state_dim: self.state_dim,
             action_dim: self.action_dim,
             history: self.history,
-            map_features: self.map_encoder.as_ref().map_or(0, |m| m.features()),
         }
     }
 
-    /// Width of the first MLP layer's input: history features plus map features.
+    /// Width of the first MLP layer's input: history features plus the map encoder's features
+    /// (appended inside the network, not in the window).
     pub fn mlp_input_dim(&self) -> usize {
         self.history_dim() + self.map_encoder.as_ref().map_or(0, |m| m.features())
     }

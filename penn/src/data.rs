@@ -105,11 +105,11 @@ impl TransitionDataset {
             }
         }
         let dt = config.dt as f32;
+        let layout = config.layout();
         for t in (h - 1)..steps.saturating_sub(1) {
-            for k in (t + 1 - h)..=t {
-                self.inputs.extend_from_slice(&episode.states[k * n..][..n]);
-                self.inputs.extend_from_slice(&episode.actions[k * m..][..m]);
-            }
+            let at = self.inputs.len();
+            self.inputs.resize(at + layout.window(), 0.0);
+            layout.window_at(&mut self.inputs[at..], &episode.states, &episode.actions, t);
             for d in 0..n {
                 self.targets
                     .push((episode.states[(t + 1) * n + d] - episode.states[t * n + d]) / dt);

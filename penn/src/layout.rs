@@ -16,8 +16,6 @@ pub struct InputLayout {
     pub action_dim: usize,
     /// History length H (pairs per window).
     pub history: usize,
-    /// Features of the map encoder appended inside the network (0 without one).
-    pub map_features: usize,
 }
 
 impl InputLayout {
@@ -56,6 +54,20 @@ impl InputLayout {
         window[..self.past()].copy_from_slice(past);
         window[self.newest_state()].copy_from_slice(state);
         window[self.newest_action()].copy_from_slice(action);
+    }
+
+    /// The window of a recorded episode at step t: the pairs t − H + 1 … t of its flat
+    /// `states` (n per step) and `actions` (m per step), oldest first.
+    ///
+    /// # Panics
+    /// If t < H − 1, a step is beyond the episode, or `window` is not [`window`](Self::window) long.
+    pub fn window_at(&self, window: &mut [f32], states: &[f32], actions: &[f32], t: usize) {
+        let (n, m, p) = (self.state_dim, self.action_dim, self.pair());
+        for (slot, k) in (t + 1 - self.history..=t).enumerate() {
+            let pair = &mut window[slot * p..][..p];
+            pair[..n].copy_from_slice(&states[k * n..][..n]);
+            pair[n..].copy_from_slice(&actions[k * m..][..m]);
+        }
     }
 
     /// Slides a window by one step: the oldest pair drops out, every other pair moves one slot

@@ -11,8 +11,6 @@ use crate::model::{VehicleModel, WHEELS};
 use crate::params::{Engine, Powertrain};
 use crate::state::{Continuous, Discrete};
 
-const RPM: f64 = 60.0 / (2.0 * std::f64::consts::PI);
-
 /// Linear interpolation in a table of increasing x, clamped at both ends.
 pub(crate) fn interp(table: &[(f64, f64)], x: f64) -> f64 {
     let (first, last) = (table[0], table[table.len() - 1]);
@@ -27,33 +25,10 @@ pub(crate) fn interp(table: &[(f64, f64)], x: f64) -> f64 {
     a.1 + (b.1 - a.1) * (x - a.0) / (b.0 - a.0)
 }
 
-/// Total ratio engine : wheel in `gear`.
-fn total_ratio(e: &Engine, gear: usize) -> f64 {
-    e.gears[gear] * e.transfer * e.final_drive
-}
-
-/// Engine speed [rpm] for a mean driven-wheel speed ω̄ in `gear`.
-pub(crate) fn engine_rpm(e: &Engine, gear: usize, mean_wheel_speed: f64) -> f64 {
-    total_ratio(e, gear) * mean_wheel_speed * RPM
-}
-
-/// The gear a moving start should be in: the highest whose engine speed stays above the
-/// downshift speed (first gear at standstill).
-pub(crate) fn gear_for_speed(model: &VehicleModel, speed: f64) -> usize {
-    let Powertrain::Engine(e) = &model.params.powertrain else {
-        return 0;
-    };
-    let w = speed / model.params.tire.radius;
-    (0..e.gears.len())
-        .rev()
-        .find(|&g| engine_rpm(e, g, w) >= 1.2 * e.downshift_rpm)
-        .unwrap_or(0)
-}
-
 /// Engine speed [rpm] the torque map is read at: the driveline speed when the clutch is closed,
 /// a slipping-clutch launch speed below idle (rising with throttle toward 1500 rpm).
 fn map_rpm(e: &Engine, gear: usize, mean_wheel_speed: f64, throttle: f64) -> f64 {
-    let driven = engine_rpm(e, gear, mean_wheel_speed);
+    let driven = e.rpm(gear, mean_wheel_speed);
     let launch = e.idle_rpm + throttle * (1500.0f64.max(e.idle_rpm) - e.idle_rpm);
     driven
         .max(e.idle_rpm)
@@ -117,8 +92,8 @@ pub(crate) fn wheel_dynamics(
             let rpm = map_rpm(e, d.gear, mean_driven, d.throttle);
             rate.engine_torque = (engine_command(e, rpm, d.throttle) - x.engine_torque) / e.time_constant;
             if d.shift_remaining <= 0.0 {
-                let i = total_ratio(e, d.gear);
-                if engine_rpm(e, d.gear, mean_driven) >= e.idle_rpm {
+                let i = e.total_ratio(d.gear);
+                if e.rpm(d.gear, mean_driven) >= e.idle_rpm {
                     torque = e.efficiency * i * x.engine_torque;
                     inertia = e.efficiency * i * i * e.inertia;
                 } else {
@@ -230,7 +205,7 @@ pub(crate) fn update_discrete(
                 .map(|i| x.wheel_speed[i])
                 .sum::<f64>()
                 / n;
-            let rpm = engine_rpm(e, d.gear, mean);
+            let rpm = e.rpm(d.gear, mean);
             let up = e.upshift_rpm_light + d.throttle * (e.upshift_rpm_full - e.upshift_rpm_light);
             if d.time_in_gear >= e.shift_dwell {
                 if rpm > up && d.gear + 1 < e.gears.len() {

@@ -3,6 +3,7 @@
 
 use crate::math::{Quat, Vec3};
 use crate::model::{VehicleModel, WHEELS};
+use crate::params::Powertrain;
 use serde::{Deserialize, Serialize};
 
 /// The continuous state, and (with the same layout) its time derivative.
@@ -130,7 +131,10 @@ impl VehicleState {
             *w = speed / (p.tire.radius - load / p.tire.vertical_stiffness / 3.0);
         }
         let d = Discrete {
-            gear: crate::powertrain::gear_for_speed(model, speed),
+            gear: match &p.powertrain {
+                Powertrain::Engine(e) => e.gear_for(speed / p.tire.radius),
+                _ => 0,
+            },
             time_in_gear: f64::INFINITY,
             ..Discrete::default()
         };

@@ -170,20 +170,30 @@ impl ControllerConfig {
     /// be the control period; `vehicle`: the preset, which must exist).
     fn validate(&self, penn_dt: f64, vehicle: &str) -> Result<(), ConfigError> {
         let bad = ConfigError::invalid;
+        let params = vehicle_sim::VehicleParams::preset(vehicle).map_err(|e| ConfigError::Invalid {
+            field: "vehicle".into(),
+            problem: e.to_string(),
+        })?;
         let t = &self.table;
-        let Some(period_ms) = whole_ms(t.dt as f64).filter(|ms| *ms >= 10 && ms % 10 == 0) else {
+        // The control period holds whole periods of the vehicle's speed loop (10 ms in every
+        // preset); compared in whole milliseconds.
+        let loop_ms = whole_ms(params.speed_control.period).filter(|ms| *ms > 0);
+        let Some(period_ms) = whole_ms(t.dt as f64)
+            .zip(loop_ms)
+            .filter(|(ms, l)| ms >= l && ms % l == 0)
+            .map(|(ms, _)| ms)
+        else {
             return bad(
                 "controller.table.dt",
-                "must be a positive whole multiple of the 10 ms speed-loop period (0.01, 0.1, 0.3, …)",
+                &format!(
+                    "must be a positive whole multiple of the vehicle's {} s speed-loop period (0.01, 0.1, 0.3, … for 10 ms)",
+                    params.speed_control.period
+                ),
             );
         };
         if whole_ms(penn_dt) != Some(period_ms) {
             return bad("penn.dt", "must equal controller.table.dt (the control period)");
         }
-        vehicle_sim::VehicleParams::preset(vehicle).map_err(|e| ConfigError::Invalid {
-            field: "vehicle".into(),
-            problem: e.to_string(),
-        })?;
         if t.num_samples == 0 || t.mppi_horizon == 0 || t.smppi_horizon == 0 {
             return bad("controller.table", "samples and horizons must be positive");
         }

@@ -20,7 +20,7 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
 use std::sync::Arc;
-use vehicle_sim::{Action, Event, Sim, SimConfig, VehicleModel, VehicleParams, World};
+use vehicle_sim::{Action, Event, Observation, Sim, SimConfig, VehicleModel, VehicleParams, VehicleState, World};
 
 /// The world's map M for the controller's Track cost.
 pub struct WorldMap(pub Arc<World>);
@@ -66,6 +66,31 @@ pub struct Sample {
 }
 
 impl Sample {
+    /// The sample of a sensor observation (no action yet).
+    pub fn observed(o: &Observation) -> Sample {
+        let f = |v: [f64; 3]| v.map(|c| c as f32);
+        Sample {
+            t: o.time,
+            x: f(o.noisy),
+            truth: f(o.true_state),
+            p: [o.position[0] as f32, o.position[1] as f32],
+            ..Sample::default()
+        }
+    }
+
+    /// The noise-free sample of a state (a run's start, before the first observation).
+    pub fn exact(s: &VehicleState) -> Sample {
+        let v = s.x.velocity;
+        let x = [v.x as f32, v.y as f32, s.x.angular_velocity.z as f32];
+        Sample {
+            t: s.time,
+            x,
+            truth: x,
+            p: [s.x.position.x as f32, s.x.position.y as f32],
+            ..Sample::default()
+        }
+    }
+
     /// True ground speed √(v_x² + v_y²) [m/s].
     pub fn speed(&self) -> f64 {
         (self.truth[0] as f64).hypot(self.truth[1] as f64)
@@ -89,10 +114,70 @@ pub enum Ending {
     TimeUp,
     /// The requested laps were completed.
     Laps,
-    /// A terminal event (rollover, out of bounds, collision, stuck).
-    Event(String),
+    /// A terminal event (rollover, out of bounds, collision, stuck), written as its name
+    /// (`Collision(Tree)` for a collision), as the files have always held it.
+    Event(#[serde(with = "event_name")] Event),
     /// The watcher of [`drive_watched`] saw the goal reached (the off-road course's end).
     Goal,
+}
+
+impl Ending {
+    /// The terminal event, if one ended the run.
+    pub fn event(&self) -> Option<&Event> {
+        match self {
+            Ending::Event(e) => Some(e),
+            _ => None,
+        }
+    }
+
+    /// A short name: `TimeUp`, `Laps`, `Goal` or the event's variant (`Collision`).
+    pub fn name(&self) -> &'static str {
+        match self {
+            Ending::TimeUp => "TimeUp",
+            Ending::Laps => "Laps",
+            Ending::Goal => "Goal",
+            Ending::Event(e) => match e {
+                Event::RolloverWarning => "RolloverWarning",
+                Event::Rollover => "Rollover",
+                Event::Collision(_) => "Collision",
+                Event::OutOfBounds => "OutOfBounds",
+                Event::WheelLift => "WheelLift",
+                Event::Airborne => "Airborne",
+                Event::BellyContact => "BellyContact",
+                Event::Stuck => "Stuck",
+                Event::LapCompleted { .. } => "LapCompleted",
+            },
+        }
+    }
+}
+
+/// A terminal event as the files write it: its variant's name, with the obstacle for a
+/// collision (`Rollover`, `Collision(Bush)`).
+mod event_name {
+    use serde::{Deserialize, Deserializer, Serializer, de::Error};
+    use vehicle_sim::Event;
+    use vehicle_sim::obstacles::ObstacleKind;
+
+    pub fn serialize<S: Serializer>(e: &Event, s: S) -> Result<S::Ok, S::Error> {
+        s.serialize_str(&format!("{e:?}"))
+    }
+
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Event, D::Error> {
+        let name = String::deserialize(d)?;
+        Ok(match name.as_str() {
+            "RolloverWarning" => Event::RolloverWarning,
+            "Rollover" => Event::Rollover,
+            "OutOfBounds" => Event::OutOfBounds,
+            "WheelLift" => Event::WheelLift,
+            "Airborne" => Event::Airborne,
+            "BellyContact" => Event::BellyContact,
+            "Stuck" => Event::Stuck,
+            "Collision(Tree)" => Event::Collision(ObstacleKind::Tree),
+            "Collision(Bush)" => Event::Collision(ObstacleKind::Bush),
+            "Collision(Pillar)" => Event::Collision(ObstacleKind::Pillar),
+            other => return Err(D::Error::custom(format!("unknown terminal event `{other}`"))),
+        })
+    }
 }
 
 /// A recorded run.
@@ -403,23 +488,13 @@ pub fn drive_watched(
     mut watch: impl FnMut(&Sim) -> bool,
 ) -> Run {
     let dt = cfg.controller.table.dt as f64;
-    let periods = (dt / 0.01).round() as usize;
+    // Control periods of the vehicle's speed loop in one Δt (config validation keeps Δt a whole
+    // multiple of it).
+    let periods = (dt / sim.model().params.speed_control.period).round() as usize;
     let layout = cfg.penn.layout();
     // At rest: H − 1 past pairs of zeros (none for H = 1).
     let mut past: Vec<f32> = vec![0.0; layout.past()];
-    let obs = |sim: &Sim| -> Sample {
-        let s = sim.state();
-        let v = s.x.velocity;
-        Sample {
-            t: s.time,
-            x: [v.x as f32, v.y as f32, s.x.angular_velocity.z as f32],
-            truth: [v.x as f32, v.y as f32, s.x.angular_velocity.z as f32],
-            u: [0.0; 2],
-            p: [s.x.position.x as f32, s.x.position.y as f32],
-            ..Sample::default()
-        }
-    };
-    let mut current = obs(sim);
+    let mut current = Sample::exact(sim.state());
     let mut samples = Vec::new();
     let mut lap_times = Vec::new();
     let steps = (seconds / dt).round() as usize;
@@ -444,7 +519,7 @@ pub fn drive_watched(
                     lap_times.push(*time);
                 }
                 if e.is_terminal() && terminal.is_none() {
-                    terminal = Some(format!("{e:?}"));
+                    terminal = Some(e.clone());
                 }
             }
             last_obs = Some(r.observation);
@@ -453,18 +528,7 @@ pub fn drive_watched(
             }
         }
         let o = last_obs.expect("at least one period");
-        let next = Sample {
-            t: o.time,
-            x: [o.noisy[0] as f32, o.noisy[1] as f32, o.noisy[2] as f32],
-            truth: [
-                o.true_state[0] as f32,
-                o.true_state[1] as f32,
-                o.true_state[2] as f32,
-            ],
-            u: [0.0; 2],
-            p: [o.position[0] as f32, o.position[1] as f32],
-            ..Sample::default()
-        };
+        let next = Sample::observed(&o);
         // Slide the history: the pair just executed becomes the newest past pair.
         layout.push_past(&mut past, &current.x, &u);
         current = next;

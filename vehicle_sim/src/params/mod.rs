@@ -324,6 +324,28 @@ pub struct Engine {
     pub shift_time: f64,
 }
 
+impl Engine {
+    /// Total ratio engine : wheel in `gear`.
+    pub(crate) fn total_ratio(&self, gear: usize) -> f64 {
+        self.gears[gear] * self.transfer * self.final_drive
+    }
+
+    /// Engine speed [rpm] for a mean driven-wheel speed ω̄ [rad/s] in `gear`.
+    pub(crate) fn rpm(&self, gear: usize, mean_wheel_speed: f64) -> f64 {
+        const RPM: f64 = 60.0 / (2.0 * std::f64::consts::PI);
+        self.total_ratio(gear) * mean_wheel_speed * RPM
+    }
+
+    /// The gear a moving start should be in at wheel speed ω [rad/s]: the highest whose engine
+    /// speed stays above the downshift speed (first gear at standstill).
+    pub(crate) fn gear_for(&self, wheel_speed: f64) -> usize {
+        (0..self.gears.len())
+            .rev()
+            .find(|&g| self.rpm(g, wheel_speed) >= 1.2 * self.downshift_rpm)
+            .unwrap_or(0)
+    }
+}
+
 /// A brushed DC motor: T = throttle · T_stall · (1 − ω/ω₀), at the driven wheels.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]

@@ -287,12 +287,7 @@ pub fn trials_csv(trials: &[(Exploration, Vec<Trial>)]) -> String {
     );
     for (m, ts) in trials {
         for t in ts {
-            let ending = match &t.ending {
-                crate::drive::Ending::Event(e) => {
-                    e.split(['{', ' ', '(']).next().unwrap_or("Event").to_string()
-                }
-                other => format!("{other:?}"),
-            };
+            let ending = t.ending.name();
             let _ = writeln!(
                 s,
                 "{},{},{},{},{},{:.4},{:.6},{:.6},{},{:.6},{}",

@@ -2,6 +2,7 @@
 //! how it ended; the paper's Table safe.
 
 use crate::drive::Ending;
+use vehicle_sim::Event;
 use crate::store::read_json;
 use anyhow::{Result, bail};
 use mppi::strategy::Deployment;
@@ -148,12 +149,12 @@ pub struct SafeTrial {
 impl SafeTrial {
     /// Rolled over.
     pub fn rollover(&self) -> bool {
-        matches!(&self.ending, Ending::Event(e) if e.starts_with("Rollover"))
+        matches!(self.ending.event(), Some(Event::Rollover))
     }
 
     /// Hit an obstacle.
     pub fn collision(&self) -> bool {
-        matches!(&self.ending, Ending::Event(e) if e.starts_with("Collision"))
+        matches!(self.ending.event(), Some(Event::Collision(_)))
     }
 
     fn problem(&self) -> Option<&'static str> {

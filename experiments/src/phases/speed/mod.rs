@@ -238,7 +238,11 @@ pub fn measure(world: &World, model: ModelKind, variant: &str, run: &Run, along:
             .sum::<f64>()
             / (n - 1.0).max(1.0),
         mean_ess: run.samples.iter().map(|s| s.ess as f64).sum::<f64>() / n,
-        ending: format!("{:?}", run.ending),
+        // The label the study's files have always carried (`Event("OutOfBounds")`, `TimeUp`).
+        ending: match run.ending.event() {
+            Some(e) => format!("Event({:?})", format!("{e:?}")),
+            None => run.ending.name().to_string(),
+        },
         trace: run
             .samples
             .iter()

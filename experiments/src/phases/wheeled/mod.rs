@@ -178,7 +178,7 @@ pub fn collect(cfg: &ExperimentConfig, root: &Store) -> Result<(Vec<DomainResult
             events += (now && !above) as usize;
             above = now;
         }
-        let off = |e: &crate::drive::Ending| matches!(e, crate::drive::Ending::Event(x) if x.starts_with("OutOfBounds"));
+        let off = |e: &crate::drive::Ending| matches!(e.event(), Some(vehicle_sim::Event::OutOfBounds));
         out.push((
             DomainSummary {
                 domain: d,

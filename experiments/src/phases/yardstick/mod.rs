@@ -4,7 +4,7 @@
 //! deployment trials.
 //!
 //! The set is the appendix's scripted driving (`ablate/dataset.csv`, built by
-//! [`crate::phases::ablate::dataset`] if it does not exist yet: zig-zag at low speed, high-speed laps and
+//! [`crate::drive::dataset`] if it does not exist yet: zig-zag at low speed, high-speed laps and
 //! drifts at the sharp curves, both directions, on the appendix track, with the run's
 //! observation noise). No exploration model ever trains on it.
 //!
@@ -106,11 +106,7 @@ pub fn score(model: &Penn, episodes: &[DatasetEpisode], iteration: usize) -> Sco
     for (s, &(e, t)) in starts.iter().enumerate() {
         let ep = &episodes[e].episode;
         let w = &mut windows[s * layout.window()..][..layout.window()];
-        for (slot, tau) in (t + 1 - h..=t).enumerate() {
-            let pair = &mut w[slot * layout.pair()..][..layout.pair()];
-            pair[..n].copy_from_slice(&ep.states[tau * n..][..n]);
-            pair[n..].copy_from_slice(&ep.actions[tau * m..][..m]);
-        }
+        layout.window_at(w, &ep.states, &ep.actions, t);
         states[s * n..][..n].copy_from_slice(&ep.states[t * n..][..n]);
     }
     let mut one = [0.0f64; 3];

@@ -20,7 +20,9 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
 use std::sync::Arc;
-use vehicle_sim::{Action, Event, Observation, Sim, SimConfig, VehicleModel, VehicleParams, VehicleState, World};
+use vehicle_sim::{
+    Action, Event, Observation, Sim, SimConfig, VehicleModel, VehicleParams, VehicleState, World,
+};
 
 /// The world's map M for the controller's Track cost.
 pub struct WorldMap(pub Arc<World>);

@@ -2,12 +2,12 @@
 //! how it ended; the paper's Table safe.
 
 use crate::drive::Ending;
-use vehicle_sim::Event;
 use crate::store::read_json;
 use anyhow::{Result, bail};
 use mppi::strategy::Deployment;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
+use vehicle_sim::Event;
 
 /// One trial's recorded path, at the control rate.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]

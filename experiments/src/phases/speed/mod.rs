@@ -343,7 +343,7 @@ pub fn run(
     }
     let sp = &cfg.speed;
     // Every cell: (model, variant name, its configuration, lap index, in the model table?).
-    let before = cfg.with_overrides(&(BEFORE.patch)(cfg))?;
+    let before = BEFORE.applied(cfg)?;
     let mut cells: Vec<(usize, &str, ExperimentConfig, usize, bool)> = Vec::new();
     for (m, _) in models.iter().enumerate() {
         for i in 0..sp.trials {
@@ -352,7 +352,7 @@ pub fn run(
         }
     }
     for v in VARIANTS {
-        let vcfg = cfg.with_overrides(&(v.patch)(cfg))?;
+        let vcfg = v.applied(cfg)?;
         for (m, (kind, _)) in models.iter().enumerate() {
             if sp.ablation_models.contains(kind) {
                 for i in 0..sp.ablation_trials {

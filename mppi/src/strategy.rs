@@ -40,12 +40,12 @@ pub enum Deployment {
     Conservative,
 }
 
-/// Controller numbers shared by the presets (Table I).
+/// Controller numbers shared by the presets (Table I). Its K = 5000 is not here: each
+/// controller's K is its own configuration's ([`crate::MppiConfig::num_samples`]), set where a
+/// caller builds that controller, so a configuration shows the K its controllers use.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct TableI {
-    /// K = 5000.
-    pub num_samples: usize,
     /// MPPI horizon T = 10.
     pub mppi_horizon: usize,
     /// SMPPI horizon T = 35.
@@ -65,7 +65,6 @@ pub struct TableI {
 impl Default for TableI {
     fn default() -> Self {
         TableI {
-            num_samples: 5000,
             mppi_horizon: 10,
             smppi_horizon: 35,
             mppi_variance: [4.0, 3.0],

@@ -446,6 +446,7 @@ mod tests {
         &["penn", "state_scale"],
         &["deploy", "track", "margin"],
         &["ablate", "track", "margin"],
+        &["controller", "table", "num_samples"],
     ];
 
     /// `study` derives from `quick`: retuning `quick` must not change the configuration of the
@@ -591,7 +592,7 @@ mod tests {
     #[test]
     fn sizes_beyond_the_machine_are_refused_by_the_memory_estimate() {
         let cases = [
-            serde_json::json!({"controller": {"table": {"num_samples": 1_000_000_000_000u64}}}),
+            serde_json::json!({"explore": {"samples": 1_000_000_000_000u64}}),
             serde_json::json!({"controller": {"table": {"smppi_horizon": 1_000_000_000_000u64}}}),
             serde_json::json!({"penn": {"members": 1_000_000_000_000u64}}),
             serde_json::json!({"explore": {"field": {"map_cell": 1e-6}}}),
@@ -602,6 +603,11 @@ mod tests {
             let e = problem(o.clone());
             assert!(e.contains("GiB"), "{o}: {e}");
         }
+        // The refusal names the key that was written.
+        let e = problem(serde_json::json!({"explore": {"samples": 1_000_000_000_000u64}}));
+        assert!(e.contains("`explore.samples`"), "{e}");
+        let e = problem(serde_json::json!({"penn": {"members": 1_000_000_000_000u64}}));
+        assert!(e.contains("`penn.members`"), "{e}");
         // The presets fit.
         let paper = ExperimentConfig::paper();
         let line = paper.deploy.track.centreline().unwrap();
@@ -611,7 +617,7 @@ mod tests {
     #[test]
     fn unknown_keys_of_nested_settings_are_refused() {
         for o in [
-            serde_json::json!({"controller": {"table": {"num_sample": 10}}}),
+            serde_json::json!({"controller": {"table": {"num_samples": 10}}}),
             serde_json::json!({"explore": {"noise": {"fractoin": 0.1}}}),
         ] {
             let e = problem(o.clone());

@@ -98,15 +98,15 @@ impl ExperimentConfig {
     /// and the scripted driving set.
     pub fn memory_estimate(&self, track: &vehicle_sim::world::Centreline) -> (f64, &'static str) {
         let t = &self.controller.table;
-        let k = [
-            t.num_samples,
-            self.explore.samples,
-            self.deploy.samples,
-            self.safe.samples,
+        // The controller with the most samples drives the sample buffers.
+        let (k, k_field) = [
+            (self.explore.samples, "explore.samples"),
+            (self.deploy.samples, "deploy.samples"),
+            (self.safe.samples, "safe.samples"),
         ]
         .into_iter()
-        .max()
-        .unwrap_or(0) as f64;
+        .max_by_key(|(k, _)| *k)
+        .map_or((0.0, "explore.samples"), |(k, f)| (k as f64, f));
         let horizon = t.mppi_horizon.max(t.smppi_horizon) as f64;
         let widest = self.penn.hidden.iter().copied().max().unwrap_or(0) as f64;
         let inputs = self.penn.history as f64 * self.penn.pair_dim() as f64;
@@ -133,16 +133,30 @@ impl ExperimentConfig {
         let course = &self.safe.course;
         let course_cells = (course.length * course.scale / course.grid_cell + 200.0)
             * (course.width * course.scale / course.grid_cell + 200.0);
+        // The batched inference and the patches grow with K × B: each named by the factor further
+        // beyond the paper's.
+        let paper = ExperimentConfig::paper();
+        let beyond = |n: f64, paper_n: usize| n / paper_n as f64 >= members / paper.penn.members as f64;
+        let inference_field = if beyond(k, paper.explore.samples) {
+            k_field
+        } else {
+            "penn.members"
+        };
+        let patches_field = if beyond(self.safe.samples as f64, paper.safe.samples) {
+            "safe.samples"
+        } else {
+            "penn.members"
+        };
         let parts = [
-            (k * horizon * 16.0 * f32b, "controller.table.num_samples"),
+            (k * horizon * 16.0 * f32b, k_field),
             (
                 self.safe.samples as f64 * patch * (1.0 + members) * f32b * 2.0,
-                "safe.samples",
+                patches_field,
             ),
             (course_cells * 8.0 * 2.0, "safe.course.grid_cell"),
             (
                 k * members * widest * 2.0 * f32b + k * inputs * f32b,
-                "penn.members",
+                inference_field,
             ),
             (weights * f32b * 4.0, "penn.hidden"),
             (field_cells * f32b, "explore.field.map_cell"),
@@ -194,8 +208,8 @@ impl ControllerConfig {
         if whole_ms(penn_dt) != Some(period_ms) {
             return bad("penn.dt", "must equal controller.table.dt (the control period)");
         }
-        if t.num_samples == 0 || t.mppi_horizon == 0 || t.smppi_horizon == 0 {
-            return bad("controller.table", "samples and horizons must be positive");
+        if t.mppi_horizon == 0 || t.smppi_horizon == 0 {
+            return bad("controller.table", "horizons must be positive");
         }
         if !positive(t.temperature as f64) {
             return bad("controller.table.temperature", "must be positive");

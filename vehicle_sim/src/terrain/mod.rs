@@ -9,7 +9,7 @@
 
 mod grid;
 
-pub use grid::HeightGrid;
+pub use grid::{GridGeometry, HeightGrid};
 use serde::{Deserialize, Serialize};
 
 /// A smooth bump: height `h·cos²(π r / 2R)` for r < R (C¹ at its rim), centred at (x, y).

@@ -64,13 +64,13 @@ impl FieldConfig {
         let h = 0.5 * self.size;
         let pad = 4.0 * self.map_cell + self.margin;
         let mut map = OccupancyMap::filled(-h - pad, -h - pad, h + pad, h + pad, self.map_cell, 1.0);
-        for j in 0..map.ny {
-            for i in 0..map.nx {
+        for j in 0..map.grid.ny {
+            for i in 0..map.grid.nx {
                 let (x, y) = map.cell_centre(i, j);
                 // Depth into the ramp, measured from its inner edge.
                 let depth = x.abs().max(y.abs()) - (h - self.margin - self.ramp);
                 if x.abs() <= h - self.margin && y.abs() <= h - self.margin {
-                    map.data[j * map.nx + i] = if self.ramp > 0.0 {
+                    map.data[j * map.grid.nx + i] = if self.ramp > 0.0 {
                         (depth / self.ramp).clamp(0.0, 1.0) as f32
                     } else {
                         0.0

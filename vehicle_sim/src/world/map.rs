@@ -2,22 +2,16 @@
 //! where it may be) and the static elevation map that robot-centred 2.5-D patches are sampled
 //! from.
 
+use crate::terrain::GridGeometry;
 use serde::{Deserialize, Serialize};
 
 /// An f32 occupancy grid, row-major (y rows, x columns), nearest-cell lookup; outside the grid
 /// every value is 1 (forbidden).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct OccupancyMap {
-    /// World x of cell column 0's centre [m].
-    pub x0: f64,
-    /// World y of cell row 0's centre [m].
-    pub y0: f64,
-    /// Cell size [m].
-    pub cell: f64,
-    /// Columns.
-    pub nx: usize,
-    /// Rows.
-    pub ny: usize,
+    /// Where the cells' centres lie.
+    #[serde(flatten)]
+    pub grid: GridGeometry,
     /// Values, `ny × nx`.
     pub data: Vec<f32>,
 }
@@ -25,27 +19,22 @@ pub struct OccupancyMap {
 impl OccupancyMap {
     /// A grid covering [x0, x1] × [y0, y1] filled with `value`.
     pub fn filled(x0: f64, y0: f64, x1: f64, y1: f64, cell: f64, value: f32) -> Self {
-        let nx = ((x1 - x0) / cell).ceil() as usize + 1;
-        let ny = ((y1 - y0) / cell).ceil() as usize + 1;
+        let grid = GridGeometry::covering(x0, y0, x1, y1, cell);
         OccupancyMap {
-            x0,
-            y0,
-            cell,
-            nx,
-            ny,
-            data: vec![value; nx * ny],
+            grid,
+            data: vec![value; grid.len()],
         }
     }
 
     /// M(x, y): the value of the cell containing (x, y), 1 outside the grid.
     #[inline]
     pub fn value(&self, x: f64, y: f64) -> f32 {
-        let i = ((x - self.x0) / self.cell + 0.5).floor();
-        let j = ((y - self.y0) / self.cell + 0.5).floor();
-        if i < 0.0 || j < 0.0 || i >= self.nx as f64 || j >= self.ny as f64 {
+        let i = ((x - self.grid.x0) / self.grid.cell + 0.5).floor();
+        let j = ((y - self.grid.y0) / self.grid.cell + 0.5).floor();
+        if i < 0.0 || j < 0.0 || i >= self.grid.nx as f64 || j >= self.grid.ny as f64 {
             return 1.0;
         }
-        self.data[j as usize * self.nx + i as usize]
+        self.data[j as usize * self.grid.nx + i as usize]
     }
 
     /// f32 version of [`OccupancyMap::value`] for the controllers' rollouts.
@@ -56,17 +45,12 @@ impl OccupancyMap {
 
     /// Centre of cell (i, j).
     pub fn cell_centre(&self, i: usize, j: usize) -> (f64, f64) {
-        (self.x0 + i as f64 * self.cell, self.y0 + j as f64 * self.cell)
+        self.grid.node(i, j)
     }
 
     /// The index box (i0, j0, i1, j1), inclusive, of the cells within `r` of (x, y).
     fn cells_around(&self, x: f64, y: f64, r: f64) -> (usize, usize, usize, usize) {
-        (
-            ((x - r - self.x0) / self.cell).floor().max(0.0) as usize,
-            ((y - r - self.y0) / self.cell).floor().max(0.0) as usize,
-            (((x + r - self.x0) / self.cell).ceil() as usize).min(self.nx.saturating_sub(1)),
-            (((y + r - self.y0) / self.cell).ceil() as usize).min(self.ny.saturating_sub(1)),
-        )
+        self.grid.box_around(x, y, r)
     }
 
     /// Sets every cell whose centre lies within `r` of (x, y) to `value`.
@@ -76,7 +60,7 @@ impl OccupancyMap {
             for i in i0..=i1 {
                 let (cx, cy) = self.cell_centre(i, j);
                 if (cx - x).powi(2) + (cy - y).powi(2) <= r * r {
-                    self.data[j * self.nx + i] = value;
+                    self.data[j * self.grid.nx + i] = value;
                 }
             }
         }
@@ -95,7 +79,7 @@ impl OccupancyMap {
                 let d = ((cx - x).powi(2) + (cy - y).powi(2)).sqrt();
                 if d <= r {
                     let v = ((d - (r - ramp)) / ramp).clamp(0.0, 1.0) as f32;
-                    let cell = &mut self.data[j * self.nx + i];
+                    let cell = &mut self.data[j * self.grid.nx + i];
                     *cell = cell.min(v);
                 }
             }
@@ -107,16 +91,9 @@ impl OccupancyMap {
 /// sampled bilinearly; outside the grid the height is 0.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct ElevationMap {
-    /// World x of node 0 [m].
-    pub x0: f64,
-    /// World y of node 0 [m].
-    pub y0: f64,
-    /// Node spacing [m].
-    pub cell: f64,
-    /// Columns.
-    pub nx: usize,
-    /// Rows.
-    pub ny: usize,
+    /// Where the nodes lie.
+    #[serde(flatten)]
+    pub grid: GridGeometry,
     /// Heights [m], `ny × nx`.
     pub heights: Vec<f32>,
 }
@@ -124,18 +101,18 @@ pub struct ElevationMap {
 impl ElevationMap {
     #[inline]
     fn node(&self, i: isize, j: isize) -> f32 {
-        if i < 0 || j < 0 || i >= self.nx as isize || j >= self.ny as isize {
+        if i < 0 || j < 0 || i >= self.grid.nx as isize || j >= self.grid.ny as isize {
             0.0
         } else {
-            self.heights[j as usize * self.nx + i as usize]
+            self.heights[j as usize * self.grid.nx + i as usize]
         }
     }
 
     /// Bilinear height at (x, y).
     #[inline]
     pub fn height(&self, x: f32, y: f32) -> f32 {
-        let fx = (x - self.x0 as f32) / self.cell as f32;
-        let fy = (y - self.y0 as f32) / self.cell as f32;
+        let fx = (x - self.grid.x0 as f32) / self.grid.cell as f32;
+        let fy = (y - self.grid.y0 as f32) / self.grid.cell as f32;
         self.height_at_grid(fx, fy)
     }
 
@@ -165,27 +142,27 @@ impl ElevationMap {
         let (s, c) = yaw.sin_cos();
         let half = 0.5 * (cells as f32 - 1.0) * spacing;
         let centre = self.height(x, y);
-        let inv = 1.0 / self.cell as f32;
+        let inv = 1.0 / self.grid.cell as f32;
         // Grid coordinates of node (r, q): g = g0 + r·dr + q·dq.
         let (fwd0, left0) = (-half, half);
-        let gx0 = (x + c * fwd0 - s * left0 - self.x0 as f32) * inv;
-        let gy0 = (y + s * fwd0 + c * left0 - self.y0 as f32) * inv;
+        let gx0 = (x + c * fwd0 - s * left0 - self.grid.x0 as f32) * inv;
+        let gy0 = (y + s * fwd0 + c * left0 - self.grid.y0 as f32) * inv;
         let (drx, dry) = (c * spacing * inv, s * spacing * inv);
         let (dqx, dqy) = (s * spacing * inv, -c * spacing * inv);
         let last = (cells - 1) as f32;
         // Inside with a cell of slack at the far edges: every node of the patch is a convex
         // combination of the corners, so its cell (i, j) and (i + 1, j + 1) are in the map even
         // after f32 rounding of its coordinates (which moves them by far less than a cell).
-        let inside = self.nx >= 3
-            && self.ny >= 3
+        let inside = self.grid.nx >= 3
+            && self.grid.ny >= 3
             && [(0.0, 0.0), (last, 0.0), (0.0, last), (last, last)]
                 .iter()
                 .all(|&(r, q)| {
                     let gx = gx0 + r * drx + q * dqx;
                     let gy = gy0 + r * dry + q * dqy;
-                    gx >= 0.0 && gy >= 0.0 && gx < (self.nx - 2) as f32 && gy < (self.ny - 2) as f32
+                    gx >= 0.0 && gy >= 0.0 && gx < (self.grid.nx - 2) as f32 && gy < (self.grid.ny - 2) as f32
                 });
-        let nx = self.nx;
+        let nx = self.grid.nx;
         let h = self.heights.as_slice();
         for r in 0..cells {
             let (rx, ry) = (gx0 + r as f32 * drx, gy0 + r as f32 * dry);
@@ -245,11 +222,13 @@ mod tests {
     fn patch_nodes_are_the_bilinear_heights_at_their_offsets() {
         let (nx, ny) = (60, 40);
         let map = ElevationMap {
-            x0: -3.0,
-            y0: -2.0,
-            cell: 0.1,
-            nx,
-            ny,
+            grid: GridGeometry {
+                x0: -3.0,
+                y0: -2.0,
+                cell: 0.1,
+                nx,
+                ny,
+            },
             heights: (0..nx * ny)
                 .map(|k| ((k % nx) as f32 * 0.37).sin() * 0.4 + ((k / nx) as f32 * 0.23).cos() * 0.3)
                 .collect(),

@@ -20,7 +20,7 @@ pub use offroad::OffroadConfig;
 pub use track::{Curve, TrackConfig, TrackLayout, count_curves, curves};
 
 use crate::obstacles::Obstacles;
-use crate::terrain::Terrain;
+use crate::terrain::{GridGeometry, Terrain};
 use serde::{Deserialize, Serialize};
 
 /// A planar pose (x, y, yaw).
@@ -87,40 +87,25 @@ impl World {
     /// Builds the elevation map at `cell` over the terrain's rectangle `[x0, x1] × [y0, y1]`,
     /// with obstacles as columns of their height.
     pub fn build_elevation(&mut self, x0: f64, y0: f64, x1: f64, y1: f64, cell: f64) {
-        let nx = ((x1 - x0) / cell).ceil() as usize + 1;
-        let ny = ((y1 - y0) / cell).ceil() as usize + 1;
-        let mut heights = Vec::with_capacity(nx * ny);
-        for j in 0..ny {
-            for i in 0..nx {
-                heights.push(self.terrain.height(x0 + i as f64 * cell, y0 + j as f64 * cell) as f32);
+        let grid = GridGeometry::covering(x0, y0, x1, y1, cell);
+        let mut heights = Vec::with_capacity(grid.len());
+        for j in 0..grid.ny {
+            for i in 0..grid.nx {
+                let (x, y) = grid.node(i, j);
+                heights.push(self.terrain.height(x, y) as f32);
             }
         }
         for c in &self.obstacles.cylinders {
-            let r = c.radius;
-            let (i0, i1) = (
-                ((c.x - r - x0) / cell).floor().max(0.0) as usize,
-                (((c.x + r - x0) / cell).ceil() as usize).min(nx - 1),
-            );
-            let (j0, j1) = (
-                ((c.y - r - y0) / cell).floor().max(0.0) as usize,
-                (((c.y + r - y0) / cell).ceil() as usize).min(ny - 1),
-            );
+            let (i0, j0, i1, j1) = grid.box_around(c.x, c.y, c.radius);
             for j in j0..=j1 {
                 for i in i0..=i1 {
-                    let (px, py) = (x0 + i as f64 * cell, y0 + j as f64 * cell);
-                    if (px - c.x).powi(2) + (py - c.y).powi(2) <= r * r {
-                        heights[j * nx + i] += c.height as f32;
+                    let (px, py) = grid.node(i, j);
+                    if (px - c.x).powi(2) + (py - c.y).powi(2) <= c.radius * c.radius {
+                        heights[grid.index(i, j)] += c.height as f32;
                     }
                 }
             }
         }
-        self.elevation = Some(ElevationMap {
-            x0,
-            y0,
-            cell,
-            nx,
-            ny,
-            heights,
-        });
+        self.elevation = Some(ElevationMap { grid, heights });
     }
 }

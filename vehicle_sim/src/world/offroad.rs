@@ -214,11 +214,11 @@ impl OffroadConfig {
             self.map_cell,
             1.0,
         );
-        for j in 0..map.ny {
-            for i in 0..map.nx {
+        for j in 0..map.grid.ny {
+            for i in 0..map.grid.nx {
                 let (x, y) = map.cell_centre(i, j);
                 if x >= self.margin && x <= len - self.margin && y.abs() <= half - self.margin {
-                    map.data[j * map.nx + i] = 0.0;
+                    map.data[j * map.grid.nx + i] = 0.0;
                 }
             }
         }

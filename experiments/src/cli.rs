@@ -55,7 +55,7 @@ impl CommandFactory for Cli {
             .arg_required_else_help(true);
         for p in phases::ALL {
             c = c.subcommand(RunArgs::augment_args(
-                clap::Command::new(p.name()).about(p.about()),
+                clap::Command::new(p.name()).about(p.info().help),
             ));
         }
         let all = format!("{}, then report.", names.join(", then "));
@@ -294,6 +294,9 @@ fn experiment(args: &RunArgs, phases: &[&'static dyn Phase]) -> Result<()> {
     }
     for p in phases {
         p.check(&inv)?;
+        if !explores {
+            p.check_inputs(&inv)?;
+        }
     }
     // One writer per shard of the folder, for the whole run (released on exit, however it ends).
     let _writer = lock::writer(&store.root, args.shard, args.wait)?;
@@ -384,7 +387,7 @@ fn timed(
     let s = t0.elapsed().as_secs_f64();
     timing.insert(format!("{name}_s"), s.into());
     if !args.quiet {
-        eprintln!("{name}: {} {} in {s:.0} s", ran.count, phase.counts());
+        eprintln!("{name}: {} {} in {s:.0} s", ran.count, phase.info().counts);
     }
     Ok(ran)
 }

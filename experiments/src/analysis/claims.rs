@@ -20,6 +20,17 @@ pub struct Claim {
 }
 
 impl Claim {
+    /// A claim with what this run says about it.
+    pub fn new(experiment: &str, claim: &str, ours: String, statistics: String, verdict: Verdict) -> Claim {
+        Claim {
+            experiment: experiment.into(),
+            claim: claim.into(),
+            ours,
+            statistics,
+            verdict,
+        }
+    }
+
     /// A claim whose cells are missing.
     pub fn missing(experiment: &str, claim: &str, what: &str) -> Claim {
         Claim {

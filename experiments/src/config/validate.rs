@@ -258,20 +258,19 @@ impl ExploreConfig {
     /// Checks the exploration's settings.
     fn validate(&self) -> Result<(), ConfigError> {
         let bad = ConfigError::invalid;
-        let e = self;
-        if e.iterations == 0 {
+        if self.iterations == 0 {
             return bad("explore.iterations", "must be at least 1");
         }
-        if !(e.episode_seconds.is_finite() && e.episode_seconds >= 1.0) {
+        if !(self.episode_seconds.is_finite() && self.episode_seconds >= 1.0) {
             return bad("explore.episode_seconds", "must be at least 1 s");
         }
-        if e.samples == 0 {
+        if self.samples == 0 {
             return bad("explore.samples", "must be at least 1");
         }
-        if !positive(e.target_speed as f64) {
+        if !positive(self.target_speed as f64) {
             return bad("explore.target_speed", "must be positive");
         }
-        let f = &e.field;
+        let f = &self.field;
         if !(f.size.is_finite() && f.size > 10.0) {
             return bad("explore.field.size", "must be more than 10 m");
         }
@@ -288,10 +287,10 @@ impl ExploreConfig {
             );
         }
         // 100 in each component's units: far beyond any sensor, short of numbers that overflow.
-        if let Some(p) = e.noise.problem(100.0) {
+        if let Some(p) = self.noise.problem(100.0) {
             return bad("explore.noise", &p);
         }
-        if e.coverage_iterations.contains(&0) {
+        if self.coverage_iterations.contains(&0) {
             return bad("explore.coverage_iterations", "iterations are counted from 1");
         }
         Ok(())
@@ -302,20 +301,19 @@ impl DeployConfig {
     /// Checks the deployment's settings.
     fn validate(&self) -> Result<(), ConfigError> {
         let bad = ConfigError::invalid;
-        let d = self;
-        if d.every == 0 || d.samples == 0 || d.bin_iterations == 0 {
+        if self.every == 0 || self.samples == 0 || self.bin_iterations == 0 {
             return bad("deploy", "every, samples and bin_iterations must be positive");
         }
-        if !positive(d.target_speed as f64) {
+        if !positive(self.target_speed as f64) {
             return bad("deploy.target_speed", "must be positive");
         }
-        if !non_negative(d.speed_weight as f64) {
+        if !non_negative(self.speed_weight as f64) {
             return bad("deploy.speed_weight", "must be ≥ 0");
         }
-        if !(d.time_limit_factor.is_finite() && d.time_limit_factor >= 1.0) {
+        if !(self.time_limit_factor.is_finite() && self.time_limit_factor >= 1.0) {
             return bad("deploy.time_limit_factor", "must be at least 1");
         }
-        d.track.validate().map_err(|e| prefixed("deploy.track", e))?;
+        self.track.validate().map_err(|e| prefixed("deploy.track", e))?;
         Ok(())
     }
 }

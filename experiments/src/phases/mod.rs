@@ -39,25 +39,31 @@ pub fn by_name(name: &str) -> Option<&'static dyn Phase> {
 
 /// One experiment of the paper.
 pub trait Phase: Sync {
+    /// Its name, help line, config section and what its progress counts.
+    fn info(&self) -> &'static PhaseInfo;
     /// Its subcommand, its key in `timing.json` and the prefix of its progress bar.
-    fn name(&self) -> &'static str;
-    /// One line of `--help`.
-    fn about(&self) -> &'static str;
-    /// The section of [`ExperimentConfig`] it reads beyond the shared ones.
-    fn config_section(&self) -> &'static str;
-    /// What its progress bar counts, for the line that says how long they took.
-    fn counts(&self) -> &'static str;
+    fn name(&self) -> &'static str {
+        self.info().name
+    }
     /// Whether it reads the finished exploration (it waits for `explore` of the same
     /// invocation to finish, and says what is missing when run alone).
     fn needs_exploration(&self) -> bool {
         true
     }
-    /// Refuses, before anything is written, an invocation it cannot serve (missing inputs,
-    /// an invalid derived configuration, a shard it cannot split).
+    /// Refuses, before anything is written, an invocation it cannot serve (an invalid derived
+    /// configuration, a shard it cannot split, options that contradict it).
     ///
     /// # Errors
-    /// What is missing or wrong, named.
+    /// What is wrong, named.
     fn check(&self, _inv: &Invocation) -> Result<()> {
+        Ok(())
+    }
+    /// Like [`check`](Phase::check), for an invocation that does not explore: refuses it if the
+    /// folder lacks the exploration results this phase reads.
+    ///
+    /// # Errors
+    /// What is missing, named.
+    fn check_inputs(&self, _inv: &Invocation) -> Result<()> {
         Ok(())
     }
     /// When this invocation does not run it: refuses results of it in the folder that belong
@@ -83,10 +89,23 @@ pub trait Phase: Sync {
     fn report(&self, r: &mut Report) -> Result<()>;
 }
 
+/// What names a phase.
+#[derive(Debug)]
+pub struct PhaseInfo {
+    /// Its subcommand, its key in `timing.json` and the prefix of its progress bar.
+    pub name: &'static str,
+    /// One line of `--help`.
+    pub help: &'static str,
+    /// The section of [`ExperimentConfig`] it reads beyond the shared ones.
+    pub config_section: &'static str,
+    /// What its progress bar counts, for the line that says how long they took.
+    pub counts: &'static str,
+}
+
 /// What a phase's run did.
 #[derive(Clone, Copy, Debug)]
 pub struct Ran {
-    /// How many of what it [counts](Phase::counts).
+    /// How many of what it counts ([`PhaseInfo::counts`]).
     pub count: usize,
     /// Whether it finished (false: it stopped at `--budget`; the phases that need it wait).
     pub finished: bool,

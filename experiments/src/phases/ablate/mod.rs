@@ -38,7 +38,7 @@ pub use report::{PAPER_HISTORY, PAPER_MODEL, claims, markdown, report, write_out
 
 use crate::config::ExperimentConfig;
 use crate::drive::seed_for;
-use crate::phases::{Invocation, Phase, Ran, Report};
+use crate::phases::{Invocation, Phase, PhaseInfo, Ran, Report};
 use crate::store::cells::Cells;
 use crate::store::{Store, read_json, write_json};
 use anyhow::{Context, Result};
@@ -390,17 +390,13 @@ pub fn collect(cfg: &ExperimentConfig, store: &Store) -> Result<(Vec<CellResult>
 pub struct Ablate;
 
 impl Phase for Ablate {
-    fn name(&self) -> &'static str {
-        "ablate"
-    }
-    fn about(&self) -> &'static str {
-        "Appendix: a scripted driving dataset on the appendix track, then MLP vs GRU vs LSTM (deterministic, L2) and the PENN with history lengths H = 1 … 10."
-    }
-    fn config_section(&self) -> &'static str {
-        "ablate"
-    }
-    fn counts(&self) -> &'static str {
-        "model(s)"
+    fn info(&self) -> &'static PhaseInfo {
+        &PhaseInfo {
+            name: "ablate",
+            help: "Appendix: a scripted driving dataset on the appendix track, then MLP vs GRU vs LSTM (deterministic, L2) and the PENN with history lengths H = 1 … 10.",
+            config_section: "ablate",
+            counts: "model(s)",
+        }
     }
     fn steps(&self, inv: &Invocation) -> usize {
         inv.cells.mine(&cells(inv.cfg)).len()

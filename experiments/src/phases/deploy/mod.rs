@@ -7,7 +7,7 @@ pub mod report;
 
 use crate::config::ExperimentConfig;
 use crate::drive::{Ending, Run, Sample, deployment_controller, drive, seed_for, trial_sim, vehicle};
-use crate::phases::{Invocation, Phase, Ran, Report};
+use crate::phases::{Invocation, Phase, PhaseInfo, Ran, Report};
 use crate::store::cells::Cells;
 use crate::store::{Store, read_json, write_json};
 use anyhow::{Context, Result};
@@ -270,22 +270,15 @@ pub fn run_showcase(cfg: &ExperimentConfig, store: &Store, resume: bool) -> Resu
 pub struct Deploy;
 
 impl Phase for Deploy {
-    fn name(&self) -> &'static str {
-        "deploy"
-    }
-    fn about(&self) -> &'static str {
-        "Q2: every saved exploration model drives the race track with SMPPI."
-    }
-    fn config_section(&self) -> &'static str {
-        "deploy"
-    }
-    fn counts(&self) -> &'static str {
-        "trial(s)"
-    }
-    fn check(&self, inv: &Invocation) -> Result<()> {
-        if inv.explores {
-            return Ok(());
+    fn info(&self) -> &'static PhaseInfo {
+        &PhaseInfo {
+            name: "deploy",
+            help: "Q2: every saved exploration model drives the race track with SMPPI.",
+            config_section: "deploy",
+            counts: "trial(s)",
         }
+    }
+    fn check_inputs(&self, inv: &Invocation) -> Result<()> {
         let missing: Vec<String> = inv
             .cells
             .mine(&cells(inv.cfg))

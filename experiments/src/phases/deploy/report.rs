@@ -173,14 +173,8 @@ pub fn claims(
     let get = |m: Exploration| s.iter().find(|x| x.method == m.name());
     let deployed = |m: Exploration| get(m).filter(|x| x.trials > 0);
     let mut out = Vec::new();
-    let mut push = |exp: &str, claim: &str, ours: String, statistics: String, verdict: Verdict| {
-        out.push(Claim {
-            experiment: exp.into(),
-            claim: claim.into(),
-            ours,
-            statistics,
-            verdict,
-        });
+    let mut push = |exp: &str, claim: &str, ours: String, stats: String, v: Verdict| {
+        out.push(Claim::new(exp, claim, ours, stats, v));
     };
     let na = "not evaluated: cells missing";
     let claim = "Ours completes the most laps";

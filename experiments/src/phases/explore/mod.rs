@@ -6,7 +6,7 @@
 //! resumes from its file).
 
 pub mod figures;
-use crate::phases::{Invocation, Phase, Ran, Report};
+use crate::phases::{Invocation, Phase, PhaseInfo, Ran, Report};
 pub mod report;
 
 use crate::analysis::hull::convex_hull;
@@ -364,17 +364,13 @@ pub fn csv(rows: &[IterationRow]) -> String {
 pub struct Explore;
 
 impl Phase for Explore {
-    fn name(&self) -> &'static str {
-        "explore"
-    }
-    fn about(&self) -> &'static str {
-        "Q1: active exploration on the field (Ours, US, JDRX, RN), retraining after every episode."
-    }
-    fn config_section(&self) -> &'static str {
-        "explore"
-    }
-    fn counts(&self) -> &'static str {
-        "cell(s) (seed × method)"
+    fn info(&self) -> &'static PhaseInfo {
+        &PhaseInfo {
+            name: "explore",
+            help: "Q1: active exploration on the field (Ours, US, JDRX, RN), retraining after every episode.",
+            config_section: "explore",
+            counts: "cell(s) (seed × method)",
+        }
     }
     fn needs_exploration(&self) -> bool {
         false

@@ -181,14 +181,8 @@ pub fn claims(cfg: &ExperimentConfig, per_seed: &[SeedSummary]) -> Vec<Claim> {
             .find(|x| x.method == m.name() && x.iterations == cfg.explore.iterations)
     };
     let mut out = Vec::new();
-    let mut push = |exp: &str, claim: &str, ours: String, statistics: String, verdict: Verdict| {
-        out.push(Claim {
-            experiment: exp.into(),
-            claim: claim.into(),
-            ours,
-            statistics,
-            verdict,
-        });
+    let mut push = |exp: &str, claim: &str, ours: String, stats: String, v: Verdict| {
+        out.push(Claim::new(exp, claim, ours, stats, v));
     };
     let na = "not evaluated: cells missing";
     let vol = |x: &SeedSummary| x.hull_volume;

@@ -41,7 +41,7 @@ pub use report::{
 
 use crate::config::{ExperimentConfig, SafeMethod};
 use crate::drive::{DeployTask, Ending, drive_watched, seed_for, smooth_controller_for, trial_sim, vehicle};
-use crate::phases::{Invocation, Phase, Ran, Report};
+use crate::phases::{Invocation, Phase, PhaseInfo, Ran, Report};
 use crate::store::cells::Cells;
 use crate::store::{Store, write_json};
 use anyhow::{Result, bail};
@@ -301,25 +301,21 @@ pub fn run_cells(
 pub struct Safe;
 
 impl Phase for Safe {
-    fn name(&self) -> &'static str {
-        "safe"
-    }
-    fn about(&self) -> &'static str {
-        "Q3: the terrain-aware PENN (trained on Ours' exploration data with noise patches) deploys with UN, NP, Hybrid and Conservative on the off-road course (needs `explore` of Ours first, here or in `--from DIR`)."
-    }
-    fn config_section(&self) -> &'static str {
-        "safe"
-    }
-    fn counts(&self) -> &'static str {
-        "trial(s)"
+    fn info(&self) -> &'static PhaseInfo {
+        &PhaseInfo {
+            name: "safe",
+            help: "Q3: the terrain-aware PENN (trained on Ours' exploration data with noise patches) deploys with UN, NP, Hybrid and Conservative on the off-road course (needs `explore` of Ours first, here or in `--from DIR`).",
+            config_section: "safe",
+            counts: "trial(s)",
+        }
     }
     fn check(&self, inv: &Invocation) -> Result<()> {
-        if inv.explores {
-            if inv.from.is_some() {
-                bail!("`all` explores into --out itself: --from is for `safe` alone");
-            }
-            return Ok(());
+        if inv.explores && inv.from.is_some() {
+            bail!("`all` explores into --out itself: --from is for `safe` alone");
         }
+        Ok(())
+    }
+    fn check_inputs(&self, inv: &Invocation) -> Result<()> {
         // The data source and the course, checked before anything is written (unless every
         // trial or the trained model already exists).
         if !dir(inv.store).join("model.json").exists() {

@@ -25,7 +25,7 @@ use crate::drive::identify::{Identification, identify};
 use crate::drive::scripted::scripted_runs;
 use crate::drive::{Run, drive, seed_for, smooth_controller, trial_sim, vehicle};
 use crate::phases::deploy::distance_along;
-use crate::phases::{Invocation, Phase, Ran, Report};
+use crate::phases::{Invocation, Phase, PhaseInfo, Ran, Report};
 use crate::store::{Store, read_json, write_bytes, write_json};
 use anyhow::Result;
 use mppi::{DynamicBicycle, PennDynamics, Situated, UncertaintyKind};
@@ -191,6 +191,16 @@ pub fn lap<D: Situated>(
     Ok((run, along))
 }
 
+/// Mean |Δu_k| per control step of the run's actions (k = 0: steering, 1: v_des).
+fn mean_abs_change(run: &Run, k: usize) -> f64 {
+    let n = run.samples.len() as f64;
+    run.samples
+        .windows(2)
+        .map(|w| (w[1].u[k] - w[0].u[k]).abs() as f64)
+        .sum::<f64>()
+        / (n - 1.0).max(1.0)
+}
+
 /// The metrics of a lap.
 pub fn measure(world: &World, model: ModelKind, variant: &str, run: &Run, along: &[f64]) -> SpeedTrial {
     let line = world.centreline.as_ref().expect("a track");
@@ -225,18 +235,8 @@ pub fn measure(world: &World, model: ModelKind, variant: &str, run: &Run, along:
         corner_min_speed,
         max_abs_sideslip: betas.iter().copied().fold(0.0, f64::max),
         sideslip_fraction: betas.iter().filter(|b| **b > 0.3).count() as f64 / n,
-        mean_steer_change: run
-            .samples
-            .windows(2)
-            .map(|w| (w[1].u[0] - w[0].u[0]).abs() as f64)
-            .sum::<f64>()
-            / (n - 1.0).max(1.0),
-        mean_speed_change: run
-            .samples
-            .windows(2)
-            .map(|w| (w[1].u[1] - w[0].u[1]).abs() as f64)
-            .sum::<f64>()
-            / (n - 1.0).max(1.0),
+        mean_steer_change: mean_abs_change(run, 0),
+        mean_speed_change: mean_abs_change(run, 1),
         mean_ess: run.samples.iter().map(|s| s.ess as f64).sum::<f64>() / n,
         // The label the study's files have always carried (`Event("OutOfBounds")`, `TimeUp`).
         ending: match run.ending.event() {
@@ -427,22 +427,15 @@ pub fn run(
 pub struct Speed;
 
 impl Phase for Speed {
-    fn name(&self) -> &'static str {
-        "speed"
-    }
-    fn about(&self) -> &'static str {
-        "Deployment at speed: SMPPI over (a) a dynamic bicycle fitted to the vehicle, (b) a PENN on the run's pooled exploration data, (c) a PENN on scripted high-speed driving, and the ablation of the controller's settings (needs `explore` first)."
-    }
-    fn config_section(&self) -> &'static str {
-        "speed"
-    }
-    fn counts(&self) -> &'static str {
-        "lap(s)"
-    }
-    fn check(&self, inv: &Invocation) -> Result<()> {
-        if inv.explores {
-            return Ok(());
+    fn info(&self) -> &'static PhaseInfo {
+        &PhaseInfo {
+            name: "speed",
+            help: "Deployment at speed: SMPPI over (a) a dynamic bicycle fitted to the vehicle, (b) a PENN on the run's pooled exploration data, (c) a PENN on scripted high-speed driving, and the ablation of the controller's settings (needs `explore` first).",
+            config_section: "speed",
+            counts: "lap(s)",
         }
+    }
+    fn check_inputs(&self, inv: &Invocation) -> Result<()> {
         if inv.cells.shard.count > 1 {
             anyhow::bail!(
                 "`speed` runs in one process: drop --shard (it needs every method's exploration episodes)"

@@ -15,6 +15,14 @@ pub struct Variant {
 }
 
 impl Variant {
+    const fn new(name: &'static str, suspect: &'static str, change: fn(&mut ExperimentConfig)) -> Self {
+        Variant {
+            name,
+            suspect,
+            change,
+        }
+    }
+
     /// The configuration with this variant's change, validated.
     ///
     /// # Errors
@@ -40,79 +48,57 @@ pub const BEFORE: Variant = Variant {
 
 /// The ablation: each suspect changed alone, from the configuration as given.
 pub const VARIANTS: &[Variant] = &[
-    Variant {
-        name: "lambda_10",
-        suspect: "temperature λ = 10 (the reference's)",
-        change: |c| c.controller.smppi_temperature = 10.0,
-    },
-    Variant {
-        name: "lambda_30",
-        suspect: "temperature λ = 30 (before)",
-        change: |c| c.controller.smppi_temperature = 30.0,
-    },
-    Variant {
-        name: "lambda_100",
-        suspect: "temperature λ = 100",
-        change: |c| c.controller.smppi_temperature = 100.0,
-    },
-    Variant {
-        name: "cross_0.01",
-        suspect: "noise cross-term weight 0.01 λ (before)",
-        change: |c| c.controller.smppi_cross_term = 0.01,
-    },
-    Variant {
-        name: "cross_1",
-        suspect: "noise cross-term weight λ (the information-theoretic value)",
-        change: |c| c.controller.smppi_cross_term = 1.0,
-    },
-    Variant {
-        name: "di_0.1",
-        suspect: "SMPPI integration step Δi = 0.1 s (the paper's text)",
-        change: |c| c.controller.smppi_integration_step = 0.1,
-    },
-    Variant {
-        name: "speed_rate_5",
-        suspect: "v_des rate bound 5 m/s² (before)",
-        change: |c| c.controller.rate_limits[1] = 5.0,
-    },
-    Variant {
-        name: "steer_rate_x4",
-        suspect: "steering rate bound ×4",
-        change: |c| c.controller.rate_limits[0] *= 4.0,
-    },
-    Variant {
-        name: "per_rollout",
-        suspect: "one member per rollout (TS∞) instead of a fresh one per step (eq. 4)",
-        change: |c| c.controller.smppi_members = MemberChoice::PerRollout,
-    },
-    Variant {
-        name: "variance_x4",
-        suspect: "sampling variance of U̇ ×4",
-        change: |c| c.controller.table.smppi_variance = c.controller.table.smppi_variance.map(|v| 4.0 * v),
-    },
-    Variant {
-        name: "variance_div4",
-        suspect: "sampling variance of U̇ ÷4",
-        change: |c| c.controller.table.smppi_variance = c.controller.table.smppi_variance.map(|v| 0.25 * v),
-    },
-    Variant {
-        name: "k_x4",
-        suspect: "K ×4",
-        change: |c| c.deploy.samples *= 4,
-    },
-    Variant {
-        name: "v_des_max_15",
-        suspect: "v_des bound 15 m/s instead of 25",
-        change: |c| c.controller.speed_range[1] = 15.0,
-    },
-    Variant {
-        name: "speed_x3",
-        suspect: "speed term α₂ ×3 against the track penalty 10000·0.9ᵗ·M",
-        change: |c| c.deploy.speed_weight *= 3.0,
-    },
-    Variant {
-        name: "track_ramp",
-        suspect: "M rises over a 1.5 m ramp inside the margin (not binary)",
-        change: |c| c.deploy.track.ramp = 1.5,
-    },
+    Variant::new("lambda_10", "temperature λ = 10 (the reference's)", |c| {
+        c.controller.smppi_temperature = 10.0
+    }),
+    Variant::new("lambda_30", "temperature λ = 30 (before)", |c| {
+        c.controller.smppi_temperature = 30.0
+    }),
+    Variant::new("lambda_100", "temperature λ = 100", |c| {
+        c.controller.smppi_temperature = 100.0
+    }),
+    Variant::new("cross_0.01", "noise cross-term weight 0.01 λ (before)", |c| {
+        c.controller.smppi_cross_term = 0.01
+    }),
+    Variant::new(
+        "cross_1",
+        "noise cross-term weight λ (the information-theoretic value)",
+        |c| c.controller.smppi_cross_term = 1.0,
+    ),
+    Variant::new(
+        "di_0.1",
+        "SMPPI integration step Δi = 0.1 s (the paper's text)",
+        |c| c.controller.smppi_integration_step = 0.1,
+    ),
+    Variant::new("speed_rate_5", "v_des rate bound 5 m/s² (before)", |c| {
+        c.controller.rate_limits[1] = 5.0
+    }),
+    Variant::new("steer_rate_x4", "steering rate bound ×4", |c| {
+        c.controller.rate_limits[0] *= 4.0
+    }),
+    Variant::new(
+        "per_rollout",
+        "one member per rollout (TS∞) instead of a fresh one per step (eq. 4)",
+        |c| c.controller.smppi_members = MemberChoice::PerRollout,
+    ),
+    Variant::new("variance_x4", "sampling variance of U̇ ×4", |c| {
+        c.controller.table.smppi_variance = c.controller.table.smppi_variance.map(|v| 4.0 * v)
+    }),
+    Variant::new("variance_div4", "sampling variance of U̇ ÷4", |c| {
+        c.controller.table.smppi_variance = c.controller.table.smppi_variance.map(|v| 0.25 * v)
+    }),
+    Variant::new("k_x4", "K ×4", |c| c.deploy.samples *= 4),
+    Variant::new("v_des_max_15", "v_des bound 15 m/s instead of 25", |c| {
+        c.controller.speed_range[1] = 15.0
+    }),
+    Variant::new(
+        "speed_x3",
+        "speed term α₂ ×3 against the track penalty 10000·0.9ᵗ·M",
+        |c| c.deploy.speed_weight *= 3.0,
+    ),
+    Variant::new(
+        "track_ramp",
+        "M rises over a 1.5 m ramp inside the margin (not binary)",
+        |c| c.deploy.track.ramp = 1.5,
+    ),
 ];

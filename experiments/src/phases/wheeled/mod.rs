@@ -18,7 +18,7 @@ use crate::config::{Domain, ExperimentConfig};
 use crate::drive::Run;
 use crate::phases::deploy::{self, Trial};
 use crate::phases::explore::{self, Progress};
-use crate::phases::{Invocation, Phase, Ran, Report};
+use crate::phases::{Invocation, Phase, PhaseInfo, Ran, Report};
 use crate::store::cells::Cells;
 use crate::store::{Shard, Store, read_json, write_json};
 use anyhow::{Context, Result, bail};
@@ -333,17 +333,13 @@ pub fn report(r: &mut Report) -> Result<()> {
 pub struct Wheeled;
 
 impl Phase for Wheeled {
-    fn name(&self) -> &'static str {
-        "wheeled"
-    }
-    fn about(&self) -> &'static str {
-        "Q4: Ours explores and its models deploy on the 1:5 robot in two simulator domains (`--domain coulomb|mf|both`), target 15 km/h, worlds scaled by 0.2."
-    }
-    fn config_section(&self) -> &'static str {
-        "wheeled"
-    }
-    fn counts(&self) -> &'static str {
-        "domain(s)"
+    fn info(&self) -> &'static PhaseInfo {
+        &PhaseInfo {
+            name: "wheeled",
+            help: "Q4: Ours explores and its models deploy on the 1:5 robot in two simulator domains (`--domain coulomb|mf|both`), target 15 km/h, worlds scaled by 0.2.",
+            config_section: "wheeled",
+            counts: "domain(s)",
+        }
     }
     fn check(&self, inv: &Invocation) -> Result<()> {
         // Each domain's derived configuration (the scaled worlds) is valid, before any work.

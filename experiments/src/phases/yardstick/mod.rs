@@ -24,7 +24,7 @@
 pub mod figures;
 use crate::config::ExperimentConfig;
 use crate::drive::dataset::{DatasetEpisode, dataset};
-use crate::phases::{Invocation, Phase, Ran, Report};
+use crate::phases::{Invocation, Phase, PhaseInfo, Ran, Report};
 use crate::store::cells::Cells;
 use crate::store::{Store, read_json, write_bytes, write_json};
 use anyhow::{Context, Result};
@@ -304,22 +304,15 @@ pub fn markdown(cfg: &ExperimentConfig, scores: &[CellScores]) -> String {
 pub struct Yardstick;
 
 impl Phase for Yardstick {
-    fn name(&self) -> &'static str {
-        "yardstick"
-    }
-    fn about(&self) -> &'static str {
-        "A yardstick beyond the paper: every saved exploration model's one-step and 10-step prediction error on a held-out driving set (the appendix's scripted driving; needs `explore` first)."
-    }
-    fn config_section(&self) -> &'static str {
-        "ablate"
-    }
-    fn counts(&self) -> &'static str {
-        "cell(s)"
-    }
-    fn check(&self, inv: &Invocation) -> Result<()> {
-        if inv.explores {
-            return Ok(());
+    fn info(&self) -> &'static PhaseInfo {
+        &PhaseInfo {
+            name: "yardstick",
+            help: "A yardstick beyond the paper: every saved exploration model's one-step and 10-step prediction error on a held-out driving set (the appendix's scripted driving; needs `explore` first).",
+            config_section: "ablate",
+            counts: "cell(s)",
         }
+    }
+    fn check_inputs(&self, inv: &Invocation) -> Result<()> {
         let cfg = inv.cfg;
         let missing: Vec<String> = inv
             .cells

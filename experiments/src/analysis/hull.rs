@@ -194,6 +194,9 @@ const MAX_JOGGLE: f64 = 1e-5;
 
 /// Quickhull of `pts` (n × d, unit range), volume in those units. A pinched horizon is an
 /// error, or with `skip_pinched` leaves its point out.
+// Long on purpose: Quickhull's steps (initial simplex, outside sets, horizon, new facets,
+// reassignment) read in order as the algorithm is written; each step needs the facet store
+// of the previous one.
 fn quickhull(pts: &[f64], d: usize, skip_pinched: bool) -> Result<Hull, Pinched> {
     let n = pts.len() / d;
     let empty = Hull {

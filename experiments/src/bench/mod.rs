@@ -65,6 +65,8 @@ fn fma_peak(threads: usize, repeats: usize) -> f64 {
     (threads as f64 * ITERS as f64 * PROBE_FMAS_PER_ITER as f64 * 2.0) / secs / 1e9
 }
 
+// Long because the bench is a script: one measured section per figure of the report, in the
+// order they are printed, each beside the same peak.
 pub fn run(args: &BenchArgs) -> Result<()> {
     let threads = rayon::current_num_threads();
     let mut out = Map::new();

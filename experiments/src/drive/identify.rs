@@ -73,6 +73,8 @@ fn open_field(mu: f64) -> Arc<World> {
 ///
 /// # Errors
 /// An unknown or invalid preset.
+// Long because the identification is one experiment in the simulator: cornering sweeps, the
+// launch, and the fits of each, sharing one world and vehicle.
 pub fn identify(vehicle: &str, mu: f64, dt: f64) -> Result<Identification> {
     let params = VehicleParams::preset(vehicle)?;
     let model = Arc::new(VehicleModel::new(params.clone())?);

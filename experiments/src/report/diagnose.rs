@@ -353,6 +353,8 @@ fn compared(a: f64, b: f64) -> &'static str {
 }
 
 /// The reason for one claim, from the numbers.
+// Long because it holds one branch per Q1/Q2 claim, each reading the data that decides it;
+// the branches share the per-seed orderings and the yardstick lookups defined at its top.
 fn reason(
     cfg: &ExperimentConfig,
     k: &Claim,

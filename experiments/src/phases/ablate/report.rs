@@ -223,6 +223,8 @@ pub(crate) fn closest_score(
 }
 
 /// The REPORT.md section: both tables with the paper's values in brackets.
+// Long because it writes the ablation's section in reading order: the dataset, Table model,
+// Table history, the closest-score sentence, each beside the paper's numbers.
 pub fn markdown(cfg: &ExperimentConfig, store: &Store, results: &[CellResult]) -> String {
     let a = &cfg.ablate;
     let mut s = String::new();

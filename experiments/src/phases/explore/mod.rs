@@ -161,6 +161,8 @@ pub fn write_iterations_csv(
 
 /// Runs the exploration cell of `method` with `seed` (resuming from its progress if `resume`).
 /// `budget` caps the iterations finished in this call (None: run to the end).
+// Long because an iteration is one transaction: episode, dataset, training, hull, then the
+// commit point written last; splitting it would spread the commit order over functions.
 pub fn run_method(
     cfg: &ExperimentConfig,
     store: &Store,

@@ -237,6 +237,8 @@ pub(crate) fn larger(a: &[f64], b: &[f64]) -> (Verdict, MeanInterval) {
 }
 
 /// The claims of Q3 with our numbers, decided by Welch 95 % intervals over the trials.
+// Long because it holds Q3's five claims in the paper's order, each a short block over the
+// shared per-trial numbers computed at its top.
 pub fn claims(
     cfg: &ExperimentConfig,
     s: &[SafeSummary],

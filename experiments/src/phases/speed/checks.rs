@@ -130,7 +130,7 @@ pub fn horizon_check(
         ..cfg.speed.scripted.clone()
     };
     let runs = scripted_runs(cfg, &sc, world, seed_for(cfg.seed(), "held-out", 0, 0))?;
-    let h = cfg.penn.history;
+    let (h, layout) = (cfg.penn.history, cfg.penn.layout());
     let k = 64;
     let dim = mppi::costs::state::DIM;
     let mut out = Vec::new();
@@ -140,9 +140,10 @@ pub fn horizon_check(
             let s = &run.samples;
             let mut start = h;
             while start + HORIZON_STEPS < s.len() {
-                let past: Vec<f32> = (start + 1 - h..start)
-                    .flat_map(|i| [s[i].x[0], s[i].x[1], s[i].x[2], s[i].u[0], s[i].u[1]])
-                    .collect();
+                let mut past = vec![0.0f32; layout.past()];
+                for i in start + 1 - h..start {
+                    layout.push_past(&mut past, &s[i].x, &s[i].u);
+                }
                 let (a, b) = (&s[start], &s[start + 1]);
                 // Heading from the motion over the first step (the run records no yaw).
                 let yaw = (b.p[1] - a.p[1]).atan2(b.p[0] - a.p[0]) - (a.x[1]).atan2(a.x[0].max(0.1));

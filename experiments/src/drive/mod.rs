@@ -132,6 +132,15 @@ impl Ending {
         }
     }
 
+    /// The text the episode tables have always carried: `TimeUp`, `Laps`, `Goal`, or the
+    /// event's name quoted (`Event("OutOfBounds")`, `Event("Collision(Bush)")`).
+    pub fn label(&self) -> String {
+        match self {
+            Ending::Event(e) => format!("Event({:?})", format!("{e:?}")),
+            other => other.name().to_string(),
+        }
+    }
+
     /// A short name: `TimeUp`, `Laps`, `Goal` or the event's variant (`Collision`).
     pub fn name(&self) -> &'static str {
         match self {

@@ -295,7 +295,7 @@ pub fn run_method(
             iteration: i,
             transitions: data.len(),
             steps: run.samples.len(),
-            ending: format!("{:?}", run.ending),
+            ending: run.ending.label(),
             mean_speed: speeds.iter().sum::<f64>() / speeds.len().max(1) as f64,
             max_abs_sideslip: run.samples.iter().map(|s| s.sideslip().abs()).fold(0.0, f64::max),
             max_abs_yaw_rate: run

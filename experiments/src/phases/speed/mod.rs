@@ -238,11 +238,7 @@ pub fn measure(world: &World, model: ModelKind, variant: &str, run: &Run, along:
         mean_steer_change: mean_abs_change(run, 0),
         mean_speed_change: mean_abs_change(run, 1),
         mean_ess: run.samples.iter().map(|s| s.ess as f64).sum::<f64>() / n,
-        // The label the study's files have always carried (`Event("OutOfBounds")`, `TimeUp`).
-        ending: match run.ending.event() {
-            Some(e) => format!("Event({:?})", format!("{e:?}")),
-            None => run.ending.name().to_string(),
-        },
+        ending: run.ending.label(),
         trace: run
             .samples
             .iter()

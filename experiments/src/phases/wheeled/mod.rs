@@ -193,7 +193,7 @@ pub fn collect(cfg: &ExperimentConfig, root: &Store) -> Result<(Vec<DomainResult
                 sideslip_events: events,
                 off_track: run.as_ref().is_some_and(|r| off(&r.ending)) as usize
                     + trials.iter().filter(|t| off(&t.ending)).count(),
-                ending: run.as_ref().map_or("–".into(), |r| format!("{:?}", r.ending)),
+                ending: run.as_ref().map_or("–".into(), |r| r.ending.label()),
             },
             p,
             run,

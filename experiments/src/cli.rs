@@ -2,7 +2,8 @@
 
 use crate::bench::{self, BenchArgs};
 use crate::config::ExperimentConfig;
-use crate::phases::{self, Invocation, Phase, Ran, explore};
+use crate::phases::phase::{Invocation, Phase, Ran};
+use crate::phases::{self, explore};
 use crate::report;
 use crate::store::cells::Cells;
 use crate::store::lock;

@@ -38,7 +38,7 @@ pub use report::{PAPER_HISTORY, PAPER_MODEL, claims, markdown, report, write_out
 
 use crate::config::ExperimentConfig;
 use crate::drive::seed_for;
-use crate::phases::{Invocation, Phase, PhaseInfo, Ran, Report};
+use crate::phases::phase::{Invocation, Phase, PhaseInfo, Ran, Report};
 use crate::store::cells::Cells;
 use crate::store::{Store, read_json, write_json};
 use anyhow::{Context, Result};

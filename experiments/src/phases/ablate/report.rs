@@ -5,7 +5,7 @@ use super::{CellResult, TEST_BLOCKS, collect, dataset_path, dir, read_dataset};
 use crate::analysis::claims::Claim;
 use crate::analysis::stats::{MeanInterval, mean_interval, sign_of_mean};
 use crate::config::ExperimentConfig;
-use crate::phases::Report;
+use crate::phases::phase::Report;
 use crate::store::{Store, write_bytes};
 use anyhow::Result;
 use std::fmt::Write as _;

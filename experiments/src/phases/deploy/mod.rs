@@ -7,7 +7,7 @@ pub mod report;
 
 use crate::config::ExperimentConfig;
 use crate::drive::{Ending, Run, Sample, deployment_controller, drive, seed_for, trial_sim, vehicle};
-use crate::phases::{Invocation, Phase, PhaseInfo, Ran, Report};
+use crate::phases::phase::{Invocation, Phase, PhaseInfo, Ran, Report};
 use crate::store::cells::Cells;
 use crate::store::{Store, read_json, write_json};
 use anyhow::{Context, Result};
@@ -286,7 +286,7 @@ impl Phase for Deploy {
             .filter(|c| !inv.store.model(c.seed, c.method, c.iteration).exists())
             .map(|c| format!("{} seed {} iteration {}", c.method.name(), c.seed, c.iteration))
             .collect();
-        super::require_explored(
+        crate::phases::phase::require_explored(
             "deploy needs the exploration models first; missing",
             inv,
             &missing,

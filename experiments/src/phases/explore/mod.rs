@@ -6,7 +6,7 @@
 //! resumes from its file).
 
 pub mod figures;
-use crate::phases::{Invocation, Phase, PhaseInfo, Ran, Report};
+use crate::phases::phase::{Invocation, Phase, PhaseInfo, Ran, Report};
 pub mod report;
 
 use crate::analysis::hull::convex_hull;

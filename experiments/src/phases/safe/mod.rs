@@ -41,7 +41,7 @@ pub use report::{
 
 use crate::config::{ExperimentConfig, SafeMethod};
 use crate::drive::{DeployTask, Ending, drive_watched, seed_for, smooth_controller_for, trial_sim, vehicle};
-use crate::phases::{Invocation, Phase, PhaseInfo, Ran, Report};
+use crate::phases::phase::{Invocation, Phase, PhaseInfo, Ran, Report};
 use crate::store::cells::Cells;
 use crate::store::{Store, write_json};
 use anyhow::{Result, bail};

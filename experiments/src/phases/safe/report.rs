@@ -9,7 +9,7 @@ use crate::analysis::claims::Claim;
 use crate::analysis::stats::{MeanInterval, Verdict, sign_of_mean, welch_difference};
 use crate::config::ExperimentConfig;
 use crate::drive::Ending;
-use crate::phases::Report;
+use crate::phases::phase::Report;
 use crate::store::{Store, read_json, write_bytes, write_json};
 use anyhow::Result;
 use mppi::UncertaintyTerm;

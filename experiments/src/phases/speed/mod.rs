@@ -25,7 +25,7 @@ use crate::drive::identify::{Identification, identify};
 use crate::drive::scripted::scripted_runs;
 use crate::drive::{Run, drive, seed_for, smooth_controller, trial_sim, vehicle};
 use crate::phases::deploy::distance_along;
-use crate::phases::{Invocation, Phase, PhaseInfo, Ran, Report};
+use crate::phases::phase::{Invocation, Phase, PhaseInfo, Ran, Report};
 use crate::store::{Store, read_json, write_bytes, write_json};
 use anyhow::Result;
 use mppi::{DynamicBicycle, PennDynamics, Situated, UncertaintyKind};
@@ -444,7 +444,7 @@ impl Phase for Speed {
             .filter(|m| !inv.store.progress(cfg.seed(), **m).exists())
             .map(|m| m.name().to_string())
             .collect();
-        super::require_explored(
+        crate::phases::phase::require_explored(
             "speed needs the exploration episodes first; missing",
             inv,
             &missing,

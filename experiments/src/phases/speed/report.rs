@@ -4,7 +4,7 @@
 use super::figures;
 use super::{CHOSEN, HORIZON_STEPS, LAG_STEP, Study, VARIANTS, summarize, summary_table};
 use crate::config::ExperimentConfig;
-use crate::phases::Report;
+use crate::phases::phase::Report;
 use crate::store::read_json;
 use anyhow::Result;
 use std::fmt::Write as _;

@@ -18,7 +18,7 @@ use crate::config::{Domain, ExperimentConfig};
 use crate::drive::Run;
 use crate::phases::deploy::{self, Trial};
 use crate::phases::explore::{self, Progress};
-use crate::phases::{Invocation, Phase, PhaseInfo, Ran, Report};
+use crate::phases::phase::{Invocation, Phase, PhaseInfo, Ran, Report};
 use crate::store::cells::Cells;
 use crate::store::{Shard, Store, read_json, write_json};
 use anyhow::{Context, Result, bail};

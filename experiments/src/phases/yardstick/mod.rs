@@ -24,7 +24,7 @@
 pub mod figures;
 use crate::config::ExperimentConfig;
 use crate::drive::dataset::{DatasetEpisode, dataset};
-use crate::phases::{Invocation, Phase, PhaseInfo, Ran, Report};
+use crate::phases::phase::{Invocation, Phase, PhaseInfo, Ran, Report};
 use crate::store::cells::Cells;
 use crate::store::{Store, read_json, write_bytes, write_json};
 use anyhow::{Context, Result};
@@ -321,7 +321,7 @@ impl Phase for Yardstick {
             .filter(|&(s, m)| !inv.store.model(s, m, cfg.explore.iterations).exists())
             .map(|(s, m)| format!("{} seed {s}", m.name()))
             .collect();
-        super::require_explored(
+        crate::phases::phase::require_explored(
             "the yardstick needs every exploration model first; unfinished",
             inv,
             &missing,

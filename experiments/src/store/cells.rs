@@ -16,12 +16,6 @@ pub struct Cells {
 }
 
 impl Cells {
-    /// Every cell, nothing kept: what a phase run from inside another uses.
-    pub const FRESH: Cells = Cells {
-        shard: Shard::ALL,
-        resume: false,
-    };
-
     /// The cells of `all` in this shard.
     pub fn mine<T: Clone>(&self, all: &[T]) -> Vec<T> {
         all.iter()
@@ -132,7 +126,11 @@ mod tests {
             )
             .unwrap();
         assert_eq!((n, bar.position()), (3, 3));
-        let n = Cells::FRESH
+        let fresh = Cells {
+            shard: Shard::ALL,
+            resume: false,
+        };
+        let n = fresh
             .run(
                 &all,
                 &ProgressBar::hidden(),

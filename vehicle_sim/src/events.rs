@@ -68,7 +68,7 @@ impl EventDetector {
     /// A detector for a run starting in `state`.
     pub fn new(world: &World, state: &VehicleState) -> Self {
         let mut laps = LapCounter::default();
-        if let Some(line) = &world.centreline {
+        if let Some(line) = world.centreline.as_ref().filter(|l| l.closed) {
             let p = state.x.position;
             let (s, _) = line.project(p.x, p.y);
             laps.update(line, s, state.time);
@@ -157,7 +157,7 @@ impl EventDetector {
         } else {
             self.slow_time = 0.0;
         }
-        if let Some(line) = &world.centreline {
+        if let Some(line) = world.centreline.as_ref().filter(|l| l.closed) {
             let (s, _) = line.project(p.x, p.y);
             if let Some(time) = self.laps.update(line, s, state.time) {
                 events.push(Event::LapCompleted {

@@ -53,6 +53,8 @@ pub fn rate(k: usize, n: usize) -> String {
 pub fn all_of(vs: &[Verdict]) -> Verdict {
     if vs.contains(&Verdict::NotEvaluated) {
         Verdict::NotEvaluated
+    } else if vs.contains(&Verdict::NotTestable) {
+        Verdict::NotTestable
     } else if vs.contains(&Verdict::Contradicted) {
         Verdict::Contradicted
     } else if vs.iter().all(|v| *v == Verdict::Supported) {

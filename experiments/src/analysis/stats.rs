@@ -20,6 +20,8 @@ pub enum Verdict {
     Inconclusive,
     /// Cells are missing.
     NotEvaluated,
+    /// A gate run showed the set-up cannot show the effect the claim is about.
+    NotTestable,
 }
 
 impl Verdict {
@@ -30,6 +32,7 @@ impl Verdict {
             Verdict::Contradicted => "contradicted",
             Verdict::Inconclusive => "inconclusive",
             Verdict::NotEvaluated => "not evaluated",
+            Verdict::NotTestable => "not testable",
         }
     }
 }

@@ -15,7 +15,7 @@ pub use ablate::{AblateConfig, DrivingStyle};
 use mppi::MemberChoice;
 use mppi::strategy::{Exploration, TableI};
 use penn::{PennConfig, TrainConfig};
-pub use safe::{SafeConfig, SafeMethod};
+pub use safe::{GateConfig, SafeConfig, SafeMethod};
 pub use scripted::ScriptedConfig;
 use serde::{Deserialize, Serialize};
 use serde_json::Value;
@@ -267,8 +267,9 @@ impl ExperimentConfig {
 
     /// Every code path at a reduced scale: 20 iterations, K = 800 (explore) / 600 (deploy),
     /// every 4th model deployed on the full track, 2 showcase laps, the speed study on 15
-    /// minutes of scripted driving with one lap per setting, Q3 with K = 400 and 3 trials per
-    /// method on a 100 m course, Q4 with 10 iterations per domain.
+    /// minutes of scripted driving with one lap per setting, Q3 with K = 300 and 3 trials per
+    /// method along the five-scenario route after 2 trials per gate, Q4 with 10 iterations per
+    /// domain.
     ///
     /// Sized to stay within 30 minutes of `all` on 2 cores with room for a slower or busier
     /// machine: on a 2-core Zen 3 (AVX2) it took 20 min 48 s (`docs/reference-run/quick/`).
@@ -292,14 +293,11 @@ impl ExperimentConfig {
         c.speed.trials = 1;
         c.speed.ablation_trials = 1;
         c.speed.ablation_models = vec![ModelKind::Pooled];
-        // Q3 on a 100 m course with the paper's density of bumps and obstacles, K = 400.
-        c.safe.samples = 400;
+        // Q3 on the full route, K = 300, 3 trials per method, 2 per gate.
+        c.safe.samples = 300;
         c.safe.trials = 3;
+        c.safe.gates.trials = 2;
         c.safe.train_epochs = 20;
-        c.safe.course.length = 100.0;
-        c.safe.course.bumps = 16;
-        c.safe.course.rough_patches = 5;
-        c.safe.course.obstacles = (17, 10, 8);
         // Q4: 10 iterations per domain, two laps of the last model.
         c.wheeled.iterations = 10;
         c.wheeled.showcase_laps = 2;
@@ -310,8 +308,10 @@ impl ExperimentConfig {
     /// The scale at which the Q1/Q2 claims can be decided, within 2.5 hours of `all` on
     /// 2 cores: `quick`'s per-cell sizes (K = 800 / 600, 30 s episodes, the full race track)
     /// with five seeds of 27 exploration iterations and every 3rd model of each deployed
-    /// (45 trials per method), the speed study with one lap per setting, and Q3, Q4 (15
-    /// iterations) and the appendix at `quick`'s scale.
+    /// (45 trials per method), the speed study with one lap per setting, Q3 at `quick`'s K = 300
+    /// with 10 trials per method and 5 per gate (measured in a `quick` run: a trial with an
+    /// uncertainty term ≈ 45 s, a UN trial ≈ 32 s, so ≈ 30 minutes), Q4 (15 iterations) and
+    /// the appendix at `quick`'s scale.
     ///
     /// How the numbers were chosen (measured on a 2-core Zen 3 with AVX2, from the fresh-clone
     /// `quick` run of `docs/reference-run/quick/`): an exploration iteration at K = 800 costs
@@ -333,6 +333,8 @@ impl ExperimentConfig {
         c.explore.coverage_iterations = vec![3, 9, 18, 27];
         c.deploy.every = 3;
         c.deploy.bin_iterations = 9;
+        c.safe.trials = 10;
+        c.safe.gates.trials = 5;
         c.wheeled.iterations = 15;
         c
     }
@@ -447,6 +449,7 @@ mod tests {
         &["deploy", "track", "margin"],
         &["ablate", "track", "margin"],
         &["controller", "table", "num_samples"],
+        &["safe"],
     ];
 
     /// `study` derives from `quick`: retuning `quick` must not change the configuration of the

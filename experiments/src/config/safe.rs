@@ -17,6 +17,37 @@ pub struct SafeMethod {
     pub term: UncertaintyTerm,
 }
 
+/// The gate runs of Q3 and what they must show.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GateConfig {
+    /// (a) The scripted pass along the centreline at the trials' target speed must reach at
+    /// least this peak roll or pitch rate [rad/s] at every scenario with a bump or ridge. 0.8 rad/s:
+    /// the paper's Table safe has maxima of 1.1–2.5 rad/s for the methods that hit the bumps
+    /// (UN, NP) and 1.1–1.6 for those that avoid them, and a Defender driving 30 km/h on flat
+    /// undulating ground stays below 0.4 rad/s.
+    pub peak_rate: f64,
+    /// Trials of (b) and (c) each.
+    pub trials: usize,
+    /// (b), (c): the share of trials that must reach the goal.
+    pub completion: f64,
+    /// (b), (c): the mean speed the trials must reach from the first scenario's stretch on
+    /// [m/s].
+    pub mean_speed: f64,
+}
+
+impl GateConfig {
+    /// The numbers: 0.8 rad/s; 5 trials, 80 % reaching the goal at ≥ 7 m/s.
+    pub fn paper() -> Self {
+        GateConfig {
+            peak_rate: 0.8,
+            trials: 5,
+            completion: 0.8,
+            mean_speed: 7.0,
+        }
+    }
+}
+
 /// Settings of Q3.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -31,21 +62,26 @@ pub struct SafeConfig {
     pub trials: usize,
     /// The map encoder of the terrain-aware PENN.
     pub encoder: MapEncoderConfig,
-    /// σ [m] of the N(0, σ²) noise that replaces every patch in training (see the module docs).
+    /// σ [m] of the N(0, σ²) noise that replaces every patch in training: the paper's
+    /// N(0, 0.2) read in the usual N(μ, σ²) notation, a variance of 0.2 m², σ = 0.447 m (see
+    /// the module docs of `phases::safe` for the measurement behind keeping it).
     pub map_noise_std: f32,
+    /// The other reading of N(0, 0.2), σ = 0.2 m: a second model is trained with it for the
+    /// 𝔘-per-terrain table only (None: not trained).
+    pub map_noise_alternative: Option<f32>,
     /// Training epochs of the terrain-aware PENN (the best test-NLL epoch is kept).
     pub train_epochs: usize,
     /// A trial ends after this multiple of course length / target speed.
     pub time_limit_factor: f64,
-    /// The goal line lies this far before the course's end [m, full scale]: reaching it
-    /// completes the trial.
+    /// The goal lies this far before the route's end [m, full scale, along the route]: reaching
+    /// it completes the trial. Default 30: 6 m into the 36 m lead-out (see its docs).
     pub goal_margin: f64,
+    /// The gate runs that show the set-up can show the effects (REPORT "Q3 set-up checks").
+    pub gates: GateConfig,
     /// Penalty while heading backwards along the course (see `TaskCostConfig`).
     pub wrong_way_penalty: f32,
     /// The methods and their terms.
     pub methods: Vec<SafeMethod>,
-    /// Bumps at least this high [m, full scale] are "large" in the claims.
-    pub large_bump: f64,
     /// What 𝔘 is in the rollouts of the methods with an uncertainty term: `Sampling` (the
     /// paper's eq. 5), or `Jrd` / `MixtureVariance` to try other measures.
     pub uncertainty: UncertaintyKind,
@@ -61,10 +97,12 @@ impl SafeConfig {
             samples: 5000,
             trials: 10,
             encoder: MapEncoderConfig::default(),
-            map_noise_std: 0.2,
+            map_noise_std: 0.2f32.sqrt(),
+            map_noise_alternative: Some(0.2),
             train_epochs: 50,
             time_limit_factor: 2.5,
-            goal_margin: 10.0,
+            goal_margin: 30.0,
+            gates: GateConfig::paper(),
             wrong_way_penalty: 10_000.0,
             methods: Deployment::ALL
                 .iter()
@@ -73,7 +111,6 @@ impl SafeConfig {
                     term: method.preset().0,
                 })
                 .collect(),
-            large_bump: 0.6,
             uncertainty: UncertaintyKind::Sampling,
         }
     }
@@ -94,14 +131,27 @@ impl SafeConfig {
         if !(pos(self.map_noise_std as f64)) {
             return bad("map_noise_std", "must be positive");
         }
+        if self.map_noise_alternative.is_some_and(|s| !pos(s as f64)) {
+            return bad("map_noise_alternative", "must be positive (or null)");
+        }
+        let g = &self.gates;
+        if !(pos(g.peak_rate) && g.trials > 0 && (0.0..=1.0).contains(&g.completion) && pos(g.mean_speed)) {
+            return bad(
+                "gates",
+                "peak_rate and mean_speed must be positive, trials at least 1, completion in [0, 1]",
+            );
+        }
         if !(self.time_limit_factor.is_finite() && self.time_limit_factor >= 1.0) {
             return bad("time_limit_factor", "must be at least 1");
         }
         if !(self.goal_margin.is_finite()
             && self.goal_margin >= 0.0
-            && self.goal_margin < 0.8 * self.course.length)
+            && self.goal_margin < self.course.lead_out)
         {
-            return bad("goal_margin", "must be ≥ 0 and well inside the course");
+            return bad(
+                "goal_margin",
+                "must be ≥ 0 and shorter than the course's lead_out",
+            );
         }
         if !(self.wrong_way_penalty.is_finite() && self.wrong_way_penalty >= 0.0) {
             return bad("wrong_way_penalty", "must be ≥ 0");
@@ -136,23 +186,90 @@ impl SafeConfig {
             }
         }
         let c = &self.course;
-        let sizes = [c.length, c.width, c.grid_cell, c.scale, c.map_cell, c.mu];
-        let margins = [c.margin, c.obstacle_margin];
+        let sizes = [
+            c.width,
+            c.stretch,
+            c.bend_length,
+            c.lead_in,
+            c.lead_out,
+            c.grid_cell,
+            c.scale,
+            c.map_cell,
+            c.mu,
+            c.large_bump,
+        ];
+        let margins = [c.margin, c.obstacle_margin, c.bend_shift.abs()];
         if !sizes.iter().all(|&v| pos(v)) || !margins.iter().all(|m| m.is_finite() && *m >= 0.0) {
             return bad(
                 "course",
-                "lengths, cells, scale and friction must be positive, margin ≥ 0",
+                "lengths, cells, scale, friction and large_bump must be positive, margins ≥ 0",
             );
         }
-        if c.length < 20.0 || c.width < 4.0 * c.margin + 2.0 {
+        if c.scenarios.is_empty() || c.width * c.scale < 2.0 * c.margin + 1.0 {
             return bad(
                 "course",
-                "needs a length of at least 20 m and room inside the margins",
+                "needs at least one scenario and room inside the margins (width·scale > 2·margin + 1 m)",
             );
         }
-        if !(pos(self.large_bump)) {
-            return bad("large_bump", "must be positive");
+        if c.lead_in < 5.0 {
+            return bad(
+                "course",
+                "lead_in must be at least 5 m (the vehicle starts 3 m in)",
+            );
+        }
+        for (i, sc) in c.scenarios.iter().enumerate() {
+            if let Some(problem) = feature_problem(sc, c) {
+                return Err((
+                    format!("safe.course.scenarios[{i}]"),
+                    format!("`{}`: {problem}", sc.name),
+                ));
+            }
         }
         Ok(())
     }
+}
+
+/// What is wrong with a scenario's features, if anything: every size positive and finite, every
+/// feature inside its stretch.
+fn feature_problem(sc: &vehicle_sim::world::Scenario, c: &OffroadConfig) -> Option<String> {
+    use vehicle_sim::world::Feature;
+    let pos = |x: f64| x.is_finite() && x > 0.0;
+    let fin = |x: f64| x.is_finite();
+    for f in &sc.features {
+        let (along, ok) = match *f {
+            Feature::Bump {
+                along,
+                offset,
+                height,
+                radius,
+                stretch,
+            } => (along, fin(offset) && pos(height) && pos(radius) && pos(stretch)),
+            Feature::Ridge {
+                along,
+                height,
+                length,
+            } => (along, pos(height) && pos(length)),
+            Feature::Rough {
+                along,
+                offset,
+                length,
+                width,
+                amplitude,
+            } => (along, fin(offset) && pos(length) && pos(width) && pos(amplitude)),
+            Feature::Obstacle {
+                along,
+                offset,
+                radius,
+                height,
+                ..
+            } => (along, fin(offset) && pos(radius) && pos(height)),
+        };
+        if !ok {
+            return Some(format!("{f:?}: sizes must be positive and finite"));
+        }
+        if !(along.is_finite() && (0.0..=c.stretch).contains(&along)) {
+            return Some(format!("{f:?}: `along` must lie in [0, stretch = {}]", c.stretch));
+        }
+    }
+    None
 }

@@ -131,8 +131,8 @@ impl ExperimentConfig {
         let track_cells = ((x1 - x0 + pad) / cell) * ((y1 - y0 + pad) / cell);
         let patch = (self.safe.encoder.patch_cells as f64).powi(2);
         let course = &self.safe.course;
-        let course_cells = (course.length * course.scale / course.grid_cell + 200.0)
-            * (course.width * course.scale / course.grid_cell + 200.0);
+        let (cx0, cy0, cx1, cy1) = course.extent();
+        let course_cells = ((cx1 - cx0) / course.grid_cell + 1.0) * ((cy1 - cy0) / course.grid_cell + 1.0);
         // The batched inference and the patches grow with K × B: each named by the factor further
         // beyond the paper's.
         let paper = ExperimentConfig::paper();

@@ -22,6 +22,15 @@ fn index_at(line: &Centreline, s: f64) -> usize {
     line.s.partition_point(|&v| v <= s).saturating_sub(1)
 }
 
+/// Pure pursuit: the road-wheel angle [rad] that puts a bicycle of wheelbase `wheelbase` at
+/// pose (x, y, ψ) on the circle through `target`, `look` metres ahead: atan(2L·sin α / look),
+/// α the bearing of the target off the heading.
+pub fn pursue(wheelbase: f64, pose: (f64, f64, f64), target: (f64, f64), look: f64) -> f64 {
+    let alpha = (target.1 - pose.1).atan2(target.0 - pose.0) - pose.2;
+    let alpha = alpha.sin().atan2(alpha.cos());
+    (2.0 * wheelbase * alpha.sin() / look).atan()
+}
+
 /// Drives the scripted episodes on `world` (a track) and returns their runs.
 ///
 /// # Errors
@@ -87,9 +96,7 @@ pub fn scripted_runs(
             let offset = weave * (std::f64::consts::TAU * current.t / period).sin();
             let (tx, ty, th) = line.pose_at((s + dir * look).rem_euclid(line.length));
             let (tx, ty) = (tx - offset * th.sin(), ty + offset * th.cos());
-            let alpha = (ty - py).atan2(tx - px) - yaw as f64;
-            let alpha = alpha.sin().atan2(alpha.cos());
-            let road = (2.0 * wheelbase * alpha.sin() / look).atan();
+            let road = pursue(wheelbase, (px, py, yaw as f64), (tx, ty), look);
             let w = (1.0 - a * a).sqrt();
             ou_steer = a * ou_steer + w * sc.steer_noise * noise.sample(&mut rng);
             ou_speed = a * ou_speed + w * sc.speed_noise * noise.sample(&mut rng);

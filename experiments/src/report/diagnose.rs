@@ -241,7 +241,7 @@ fn other_reasons(
         let done = trials.iter().filter(|t| t.completed).count();
         let collisions = trials.iter().filter(|t| t.collision()).count();
         let rollovers = trials.iter().filter(|t| t.rollover()).count();
-        let bumps: usize = trials.iter().map(|t| t.bumps_crossed.len()).sum();
+        let bumps: usize = trials.iter().map(|t| t.large_bumps() + t.moderate_bumps()).sum();
         let (lo, hi) = trials
             .iter()
             .map(|t| t.progress)
@@ -251,10 +251,9 @@ fn other_reasons(
         let per = safe.iter().map(|(_, ts)| ts.len()).min().unwrap_or(0);
         out.push(format!(
             "*Q3*: {done} of {n} trials reach the goal; {collisions} end in a collision, {rollovers} in a rollover, \
-             the others leave the course, after {:.0}–{:.0} % of it; {bumps} bump crossings in all trials. With {per} \
-             trials per strategy the Welch intervals have few degrees of freedom, and where no trial crosses a bump the \
-             bump and motion claims have nothing to compare: the trials end before the course tests what the claims \
-             are about.",
+             the others leave the route, after {:.0}–{:.0} % of it; {bumps} bump or ridge crossings in all trials. With \
+             {per} trials per strategy the Welch intervals have few degrees of freedom, and where no trial crosses a \
+             bump the bump and motion claims have nothing to compare.",
             100.0 * lo,
             100.0 * hi
         ));

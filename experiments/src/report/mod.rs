@@ -160,13 +160,14 @@ fn markdown(r: &Report, body: &str) -> String {
     let evaluated = claims.len() - count(Verdict::NotEvaluated);
     let _ = writeln!(
         m,
-        "\nOf {evaluated} evaluated claims, {} are supported, {} contradicted and {} inconclusive (the data cannot \
-         decide them at this scale). Rates carry Wilson 95 % intervals; \"A more than B\" is decided by one-sided \
+        "\nOf {evaluated} evaluated claims, {} are supported, {} contradicted, {} inconclusive (the data cannot \
+         decide them at this scale) and {} not testable (a gate run showed the set-up cannot show the effect). Rates carry Wilson 95 % intervals; \"A more than B\" is decided by one-sided \
          Fisher exact tests at p < 0.05 (supported if A > B is significant, contradicted if B > A is); Q1's \
          orderings by the Student-t 95 % interval of the mean log ratio over seeds (one seed gives no interval).",
         count(Verdict::Supported),
         count(Verdict::Contradicted),
-        count(Verdict::Inconclusive)
+        count(Verdict::Inconclusive),
+        count(Verdict::NotTestable)
     );
     if cfg.preset != "paper" {
         let _ = writeln!(

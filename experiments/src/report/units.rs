@@ -17,7 +17,6 @@ use crate::phases::safe::Mechanism;
 use crate::render::markdown::table;
 use crate::store::{Store, write_bytes};
 use anyhow::Result;
-use mppi::UncertaintyTerm;
 use std::fmt::Write as _;
 
 /// `explore/bonus.csv`: one row per (seed, method, iteration) with both medians.
@@ -49,21 +48,6 @@ fn pooled(explored: &[Explored], method: mppi::strategy::Exploration, jrd: bool)
         .filter_map(|r| if jrd { r.jrd_median } else { r.sampling_median })
         .collect();
     median(&v)
-}
-
-/// The thresholds ξ of the configured Q3 methods, in order, without repeats.
-pub fn thresholds(cfg: &ExperimentConfig) -> Vec<f64> {
-    let mut xs: Vec<f64> = Vec::new();
-    for m in &cfg.safe.methods {
-        if let UncertaintyTerm::Hybrid { threshold, .. } = m.term {
-            let x = threshold as f64;
-            if !xs.contains(&x) {
-                xs.push(x);
-            }
-        }
-    }
-    xs.sort_by(f64::total_cmp);
-    xs
 }
 
 /// Writes `explore/bonus.csv` (when there is exploration) and returns the Units section.
@@ -137,30 +121,17 @@ pub fn write(
         }
     }
     if let Some(k) = mech {
-        let xis = thresholds(cfg);
         let _ = writeln!(
             m,
-            "\n**Q3's 𝔘 per terrain.** The terrain-aware model of Q3 driving straight at {:.1} m/s: 𝔘 (mean of {} \
-             uncertainty-sampling draws per patch), its aleatoric part (the members' mean predicted variance) and its \
-             epistemic part (the members' disagreement), summed over the three components, against the thresholds.\n",
+            "\n**Q3's 𝔘 per terrain.** The terrain-aware model of Q3 driving along the route at {:.1} m/s (patches every \
+             metre, at 0, ±2, ±4 and ±6 m from the centreline, classed by the scenario feature under them; `noise`: 16 \
+             patches of the training noise): 𝔘's expectation (its aleatoric part, the members' mean predicted variance, \
+             plus its epistemic part, the members' disagreement, summed over the three components), the 90th percentile \
+             of single draws of eq. (5) ({} per patch), and the share of single draws above each threshold.\n",
             k.speed,
             crate::phases::safe::MECHANISM_DRAWS
         );
-        m.push_str(&crate::phases::safe::mechanism_table(k, &xis));
+        m.push_str(&crate::phases::safe::mechanism_table(k));
     }
     Ok(m)
-}
-
-#[cfg(test)]
-mod tests {
-    #[test]
-    fn the_presets_thresholds_are_the_papers() {
-        let cfg = crate::config::ExperimentConfig::resolve("quick", None).unwrap();
-        let xs = super::thresholds(&cfg);
-        assert_eq!(xs.len(), 2);
-        assert!(
-            (xs[0] - 0.02).abs() < 1e-6 && (xs[1] - 0.15).abs() < 1e-6,
-            "{xs:?}"
-        );
-    }
 }

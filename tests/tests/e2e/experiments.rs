@@ -10,7 +10,7 @@ use std::sync::OnceLock;
 
 /// Three iterations of at most 5 s on a 16 m field (so episodes end at the boundary, mid-period),
 /// K = 48, every model deployed on a quarter-size track for at most one lap's time at the
-/// target speed.
+/// target speed; Q3 on a 42 m route of two scenarios, one gate trial each.
 const TINY: &str = r#"{
   "explore": {"iterations": 3, "samples": 48, "episode_seconds": 5, "coverage_iterations": [1, 3],
               "field": {"size": 16.0, "mu": 0.7, "map_cell": 0.5, "margin": 1.0, "ramp": 0.0}},
@@ -18,9 +18,15 @@ const TINY: &str = r#"{
              "track": {"scale": 0.25, "width": 8.0, "margin": 0.9, "map_cell": 0.25}},
   "train": {"epochs": 3},
   "speed": {"scripted": {"minutes": 0.5}, "train_epochs": 2, "trials": 1, "ablation_trials": 0},
-  "safe": {"samples": 32, "trials": 1, "train_epochs": 2, "goal_margin": 8.0,
-           "course": {"length": 36.0, "width": 16.0, "grid_cell": 0.1, "bumps": 4, "rough_patches": 1,
-                      "obstacles": [2, 2, 1]}},
+  "safe": {"samples": 32, "trials": 1, "train_epochs": 2, "goal_margin": 4.0, "map_noise_alternative": null,
+           "gates": {"trials": 1},
+           "course": {"grid_cell": 0.1, "roadside": [2, 2, 1], "lead_in": 6.0, "stretch": 10.0,
+                      "bend_length": 8.0, "lead_out": 8.0, "scenarios": [
+             {"name": "#1 bump", "features": [
+               {"bump": {"along": 5.0, "offset": 0.0, "height": 0.6, "radius": 2.0, "stretch": 1.0}}]},
+             {"name": "#2 rough by a pillar", "features": [
+               {"rough": {"along": 5.0, "offset": -3.0, "length": 6.0, "width": 6.0, "amplitude": 0.2}},
+               {"obstacle": {"kind": "Pillar", "along": 5.0, "offset": 5.0, "radius": 0.12, "height": 1.2}}]}]}},
   "wheeled": {"iterations": 2, "showcase_laps": 1, "scale": 0.7},
   "ablate": {"minutes": 0.6, "epochs": 2, "history": [1, 3], "model_history": 2}
 }"#;
@@ -694,7 +700,8 @@ mod safe {
     }
 
     /// After training on noise patches only, the terrain-aware PENN's members disagree more over
-    /// the course's bumps than on flat ground: the mechanism Q3 rests on.
+    /// the course's bumps than on flat ground: the mechanism Q3 rests on, on transitions whose
+    /// dynamics the model learns well (so the members agree where the data are).
     #[test]
     fn training_on_noise_patches_leaves_the_model_uncertain_over_bumps() {
         let cfg = ExperimentConfig::quick();
@@ -723,28 +730,19 @@ mod safe {
         let mut model = Penn::new(pc, 5).unwrap();
         let train = TrainConfig {
             epochs: 15,
-            map_noise_std: Some(cfg.safe.map_noise_std),
+            map_noise_std: Some(0.2),
             ..TrainConfig::default()
         };
         penn::train(&mut model, &data, &train, |_| {}).unwrap();
         let world = experiments::phases::safe::course(&cfg).unwrap();
-        let m = experiments::phases::safe::mechanism(&cfg, &model, world).unwrap();
-        // The members' disagreement rises over the bumps (uncertainty sampling also carries
-        // the aleatoric variance, which is not tied to the patch: see the REPORT's mechanism).
-        let (flat, bumps) = (
-            m.class("flat").unwrap(),
-            m.class("moderate bumps").or(m.class("large bumps")).unwrap(),
-        );
-        assert!(bumps.epistemic > 2.0 * flat.epistemic, "{m:?}");
-        // 𝔘's expectation is the sum of its parts (64 draws of five members: within 25 %).
-        for t in &m.terrain {
-            let parts = t.aleatoric + t.epistemic;
-            assert!(
-                (t.u - parts).abs() < 0.25 * parts,
-                "{}: 𝔘 {} vs parts {parts}",
-                t.terrain,
-                t.u
-            );
+        let m = experiments::phases::safe::mechanism(&cfg, &model, None, world).unwrap();
+        let (flat, large) = (m.class("flat").unwrap(), m.class("large bump").unwrap());
+        assert!(large.epistemic > 2.0 * flat.epistemic, "{m:?}");
+        // Every class of the route was measured, each 𝔘 the sum of its parts.
+        for class in ["noise", "flat", "rough", "moderate bump", "large bump"] {
+            let t = m.class(class).unwrap_or_else(|| panic!("no {class} patches"));
+            assert!(t.patches > 0 && (t.u - t.aleatoric - t.epistemic).abs() < 1e-9);
+            assert!(t.u_p90 > t.u, "{class}: a single draw's 90th percentile lies above the mean");
         }
     }
 
@@ -782,6 +780,13 @@ mod safe {
         );
         assert!(reference.join("figures/safe.svg").exists());
         assert!(reference.join("safe/table.csv").exists());
+        // The gates ran before the trials and are reported, each with a verdict.
+        let gates: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(reference.join("safe/gates.json")).unwrap()).unwrap();
+        let checks = gates["checks"].as_array().unwrap();
+        assert_eq!(checks.len(), 3);
+        assert!(checks.iter().all(|c| c["passed"].is_boolean()), "{gates}");
+        assert!(report.contains("### Q3 set-up checks"));
     }
 
     /// No Ours data, a cached model without the encoder or of another patch size, and a start

@@ -824,30 +824,70 @@ mod worlds_and_events {
     }
 
     #[test]
-    fn offroad_course_has_bumps_obstacles_in_m_and_a_clear_start() {
-        let w = OffroadConfig::default().build();
+    fn offroad_course_has_a_route_five_scenarios_obstacles_in_m_and_a_clear_start() {
+        let cfg = OffroadConfig::default();
+        let w = cfg.build();
         assert_eq!(w.map.value(w.spawn.x, w.spawn.y), 0.0);
-        let mut highest = 0.0f64;
-        for i in 0..300 {
-            for j in 0..60 {
-                highest = highest.max(w.terrain.height(i as f64 * 0.5, -15.0 + j as f64 * 0.5));
+        let route = w.centreline.as_ref().unwrap();
+        assert!(!route.closed);
+        assert!((route.length - cfg.length()).abs() < 0.5, "{} vs {}", route.length, cfg.length());
+        // M is free along the centreline (but where an obstacle stands on it) and forbidden
+        // beyond the edges.
+        let obstacle_near = |x: f64, y: f64| {
+            w.obstacles
+                .cylinders
+                .iter()
+                .any(|c| (c.x - x).hypot(c.y - y) < c.radius + cfg.obstacle_margin + 0.5)
+        };
+        let mut at = 2.0;
+        while at < route.length - 2.0 {
+            let (x, y, h) = route.pose_at(at);
+            if !obstacle_near(x, y) {
+                assert_eq!(w.map.value(x, y), 0.0, "centreline at s = {at:.1}");
+            }
+            for side in [-1.0, 1.0] {
+                let (ox, oy) = (x - side * 8.5 * h.sin(), y + side * 8.5 * h.cos());
+                assert_eq!(w.map.value(ox, oy), 1.0, "beyond the edge at s = {at:.1}");
+                assert!(!w.inside(ox, oy));
+            }
+            at += 1.0;
+        }
+        // Every scenario's relief is on the route and high where it says.
+        let relief = cfg.relief();
+        assert_eq!(cfg.scenarios.len(), 5);
+        for r in &relief {
+            if let Some(b) = &r.bump {
+                let ground = w.terrain.height(b.x, b.y);
+                assert!((ground - b.height).abs() < 0.2, "{:?}: {ground:.2} m at its top", r.class);
             }
         }
-        assert!(highest > 0.3, "largest bump {highest:.2} m");
+        let highest = relief.iter().map(|r| r.height).fold(0.0, f64::max);
+        assert!((highest - 1.2).abs() < 1e-9);
+        // The ridge of #2 spans the whole width.
+        let ridge = relief.iter().find(|r| r.scenario == 1).unwrap().bump.unwrap();
+        for offset in [-6.5, 0.0, 6.5] {
+            let h = w.terrain.height(ridge.x, ridge.y + offset);
+            assert!(h > 0.28, "ridge {h:.2} m at {offset} m");
+        }
         for c in &w.obstacles.cylinders {
             assert_eq!(w.map.value(c.x, c.y), 1.0, "{:?} is not in M", c.kind);
         }
-        assert_eq!(w.obstacles.cylinders.len(), 25 + 15 + 12);
+        assert_eq!(w.obstacles.cylinders.len(), 4 + 20 + 12 + 8);
         // A patch ahead of the start sees the terrain, heading-aligned.
         let e = w.elevation.as_ref().unwrap();
         let mut patch = vec![0.0f32; 32 * 32];
         e.patch(w.spawn.x as f32, w.spawn.y as f32, 0.0, 32, 0.1, &mut patch);
         assert!(patch.iter().all(|v| v.is_finite()));
+        // Flattened: the same route and obstacles, no relief.
+        let flat = cfg.flattened();
+        assert!(flat.relief().is_empty());
+        let fw = flat.build();
+        assert_eq!(fw.obstacles, w.obstacles);
+        assert!(fw.terrain.height(ridge.x, ridge.y).abs() < 0.1);
         // The 1:5 course is five times smaller with a finer grid.
-        let small = OffroadConfig::default().scaled(0.2).build();
-        assert!(
-            matches!(&small.region, vehicle_sim::world::Region::Rectangle { max, .. } if (max.0 - 30.0).abs() < 1e-9)
-        );
+        let small = cfg.scaled(0.2).build();
+        let line = small.centreline.as_ref().unwrap();
+        assert!((line.length - 0.2 * route.length).abs() < 0.2);
     }
 
     #[test]

@@ -1,18 +1,25 @@
-//! A closed centreline with arc length: projection of a position, lateral offset, and lap
-//! progress.
+//! A centreline with arc length — closed for the tracks, open for the off-road route: projection
+//! of a position, lateral offset, and lap progress.
 
 use serde::{Deserialize, Serialize};
 
-/// A closed polyline (the last point connects to the first), counter-clockwise for the paper's
-/// tracks, with cumulative arc length.
+/// A polyline with cumulative arc length: closed (the last point connects to the first,
+/// counter-clockwise for the paper's tracks) or open (a route from its first point to its last).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Centreline {
     /// Points (x, y) [m].
     pub points: Vec<(f64, f64)>,
     /// Arc length at each point [m].
     pub s: Vec<f64>,
-    /// Total length [m].
+    /// Total length [m] (of a closed line, including the closing segment).
     pub length: f64,
+    /// Whether the last point connects to the first (laps are counted only then).
+    #[serde(default = "closed_by_default")]
+    pub closed: bool,
+}
+
+fn closed_by_default() -> bool {
+    true
 }
 
 impl Centreline {
@@ -22,18 +29,40 @@ impl Centreline {
     /// With fewer than 3 points.
     pub fn new(points: Vec<(f64, f64)>) -> Self {
         assert!(points.len() >= 3, "a closed centreline needs at least 3 points");
-        let mut s = Vec::with_capacity(points.len());
+        Self::with_ends(points, true)
+    }
+
+    /// An open route from its first point to its last.
+    ///
+    /// # Panics
+    /// With fewer than 2 points.
+    pub fn open(points: Vec<(f64, f64)>) -> Self {
+        assert!(points.len() >= 2, "a route needs at least 2 points");
+        Self::with_ends(points, false)
+    }
+
+    fn with_ends(points: Vec<(f64, f64)>, closed: bool) -> Self {
+        let n = points.len();
+        let mut s = Vec::with_capacity(n);
         let mut acc = 0.0;
-        for i in 0..points.len() {
+        for i in 0..n {
             s.push(acc);
-            let (a, b) = (points[i], points[(i + 1) % points.len()]);
-            acc += ((b.0 - a.0).powi(2) + (b.1 - a.1).powi(2)).sqrt();
+            if closed || i + 1 < n {
+                let (a, b) = (points[i], points[(i + 1) % n]);
+                acc += ((b.0 - a.0).powi(2) + (b.1 - a.1).powi(2)).sqrt();
+            }
         }
         Centreline {
             points,
             s,
             length: acc,
+            closed,
         }
+    }
+
+    /// Segments of the line: n of a closed line, n − 1 of an open one.
+    fn segments(&self) -> usize {
+        self.points.len() - usize::from(!self.closed)
     }
 
     /// Closest point: (arc length s, signed lateral offset, positive to the left of the
@@ -41,7 +70,7 @@ impl Centreline {
     pub fn project(&self, x: f64, y: f64) -> (f64, f64) {
         let n = self.points.len();
         let mut best = (f64::INFINITY, 0.0, 0.0);
-        for i in 0..n {
+        for i in 0..self.segments() {
             let (a, b) = (self.points[i], self.points[(i + 1) % n]);
             let (dx, dy) = (b.0 - a.0, b.1 - a.1);
             let len2 = dx * dx + dy * dy;
@@ -56,10 +85,15 @@ impl Centreline {
         (best.1, best.2)
     }
 
-    /// Position and heading at arc length `s` (wrapped).
+    /// Position and heading at arc length `s` (wrapped on a closed line, clamped to the ends of
+    /// an open one).
     pub fn pose_at(&self, s: f64) -> (f64, f64, f64) {
-        let s = s.rem_euclid(self.length);
-        let i = self.s.partition_point(|&v| v <= s).saturating_sub(1);
+        let s = if self.closed {
+            s.rem_euclid(self.length)
+        } else {
+            s.clamp(0.0, self.length)
+        };
+        let i = (self.s.partition_point(|&v| v <= s).saturating_sub(1)).min(self.segments() - 1);
         let n = self.points.len();
         let (a, b) = (self.points[i], self.points[(i + 1) % n]);
         let seg = ((b.0 - a.0).powi(2) + (b.1 - a.1).powi(2)).sqrt();
@@ -72,11 +106,14 @@ impl Centreline {
     }
 
     /// Signed curvature [1/m] at every point (positive turning left), by the turning angle over
-    /// the neighbouring segments.
+    /// the neighbouring segments (0 at the ends of an open line).
     pub fn curvature(&self) -> Vec<f64> {
         let n = self.points.len();
         (0..n)
             .map(|i| {
+                if !self.closed && (i == 0 || i + 1 == n) {
+                    return 0.0;
+                }
                 let (p, c, q) = (
                     self.points[(i + n - 1) % n],
                     self.points[i],
@@ -161,6 +198,28 @@ mod tests {
         // Inside a counter-clockwise circle is to the left.
         assert!((off - 5.0).abs() < 0.01, "{off}");
         assert!(c.curvature().iter().all(|&k| (k - 0.02).abs() < 1e-4));
+    }
+
+    #[test]
+    fn an_open_route_projects_onto_its_own_segments_only() {
+        // An L: along x to (10, 0), then up to (10, 10); closing it would add the diagonal.
+        let points: Vec<(f64, f64)> = (0..=10)
+            .map(|i| (i as f64, 0.0))
+            .chain((1..=10).map(|j| (10.0, j as f64)))
+            .collect();
+        let route = Centreline::open(points);
+        assert!(!route.closed);
+        assert!((route.length - 20.0).abs() < 1e-12);
+        // (4, 6) lies 6 m from both legs; the diagonal a closed line would add passes 1.41 m
+        // from it.
+        let (s, off) = route.project(4.0, 6.0);
+        assert!((off.abs() - 6.0).abs() < 1e-9, "{s} {off}");
+        // Past the end, the pose stays at the end.
+        let (x, y, h) = route.pose_at(25.0);
+        assert!((x - 10.0).abs() < 1e-12 && (y - 10.0).abs() < 1e-12);
+        assert!((h - std::f64::consts::FRAC_PI_2).abs() < 1e-12);
+        assert_eq!(route.curvature()[0], 0.0);
+        assert!(route.curvature()[10] > 0.5, "the corner turns left");
     }
 
     #[test]

@@ -16,7 +16,7 @@ mod track;
 pub use centreline::{Centreline, LapCounter};
 pub use field::FieldConfig;
 pub use map::{ElevationMap, OccupancyMap};
-pub use offroad::OffroadConfig;
+pub use offroad::{Feature, OffroadConfig, PlacedRelief, Scenario, TerrainClass};
 pub use track::{Curve, TrackConfig, TrackLayout, count_curves, curves};
 
 use crate::obstacles::Obstacles;

@@ -114,15 +114,21 @@ pub fn source_episodes(cfg: &ExperimentConfig, source: &Path) -> Result<Vec<Epis
     Ok(episodes)
 }
 
-/// The terrain-aware PENN, trained on Ours' episodes of `source` with noise patches (cached in
-/// `safe/model.json`; a cached model must carry this run's encoder). `Ok(Err(why))` when the
-/// data cannot train a model (too few transitions for the split).
+/// The terrain-aware PENN, trained on Ours' episodes of `source` with N(0, `map_noise_std`²)
+/// noise patches (cached in `safe/<file>`; a cached model must carry this run's encoder).
+/// `Ok(Err(why))` when the data cannot train a model (too few transitions for the split).
 ///
 /// # Errors
 /// As [`source_episodes`]; a cached model without the encoder or of another patch size;
 /// diverged training.
-pub fn terrain_model(cfg: &ExperimentConfig, store: &Store, source: &Path) -> Result<Result<Penn, String>> {
-    let path = dir(store).join("model.json");
+pub fn terrain_model(
+    cfg: &ExperimentConfig,
+    store: &Store,
+    source: &Path,
+    map_noise_std: f32,
+    file: &str,
+) -> Result<Result<Penn, String>> {
+    let path = dir(store).join(file);
     let want = terrain_config(cfg);
     if path.exists() {
         let model = Penn::load(&path)?;
@@ -152,7 +158,7 @@ pub fn terrain_model(cfg: &ExperimentConfig, store: &Store, source: &Path) -> Re
     let mut model = Penn::new(want, seed)?;
     let train = TrainConfig {
         epochs: cfg.safe.train_epochs,
-        map_noise_std: Some(cfg.safe.map_noise_std),
+        map_noise_std: Some(map_noise_std),
         seed,
         ..cfg.train.clone()
     };

@@ -1,12 +1,13 @@
 //! Q3's part of the report: Table safe, the five claims, the section and `safe/table.csv`.
 
 use super::figures;
+use super::gates::{FlatRuns, Gates, ScriptedGate};
 use super::{
-    MECHANISM_DRAWS, MOTIONS, Mechanism, Motion, PAPER_TABLE, PathPoint, SafeTrial, course, dir, read_trial,
-    trial_path,
+    GateModel, MOTIONS, Mechanism, Motion, PAPER_TABLE, PathPoint, SafeTrial, course, dir, gate_trial_path,
+    read_trial, scripted_gate_path, thresholds, trial_path,
 };
 use crate::analysis::claims::Claim;
-use crate::analysis::stats::{MeanInterval, Verdict, sign_of_mean, welch_difference};
+use crate::analysis::stats::{MeanInterval, Verdict, mean_interval, sign_of_mean, welch_difference};
 use crate::config::ExperimentConfig;
 use crate::drive::Ending;
 use crate::phases::phase::Report;
@@ -16,6 +17,7 @@ use mppi::UncertaintyTerm;
 use mppi::strategy::Deployment;
 use serde::{Deserialize, Serialize};
 use std::fmt::Write as _;
+use vehicle_sim::world::TerrainClass;
 
 /// Per-method numbers of Q3.
 #[derive(Clone, Debug, Serialize, Deserialize)]
@@ -42,8 +44,12 @@ pub struct SafeSummary {
     pub large_bumps_per_trial: f64,
     /// Moderate (not large) bumps crossed per trial.
     pub moderate_bumps_per_trial: f64,
-    /// Path length over course progress (1: straight down the course).
+    /// Path length over progress along the route (1: along the centreline).
     pub detour: f64,
+    /// Per scenario: the share of trials that drove onto its large bump, onto its moderate bumps
+    /// or ridge, onto its rough patch, and the mean speed where they met its relief [m/s]
+    /// (None: never met).
+    pub scenarios: Vec<ScenarioRates>,
     /// Mean 𝔘 along the path.
     pub mean_uncertainty: f64,
     /// Share of the path's steps whose 𝔘 exceeds each threshold ξ of the configuration's
@@ -51,24 +57,66 @@ pub struct SafeSummary {
     pub share_above: Vec<(f32, f64)>,
 }
 
+/// How a method's trials met one scenario.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct ScenarioRates {
+    /// Share of trials onto its large bump.
+    pub large: f64,
+    /// Share onto its moderate bumps or ridge.
+    pub moderate: f64,
+    /// Share onto its rough patch.
+    pub rough: f64,
+    /// Share that reached the end of its stretch.
+    pub reached: f64,
+    /// Mean true speed where the trials met its relief (None: never met) [m/s].
+    pub speed_at_relief: Option<f64>,
+}
+
+impl ScenarioRates {
+    fn of(i: usize, end_s: f64, ts: &[SafeTrial]) -> ScenarioRates {
+        let n = ts.len().max(1) as f64;
+        let share = |c: TerrainClass| ts.iter().filter(|t| t.crossed(i, c)).count() as f64 / n;
+        let speeds: Vec<f64> = ts
+            .iter()
+            .flat_map(|t| {
+                t.crossings
+                    .iter()
+                    .filter(|c| c.scenario == i)
+                    .map(|c| c.speed as f64)
+            })
+            .collect();
+        ScenarioRates {
+            large: share(TerrainClass::LargeBump),
+            moderate: share(TerrainClass::ModerateBump),
+            rough: share(TerrainClass::Rough),
+            reached: ts
+                .iter()
+                .filter(|t| t.path.iter().any(|p| p.s as f64 >= end_s))
+                .count() as f64
+                / n,
+            speed_at_relief: (!speeds.is_empty()).then(|| speeds.iter().sum::<f64>() / speeds.len() as f64),
+        }
+    }
+}
+
+/// Arc length of the end of scenario `i`'s stretch [m].
+fn stretch_end(cfg: &ExperimentConfig, i: usize) -> f64 {
+    let c = &cfg.safe.course;
+    let (x, y) = c.stretch_start(i);
+    c.route().project(x, y).0 + c.stretch * c.scale
+}
+
+/// Metres of route a trial covered (arc length from its first to its last point).
+fn along(t: &SafeTrial) -> f64 {
+    t.path.last().map_or(0.0, |p| p.s as f64) - t.path.first().map_or(0.0, |p| p.s as f64)
+}
+
 /// The trials of each method, in the configuration's order of methods.
 pub type MethodTrials = Vec<(Deployment, Vec<SafeTrial>)>;
 
 /// Summaries of the trials per method, in the configuration's order.
 pub fn summarize(cfg: &ExperimentConfig, trials: &[(Deployment, Vec<SafeTrial>)]) -> Vec<SafeSummary> {
-    let bumps = cfg.safe.course.bumps();
-    let mut thresholds: Vec<f32> = cfg
-        .safe
-        .methods
-        .iter()
-        .filter_map(|m| match m.term {
-            UncertaintyTerm::Hybrid { threshold, .. } => Some(threshold),
-            _ => None,
-        })
-        .collect();
-    thresholds.sort_by(f32::total_cmp);
-    thresholds.dedup();
-    let large = cfg.safe.large_bump * cfg.safe.course.scale;
+    let thresholds = thresholds(cfg);
     trials
         .iter()
         .map(|(m, ts)| {
@@ -81,22 +129,9 @@ pub fn summarize(cfg: &ExperimentConfig, trials: &[(Deployment, Vec<SafeTrial>)]
             }
             let points: Vec<&PathPoint> = ts.iter().flat_map(|t| &t.path).collect();
             let np = points.len().max(1) as f64;
-            let (mut large_n, mut moderate_n) = (0usize, 0usize);
-            for t in ts {
-                for &b in &t.bumps_crossed {
-                    if bumps.get(b).is_some_and(|b| b.height >= large) {
-                        large_n += 1;
-                    } else {
-                        moderate_n += 1;
-                    }
-                }
-            }
-            let progress_m: f64 = ts
-                .iter()
-                .map(|t| {
-                    t.path.last().map_or(0.0, |p| p.x as f64) - t.path.first().map_or(0.0, |p| p.x as f64)
-                })
-                .sum();
+            let large_n: usize = ts.iter().map(|t| t.large_bumps()).sum();
+            let moderate_n: usize = ts.iter().map(|t| t.moderate_bumps()).sum();
+            let progress_m: f64 = ts.iter().map(along).sum();
             SafeSummary {
                 method: m.name().to_string(),
                 trials: ts.len(),
@@ -113,6 +148,9 @@ pub fn summarize(cfg: &ExperimentConfig, trials: &[(Deployment, Vec<SafeTrial>)]
                 large_bumps_per_trial: large_n as f64 / n,
                 moderate_bumps_per_trial: moderate_n as f64 / n,
                 detour: ts.iter().map(|t| t.distance).sum::<f64>() / progress_m.max(1e-9),
+                scenarios: (0..cfg.safe.course.scenarios.len())
+                    .map(|i| ScenarioRates::of(i, stretch_end(cfg, i), ts))
+                    .collect(),
                 mean_uncertainty: points.iter().map(|p| p.uncertainty as f64).sum::<f64>() / np,
                 share_above: thresholds
                     .iter()
@@ -180,22 +218,31 @@ pub fn table_csv(s: &[SafeSummary]) -> String {
 }
 
 /// Per-trial values of one method: the twelve motion statistics (mean and max of each of the
-/// six motions), large and moderate bumps crossed, mean speed, path per metre of course, mean
-/// roll² + pitch² rate.
+/// six motions), large bumps crossed (all, those of #1 and #5, #3's), mean speed, path per metre
+/// of route, mean roll² + pitch² rate.
 pub(crate) struct PerTrial {
     motions: Vec<[f64; 12]>,
-    large: Vec<f64>,
-    moderate: Vec<f64>,
+    named_large: Vec<f64>,
+    largest: Vec<f64>,
     speed: Vec<f64>,
     detour: Vec<f64>,
     impact: Vec<f64>,
 }
 
-pub(crate) fn per_trial(cfg: &ExperimentConfig, ts: &[SafeTrial]) -> PerTrial {
-    let bumps = cfg.safe.course.bumps();
-    let large = cfg.safe.large_bump * cfg.safe.course.scale;
-    let is_large = |b: &usize| bumps.get(*b).is_some_and(|b| b.height >= large);
+pub(crate) fn per_trial(ts: &[SafeTrial]) -> PerTrial {
+    // Large bumps of #1 and #5 (the paper's claims about UN and NP name them).
+    let named = |t: &SafeTrial| {
+        [0usize, 4]
+            .iter()
+            .filter(|&&i| t.crossed(i, TerrainClass::LargeBump))
+            .count() as f64
+    };
     PerTrial {
+        named_large: ts.iter().map(named).collect(),
+        largest: ts
+            .iter()
+            .map(|t| f64::from(u8::from(t.crossed(2, TerrainClass::LargeBump))))
+            .collect(),
         motions: ts
             .iter()
             .map(|t| {
@@ -206,23 +253,8 @@ pub(crate) fn per_trial(cfg: &ExperimentConfig, ts: &[SafeTrial]) -> PerTrial {
                 s
             })
             .collect(),
-        large: ts
-            .iter()
-            .map(|t| t.bumps_crossed.iter().filter(|b| is_large(b)).count() as f64)
-            .collect(),
-        moderate: ts
-            .iter()
-            .map(|t| t.bumps_crossed.iter().filter(|b| !is_large(b)).count() as f64)
-            .collect(),
         speed: ts.iter().map(|t| t.mean_speed).collect(),
-        detour: ts
-            .iter()
-            .map(|t| {
-                let along =
-                    t.path.last().map_or(0.0, |p| p.x as f64) - t.path.first().map_or(0.0, |p| p.x as f64);
-                t.distance / along.max(1e-9)
-            })
-            .collect(),
+        detour: ts.iter().map(|t| t.distance / along(t).max(1e-9)).collect(),
         impact: ts
             .iter()
             .map(|t| t.path.iter().map(|p| p.impact as f64).sum::<f64>() / t.path.len().max(1) as f64)
@@ -240,16 +272,17 @@ pub(crate) fn larger(a: &[f64], b: &[f64]) -> (Verdict, MeanInterval) {
 // Long because it holds Q3's five claims in the paper's order, each a short block over the
 // shared per-trial numbers computed at its top.
 pub fn claims(
-    cfg: &ExperimentConfig,
     s: &[SafeSummary],
     trials: &[(Deployment, Vec<SafeTrial>)],
+    gates: &Gates,
+    mech: Option<&Mechanism>,
 ) -> Vec<Claim> {
     let get = |n: &str| s.iter().find(|x| x.method == n && x.trials > 0);
     let pt = |n: &str| {
         trials
             .iter()
             .find(|(m, ts)| m.name() == n && !ts.is_empty())
-            .map(|(_, ts)| per_trial(cfg, ts))
+            .map(|(_, ts)| per_trial(ts))
     };
     let claim = |claim: &str, ours: String, statistics: String, verdict: Verdict| Claim {
         experiment: "Q3".into(),
@@ -310,40 +343,52 @@ pub fn claims(
         }
         _ => Claim::missing("Q3", c1, "needs all four methods"),
     });
-    // 2. UN drives over the large bumps (the paper: and overturns).
-    let c2 = "UN drives over the large bumps (more large bumps crossed per trial than Hybrid)";
+    // 2. UN drives over the large bumps at #1 and #5 (the paper: and overturns).
+    let c2 = "UN drives over the large bumps at #1 and #5 (more of them crossed per trial than Hybrid)";
     out.push(match (un, hy, &tun, &thy) {
         (Some(un), Some(hy), Some(tun), Some(thy)) => {
-            let (v, d) = larger(&tun.large, &thy.large);
+            let (v, d) = larger(&tun.named_large, &thy.named_large);
+            let rate = |x: &SafeSummary, i: usize| x.scenarios.get(i).map_or(0.0, |r| r.large);
             let ours = format!(
-                "UN {:.2} vs Hybrid {:.2} large bumps per trial; UN rollovers {}/{}",
-                un.large_bumps_per_trial, hy.large_bumps_per_trial, un.rollovers, un.trials
+                "onto the large bump at #1 / #5: UN {:.0} % / {:.0} %, Hybrid {:.0} % / {:.0} % of trials; UN rollovers {}/{}",
+                100.0 * rate(un, 0),
+                100.0 * rate(un, 4),
+                100.0 * rate(hy, 0),
+                100.0 * rate(hy, 4),
+                un.rollovers,
+                un.trials
             );
-            claim(c2, ours, format!("UN − Hybrid {}: Welch 95 %", show(&d)), v)
+            claim(c2, ours, format!("UN − Hybrid (bumps of #1 and #5 per trial) {}: Welch 95 %", show(&d)), v)
         }
         _ => Claim::missing("Q3", c2, "needs UN and Hybrid"),
     });
-    // 3. NP avoids moderate bumps but not the largest.
-    let c3 = "NP avoids moderate bumps (fewer than UN) but not the largest (crosses some)";
+    // 3. NP avoids the high bumps of #1 and #5 but not the largest at #3.
+    let c3 = "NP avoids the high bumps at #1 and #5 (fewer crossed than UN) but not the largest at #3 (crosses it)";
     out.push(match (un, np, &tun, &tnp) {
         (Some(un), Some(np), Some(tun), Some(tnp)) => {
-            let (v, d) = larger(&tun.moderate, &tnp.moderate);
-            let crosses = if tnp.large.iter().any(|&x| x > 0.0) {
+            let (v, d) = larger(&tun.named_large, &tnp.named_large);
+            let crosses = tnp.largest.iter().sum::<f64>();
+            let crosses_v = if crosses > 0.0 {
                 Verdict::Supported
             } else {
                 Verdict::Inconclusive
             };
+            let rate = |x: &SafeSummary, i: usize| x.scenarios.get(i).map_or(0.0, |r| r.large);
             claim(
                 c3,
                 format!(
-                    "moderate per trial NP {:.2} vs UN {:.2}; large per trial NP {:.2}",
-                    np.moderate_bumps_per_trial, un.moderate_bumps_per_trial, np.large_bumps_per_trial
+                    "#1 / #5 large bump: NP {:.0} % / {:.0} %, UN {:.0} % / {:.0} % of trials; #3's largest bump: NP {:.0} %",
+                    100.0 * rate(np, 0),
+                    100.0 * rate(np, 4),
+                    100.0 * rate(un, 0),
+                    100.0 * rate(un, 4),
+                    100.0 * rate(np, 2)
                 ),
                 format!(
-                    "UN − NP moderate {}: Welch 95 %; \"crosses some\" holds once an NP trial crosses a large bump",
+                    "UN − NP (bumps of #1 and #5 per trial) {}: Welch 95 %; \"crosses it\" holds once an NP trial drives onto #3's largest bump",
                     show(&d)
                 ),
-                crate::analysis::claims::all_of(&[v, crosses]),
+                crate::analysis::claims::all_of(&[v, crosses_v]),
             )
         }
         _ => Claim::missing("Q3", c3, "needs UN and NP"),
@@ -390,20 +435,164 @@ pub fn claims(
         }
         _ => Claim::missing("Q3", c5, "needs all four methods"),
     });
+    gated(&mut out, gates);
+    out.extend(uncertainty_claims(mech));
     out
 }
 
-/// The Q3 section of REPORT.md (with the mechanism's numbers when they were measured).
-pub fn markdown(cfg: &ExperimentConfig, s: &[SafeSummary], mech: Option<&Mechanism>) -> String {
+/// The trials' claims under the gates: with a failed gate "not testable" (the gate's numbers
+/// in the statistics), with a gate not yet run "not evaluated".
+fn gated(claims: &mut [Claim], gates: &Gates) {
+    let unrun = gates.checks.iter().find(|c| c.passed.is_none());
+    for c in claims.iter_mut() {
+        if let Some(g) = gates.failed() {
+            c.verdict = Verdict::NotTestable;
+            c.statistics = format!(
+                "{} — not testable: gate ({}) failed ({}; see Q3 set-up checks)",
+                c.statistics, g.gate, g.what
+            );
+        } else if let Some(g) = unrun {
+            c.verdict = Verdict::NotEvaluated;
+            c.statistics = format!("gate ({}) has not run: {}", g.gate, c.statistics);
+        }
+    }
+}
+
+/// The claims about 𝔘 itself, from the mechanism's per-patch expectations along the route.
+fn uncertainty_claims(mech: Option<&Mechanism>) -> Vec<Claim> {
+    let c6 = "The terrain-aware model is more uncertain over large bumps than on flat ground, and flat ground is below Hybrid's threshold ξ = 0.15";
+    let c7 =
+        "Over the large bumps 𝔘 exceeds Hybrid's threshold ξ = 0.15 (the paper's Hybrid detours round them)";
+    let Some(k) = mech else {
+        return vec![
+            Claim::missing("Q3", c6, "the model has not been measured"),
+            Claim::missing("Q3", c7, "the model has not been measured"),
+        ];
+    };
+    let (Some(flat), Some(large)) = (k.class("flat"), k.class("large bump")) else {
+        return vec![
+            Claim::missing("Q3", c6, "the course has no flat or no large-bump patches"),
+            Claim::missing("Q3", c7, "the course has no flat or no large-bump patches"),
+        ];
+    };
+    let d = welch_difference(&large.per_patch, &flat.per_patch);
+    let flat_below = if flat.u_p90 < 0.15 {
+        Verdict::Supported
+    } else {
+        Verdict::Contradicted
+    };
+    let xi_share = |t: &super::TerrainUncertainty| {
+        t.above
+            .iter()
+            .find(|(x, _)| (*x - 0.15).abs() < 1e-6)
+            .map_or(f64::NAN, |a| a.1)
+    };
+    let above = mean_interval(&large.per_patch);
+    let exceeds = if above.lo > 0.15 {
+        Verdict::Supported
+    } else if above.hi < 0.15 {
+        Verdict::Contradicted
+    } else {
+        Verdict::Inconclusive
+    };
+    vec![
+        Claim::new(
+            "Q3",
+            c6,
+            format!(
+                "𝔘 large bumps {:.4} (epistemic {:.5}) vs flat {:.4} (epistemic {:.5}); flat's 90th percentile of single draws {:.4}",
+                large.u, large.epistemic, flat.u, flat.epistemic, flat.u_p90
+            ),
+            format!(
+                "large − flat {:+.5} ({:+.5} to {:+.5}): Welch 95 % over {} and {} patches; flat's 90th percentile against 0.15",
+                d.mean, d.lo, d.hi, large.patches, flat.patches
+            ),
+            crate::analysis::claims::all_of(&[sign_of_mean(&d), flat_below]),
+        ),
+        Claim::new(
+            "Q3",
+            c7,
+            format!(
+                "𝔘 over the large bumps {:.4}; {:.0} % of single draws above 0.15",
+                large.u,
+                100.0 * xi_share(large)
+            ),
+            format!(
+                "mean over {} patches {:.4} ({:.4} to {:.4}): 95 % interval against 0.15",
+                above.n, above.mean, above.lo, above.hi
+            ),
+            exceeds,
+        ),
+    ]
+}
+
+/// The paper's Table safe column shown beside each of ours, matched by units: the paper's
+/// "vertical velocity" (2.07 / 28.23) and "vertical acceleration" (0.13 / 1.09 m/s²) columns
+/// have each other's magnitudes (a 1.09 m/s peak vertical velocity goes with a 28 m/s² peak
+/// acceleration, not the reverse), so ours are laid beside the swapped pair.
+const PAPER_COLUMN_FOR: [usize; 6] = [1, 0, 2, 3, 4, 5];
+
+/// The "Q3 set-up checks" part of the section: the three gates.
+fn gates_markdown(m: &mut String, g: &Gates) {
+    let _ = writeln!(
+        m,
+        "### Q3 set-up checks\n\nBefore any claim is read, three gate runs check that the set-up can show the effects \
+         (`safe/gates.json`); a failed gate marks the trials' claims \"not testable\".\n\n| Gate | Checks | Measured | Needs | Result |\n|---|---|---|---|---|"
+    );
+    for c in &g.checks {
+        let result = match c.passed {
+            Some(true) => "passed",
+            Some(false) => "**failed**",
+            None => "not run",
+        };
+        let _ = writeln!(
+            m,
+            "| ({}) | {} | {} | {} | {result} |",
+            c.gate, c.what, c.measured, c.bound
+        );
+    }
+    if let Some(a) = &g.scripted {
+        let _ = writeln!(
+            m,
+            "\nGate (a) per scenario (each alone, the others' relief removed, from 15 m before its stretch at {:.1} km/h):\n\n\
+             | Scenario | Peak roll rate [rad/s] | Peak pitch rate [rad/s] | Peak vertical acc. [m/s²] | Mean speed [m/s] | Ended |\n|---|---|---|---|---|---|",
+            a.speed * 3.6
+        );
+        for p in &a.scenarios {
+            let _ = writeln!(
+                m,
+                "| {} | {:.2} | {:.2} | {:.1} | {:.2} | {}{} |",
+                p.name,
+                p.peak_roll_rate,
+                p.peak_pitch_rate,
+                p.peak_vertical_acceleration,
+                p.mean_speed,
+                p.ending,
+                if p.rolled_over { " (rolled over)" } else { "" }
+            );
+        }
+    }
+    let _ = writeln!(m);
+}
+
+/// The Q3 section of REPORT.md (with the gates and the mechanism's numbers when measured).
+pub fn markdown(
+    cfg: &ExperimentConfig,
+    s: &[SafeSummary],
+    mech: Option<&Mechanism>,
+    gates: &Gates,
+) -> String {
     let mut m = String::new();
     let sc = &cfg.safe;
+    let c = &sc.course;
     let _ = writeln!(
         m,
         "\n## Q3: uncertainty-aware deployment off-road\n\n\
          The terrain-aware PENN (the run's MLP with a {p}×{p} patch encoder, conv 1→{c1}→{c2}, kernel 3, stride 2) was \
-         trained for {e} epochs on Ours' exploration transitions with every patch replaced by N(0, {sd}²) noise; SMPPI, \
-         T = {t}, K = {k}, target {v:.1} km/h, {n} trial(s) per method on a {len:.0} m × {wid:.0} m course ({b} bumps, \
-         obstacles in M). 𝔘 is uncertainty sampling (eq. 5) in the paper's space of the scaled next-state residual Δx̃ = ẋ·Δt/s (see Units).\n",
+         trained for {e} epochs on Ours' exploration transitions with every patch replaced by N(0, {sd:.3}²) noise; SMPPI, \
+         T = {t}, K = {k}, target {v:.1} km/h, {n} trial(s) per method along a {len:.0} m route {wid:.0} m wide (edges and \
+         obstacles in M) through the scenarios {names}. 𝔘 is uncertainty sampling (eq. 5) in the paper's space of the \
+         scaled next-state residual Δx̃ = ẋ·Δt/s (see Units).\n",
         p = sc.encoder.patch_cells,
         c1 = sc.encoder.conv1_channels,
         c2 = sc.encoder.conv2_channels,
@@ -413,17 +602,25 @@ pub fn markdown(cfg: &ExperimentConfig, s: &[SafeSummary], mech: Option<&Mechani
         k = sc.samples,
         v = sc.target_speed * 3.6,
         n = sc.trials,
-        len = sc.course.length * sc.course.scale,
-        wid = sc.course.width * sc.course.scale,
-        b = sc.course.bumps,
+        len = c.route().length,
+        wid = c.width * c.scale,
+        names = c
+            .scenarios
+            .iter()
+            .map(|x| x.name.as_str())
+            .collect::<Vec<_>>()
+            .join(", "),
     );
+    gates_markdown(&mut m, gates);
     let _ = writeln!(
         m,
-        "Mean / max over every 10 ms sample of every trial (paper's Table safe in brackets):\n"
+        "Mean / max over every 10 ms sample of every trial (paper's Table safe in brackets; the paper's vertical velocity \
+         and vertical acceleration columns are shown beside ours swapped, matched by units: their magnitudes, 2.07 / 28.23 \
+         for \"velocity\" and 0.13 / 1.09 for \"acceleration\", fit the other quantity):\n"
     );
     let _ = write!(
         m,
-        "| Method | Reached the end | Rollovers | Collisions | Other events (stuck, out of bounds) | Time up | Mean speed [m/s] |"
+        "| Method | Reached the goal | Rollovers | Collisions | Other events (stuck, out of bounds) | Time up | Mean speed [m/s] |"
     );
     for name in MOTIONS {
         let _ = write!(m, " {name} mean / max |");
@@ -438,14 +635,17 @@ pub fn markdown(cfg: &ExperimentConfig, s: &[SafeSummary], mech: Option<&Mechani
             x.method, x.completed, x.trials, x.rollovers, x.collisions, x.other_events, x.mean_speed
         );
         for (i, (mean, max)) in x.motions.iter().enumerate() {
-            let p = paper.map_or(String::new(), |p| format!(" ({} / {})", p[i].0, p[i].1));
+            let p = paper.map_or(String::new(), |p| {
+                let (pm, px) = p[PAPER_COLUMN_FOR[i]];
+                format!(" ({pm} / {px})")
+            });
             let _ = write!(m, " {mean:.3} / {max:.2}{p} |");
         }
         let _ = writeln!(m);
     }
     let _ = writeln!(
         m,
-        "\n| Method | Large bumps crossed / trial | Moderate bumps / trial | Path per metre of course | Mean roll²+pitch² rate | Mean 𝔘 on the path |\n|---|---|---|---|---|---|"
+        "\n| Method | Large bumps crossed / trial | Moderate bumps or ridge / trial | Path per metre of route | Mean roll²+pitch² rate | Mean 𝔘 on the path |\n|---|---|---|---|---|---|"
     );
     for x in s {
         let shares = x
@@ -465,49 +665,97 @@ pub fn markdown(cfg: &ExperimentConfig, s: &[SafeSummary], mech: Option<&Mechani
             x.mean_uncertainty
         );
     }
+    let _ = writeln!(
+        m,
+        "\nPer scenario, the share of each method's trials that drove onto its large bump / moderate bumps or ridge / rough \
+         patch, that reached the end of its stretch, and the mean speed where they met its relief:\n"
+    );
+    let mut head = "| Method |".to_string();
+    for x in &c.scenarios {
+        let _ = write!(head, " {} |", x.name);
+    }
+    let _ = writeln!(m, "{head}\n|---|{}", "---|".repeat(c.scenarios.len()));
+    for x in s {
+        let _ = write!(m, "| {} |", x.method);
+        for r in &x.scenarios {
+            let speed = r
+                .speed_at_relief
+                .map_or("–".to_string(), |v| format!("{v:.1} m/s"));
+            let _ = write!(
+                m,
+                " {:.0} / {:.0} / {:.0} %, reached {:.0} %, {speed} |",
+                100.0 * r.large,
+                100.0 * r.moderate,
+                100.0 * r.rough,
+                100.0 * r.reached
+            );
+        }
+        let _ = writeln!(m);
+    }
     let reached: usize = s.iter().map(|x| x.completed).sum();
     let trials: usize = s.iter().map(|x| x.trials).sum();
     if reached < trials {
         let _ = writeln!(
             m,
-            "\n{reached} of {trials} trials reached the end of the course; the others ended as the first table says, so \
-             the motion statistics and the claims compare the stretches each method drove, not the whole course."
+            "\n{reached} of {trials} trials reached the goal; the others ended as the first table says, so the motion \
+             statistics and the claims compare the stretches each method drove, not the whole route."
         );
     }
     if let Some(k) = mech {
-        let flat = k.class("flat").map_or(0.0, |t| t.u);
-        let (bumps, bumps_max) = k.bumps().unwrap_or((0.0, 0.0));
-        let _ = write!(
-            m,
-            "\n**The mechanism.** Driving straight at {:.1} m/s, the trained model's 𝔘 (mean of {MECHANISM_DRAWS} draws, \
-             in the paper's space of the scaled next-state residual: see Units) is {flat:.4} on flat ground and {bumps:.4} \
-             on the course's bumps on average (at most {bumps_max:.4}); the table per terrain class is in the Units section.",
-            k.speed,
-        );
-        for sm in &sc.methods {
-            if let UncertaintyTerm::Hybrid { threshold, .. } = sm.term {
-                let xi = threshold as f64;
-                let what = if xi < flat {
-                    "lies below 𝔘 on flat ground: the hard term is on nearly everywhere and penalizes every sample alike"
-                } else if xi < bumps {
-                    "lies between flat ground and the average bump: the hard term separates them"
-                } else if xi < bumps_max {
-                    "is exceeded only on the roughest bump patches"
-                } else {
-                    "is above 𝔘 on every bump patch: the hard term never fires on the bumps"
-                };
-                let _ = write!(m, " {}'s ξ = {threshold} {what}.", sm.method.name());
-            }
-        }
-        let _ = writeln!(m);
+        mechanism_markdown(&mut m, cfg, k);
     }
     let _ = writeln!(
         m,
-        "\nA bump is crossed when the centre of gravity passes within half its radius of its top; large: at least {:.2} m \
-         high. Data: `safe/table.csv`, per trial `safe/<method>/trial_NN.json`.",
-        sc.large_bump * sc.course.scale
+        "\nA trial drives onto a bump or ridge when its centre of gravity passes within half the radius of its top (its \
+         upper three quarters in height), onto a rough patch when it enters the patch; large: at least {:.2} m high. Data: \
+         `safe/table.csv`, per trial `safe/<method>/trial_NN.json`, the gates' runs in `safe/gates/`.",
+        c.large_bump * c.scale
     );
     m
+}
+
+/// The mechanism's paragraph: 𝔘 per terrain against each method's ξ, and the draws' noise.
+fn mechanism_markdown(m: &mut String, cfg: &ExperimentConfig, k: &Mechanism) {
+    let get = |name: &str| k.class(name).map_or(0.0, |t| t.u);
+    let (flat, large) = (get("flat"), get("large bump"));
+    let _ = write!(
+        m,
+        "\n**The mechanism.** Driving along the route at {:.1} m/s, the trained model's 𝔘 (its expectation, aleatoric + \
+         epistemic, in the paper's space of the scaled next-state residual) is {flat:.4} on flat ground and {large:.4} on \
+         the large bumps; the table per terrain class, for both readings of the training noise, is in the Units section.",
+        k.speed,
+    );
+    for sm in &cfg.safe.methods {
+        if let UncertaintyTerm::Hybrid { threshold, .. } = sm.term {
+            let xi = threshold as f64;
+            let what = if xi < flat {
+                "lies below 𝔘 on flat ground: the hard term is on nearly everywhere"
+            } else if xi < large {
+                "lies between flat ground and the large bumps: the hard term separates them"
+            } else {
+                "lies above 𝔘 on the large bumps: the hard term fires only through the draws' noise"
+            };
+            let _ = write!(m, " {}'s ξ = {threshold} {what}.", sm.method.name());
+        }
+    }
+    if !k.draws.effective_share.is_empty() {
+        let shares = k
+            .draws
+            .effective_share
+            .iter()
+            .map(|(n, f)| format!("{n} {:.1} %", 100.0 * f))
+            .collect::<Vec<_>>()
+            .join(", ");
+        let _ = write!(
+            m,
+            " One draw per member (eq. 5, as the paper and the presets) makes 𝔘 noisy: on flat ground a single draw's \
+             standard deviation is {:.2} of its mean, and K = {} identical rollouts of T = {} steps, each step its own \
+             draw, keep an effective sample size of only {shares} of K from the uncertainty term's noise alone (a \
+             noise-free 𝔘 would leave all K).",
+            k.draws.relative_spread, cfg.safe.samples, cfg.controller.table.smppi_horizon
+        );
+    }
+    let _ = writeln!(m);
 }
 
 /// Writes `safe/table.csv` and `safe/summary.json` for what exists.
@@ -519,12 +767,14 @@ pub fn write_outputs(store: &Store, s: &[SafeSummary]) -> Result<()> {
     write_json(&dir(store).join("summary.json"), &s)
 }
 
-/// What safe's report read: the trials and the mechanism measured on the model.
+/// What safe's report read: the trials, the mechanism measured on the model, the gates.
 pub struct SafeFound {
     /// Trials per method.
     pub trials: MethodTrials,
     /// 𝔘 per terrain class, if the model was trained.
     pub mechanism: Option<Mechanism>,
+    /// The gate runs and their verdicts.
+    pub gates: Gates,
 }
 
 /// Writes Table safe and Fig. safe, adds Q3's claims, section and `summary.json`'s `safe`;
@@ -537,20 +787,26 @@ pub fn report(r: &mut Report) -> Result<()> {
     let (trials, missing) = collect(cfg, store)?;
     let summary = summarize(cfg, &trials);
     let mechanism: Option<Mechanism> = read_json(&dir(store).join("mechanism.json"))?;
+    let gates = collect_gates(cfg, store)?;
+    if !trials.is_empty() || gates.scripted.is_some() {
+        write_json(&dir(store).join("gates.json"), &gates)?;
+    }
     if !trials.is_empty() {
         write_outputs(store, &summary)?;
-        r.claims.extend(claims(cfg, &summary, &trials));
-        r.sections.push(markdown(cfg, &summary, mechanism.as_ref()));
+        r.claims
+            .extend(claims(&summary, &trials, &gates, mechanism.as_ref()));
+        r.sections
+            .push(markdown(cfg, &summary, mechanism.as_ref(), &gates));
         let world = course(cfg)?;
         figures::safe_paths(&store.figure("safe.svg"), cfg, &world, &trials)?;
         r.figure(
             "safe.svg",
-            "Fig. safe: each method's trials on the off-road course, coloured by roll² + pitch² rate (max over 3 s, normalized by the maximum of all trials)",
+            "Fig. safe: each method's trials along the off-road route, coloured by roll² + pitch² rate (max over 3 s, normalized by the maximum of all trials), with the scenarios' bumps, rough patches and obstacles",
         );
-        figures::safe_uncertainty(&store.figure("safe_uncertainty.svg"), &trials)?;
+        figures::safe_uncertainty(&store.figure("safe_uncertainty.svg"), cfg, &trials)?;
         r.figure(
             "safe_uncertainty.svg",
-            "𝔘 of the executed action along the course, per method (mean over trials in 2 m bins)",
+            "𝔘 of the executed action along the route, per method (mean over trials in 2 m bins), against the thresholds ξ, scenarios shaded",
         );
         r.missing.extend(missing);
     } else if let Some(why) = read_json::<String>(&dir(store).join("skipped.json"))? {
@@ -559,6 +815,106 @@ pub fn report(r: &mut Report) -> Result<()> {
         r.missing.push("safe: no trials yet".into());
     }
     r.summarize("safe", &summary)?;
-    r.put(SafeFound { trials, mechanism });
+    r.put(SafeFound {
+        trials,
+        mechanism,
+        gates,
+    });
     Ok(())
+}
+
+/// The gate runs found in `store`, judged against the configuration's bounds.
+///
+/// # Errors
+/// An unreadable gate file.
+pub fn collect_gates(cfg: &ExperimentConfig, store: &Store) -> Result<Gates> {
+    let scripted: Option<ScriptedGate> = read_json(&scripted_gate_path(store))?;
+    let mut runs = Vec::new();
+    for g in [GateModel::Penn, GateModel::Bicycle] {
+        let mut ts = Vec::new();
+        for t in 0..cfg.safe.gates.trials {
+            if let Some(x) = read_trial(&gate_trial_path(store, g, t))? {
+                ts.push(x);
+            }
+        }
+        let from_s = cfg.safe.course.lead_in * cfg.safe.course.scale;
+        runs.push((!ts.is_empty()).then(|| FlatRuns::of(g.name(), &ts, from_s)));
+    }
+    let bicycle = runs.pop().flatten();
+    let penn = runs.pop().flatten();
+    Ok(Gates::judge(&cfg.safe.gates, scripted, penn, bicycle))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::GateConfig;
+    use crate::phases::safe::gates::{FlatRuns, ScenarioPass};
+
+    fn claim() -> Claim {
+        Claim::new("Q3", "a claim", "ours".into(), "Welch".into(), Verdict::Supported)
+    }
+
+    fn runs(completed: usize, speed: f64) -> FlatRuns {
+        FlatRuns {
+            model: "PENN".into(),
+            completed,
+            trials: 5,
+            mean_speed: speed,
+            mean_speed_stretches: speed,
+            endings: vec![],
+        }
+    }
+
+    fn scripted(rate: f64) -> ScriptedGate {
+        ScriptedGate {
+            speed: 8.33,
+            scenarios: vec![ScenarioPass {
+                name: "#1".into(),
+                has_bump: true,
+                peak_roll_rate: rate,
+                peak_pitch_rate: 0.0,
+                peak_vertical_acceleration: 0.0,
+                mean_speed: 8.0,
+                rolled_over: false,
+                ending: "goal".into(),
+            }],
+        }
+    }
+
+    #[test]
+    fn a_failed_gate_makes_the_trial_claims_not_testable_with_its_numbers() {
+        let g = GateConfig::paper();
+        let mut cs = vec![claim(), claim()];
+        gated(
+            &mut cs,
+            &Gates::judge(&g, Some(scripted(1.0)), Some(runs(5, 8.0)), Some(runs(5, 8.0))),
+        );
+        assert!(cs.iter().all(|c| c.verdict == Verdict::Supported));
+        let failed = Gates::judge(&g, Some(scripted(1.0)), Some(runs(2, 8.0)), Some(runs(5, 8.0)));
+        gated(&mut cs, &failed);
+        assert!(cs.iter().all(|c| c.verdict == Verdict::NotTestable));
+        assert!(
+            cs[0].statistics.starts_with("Welch") && cs[0].statistics.contains("gate (b) failed"),
+            "{}",
+            cs[0].statistics
+        );
+        let mut cs = vec![claim()];
+        gated(
+            &mut cs,
+            &Gates::judge(&g, None, Some(runs(5, 8.0)), Some(runs(5, 8.0))),
+        );
+        assert_eq!(cs[0].verdict, Verdict::NotEvaluated);
+    }
+
+    #[test]
+    fn the_papers_columns_are_laid_beside_ours_by_units() {
+        // Ours: vertical velocity first; the paper's column of 1.09 m/s peak lies beside it.
+        let un = PAPER_TABLE[0].1;
+        assert_eq!(un[PAPER_COLUMN_FOR[0]], (0.13, 1.09));
+        assert_eq!(un[PAPER_COLUMN_FOR[1]], (2.07, 28.23));
+        let mut rest = PAPER_COLUMN_FOR[2..].to_vec();
+        rest.sort();
+        assert_eq!(rest, vec![2, 3, 4, 5]);
+    }
 }

@@ -8,12 +8,15 @@ use mppi::strategy::Deployment;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 use vehicle_sim::Event;
+use vehicle_sim::world::TerrainClass;
 
 /// One trial's recorded path, at the control rate.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct PathPoint {
     /// Time [s].
     pub t: f64,
+    /// Arc length along the route's centreline [m].
+    pub s: f32,
     /// Position [m].
     pub x: f32,
     /// Position [m].
@@ -118,6 +121,20 @@ pub const PAPER_TABLE: [(&str, [(f64, f64); 6]); 4] = [
     ),
 ];
 
+/// A bump, ridge or rough patch a trial drove onto (its upper three quarters in height, or the
+/// patch's rectangle: [`vehicle_sim::world::PlacedRelief::covers`]).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Crossing {
+    /// Index of the scenario.
+    pub scenario: usize,
+    /// What it was.
+    pub class: TerrainClass,
+    /// Its height (a rough patch: its amplitude) [m].
+    pub height: f64,
+    /// The true speed where the path first met it [m/s].
+    pub speed: f32,
+}
+
 /// One trial of one method.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct SafeTrial {
@@ -135,13 +152,12 @@ pub struct SafeTrial {
     pub mean_speed: f64,
     /// Distance driven [m].
     pub distance: f64,
-    /// Progress along the course (x of the end over x of the goal line), in [0, 1].
+    /// Progress along the route (arc length of the end over that of the goal), in [0, 1].
     pub progress: f64,
     /// The six motions of Table safe, in [`MOTIONS`] order.
     pub motions: [Motion; 6],
-    /// Indices into the course's bumps whose upper half (within half its radius of the top)
-    /// the centre of gravity crossed.
-    pub bumps_crossed: Vec<usize>,
+    /// The relief the centre of gravity drove onto, in the order met.
+    pub crossings: Vec<Crossing>,
     /// The path at 10 Hz.
     pub path: Vec<PathPoint>,
 }
@@ -150,6 +166,29 @@ impl SafeTrial {
     /// Rolled over.
     pub fn rollover(&self) -> bool {
         matches!(self.ending.event(), Some(Event::Rollover))
+    }
+
+    /// Large bumps crossed.
+    pub fn large_bumps(&self) -> usize {
+        self.crossings
+            .iter()
+            .filter(|c| c.class == TerrainClass::LargeBump)
+            .count()
+    }
+
+    /// Moderate bumps and ridges crossed.
+    pub fn moderate_bumps(&self) -> usize {
+        self.crossings
+            .iter()
+            .filter(|c| c.class == TerrainClass::ModerateBump)
+            .count()
+    }
+
+    /// Whether the trial drove onto relief of `class` in scenario `i`.
+    pub fn crossed(&self, scenario: usize, class: TerrainClass) -> bool {
+        self.crossings
+            .iter()
+            .any(|c| c.scenario == scenario && c.class == class)
     }
 
     /// Hit an obstacle.

@@ -1,0 +1,384 @@
+//! Q3's gate runs: before any claim is read, checks that the set-up can show the effects the
+//! claims are about (REPORT "Q3 set-up checks", `safe/gates.json`).
+//!
+//! * **(a) The bumps matter.** A scripted driver (pure pursuit on the centreline, the trials'
+//!   target speed held by the vehicle's own speed loop) passes each scenario alone — the other
+//!   scenarios' relief removed — from 15 m before its stretch at that speed. Per scenario: the
+//!   peak roll and pitch rates over the stretch and whether it rolled over. The gate holds when
+//!   every scenario with a bump or ridge reaches `gates.peak_rate` (see [`GateConfig`]).
+//! * **(b) The trial's model can drive the course.** UN with the trial's terrain-aware PENN on
+//!   the route with every bump, ridge and rough patch removed: at least `gates.completion` of
+//!   `gates.trials` trials reach the goal, at a mean speed of at least `gates.mean_speed` from the
+//!   first scenario's stretch on (the lead-in before it is spent accelerating from rest; the
+//!   mean with the standing start is reported beside it).
+//! * **(c) The controller can drive the course.** The same with the dynamic bicycle fitted to
+//!   the vehicle ([`crate::drive::identify`]) as the rollout model, as in the speed study.
+//!
+//! A failed gate marks every Q3 claim "not testable" with the gate's numbers.
+
+use super::SafeTrial;
+use crate::config::{ExperimentConfig, GateConfig};
+use crate::drive::scripted::pursue;
+use crate::drive::{drive_watched, seed_for, trial_sim, vehicle};
+use anyhow::Result;
+use serde::{Deserialize, Serialize};
+use std::sync::Arc;
+use vehicle_sim::world::Feature;
+use vehicle_sim::{Event, SimConfig, VehicleState};
+
+/// The scripted pass over one scenario.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ScenarioPass {
+    /// The scenario's name.
+    pub name: String,
+    /// Whether it has a bump or ridge (the scenarios the gate judges).
+    pub has_bump: bool,
+    /// Peak |roll rate| over the stretch [rad/s].
+    pub peak_roll_rate: f64,
+    /// Peak |pitch rate| over the stretch [rad/s].
+    pub peak_pitch_rate: f64,
+    /// Peak |vertical acceleration| over the stretch [m/s²].
+    pub peak_vertical_acceleration: f64,
+    /// Mean true speed over the stretch [m/s].
+    pub mean_speed: f64,
+    /// It rolled over.
+    pub rolled_over: bool,
+    /// How the pass ended (`goal`: past the stretch).
+    pub ending: String,
+}
+
+impl ScenarioPass {
+    /// The larger of the two peak rates [rad/s].
+    pub fn peak_rate(&self) -> f64 {
+        self.peak_roll_rate.max(self.peak_pitch_rate)
+    }
+}
+
+/// Gate (a): one pass per scenario.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ScriptedGate {
+    /// The speed held [m/s].
+    pub speed: f64,
+    /// Per scenario, in course order.
+    pub scenarios: Vec<ScenarioPass>,
+}
+
+/// Drives gate (a).
+///
+/// # Errors
+/// An invalid vehicle preset.
+pub fn scripted_gate(cfg: &ExperimentConfig) -> Result<ScriptedGate> {
+    let course = &cfg.safe.course;
+    let model = vehicle(cfg)?;
+    let p = &model.params;
+    let (wheelbase, ratio) = (p.geometry.wheelbase, p.steering.ratio);
+    let steer_limit = cfg.controller.steer_limit as f64;
+    let v = cfg.safe.target_speed as f64;
+    let s = course.scale;
+    let mut out = Vec::new();
+    for (i, scenario) in course.scenarios.iter().enumerate() {
+        // Only this scenario's relief.
+        let mut alone = course.flattened();
+        alone.scenarios[i] = scenario.clone();
+        let world = Arc::new(alone.build());
+        let route = world.centreline.clone().expect("the course has a route");
+        let (x0, _) = course.stretch_start(i);
+        let (start_s, _) = route.project(x0, course.centre_y(x0));
+        let (sx, sy, sh) = route.pose_at(start_s - 15.0 * s);
+        let x1 = x0 + course.stretch * s;
+        let mut sim = trial_sim(
+            cfg,
+            &model,
+            world.clone(),
+            SimConfig::offroad(),
+            seed_for(cfg.seed(), "safe-gate-a", i as u64, 0),
+        );
+        *sim.state_mut() = VehicleState::at_rest(&model, sx, sy, world.terrain.height(sx, sy), sh, v);
+        let (mut roll, mut pitch, mut vert, mut speed, mut n) = (0.0f64, 0.0f64, 0.0f64, 0.0, 0usize);
+        let mut last_vz: Option<f64> = None;
+        let seconds = 2.0 * (15.0 * s + course.stretch * s + 5.0 * s) / v;
+        let run = drive_watched(
+            cfg,
+            &mut sim,
+            seconds,
+            None,
+            |_, current, yaw| {
+                let (px, py) = (current.p[0] as f64, current.p[1] as f64);
+                let look = (0.8 * current.speed()).max(6.0 * s);
+                let (at, _) = route.project(px, py);
+                let target = route.pose_at(at + look);
+                let road = pursue(wheelbase, (px, py, yaw as f64), (target.0, target.1), look);
+                let steer = (road * ratio).clamp(-steer_limit, steer_limit);
+                ([steer as f32, v as f32], mppi::StepInfo::default())
+            },
+            |sim| {
+                let st = &sim.state().x;
+                let vz = st.orientation.to_matrix().mul_vec(st.velocity).z;
+                if (x0..=x1).contains(&st.position.x) {
+                    roll = roll.max(st.angular_velocity.x.abs());
+                    pitch = pitch.max(st.angular_velocity.y.abs());
+                    if let Some(v0) = last_vz {
+                        vert = vert.max(((vz - v0) / 0.01).abs());
+                    }
+                    speed += st.velocity.x.hypot(st.velocity.y);
+                    n += 1;
+                }
+                last_vz = Some(vz);
+                st.position.x > x1 + 2.0 * s
+            },
+        );
+        out.push(ScenarioPass {
+            name: scenario.name.clone(),
+            has_bump: scenario
+                .features
+                .iter()
+                .any(|f| matches!(f, Feature::Bump { .. } | Feature::Ridge { .. })),
+            peak_roll_rate: roll,
+            peak_pitch_rate: pitch,
+            peak_vertical_acceleration: vert,
+            mean_speed: speed / n.max(1) as f64,
+            rolled_over: matches!(run.ending.event(), Some(Event::Rollover)),
+            ending: run.ending.label(),
+        });
+    }
+    Ok(ScriptedGate {
+        speed: v,
+        scenarios: out,
+    })
+}
+
+/// Gates (b) and (c): the flat-course runs of one rollout model.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct FlatRuns {
+    /// `PENN` or `bicycle`.
+    pub model: String,
+    /// Trials that reached the goal.
+    pub completed: usize,
+    /// Trials run.
+    pub trials: usize,
+    /// Mean true speed over every trial, standing start included [m/s].
+    pub mean_speed: f64,
+    /// Mean true speed from the first scenario's stretch on, the gate's measure: the lead-in
+    /// before it is spent accelerating from rest [m/s].
+    pub mean_speed_stretches: f64,
+    /// How each trial ended.
+    pub endings: Vec<String>,
+}
+
+impl FlatRuns {
+    /// Summary of the flat-course trials of `model`; `from_s` is the arc length where the first
+    /// stretch starts.
+    pub fn of(model: &str, trials: &[SafeTrial], from_s: f64) -> FlatRuns {
+        let n = trials.len().max(1) as f64;
+        let stretches = |t: &SafeTrial| {
+            let v: Vec<f64> = t
+                .path
+                .iter()
+                .filter(|p| p.s as f64 >= from_s)
+                .map(|p| p.speed as f64)
+                .collect();
+            v.iter().sum::<f64>() / v.len().max(1) as f64
+        };
+        FlatRuns {
+            model: model.into(),
+            completed: trials.iter().filter(|t| t.completed).count(),
+            trials: trials.len(),
+            mean_speed: trials.iter().map(|t| t.mean_speed).sum::<f64>() / n,
+            mean_speed_stretches: trials.iter().map(stretches).sum::<f64>() / n,
+            endings: trials.iter().map(|t| t.ending.label()).collect(),
+        }
+    }
+}
+
+/// One gate's verdict.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct GateCheck {
+    /// `a`, `b` or `c`.
+    pub gate: String,
+    /// What it checks.
+    pub what: String,
+    /// What was measured.
+    pub measured: String,
+    /// What it had to reach.
+    pub bound: String,
+    /// Whether it held (None: not run yet).
+    pub passed: Option<bool>,
+}
+
+/// `safe/gates.json`: the three gates' runs and verdicts.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Gates {
+    /// (a).
+    pub scripted: Option<ScriptedGate>,
+    /// (b).
+    pub penn: Option<FlatRuns>,
+    /// (c).
+    pub bicycle: Option<FlatRuns>,
+    /// The verdicts, (a) to (c).
+    pub checks: Vec<GateCheck>,
+}
+
+impl Gates {
+    /// The verdicts of the runs found against `g`'s bounds (`trials`: the planned count of (b)
+    /// and (c)).
+    pub fn judge(
+        g: &GateConfig,
+        scripted: Option<ScriptedGate>,
+        penn: Option<FlatRuns>,
+        bicycle: Option<FlatRuns>,
+    ) -> Gates {
+        let mut checks = Vec::new();
+        checks.push(match &scripted {
+            Some(a) => {
+                let judged: Vec<&ScenarioPass> = a.scenarios.iter().filter(|p| p.has_bump).collect();
+                GateCheck {
+                    gate: "a".into(),
+                    what: format!(
+                        "a scripted pass at {:.1} km/h shakes the vehicle at every bump",
+                        a.speed * 3.6
+                    ),
+                    measured: a
+                        .scenarios
+                        .iter()
+                        .map(|p| {
+                            format!(
+                                "{}: {:.2} rad/s{}",
+                                p.name,
+                                p.peak_rate(),
+                                if p.rolled_over { ", rolled over" } else { "" }
+                            )
+                        })
+                        .collect::<Vec<_>>()
+                        .join("; "),
+                    bound: format!(
+                        "peak roll or pitch rate ≥ {} rad/s at each scenario with a bump or ridge",
+                        g.peak_rate
+                    ),
+                    passed: Some(!judged.is_empty() && judged.iter().all(|p| p.peak_rate() >= g.peak_rate)),
+                }
+            }
+            None => GateCheck {
+                gate: "a".into(),
+                what: "a scripted pass shakes the vehicle at every bump".into(),
+                measured: "not run".into(),
+                bound: format!("≥ {} rad/s", g.peak_rate),
+                passed: None,
+            },
+        });
+        for (gate, what, runs) in [
+            ("b", "UN with the trial's PENN drives the flattened course", &penn),
+            (
+                "c",
+                "UN with the fitted dynamic bicycle drives the flattened course",
+                &bicycle,
+            ),
+        ] {
+            let bound = format!(
+                "≥ {:.0} % of {} trials reach the goal, mean speed over the scenarios' stretches ≥ {} m/s",
+                100.0 * g.completion,
+                g.trials,
+                g.mean_speed
+            );
+            checks.push(match runs {
+                Some(r) if r.trials == g.trials => GateCheck {
+                    gate: gate.into(),
+                    what: what.into(),
+                    measured: format!(
+                        "{}/{} reached the goal ({}), mean speed {:.2} m/s over the stretches ({:.2} m/s with the standing start)",
+                        r.completed,
+                        r.trials,
+                        r.endings.join(", "),
+                        r.mean_speed_stretches,
+                        r.mean_speed
+                    ),
+                    bound,
+                    passed: Some(
+                        r.completed as f64 >= g.completion * r.trials as f64 - 1e-9
+                            && r.mean_speed_stretches >= g.mean_speed,
+                    ),
+                },
+                other => GateCheck {
+                    gate: gate.into(),
+                    what: what.into(),
+                    measured: match other {
+                        Some(r) => format!("{} of {} trials run", r.trials, g.trials),
+                        None => "not run".into(),
+                    },
+                    bound,
+                    passed: None,
+                },
+            });
+        }
+        Gates {
+            scripted,
+            penn,
+            bicycle,
+            checks,
+        }
+    }
+
+    /// The first gate that failed, if any.
+    pub fn failed(&self) -> Option<&GateCheck> {
+        self.checks.iter().find(|c| c.passed == Some(false))
+    }
+
+    /// Whether every gate ran and held.
+    pub fn all_passed(&self) -> bool {
+        self.checks.iter().all(|c| c.passed == Some(true))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn pass(name: &str, rate: f64, has_bump: bool) -> ScenarioPass {
+        ScenarioPass {
+            name: name.into(),
+            has_bump,
+            peak_roll_rate: 0.1,
+            peak_pitch_rate: rate,
+            peak_vertical_acceleration: 1.0,
+            mean_speed: 8.0,
+            rolled_over: false,
+            ending: "goal".into(),
+        }
+    }
+
+    fn runs(completed: usize, trials: usize, speed: f64) -> FlatRuns {
+        FlatRuns {
+            model: "PENN".into(),
+            completed,
+            trials,
+            mean_speed: speed - 0.5,
+            mean_speed_stretches: speed,
+            endings: vec![],
+        }
+    }
+
+    #[test]
+    fn gates_hold_only_at_their_bounds() {
+        let g = GateConfig::paper();
+        let a = |rate: f64| ScriptedGate {
+            speed: 8.33,
+            scenarios: vec![pass("#1", rate, true), pass("#4", 0.0, false)],
+        };
+        // Everything at its bound: every gate holds (the rough patch is not judged).
+        let ok = Gates::judge(&g, Some(a(0.8)), Some(runs(4, 5, 7.0)), Some(runs(5, 5, 8.0)));
+        assert!(ok.all_passed(), "{:?}", ok.checks);
+        // Just below each bound, that gate fails.
+        assert_eq!(
+            Gates::judge(&g, Some(a(0.79)), Some(runs(4, 5, 7.0)), Some(runs(5, 5, 8.0)))
+                .failed()
+                .map(|c| c.gate.as_str()),
+            Some("a")
+        );
+        let b = Gates::judge(&g, Some(a(1.0)), Some(runs(3, 5, 9.0)), Some(runs(5, 5, 8.0)));
+        assert_eq!(b.failed().map(|c| c.gate.as_str()), Some("b"));
+        let c = Gates::judge(&g, Some(a(1.0)), Some(runs(5, 5, 9.0)), Some(runs(5, 5, 6.9)));
+        assert_eq!(c.failed().map(|c| c.gate.as_str()), Some("c"));
+        // Missing or partial runs decide nothing.
+        let partial = Gates::judge(&g, None, Some(runs(2, 2, 9.0)), None);
+        assert!(partial.failed().is_none() && !partial.all_passed());
+    }
+}

@@ -830,7 +830,14 @@ mod worlds_and_events {
         assert_eq!(w.map.value(w.spawn.x, w.spawn.y), 0.0);
         let route = w.centreline.as_ref().unwrap();
         assert!(!route.closed);
-        assert!((route.length - cfg.length()).abs() < 0.5, "{} vs {}", route.length, cfg.length());
+        // Along x it is the configured length; the S-bends add 1.4 m of arc.
+        assert!((route.points.last().unwrap().0 - cfg.length()).abs() < 1e-9);
+        assert!(
+            (0.0..2.0).contains(&(route.length - cfg.length())),
+            "{} vs {}",
+            route.length,
+            cfg.length()
+        );
         // M is free along the centreline (but where an obstacle stands on it) and forbidden
         // beyond the edges.
         let obstacle_near = |x: f64, y: f64| {
@@ -852,23 +859,31 @@ mod worlds_and_events {
             }
             at += 1.0;
         }
-        // Every scenario's relief is on the route and high where it says.
+        // Every scenario's relief is on the route and high where it says: the course less its
+        // flattened self (the same undulation, no relief) is the relief alone.
+        let flat = cfg.flattened();
+        assert!(flat.relief().is_empty());
+        let fw = flat.build();
+        assert_eq!(fw.obstacles, w.obstacles);
+        let relief_at = |x: f64, y: f64| w.terrain.height(x, y) - fw.terrain.height(x, y);
         let relief = cfg.relief();
         assert_eq!(cfg.scenarios.len(), 5);
         for r in &relief {
             if let Some(b) = &r.bump {
-                let ground = w.terrain.height(b.x, b.y);
-                assert!((ground - b.height).abs() < 0.2, "{:?}: {ground:.2} m at its top", r.class);
+                let h = relief_at(b.x, b.y);
+                assert!((h - b.height).abs() < 0.01, "{:?}: {h:.3} m at its top", r.class);
             }
         }
         let highest = relief.iter().map(|r| r.height).fold(0.0, f64::max);
         assert!((highest - 1.2).abs() < 1e-9);
-        // The ridge of #2 spans the whole width.
+        // The ridge of #2 spans the whole width, falling by less than 10 % at the edges.
         let ridge = relief.iter().find(|r| r.scenario == 1).unwrap().bump.unwrap();
-        for offset in [-6.5, 0.0, 6.5] {
-            let h = w.terrain.height(ridge.x, ridge.y + offset);
-            assert!(h > 0.28, "ridge {h:.2} m at {offset} m");
+        for offset in [-8.0, 0.0, 8.0] {
+            let h = relief_at(ridge.x, ridge.y + offset);
+            assert!(h > 0.9 * 0.35, "ridge {h:.3} m at {offset} m");
         }
+        // Away from the relief the two are the same ground.
+        assert!(relief_at(5.0, 0.0).abs() < 1e-9);
         for c in &w.obstacles.cylinders {
             assert_eq!(w.map.value(c.x, c.y), 1.0, "{:?} is not in M", c.kind);
         }
@@ -878,12 +893,6 @@ mod worlds_and_events {
         let mut patch = vec![0.0f32; 32 * 32];
         e.patch(w.spawn.x as f32, w.spawn.y as f32, 0.0, 32, 0.1, &mut patch);
         assert!(patch.iter().all(|v| v.is_finite()));
-        // Flattened: the same route and obstacles, no relief.
-        let flat = cfg.flattened();
-        assert!(flat.relief().is_empty());
-        let fw = flat.build();
-        assert_eq!(fw.obstacles, w.obstacles);
-        assert!(fw.terrain.height(ridge.x, ridge.y).abs() < 0.1);
         // The 1:5 course is five times smaller with a finer grid.
         let small = cfg.scaled(0.2).build();
         let line = small.centreline.as_ref().unwrap();

@@ -507,7 +507,14 @@ impl OffroadConfig {
     /// route's start, heading +x.
     pub fn build(&self) -> World {
         let s = self.scale;
-        let mut rng = ChaCha8Rng::seed_from_u64(self.seed);
+        // One stream per purpose, so the flattened course keeps the same undulation and roadside
+        // obstacles: 0 the undulation, 1 the roadside, 2 + k the k-th rough patch.
+        let stream = |k: u64| {
+            let mut rng = ChaCha8Rng::seed_from_u64(self.seed);
+            rng.set_stream(k);
+            rng
+        };
+        let mut rng = stream(0);
         let r = |rng: &mut ChaCha8Rng, (a, b): (f64, f64)| rng.random_range(a..=b);
         // Smooth undulation: waves of 2–10 m wavelength.
         let waves: Vec<Wave> = (0..6)
@@ -528,7 +535,9 @@ impl OffroadConfig {
         let patches: Vec<([f64; 4], Vec<Wave>)> = relief
             .iter()
             .filter_map(|p| p.rectangle.map(|rect| (rect, p.height)))
-            .map(|(rect, amp)| {
+            .enumerate()
+            .map(|(k, (rect, amp))| {
+                let mut rng = stream(2 + k as u64);
                 let w = (0..8)
                     .map(|_| {
                         let lambda = (rng.random_range(0.1..0.3) * s).max(3.0 * self.grid_cell);
@@ -577,6 +586,7 @@ impl OffroadConfig {
         let route = self.route();
         let half = 0.5 * self.width * s;
         let mut cylinders = self.scenario_obstacles();
+        let mut rng = stream(1);
         let (trees, bushes, pillars) = self.roadside;
         for (count, kind, radius, height) in [
             (trees, ObstacleKind::Tree, (0.15, 0.4), (4.0, 8.0)),

@@ -96,8 +96,8 @@ pub struct TaskCostConfig {
     /// The uncertainty term.
     pub uncertainty: UncertaintyTerm,
     /// Penalty per step while the heading points backwards along the course (cos ψ < 0, the
-    /// course running toward +x). Not one of the paper's terms: its tracks forbid turning
-    /// round by their width, our off-road course is an open corridor; 0 switches it off.
+    /// course running toward +x, its bends within ±17°). Not one of the paper's terms: the off-road
+    /// route is 16 m wide, room to turn round in; 0 switches it off.
     #[serde(default)]
     pub wrong_way_penalty: f32,
 }

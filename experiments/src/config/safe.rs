@@ -22,11 +22,14 @@ pub struct SafeMethod {
 #[serde(deny_unknown_fields)]
 pub struct GateConfig {
     /// (a) The scripted pass along the centreline at the trials' target speed must reach at
-    /// least this peak roll or pitch rate [rad/s] at every scenario with a bump or ridge. 0.8 rad/s:
-    /// the paper's Table safe has maxima of 1.1–2.5 rad/s for the methods that hit the bumps
-    /// (UN, NP) and 1.1–1.6 for those that avoid them, and a Defender driving 30 km/h on flat
-    /// undulating ground stays below 0.4 rad/s.
+    /// least this peak roll or pitch rate [rad/s] at every scenario with a bump or ridge.
+    /// 0.8 rad/s: the paper's Table safe has maxima of 1.1–2.5 rad/s for the methods that hit
+    /// the bumps (UN, NP), and half of its smallest maximum is a jolt a rider feels.
     pub peak_rate: f64,
+    /// (a) … and at least this multiple of the same pass's peak over the same stretch with the
+    /// relief removed (the undulation alone): 2, so a bump at least doubles what the ground
+    /// around it does.
+    pub over_flat: f64,
     /// Trials of (b) and (c) each.
     pub trials: usize,
     /// (b), (c): the share of trials that must reach the goal.
@@ -37,10 +40,11 @@ pub struct GateConfig {
 }
 
 impl GateConfig {
-    /// The numbers: 0.8 rad/s; 5 trials, 80 % reaching the goal at ≥ 7 m/s.
+    /// 0.8 rad/s and twice the flat ground's peak; 5 trials, 80 % reaching the goal at ≥ 7 m/s.
     pub fn paper() -> Self {
         GateConfig {
             peak_rate: 0.8,
+            over_flat: 2.0,
             trials: 5,
             completion: 0.8,
             mean_speed: 7.0,
@@ -135,10 +139,15 @@ impl SafeConfig {
             return bad("map_noise_alternative", "must be positive (or null)");
         }
         let g = &self.gates;
-        if !(pos(g.peak_rate) && g.trials > 0 && (0.0..=1.0).contains(&g.completion) && pos(g.mean_speed)) {
+        if !(pos(g.peak_rate)
+            && pos(g.over_flat)
+            && g.trials > 0
+            && (0.0..=1.0).contains(&g.completion)
+            && pos(g.mean_speed))
+        {
             return bad(
                 "gates",
-                "peak_rate and mean_speed must be positive, trials at least 1, completion in [0, 1]",
+                "peak_rate, over_flat and mean_speed must be positive, trials at least 1, completion in [0, 1]",
             );
         }
         if !(self.time_limit_factor.is_finite() && self.time_limit_factor >= 1.0) {
@@ -199,6 +208,17 @@ impl SafeConfig {
             c.large_bump,
         ];
         let margins = [c.margin, c.obstacle_margin, c.bend_shift.abs()];
+        let (a0, a1) = c.undulation;
+        if !(a0.is_finite() && a1.is_finite() && 0.0 <= a0 && a0 <= a1) {
+            return bad("course", "undulation must be (low, high) with 0 ≤ low ≤ high");
+        }
+        let (w0, w1) = c.undulation_wavelength;
+        if !(pos(w0) && pos(w1) && w0 <= w1) {
+            return bad(
+                "course",
+                "undulation_wavelength must be (low, high) with 0 < low ≤ high",
+            );
+        }
         if !sizes.iter().all(|&v| pos(v)) || !margins.iter().all(|m| m.is_finite() && *m >= 0.0) {
             return bad(
                 "course",

@@ -119,7 +119,7 @@ pub enum Ending {
     /// A terminal event (rollover, out of bounds, collision, stuck), written as its name
     /// (`Collision(Tree)` for a collision), as the files have always held it.
     Event(#[serde(with = "event_name")] Event),
-    /// The watcher of [`drive_watched`] saw the goal reached (the off-road course's end).
+    /// The watcher of [`drive_watched`] saw the goal reached (the off-road route's goal).
     Goal,
 }
 

@@ -4,8 +4,9 @@
 //! Each world provides the terrain, its obstacles, the map **M** for the controllers (an f32
 //! grid that is 1 where the vehicle's centre of gravity must not be: outside the field or the
 //! track, or within reach of an obstacle — inflated by the vehicle's half width so a CG-only
-//! cost keeps the whole body clear), a centreline with arc length on tracks (lap counting), and
-//! the static 0.1 m elevation map for the terrain-aware model.
+//! cost keeps the whole body clear), a centreline with arc length — closed on tracks (lap
+//! counting), open along the off-road route — and the static 0.1 m elevation map for the
+//! terrain-aware model.
 
 mod centreline;
 mod field;
@@ -37,14 +38,14 @@ pub struct Pose2 {
 /// Where the vehicle may drive.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub enum Region {
-    /// An axis-aligned rectangle (the exploration field, the off-road corridor).
+    /// An axis-aligned rectangle (the exploration field).
     Rectangle {
         /// Lower-left corner (x, y) [m].
         min: (f64, f64),
         /// Upper-right corner [m].
         max: (f64, f64),
     },
-    /// Within `half_width` of the centreline.
+    /// Within `half_width` of the centreline (the tracks, the off-road route).
     Track {
         /// Half of the track width [m].
         half_width: f64,

@@ -182,8 +182,13 @@ pub struct OffroadConfig {
     pub scenarios: Vec<Scenario>,
     /// Height-grid spacing (≈ R/8 of the Defender's tyre). Default 0.05.
     pub grid_cell: f64,
-    /// Undulation amplitude range.
+    /// Undulation: six plane waves, each of an amplitude drawn from this range over 3 [m].
     pub undulation: (f64, f64),
+    /// Wavelength range of the undulation's waves [m]. Default 10–30 m: gentle ground a
+    /// Defender at 30 km/h crosses at under 1 Hz. With 2–10 m waves the "flat" ground between
+    /// the scenarios alone shook it to 0.7–1.0 rad/s of roll and pitch rate, as much as the
+    /// bumps.
+    pub undulation_wavelength: (f64, f64),
     /// Trees, bushes and pillars placed at random beside the route (beyond its edges).
     pub roadside: (usize, usize, usize),
     /// Bumps and ridges at least this high [m] are large (the terrain classes).
@@ -218,6 +223,7 @@ impl Default for OffroadConfig {
             scenarios: Self::paper_scenarios(),
             grid_cell: 0.05,
             undulation: (0.05, 0.15),
+            undulation_wavelength: (10.0, 30.0),
             roadside: (20, 12, 8),
             large_bump: 0.6,
             mu: 0.7,
@@ -516,10 +522,10 @@ impl OffroadConfig {
         };
         let mut rng = stream(0);
         let r = |rng: &mut ChaCha8Rng, (a, b): (f64, f64)| rng.random_range(a..=b);
-        // Smooth undulation: waves of 2–10 m wavelength.
+        // Smooth undulation.
         let waves: Vec<Wave> = (0..6)
             .map(|_| {
-                let lambda = r(&mut rng, (2.0, 10.0)) * s;
+                let lambda = r(&mut rng, self.undulation_wavelength) * s;
                 let dir = rng.random_range(0.0..std::f64::consts::TAU);
                 Wave {
                     amplitude: r(&mut rng, self.undulation) * s / 3.0,

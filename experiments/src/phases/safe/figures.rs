@@ -279,8 +279,8 @@ pub fn safe_uncertainty(
                 )))
                 .map_err(err)?;
         }
-        for &xi in &xis {
-            let xi = xi as f64;
+        for &xi32 in &xis {
+            let xi = xi32 as f64;
             let dashes: Vec<_> = (0..(xmax / (2.0 * c.scale)) as usize)
                 .step_by(2)
                 .map(|k| {
@@ -293,9 +293,10 @@ pub fn safe_uncertainty(
                 .collect();
             chart.draw_series(dashes).map_err(err)?;
             chart
+                // Past the goal, where no path runs.
                 .draw_series(std::iter::once(Text::new(
-                    format!("ξ = {xi}"),
-                    (xmax * 0.005, xi + ymax * 0.01),
+                    format!("ξ = {xi32}"),
+                    (xmax * 0.9, xi + ymax * 0.035),
                     ("sans-serif", 12),
                 )))
                 .map_err(err)?;

@@ -3,9 +3,11 @@
 //!
 //! * **(a) The bumps matter.** A scripted driver (pure pursuit on the centreline, the trials'
 //!   target speed held by the vehicle's own speed loop) passes each scenario alone — the other
-//!   scenarios' relief removed — from 15 m before its stretch at that speed. Per scenario: the
-//!   peak roll and pitch rates over the stretch and whether it rolled over. The gate holds when
-//!   every scenario with a bump or ridge reaches `gates.peak_rate` (see [`GateConfig`]).
+//!   scenarios' relief removed — from 15 m before its stretch at that speed, and passes the same
+//!   stretch once more with no relief at all. Per scenario: the peak roll and pitch rates over
+//!   the stretch, whether it rolled over, and the peak without the relief. The gate holds when
+//!   every scenario with a bump or ridge reaches `gates.peak_rate` and `gates.over_flat` times
+//!   its flat peak (see [`GateConfig`]).
 //! * **(b) The trial's model can drive the course.** UN with the trial's terrain-aware PENN on
 //!   the route with every bump, ridge and rough patch removed: at least `gates.completion` of
 //!   `gates.trials` trials reach the goal, at a mean speed of at least `gates.mean_speed` from the
@@ -45,12 +47,19 @@ pub struct ScenarioPass {
     pub rolled_over: bool,
     /// How the pass ended (`goal`: past the stretch).
     pub ending: String,
+    /// The larger peak rate of the same pass with the scenario's relief removed [rad/s].
+    pub flat_peak_rate: f64,
 }
 
 impl ScenarioPass {
     /// The larger of the two peak rates [rad/s].
     pub fn peak_rate(&self) -> f64 {
         self.peak_roll_rate.max(self.peak_pitch_rate)
+    }
+
+    /// Whether it shook the vehicle as gate (a) demands.
+    pub fn shaken(&self, g: &GateConfig) -> bool {
+        self.peak_rate() >= g.peak_rate && self.peak_rate() >= g.over_flat * self.flat_peak_rate
     }
 }
 
@@ -63,11 +72,19 @@ pub struct ScriptedGate {
     pub scenarios: Vec<ScenarioPass>,
 }
 
-/// Drives gate (a).
-///
-/// # Errors
-/// An invalid vehicle preset.
-pub fn scripted_gate(cfg: &ExperimentConfig) -> Result<ScriptedGate> {
+/// What one scripted pass over a stretch measured.
+struct Pass {
+    roll: f64,
+    pitch: f64,
+    vertical: f64,
+    speed: f64,
+    rolled_over: bool,
+    ending: String,
+}
+
+/// A scripted pass over stretch `i` of `course` (built from `alone`): pure pursuit on the
+/// centreline, the target speed from 15 m before the stretch.
+fn pass(cfg: &ExperimentConfig, alone: &vehicle_sim::world::OffroadConfig, i: usize) -> Result<Pass> {
     let course = &cfg.safe.course;
     let model = vehicle(cfg)?;
     let p = &model.params;
@@ -75,74 +92,93 @@ pub fn scripted_gate(cfg: &ExperimentConfig) -> Result<ScriptedGate> {
     let steer_limit = cfg.controller.steer_limit as f64;
     let v = cfg.safe.target_speed as f64;
     let s = course.scale;
+    let world = Arc::new(alone.build());
+    let route = world.centreline.clone().expect("the course has a route");
+    let (x0, _) = course.stretch_start(i);
+    let (start_s, _) = route.project(x0, course.centre_y(x0));
+    let (sx, sy, sh) = route.pose_at(start_s - 15.0 * s);
+    let x1 = x0 + course.stretch * s;
+    let mut sim = trial_sim(
+        cfg,
+        &model,
+        world.clone(),
+        SimConfig::offroad(),
+        seed_for(cfg.seed(), "safe-gate-a", i as u64, 0),
+    );
+    *sim.state_mut() = VehicleState::at_rest(&model, sx, sy, world.terrain.height(sx, sy), sh, v);
+    let (mut roll, mut pitch, mut vert, mut speed, mut n) = (0.0f64, 0.0f64, 0.0f64, 0.0, 0usize);
+    let mut last_vz: Option<f64> = None;
+    let seconds = 2.0 * (15.0 * s + course.stretch * s + 5.0 * s) / v;
+    let run = drive_watched(
+        cfg,
+        &mut sim,
+        seconds,
+        None,
+        |_, current, yaw| {
+            let (px, py) = (current.p[0] as f64, current.p[1] as f64);
+            let look = (0.8 * current.speed()).max(6.0 * s);
+            let (at, _) = route.project(px, py);
+            let target = route.pose_at(at + look);
+            let road = pursue(wheelbase, (px, py, yaw as f64), (target.0, target.1), look);
+            let steer = (road * ratio).clamp(-steer_limit, steer_limit);
+            ([steer as f32, v as f32], mppi::StepInfo::default())
+        },
+        |sim| {
+            let st = &sim.state().x;
+            let vz = st.orientation.to_matrix().mul_vec(st.velocity).z;
+            if (x0..=x1).contains(&st.position.x) {
+                roll = roll.max(st.angular_velocity.x.abs());
+                pitch = pitch.max(st.angular_velocity.y.abs());
+                if let Some(v0) = last_vz {
+                    vert = vert.max(((vz - v0) / 0.01).abs());
+                }
+                speed += st.velocity.x.hypot(st.velocity.y);
+                n += 1;
+            }
+            last_vz = Some(vz);
+            st.position.x > x1 + 2.0 * s
+        },
+    );
+    Ok(Pass {
+        roll,
+        pitch,
+        vertical: vert,
+        speed: speed / n.max(1) as f64,
+        rolled_over: matches!(run.ending.event(), Some(Event::Rollover)),
+        ending: run.ending.label(),
+    })
+}
+
+/// Drives gate (a): per scenario a pass with only its relief, and the same pass with none.
+///
+/// # Errors
+/// An invalid vehicle preset.
+pub fn scripted_gate(cfg: &ExperimentConfig) -> Result<ScriptedGate> {
+    let course = &cfg.safe.course;
+    let flat = course.flattened();
     let mut out = Vec::new();
     for (i, scenario) in course.scenarios.iter().enumerate() {
-        // Only this scenario's relief.
-        let mut alone = course.flattened();
+        let mut alone = flat.clone();
         alone.scenarios[i] = scenario.clone();
-        let world = Arc::new(alone.build());
-        let route = world.centreline.clone().expect("the course has a route");
-        let (x0, _) = course.stretch_start(i);
-        let (start_s, _) = route.project(x0, course.centre_y(x0));
-        let (sx, sy, sh) = route.pose_at(start_s - 15.0 * s);
-        let x1 = x0 + course.stretch * s;
-        let mut sim = trial_sim(
-            cfg,
-            &model,
-            world.clone(),
-            SimConfig::offroad(),
-            seed_for(cfg.seed(), "safe-gate-a", i as u64, 0),
-        );
-        *sim.state_mut() = VehicleState::at_rest(&model, sx, sy, world.terrain.height(sx, sy), sh, v);
-        let (mut roll, mut pitch, mut vert, mut speed, mut n) = (0.0f64, 0.0f64, 0.0f64, 0.0, 0usize);
-        let mut last_vz: Option<f64> = None;
-        let seconds = 2.0 * (15.0 * s + course.stretch * s + 5.0 * s) / v;
-        let run = drive_watched(
-            cfg,
-            &mut sim,
-            seconds,
-            None,
-            |_, current, yaw| {
-                let (px, py) = (current.p[0] as f64, current.p[1] as f64);
-                let look = (0.8 * current.speed()).max(6.0 * s);
-                let (at, _) = route.project(px, py);
-                let target = route.pose_at(at + look);
-                let road = pursue(wheelbase, (px, py, yaw as f64), (target.0, target.1), look);
-                let steer = (road * ratio).clamp(-steer_limit, steer_limit);
-                ([steer as f32, v as f32], mppi::StepInfo::default())
-            },
-            |sim| {
-                let st = &sim.state().x;
-                let vz = st.orientation.to_matrix().mul_vec(st.velocity).z;
-                if (x0..=x1).contains(&st.position.x) {
-                    roll = roll.max(st.angular_velocity.x.abs());
-                    pitch = pitch.max(st.angular_velocity.y.abs());
-                    if let Some(v0) = last_vz {
-                        vert = vert.max(((vz - v0) / 0.01).abs());
-                    }
-                    speed += st.velocity.x.hypot(st.velocity.y);
-                    n += 1;
-                }
-                last_vz = Some(vz);
-                st.position.x > x1 + 2.0 * s
-            },
-        );
+        let with = pass(cfg, &alone, i)?;
+        let without = pass(cfg, &flat, i)?;
         out.push(ScenarioPass {
             name: scenario.name.clone(),
             has_bump: scenario
                 .features
                 .iter()
                 .any(|f| matches!(f, Feature::Bump { .. } | Feature::Ridge { .. })),
-            peak_roll_rate: roll,
-            peak_pitch_rate: pitch,
-            peak_vertical_acceleration: vert,
-            mean_speed: speed / n.max(1) as f64,
-            rolled_over: matches!(run.ending.event(), Some(Event::Rollover)),
-            ending: run.ending.label(),
+            peak_roll_rate: with.roll,
+            peak_pitch_rate: with.pitch,
+            peak_vertical_acceleration: with.vertical,
+            mean_speed: with.speed,
+            rolled_over: with.rolled_over,
+            ending: with.ending,
+            flat_peak_rate: without.roll.max(without.pitch),
         });
     }
     Ok(ScriptedGate {
-        speed: v,
+        speed: cfg.safe.target_speed as f64,
         scenarios: out,
     })
 }
@@ -242,19 +278,20 @@ impl Gates {
                         .iter()
                         .map(|p| {
                             format!(
-                                "{}: {:.2} rad/s{}",
+                                "{}: {:.2} rad/s (flat {:.2}){}",
                                 p.name,
                                 p.peak_rate(),
+                                p.flat_peak_rate,
                                 if p.rolled_over { ", rolled over" } else { "" }
                             )
                         })
                         .collect::<Vec<_>>()
                         .join("; "),
                     bound: format!(
-                        "peak roll or pitch rate ≥ {} rad/s at each scenario with a bump or ridge",
-                        g.peak_rate
+                        "peak roll or pitch rate ≥ {} rad/s and ≥ {}× the same stretch without its relief, at each scenario with a bump or ridge",
+                        g.peak_rate, g.over_flat
                     ),
-                    passed: Some(!judged.is_empty() && judged.iter().all(|p| p.peak_rate() >= g.peak_rate)),
+                    passed: Some(!judged.is_empty() && judged.iter().all(|p| p.shaken(g))),
                 }
             }
             None => GateCheck {
@@ -342,6 +379,7 @@ mod tests {
             mean_speed: 8.0,
             rolled_over: false,
             ending: "goal".into(),
+            flat_peak_rate: 0.3,
         }
     }
 
@@ -366,7 +404,15 @@ mod tests {
         // Everything at its bound: every gate holds (the rough patch is not judged).
         let ok = Gates::judge(&g, Some(a(0.8)), Some(runs(4, 5, 7.0)), Some(runs(5, 5, 8.0)));
         assert!(ok.all_passed(), "{:?}", ok.checks);
-        // Just below each bound, that gate fails.
+        // Just below each bound, that gate fails: the absolute peak, twice the flat ground's.
+        let mut shy = a(0.8);
+        shy.scenarios[0].flat_peak_rate = 0.41;
+        assert_eq!(
+            Gates::judge(&g, Some(shy), Some(runs(4, 5, 7.0)), Some(runs(5, 5, 8.0)))
+                .failed()
+                .map(|c| c.gate.as_str()),
+            Some("a")
+        );
         assert_eq!(
             Gates::judge(&g, Some(a(0.79)), Some(runs(4, 5, 7.0)), Some(runs(5, 5, 8.0)))
                 .failed()

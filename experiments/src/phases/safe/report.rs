@@ -554,21 +554,28 @@ fn gates_markdown(m: &mut String, g: &Gates) {
     if let Some(a) = &g.scripted {
         let _ = writeln!(
             m,
+            "\nGate (a)'s bounds: half the smallest peak of the paper's Table safe for the methods that hit the bumps \
+             (UN, NP: 1.1–2.5 rad/s), and twice the peak of the same pass with the relief removed (the undulation alone), \
+             so a bump at least doubles what the ground around it does."
+        );
+        let _ = writeln!(
+            m,
             "\nGate (a) per scenario (each alone, the others' relief removed, from 15 m before its stretch at {:.1} km/h):\n\n\
-             | Scenario | Peak roll rate [rad/s] | Peak pitch rate [rad/s] | Peak vertical acc. [m/s²] | Mean speed [m/s] | Ended |\n|---|---|---|---|---|---|",
+             | Scenario | Peak roll rate [rad/s] | Peak pitch rate [rad/s] | Peak vertical acc. [m/s²] | Mean speed [m/s] | Ended | Peak rate without the relief [rad/s] |\n|---|---|---|---|---|---|---|",
             a.speed * 3.6
         );
         for p in &a.scenarios {
             let _ = writeln!(
                 m,
-                "| {} | {:.2} | {:.2} | {:.1} | {:.2} | {}{} |",
+                "| {} | {:.2} | {:.2} | {:.1} | {:.2} | {}{} | {:.2} |",
                 p.name,
                 p.peak_roll_rate,
                 p.peak_pitch_rate,
                 p.peak_vertical_acceleration,
                 p.mean_speed,
                 p.ending,
-                if p.rolled_over { " (rolled over)" } else { "" }
+                if p.rolled_over { " (rolled over)" } else { "" },
+                p.flat_peak_rate
             );
         }
     }
@@ -878,6 +885,7 @@ mod tests {
                 mean_speed: 8.0,
                 rolled_over: false,
                 ending: "goal".into(),
+                flat_peak_rate: 0.2,
             }],
         }
     }

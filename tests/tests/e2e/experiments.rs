@@ -273,7 +273,7 @@ fn tiny_explore_and_deploy_write_valid_files() {
     }
     let report = std::fs::read_to_string(out.join("REPORT.md")).unwrap();
     assert!(report.contains("| Exp. | Paper's claim | This run | Statistics | Verdict |"));
-    // Every claim row ends in one of the four verdicts.
+    // Every claim row ends in one of the five verdicts.
     for row in report
         .lines()
         .filter(|l| l.starts_with("| Q") || l.starts_with("| Appendix |"))
@@ -283,6 +283,7 @@ fn tiny_explore_and_deploy_write_valid_files() {
                 "**supported** |",
                 "**contradicted** |",
                 "**inconclusive** |",
+                "**not testable** |",
                 "not evaluated |"
             ]
             .iter()

@@ -271,8 +271,12 @@ impl ExperimentConfig {
     /// method along the five-scenario route after 2 trials per gate, Q4 with 10 iterations per
     /// domain.
     ///
-    /// Sized to stay within 30 minutes of `all` on 2 cores with room for a slower or busier
-    /// machine: on a 2-core Zen 3 (AVX2) it took 20 min 48 s (`docs/reference-run/quick/`).
+    /// Sized to stay within 30 minutes of `all` on 2 cores: on a 2-core Zen 3 (AVX2) it took
+    /// 26 min 41 s (`docs/reference-run/quick/`), Q3 532 s of it (its gates and the route's five
+    /// scenarios; 310 s on the old open corridor, where trials ended early). Q3's K is 300 so
+    /// that the route fits: a trial with an uncertainty term costs ≈ 45 s at K = 300, ≈ 55 s at
+    /// K = 400.
+    ///
     /// The previous sizes (30 iterations, every 5th model, 2 laps per speed setting, 15 Q4
     /// iterations) took 71 min there before the AVX2 kernels and the one-member deployment
     /// rollouts, and an estimated 27–28 min after them (scaled from this run's phases): too close

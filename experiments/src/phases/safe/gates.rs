@@ -10,9 +10,10 @@
 //!   its flat peak (see [`GateConfig`]).
 //! * **(b) The trial's model can drive the course.** UN with the trial's terrain-aware PENN on
 //!   the route with every bump, ridge and rough patch removed: at least `gates.completion` of
-//!   `gates.trials` trials reach the goal, at a mean speed of at least `gates.mean_speed` from the
-//!   first scenario's stretch on (the lead-in before it is spent accelerating from rest; the
-//!   mean with the standing start is reported beside it).
+//!   `gates.trials` trials reach the goal, and those that do at a mean speed of at least
+//!   `gates.mean_speed` from the first scenario's stretch on (the lead-in before it is spent
+//!   accelerating from rest; the mean of every trial with the standing start is reported
+//!   beside it).
 //! * **(c) The controller can drive the course.** The same with the dynamic bicycle fitted to
 //!   the vehicle ([`crate::drive::identify`]) as the rollout model, as in the speed study.
 //!
@@ -194,8 +195,9 @@ pub struct FlatRuns {
     pub trials: usize,
     /// Mean true speed over every trial, standing start included [m/s].
     pub mean_speed: f64,
-    /// Mean true speed from the first scenario's stretch on, the gate's measure: the lead-in
-    /// before it is spent accelerating from rest [m/s].
+    /// The gate's measure: the mean true speed of the trials that reached the goal, from the
+    /// first scenario's stretch on (the lead-in before it is spent accelerating from rest)
+    /// [m/s]; 0 when none did.
     pub mean_speed_stretches: f64,
     /// How each trial ended.
     pub endings: Vec<String>,
@@ -220,7 +222,10 @@ impl FlatRuns {
             completed: trials.iter().filter(|t| t.completed).count(),
             trials: trials.len(),
             mean_speed: trials.iter().map(|t| t.mean_speed).sum::<f64>() / n,
-            mean_speed_stretches: trials.iter().map(stretches).sum::<f64>() / n,
+            mean_speed_stretches: {
+                let done: Vec<f64> = trials.iter().filter(|t| t.completed).map(stretches).collect();
+                done.iter().sum::<f64>() / done.len().max(1) as f64
+            },
             endings: trials.iter().map(|t| t.ending.label()).collect(),
         }
     }
@@ -311,7 +316,7 @@ impl Gates {
             ),
         ] {
             let bound = format!(
-                "≥ {:.0} % of {} trials reach the goal, mean speed over the scenarios' stretches ≥ {} m/s",
+                "≥ {:.0} % of {} trials reach the goal, at a mean speed over the scenarios' stretches ≥ {} m/s",
                 100.0 * g.completion,
                 g.trials,
                 g.mean_speed
@@ -321,7 +326,7 @@ impl Gates {
                     gate: gate.into(),
                     what: what.into(),
                     measured: format!(
-                        "{}/{} reached the goal ({}), mean speed {:.2} m/s over the stretches ({:.2} m/s with the standing start)",
+                        "{}/{} reached the goal ({}), at a mean speed of {:.2} m/s over the stretches (every trial, standing start included: {:.2} m/s)",
                         r.completed,
                         r.trials,
                         r.endings.join(", "),
@@ -392,6 +397,51 @@ mod tests {
             mean_speed_stretches: speed,
             endings: vec![],
         }
+    }
+
+    fn trial(completed: bool, speed: f32) -> SafeTrial {
+        use crate::drive::Ending;
+        use crate::phases::safe::PathPoint;
+        SafeTrial {
+            method: mppi::strategy::Deployment::Un,
+            trial: 0,
+            completed,
+            ending: if completed { Ending::Goal } else { Ending::TimeUp },
+            time: 20.0,
+            mean_speed: speed as f64 - 1.0,
+            distance: 100.0,
+            progress: 1.0,
+            motions: Default::default(),
+            crossings: vec![],
+            // Slow on the lead-in (s < 12), at `speed` after it.
+            path: (0..40)
+                .map(|k| PathPoint {
+                    s: k as f32,
+                    speed: if k < 12 { 1.0 } else { speed },
+                    ..PathPoint::default()
+                })
+                .collect(),
+        }
+    }
+
+    #[test]
+    fn the_flat_runs_speed_is_that_of_the_trials_that_reached_the_goal_after_the_lead_in() {
+        let r = FlatRuns::of(
+            "PENN",
+            &[trial(true, 8.0), trial(true, 7.0), trial(false, 2.0)],
+            12.0,
+        );
+        assert_eq!((r.completed, r.trials), (2, 3));
+        assert!(
+            (r.mean_speed_stretches - 7.5).abs() < 1e-12,
+            "{}",
+            r.mean_speed_stretches
+        );
+        assert!((r.mean_speed - 4.667).abs() < 1e-3);
+        assert_eq!(
+            FlatRuns::of("PENN", &[trial(false, 9.0)], 12.0).mean_speed_stretches,
+            0.0
+        );
     }
 
     #[test]

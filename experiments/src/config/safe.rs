@@ -238,7 +238,7 @@ impl SafeConfig {
             );
         }
         for (i, sc) in c.scenarios.iter().enumerate() {
-            if let Some(problem) = feature_problem(sc, c) {
+            if let Some(problem) = sc.problem(c.stretch) {
                 return Err((
                     format!("safe.course.scenarios[{i}]"),
                     format!("`{}`: {problem}", sc.name),
@@ -247,49 +247,4 @@ impl SafeConfig {
         }
         Ok(())
     }
-}
-
-/// What is wrong with a scenario's features, if anything: every size positive and finite, every
-/// feature inside its stretch.
-fn feature_problem(sc: &vehicle_sim::world::Scenario, c: &OffroadConfig) -> Option<String> {
-    use vehicle_sim::world::Feature;
-    let pos = |x: f64| x.is_finite() && x > 0.0;
-    let fin = |x: f64| x.is_finite();
-    for f in &sc.features {
-        let (along, ok) = match *f {
-            Feature::Bump {
-                along,
-                offset,
-                height,
-                radius,
-                stretch,
-            } => (along, fin(offset) && pos(height) && pos(radius) && pos(stretch)),
-            Feature::Ridge {
-                along,
-                height,
-                length,
-            } => (along, pos(height) && pos(length)),
-            Feature::Rough {
-                along,
-                offset,
-                length,
-                width,
-                amplitude,
-            } => (along, fin(offset) && pos(length) && pos(width) && pos(amplitude)),
-            Feature::Obstacle {
-                along,
-                offset,
-                radius,
-                height,
-                ..
-            } => (along, fin(offset) && pos(radius) && pos(height)),
-        };
-        if !ok {
-            return Some(format!("{f:?}: sizes must be positive and finite"));
-        }
-        if !(along.is_finite() && (0.0..=c.stretch).contains(&along)) {
-            return Some(format!("{f:?}: `along` must lie in [0, stretch = {}]", c.stretch));
-        }
-    }
-    None
 }

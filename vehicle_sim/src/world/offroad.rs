@@ -90,6 +90,52 @@ pub struct Scenario {
     pub features: Vec<Feature>,
 }
 
+impl Scenario {
+    /// What is wrong with its features, if anything: every size positive and finite, every
+    /// feature inside a stretch of `stretch` metres.
+    pub fn problem(&self, stretch: f64) -> Option<String> {
+        let pos = |x: f64| x.is_finite() && x > 0.0;
+        let fin = |x: f64| x.is_finite();
+        for f in &self.features {
+            let (along, ok) = match *f {
+                Feature::Bump {
+                    along,
+                    offset,
+                    height,
+                    radius,
+                    stretch,
+                } => (along, fin(offset) && pos(height) && pos(radius) && pos(stretch)),
+                Feature::Ridge {
+                    along,
+                    height,
+                    length,
+                } => (along, pos(height) && pos(length)),
+                Feature::Rough {
+                    along,
+                    offset,
+                    length,
+                    width,
+                    amplitude,
+                } => (along, fin(offset) && pos(length) && pos(width) && pos(amplitude)),
+                Feature::Obstacle {
+                    along,
+                    offset,
+                    radius,
+                    height,
+                    ..
+                } => (along, fin(offset) && pos(radius) && pos(height)),
+            };
+            if !ok {
+                return Some(format!("{f:?}: sizes must be positive and finite"));
+            }
+            if !(along.is_finite() && (0.0..=stretch).contains(&along)) {
+                return Some(format!("{f:?}: `along` must lie in [0, stretch = {}]", stretch));
+            }
+        }
+        None
+    }
+}
+
 /// The terrain classes of the course, from the features that shape the ground.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -690,6 +736,31 @@ mod tests {
             let h = (w[1].1 - w[0].1).atan2(w[1].0 - w[0].0);
             assert!(h.abs() < 17f64.to_radians());
         }
+    }
+
+    #[test]
+    fn a_scenario_names_its_bad_feature() {
+        let c = OffroadConfig::default();
+        assert!(c.scenarios.iter().all(|s| s.problem(c.stretch).is_none()));
+        let mut s = c.scenarios[0].clone();
+        s.features.push(Feature::Ridge {
+            along: 25.0,
+            height: 0.3,
+            length: 4.0,
+        });
+        assert!(
+            s.problem(c.stretch)
+                .unwrap()
+                .contains("`along` must lie in [0, stretch = 20]")
+        );
+        s.features[1] = Feature::Rough {
+            along: 5.0,
+            offset: 0.0,
+            length: 4.0,
+            width: f64::NAN,
+            amplitude: 0.1,
+        };
+        assert!(s.problem(c.stretch).unwrap().contains("positive and finite"));
     }
 
     #[test]

@@ -396,6 +396,18 @@ impl OffroadConfig {
         (x, self.centre_y(x))
     }
 
+    /// Arc lengths along the route where each stretch starts and ends [m, at scale].
+    pub fn stretch_arcs(&self) -> Vec<(f64, f64)> {
+        let route = self.route();
+        (0..self.scenarios.len())
+            .map(|i| {
+                let (x, y) = self.stretch_start(i);
+                let s0 = route.project(x, y).0;
+                (s0, s0 + self.stretch * self.scale)
+            })
+            .collect()
+    }
+
     /// The centreline's y at x [m, at scale]: straight at 0 until the first bend, each bend a
     /// cosine shift of ±bend_shift, alternating (left first).
     pub fn centre_y(&self, x: f64) -> f64 {

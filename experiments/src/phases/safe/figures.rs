@@ -260,11 +260,7 @@ pub fn safe_uncertainty(
             .y_desc("𝔘 (uncertainty sampling, Δx̃ space)")
             .draw()
             .map_err(err)?;
-        for (i, sc) in c.scenarios.iter().enumerate() {
-            let route = c.route();
-            let (x0, y0) = c.stretch_start(i);
-            let (s0, _) = route.project(x0, y0);
-            let s1 = s0 + c.stretch * c.scale;
+        for (sc, (s0, s1)) in c.scenarios.iter().zip(c.stretch_arcs()) {
             chart
                 .draw_series(std::iter::once(Rectangle::new(
                     [(s0, 0.0), (s1, ymax)],

@@ -99,13 +99,6 @@ impl ScenarioRates {
     }
 }
 
-/// Arc length of the end of scenario `i`'s stretch [m].
-fn stretch_end(cfg: &ExperimentConfig, i: usize) -> f64 {
-    let c = &cfg.safe.course;
-    let (x, y) = c.stretch_start(i);
-    c.route().project(x, y).0 + c.stretch * c.scale
-}
-
 /// Metres of route a trial covered (arc length from its first to its last point).
 fn along(t: &SafeTrial) -> f64 {
     t.path.last().map_or(0.0, |p| p.s as f64) - t.path.first().map_or(0.0, |p| p.s as f64)
@@ -117,6 +110,7 @@ pub type MethodTrials = Vec<(Deployment, Vec<SafeTrial>)>;
 /// Summaries of the trials per method, in the configuration's order.
 pub fn summarize(cfg: &ExperimentConfig, trials: &[(Deployment, Vec<SafeTrial>)]) -> Vec<SafeSummary> {
     let thresholds = thresholds(cfg);
+    let arcs = cfg.safe.course.stretch_arcs();
     trials
         .iter()
         .map(|(m, ts)| {
@@ -148,8 +142,10 @@ pub fn summarize(cfg: &ExperimentConfig, trials: &[(Deployment, Vec<SafeTrial>)]
                 large_bumps_per_trial: large_n as f64 / n,
                 moderate_bumps_per_trial: moderate_n as f64 / n,
                 detour: ts.iter().map(|t| t.distance).sum::<f64>() / progress_m.max(1e-9),
-                scenarios: (0..cfg.safe.course.scenarios.len())
-                    .map(|i| ScenarioRates::of(i, stretch_end(cfg, i), ts))
+                scenarios: arcs
+                    .iter()
+                    .enumerate()
+                    .map(|(i, &(_, end))| ScenarioRates::of(i, end, ts))
                     .collect(),
                 mean_uncertainty: points.iter().map(|p| p.uncertainty as f64).sum::<f64>() / np,
                 share_above: thresholds

@@ -254,6 +254,22 @@ pub fn sign_of_mean(m: &MeanInterval) -> Verdict {
     }
 }
 
+/// "The effect is positive, of the size the claim is about": supported when the 95 % interval
+/// lies above 0, contradicted when it lies below `size` (the data rule out an effect that
+/// large: the smallest effect of interest of an equivalence test, stated per claim),
+/// inconclusive otherwise.
+pub fn effect_of_size(m: &MeanInterval, size: f64) -> Verdict {
+    if m.n == 0 {
+        Verdict::NotEvaluated
+    } else if m.lo > 0.0 {
+        Verdict::Supported
+    } else if m.hi < size {
+        Verdict::Contradicted
+    } else {
+        Verdict::Inconclusive
+    }
+}
+
 /// Welch's 95 % interval of mean(a) − mean(b) (unequal variances, Welch–Satterthwaite degrees
 /// of freedom); needs two values per group.
 pub fn welch_difference(a: &[f64], b: &[f64]) -> MeanInterval {
@@ -396,5 +412,26 @@ mod tests {
             (w.mean - 1.0).abs() < 1e-15 && (w.hi - 1.0 - pooled).abs() < 1e-9,
             "{w:?}"
         );
+    }
+
+    #[test]
+    fn an_effect_of_a_stated_size_is_supported_ruled_out_or_left_open() {
+        let at = |mean: f64, lo: f64, hi: f64| MeanInterval { n: 10, mean, lo, hi };
+        // Above 0: supported, however small.
+        assert_eq!(effect_of_size(&at(0.2, 0.05, 0.35), 1.0), Verdict::Supported);
+        // Holding 0 but below the size: the claimed effect is ruled out.
+        assert_eq!(effect_of_size(&at(0.1, -0.3, 0.5), 1.0), Verdict::Contradicted);
+        // Identical groups (a zero-width interval at 0) rule out any positive size.
+        let same = welch_difference(&[2.0, 2.0, 2.0], &[2.0, 2.0, 2.0]);
+        assert_eq!(effect_of_size(&same, 1.0), Verdict::Contradicted);
+        // Holding both 0 and the size: open.
+        assert_eq!(effect_of_size(&at(0.5, -0.3, 1.3), 1.0), Verdict::Inconclusive);
+        // Below 0 is below every positive size.
+        assert_eq!(effect_of_size(&at(-1.0, -1.5, -0.5), 1.0), Verdict::Contradicted);
+        let none = MeanInterval {
+            n: 0,
+            ..at(0.0, 0.0, 0.0)
+        };
+        assert_eq!(effect_of_size(&none, 1.0), Verdict::NotEvaluated);
     }
 }

@@ -225,6 +225,28 @@ impl SafeConfig {
                 "lengths, cells, scale, friction and large_bump must be positive, margins ≥ 0",
             );
         }
+        if !(pos(c.trail_width)
+            && c.trail_width <= c.width
+            && c.trail_width * c.scale >= 2.0 * c.margin + 1.0)
+        {
+            return bad(
+                "course",
+                "trail_width must be at most width and leave room inside the margins (trail_width·scale > 2·margin + 1 m)",
+            );
+        }
+        if !(c.approach.is_finite() && c.approach >= 0.0 && c.approach < c.bend_length) {
+            return bad("course", "approach must be ≥ 0 and shorter than the bend_length");
+        }
+        if !(c.taper.is_finite()
+            && c.taper >= 0.0
+            && c.taper <= c.approach
+            && c.taper <= c.lead_in.min(c.lead_out))
+        {
+            return bad(
+                "course",
+                "taper must be ≥ 0, at most the approach and at most the lead_in and the lead_out",
+            );
+        }
         if c.scenarios.is_empty() || c.width * c.scale < 2.0 * c.margin + 1.0 {
             return bad(
                 "course",

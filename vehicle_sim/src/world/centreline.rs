@@ -68,9 +68,15 @@ impl Centreline {
     /// Closest point: (arc length s, signed lateral offset, positive to the left of the
     /// direction of travel).
     pub fn project(&self, x: f64, y: f64) -> (f64, f64) {
+        self.project_onto(x, y, 0..self.segments())
+    }
+
+    /// [`Centreline::project`] onto the segments in `segments` only (segment i runs from point
+    /// i to point i + 1): the closest point of that part of the line.
+    pub fn project_onto(&self, x: f64, y: f64, segments: std::ops::Range<usize>) -> (f64, f64) {
         let n = self.points.len();
         let mut best = (f64::INFINITY, 0.0, 0.0);
-        for i in 0..self.segments() {
+        for i in segments.start..segments.end.min(self.segments()) {
             let (a, b) = (self.points[i], self.points[(i + 1) % n]);
             let (dx, dy) = (b.0 - a.0, b.1 - a.1);
             let len2 = dx * dx + dy * dy;

@@ -45,11 +45,41 @@ pub enum Region {
         /// Upper-right corner [m].
         max: (f64, f64),
     },
-    /// Within `half_width` of the centreline (the tracks, the off-road route).
+    /// Within `half_width` of the centreline (the tracks).
     Track {
         /// Half of the track width [m].
         half_width: f64,
     },
+    /// Within a half width of the centreline that varies along it (the off-road route):
+    /// piecewise linear in arc length between `(s, half width)` knots in increasing s,
+    /// constant beyond the first and the last.
+    Route {
+        /// The knots [m].
+        half_widths: Vec<(f64, f64)>,
+    },
+}
+
+impl Region {
+    /// The half width at arc length `s` of a track or route (None for a rectangle).
+    pub fn half_width_at(&self, s: f64) -> Option<f64> {
+        match self {
+            Region::Rectangle { .. } => None,
+            Region::Track { half_width } => Some(*half_width),
+            Region::Route { half_widths: k } => {
+                let (first, last) = (k.first()?, k.last()?);
+                if s <= first.0 {
+                    return Some(first.1);
+                }
+                if s >= last.0 {
+                    return Some(last.1);
+                }
+                let i = k.partition_point(|p| p.0 <= s).clamp(1, k.len() - 1);
+                let ((s0, h0), (s1, h1)) = (k[i - 1], k[i]);
+                let w = if s1 > s0 { (s - s0) / (s1 - s0) } else { 1.0 };
+                Some(h0 + w * (h1 - h0))
+            }
+        }
+    }
 }
 
 /// A world: terrain, obstacles, drivable region, map M, optional centreline and elevation map.
@@ -78,8 +108,11 @@ impl World {
     pub fn inside(&self, x: f64, y: f64) -> bool {
         match &self.region {
             Region::Rectangle { min, max } => x >= min.0 && x <= max.0 && y >= min.1 && y <= max.1,
-            Region::Track { half_width } => match &self.centreline {
-                Some(c) => c.project(x, y).1.abs() <= *half_width,
+            Region::Track { .. } | Region::Route { .. } => match &self.centreline {
+                Some(c) => {
+                    let (s, d) = c.project(x, y);
+                    d.abs() <= self.region.half_width_at(s).unwrap_or(f64::INFINITY)
+                }
                 None => true,
             },
         }

@@ -205,19 +205,40 @@ impl PlacedRelief {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct OffroadConfig {
-    /// Route width [m]. Default 16: the race track's margin of 1.5 m on each side leaves the
-    /// centre of gravity 13 m, so a 6 m wide bump on the centreline has 3.5 m of flat ground
-    /// beside it.
+    /// Route width along the scenarios' stretches [m]. Default 16: the race track's margin of
+    /// 1.5 m on each side leaves the centre of gravity 13 m, so a 6 m wide bump on the
+    /// centreline has 3.5 m of flat ground beside it.
     pub width: f64,
+    /// Route width everywhere else — lead-in, bends, lead-out [m]. Default 7 (a band of
+    /// ±2 m for the centre of gravity): every method enters a scenario near its centreline,
+    /// heading along it, and the way round a bump is a choice made on the stretch. With the
+    /// race track's 8 m and no `approach` the controllers rode the band's edge, 2.4 m off the
+    /// centreline; with 6 m, one of two trials over the flattened route overshot the band
+    /// leaving a bend and left the route. With 16 m throughout, the ±3 m bends left a straight line open through every
+    /// stretch (3.5–6.5 m left of the first one's centreline), and the uncertainty-blind
+    /// controller drove it past #3's and #5's large bumps in 10 of 10 trials.
+    pub trail_width: f64,
+    /// Length over which the route widens from `trail_width` to `width` before each stretch
+    /// [m]. Default 6. After a stretch it narrows back over the S-bend (`bend_length −
+    /// approach`, 16 m: 17° of edge), gently enough for a method that left a stretch at its
+    /// edge to merge; with 6 m there (40°) 2 of 5 uncertainty-blind trials left the route.
+    pub taper: f64,
     /// Straight before the first scenario [m].
     pub lead_in: f64,
     /// Length of each scenario's straight stretch [m].
     pub stretch: f64,
-    /// Length of each S-bend between two stretches [m].
+    /// Length of the route between two stretches [m]: an S-bend, then `approach` metres
+    /// straight. Default 26.
     pub bend_length: f64,
+    /// The straight end of each bend, in line with the next stretch [m]. Default 10: on the
+    /// trail, a method leaves the bend near the centreline and heading along it, 16 m before
+    /// #3's bump (uncertainty-blind trials on a 6 m trail: within ±0.8 m); without it the
+    /// controllers left each bend on its inner edge, still turning, and met #3 3.4 m off its
+    /// centreline.
+    pub approach: f64,
     /// Sideways shift of each S-bend [m], alternately left and right: a cosine shift of 3 m
-    /// over 16 m turns by at most 16° with a smallest radius of 17 m (a lateral acceleration of
-    /// 4.1 m/s² at 30 km/h, within μg = 6.9 m/s²).
+    /// over 16 m (`bend_length − approach`) turns by at most 16° with a smallest radius of 17 m
+    /// (a lateral acceleration of 4.1 m/s² at 30 km/h, within μg = 6.9 m/s²).
     pub bend_shift: f64,
     /// Straight after the last scenario [m]. Default 36: longer than the controller's horizon
     /// reaches at 30 km/h (35 steps of 0.1 s, 29 m), so with the trials' goal 6 m into it the
@@ -261,9 +282,12 @@ impl Default for OffroadConfig {
     fn default() -> Self {
         OffroadConfig {
             width: 16.0,
+            trail_width: 7.0,
+            taper: 6.0,
             lead_in: 12.0,
             stretch: 20.0,
-            bend_length: 16.0,
+            bend_length: 26.0,
+            approach: 10.0,
             bend_shift: 3.0,
             lead_out: 36.0,
             scenarios: Self::paper_scenarios(),
@@ -396,6 +420,34 @@ impl OffroadConfig {
         (x, self.centre_y(x))
     }
 
+    /// The route's half width along it: `(arc length, half width)` knots [m, at scale], the
+    /// trail's outside the stretches, the full width on them, linear over `taper` before each
+    /// and over the S-bend after it ([`Region::Route`]).
+    pub fn half_widths(&self) -> Vec<(f64, f64)> {
+        let s = self.scale;
+        let (trail, full, taper) = (0.5 * self.trail_width * s, 0.5 * self.width * s, self.taper * s);
+        let narrowing = (self.bend_length - self.approach) * s;
+        let mut knots = vec![(0.0, trail)];
+        for (s0, s1) in self.stretch_arcs() {
+            knots.extend([
+                (s0 - taper, trail),
+                (s0, full),
+                (s1, full),
+                (s1 + narrowing, trail),
+            ]);
+        }
+        knots.push((self.route().length, trail));
+        // Keep the knots increasing where a short lead-in or bend makes tapers overlap.
+        let mut out: Vec<(f64, f64)> = Vec::with_capacity(knots.len());
+        for (a, h) in knots {
+            match out.last_mut() {
+                Some(last) if a <= last.0 => last.1 = last.1.max(h),
+                _ => out.push((a, h)),
+            }
+        }
+        out
+    }
+
     /// Arc lengths along the route where each stretch starts and ends [m, at scale].
     pub fn stretch_arcs(&self) -> Vec<(f64, f64)> {
         let route = self.route();
@@ -416,7 +468,7 @@ impl OffroadConfig {
         for k in 0..self.scenarios.len().saturating_sub(1) {
             let x0 = s * (self.lead_in + (k + 1) as f64 * self.stretch + k as f64 * self.bend_length);
             let shift = if k % 2 == 0 { 1.0 } else { -1.0 } * self.bend_shift * s;
-            let u = ((x - x0) / (self.bend_length * s)).clamp(0.0, 1.0);
+            let u = ((x - x0) / ((self.bend_length - self.approach) * s)).clamp(0.0, 1.0);
             y += shift * 0.5 * (1.0 - (std::f64::consts::PI * u).cos());
         }
         y
@@ -675,13 +727,30 @@ impl OffroadConfig {
         // M: 1 everywhere but the band of (half width − margin) around the centreline, then the
         // obstacles inflated.
         let mut map = OccupancyMap::filled(ex0, ey0, ex1, ey1, self.map_cell, 1.0);
-        let band = half - self.margin;
-        let stride = (band * 0.25).max(self.map_cell);
-        let mut at = 0.0;
-        while at <= route.length {
-            let (x, y, _) = route.pose_at(at);
-            map.stamp_disc(x, y, band, 0.0);
-            at += stride;
+        let region = Region::Route {
+            half_widths: self.half_widths(),
+        };
+        // Each cell against the band at its own arc length. The route runs along +x with
+        // headings under 17°, so a cell's closest point lies on the segments within a half
+        // width (+ 1 m) of its x.
+        let reach = half + 1.0;
+        for i in 0..map.grid.nx {
+            let (x, _) = map.cell_centre(i, 0);
+            let lo = route
+                .points
+                .partition_point(|p| p.0 < x - reach)
+                .saturating_sub(1);
+            let hi = route.points.partition_point(|p| p.0 <= x + reach);
+            if hi <= lo + 1 {
+                continue;
+            }
+            for j in 0..map.grid.ny {
+                let (_, y) = map.cell_centre(i, j);
+                let (at, d) = route.project_onto(x, y, lo..hi);
+                if d.abs() <= region.half_width_at(at).unwrap_or(half) - self.margin {
+                    map.data[j * map.grid.nx + i] = 0.0;
+                }
+            }
         }
         // The band's discs reach past the route's ends: M is 1 before its start and after its
         // end.
@@ -701,7 +770,7 @@ impl OffroadConfig {
             name: "offroad_course".into(),
             terrain,
             obstacles,
-            region: Region::Track { half_width: half },
+            region,
             map,
             centreline: Some(route),
             elevation: None,
@@ -720,6 +789,46 @@ impl OffroadConfig {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_route_is_a_trail_between_the_stretches_and_wide_on_them() {
+        let c = OffroadConfig::default();
+        let world = c.build();
+        let route = world.centreline.as_ref().unwrap();
+        let arcs = c.stretch_arcs();
+        let (trail, full) = (0.5 * c.trail_width, 0.5 * c.width);
+        // Knots: the trail, the stretch, the trail; linear in between.
+        let hw = |s: f64| world.region.half_width_at(s).unwrap();
+        let (s0, s1) = arcs[2];
+        assert_eq!(hw(s0 + 10.0), full);
+        assert_eq!(hw(s0 - c.taper), trail);
+        assert!((hw(s0 - 0.5 * c.taper) - 0.5 * (trail + full)).abs() < 1e-12);
+        assert!((hw(s1 + 0.5 * (c.bend_length - c.approach)) - 0.5 * (trail + full)).abs() < 0.05);
+        assert_eq!(hw(arcs[3].0 - c.taper - 1.0), trail);
+        assert_eq!(hw(-5.0), trail);
+        assert_eq!(hw(route.length + 5.0), trail);
+        // The region and M follow it: at the middle of the bend after #3 and at #3's middle,
+        // a point 0.3 m inside the edge is in the region and one 0.3 m outside is not; M is
+        // free 0.3 m inside the band (edge − margin) and set 0.3 m outside it.
+        for at in [s0 + 10.0, arcs[3].0 - c.taper - 1.0, s0 - 0.5 * c.taper] {
+            let (x, y, yaw) = route.pose_at(at);
+            let (nx, ny) = (-yaw.sin(), yaw.cos());
+            let h = hw(at);
+            for side in [-1.0, 1.0] {
+                let p = |d: f64| (x + side * d * nx, y + side * d * ny);
+                let (ix, iy) = p(h - 0.3);
+                let (ox, oy) = p(h + 0.3);
+                assert!(
+                    world.inside(ix, iy) && !world.inside(ox, oy),
+                    "region at s = {at}"
+                );
+                let (fx, fy) = p(h - c.margin - 0.3);
+                let (bx, by) = p(h - c.margin + 0.3);
+                assert_eq!(world.map.value(fx, fy), 0.0, "M free at s = {at}, side {side}");
+                assert_eq!(world.map.value(bx, by), 1.0, "M set at s = {at}, side {side}");
+            }
+        }
+    }
 
     #[test]
     fn the_route_is_straight_on_the_stretches_and_bends_gently_between() {

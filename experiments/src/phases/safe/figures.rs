@@ -102,8 +102,9 @@ pub fn safe_paths(
                 let edge: Vec<(f64, f64)> = route
                     .points
                     .iter()
+                    .zip(&route.s)
                     .step_by(4)
-                    .map(|&(x, y)| (x, y + side * half))
+                    .map(|(&(x, y), &at)| (x, y + side * world.region.half_width_at(at).unwrap_or(half)))
                     .collect();
                 chart
                     .draw_series(std::iter::once(PathElement::new(edge, BLACK.stroke_width(1))))

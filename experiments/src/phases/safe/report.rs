@@ -7,7 +7,9 @@ use super::{
     read_trial, scripted_gate_path, thresholds, trial_path,
 };
 use crate::analysis::claims::Claim;
-use crate::analysis::stats::{MeanInterval, Verdict, mean_interval, sign_of_mean, welch_difference};
+use crate::analysis::stats::{
+    MeanInterval, Verdict, effect_of_size, mean_interval, sign_of_mean, welch_difference, wilson,
+};
 use crate::config::ExperimentConfig;
 use crate::drive::Ending;
 use crate::phases::phase::Report;
@@ -258,10 +260,33 @@ pub(crate) fn per_trial(ts: &[SafeTrial]) -> PerTrial {
     }
 }
 
-/// "a is larger than b" from per-trial values: Welch's 95 % interval of the difference.
-pub(crate) fn larger(a: &[f64], b: &[f64]) -> (Verdict, MeanInterval) {
+/// The smallest effects of interest of Q3's trial claims: a claim is contradicted when the
+/// 95 % interval of its effect lies below this size (the data rule out an effect that large),
+/// supported when it lies above 0.
+pub mod effect_sizes {
+    /// Large bumps of #1 and #5 crossed per trial: half the paper's difference (UN drives onto
+    /// both, NP and Hybrid onto neither: 2 per trial).
+    pub const NAMED_BUMPS: f64 = 1.0;
+    /// The share of the larger method's value a motion statistic must fall by (the paper's
+    /// Table safe: Hybrid and Conservative below UN and NP "by a large margin", 10 of its 12
+    /// statistics by 15–80 %).
+    pub const MOTION: f64 = 0.1;
+    /// Slower by this share of the target speed (5 %: a slowdown before three bumps of a 25-s
+    /// route; the paper gives no speeds).
+    pub const SLOWER: f64 = 0.05;
+    /// Path per metre of route longer by this: half of three detours of 3.5 m aside over 20 m
+    /// (1.2 m each) on a 180-m route.
+    pub const DETOUR: f64 = 0.01;
+    /// NP drives onto #3's largest bump in at least this share of its trials, or the claim that
+    /// it "fails to circumvent" it is contradicted (when the Wilson interval lies below).
+    pub const MOSTLY: f64 = 0.5;
+}
+
+/// "a is larger than b, by at least `size`" from per-trial values: Welch's 95 % interval of
+/// the difference, read by [`effect_of_size`].
+pub(crate) fn larger(a: &[f64], b: &[f64], size: f64) -> (Verdict, MeanInterval) {
     let d = welch_difference(a, b);
-    (sign_of_mean(&d), d)
+    (effect_of_size(&d, size), d)
 }
 
 /// The claims of Q3 with our numbers, decided by Welch 95 % intervals over the trials.
@@ -272,6 +297,7 @@ pub fn claims(
     trials: &[(Deployment, Vec<SafeTrial>)],
     gates: &Gates,
     mech: Option<&Mechanism>,
+    target_speed: f64,
 ) -> Vec<Claim> {
     let get = |n: &str| s.iter().find(|x| x.method == n && x.trials > 0);
     let pt = |n: &str| {
@@ -293,7 +319,7 @@ pub fn claims(
     let (tun, tnp, thy, tco) = (pt("UN"), pt("NP"), pt("Hybrid"), pt("Conservative"));
     // 1. Hybrid and Conservative below UN and NP: each of the 12 statistics (mean and max of
     //    six motions) per pair, by Welch intervals over the trials; a pair holds if at least
-    //    10 of 12 are significantly lower, fails if more than 2 are significantly higher.
+    //    10 of 12 are significantly lower, fails if more than 2 rule out a fall of 10 %.
     let c1 = "Hybrid and Conservative have lower vertical and angular motion than UN and NP (mean and max; ≥ 10 of 12 statistics per pair)";
     out.push(match (&tun, &tnp, &thy, &tco) {
         (Some(un), Some(np), Some(hy), Some(co)) => {
@@ -302,7 +328,8 @@ pub fn claims(
                 for k in 0..12 {
                     let xa: Vec<f64> = a.motions.iter().map(|m| m[k]).collect();
                     let xb: Vec<f64> = b.motions.iter().map(|m| m[k]).collect();
-                    match larger(&xb, &xa).0 {
+                    let size = effect_sizes::MOTION * mean_interval(&xb).mean.abs();
+                    match larger(&xb, &xa, size).0 {
                         Verdict::Supported => lower += 1,
                         Verdict::Contradicted => higher += 1,
                         _ => {}
@@ -327,12 +354,13 @@ pub fn claims(
                 c1,
                 pairs
                     .iter()
-                    .map(|(n, (l, h, _))| format!("{n}: {l}/12 significantly lower, {h} higher"))
+                    .map(|(n, (l, h, _))| format!("{n}: {l}/12 significantly lower, {h} not 10 % lower"))
                     .collect::<Vec<_>>()
                     .join("; "),
                 format!(
-                    "Welch 95 % interval per statistic over {} trial(s) per method; a pair holds with ≥ 10 lower, fails with > 2 higher",
-                    un.speed.len()
+                    "Welch 95 % interval per statistic over {} trial(s) per method; a pair holds with ≥ 10 lower, fails with > 2 whose interval rules out a fall of {:.0} %",
+                    un.speed.len(),
+                    100.0 * effect_sizes::MOTION
                 ),
                 crate::analysis::claims::all_of(&pairs.map(|p| p.1.2)),
             )
@@ -343,7 +371,7 @@ pub fn claims(
     let c2 = "UN drives over the large bumps at #1 and #5 (more of them crossed per trial than Hybrid)";
     out.push(match (un, hy, &tun, &thy) {
         (Some(un), Some(hy), Some(tun), Some(thy)) => {
-            let (v, d) = larger(&tun.named_large, &thy.named_large);
+            let (v, d) = larger(&tun.named_large, &thy.named_large, effect_sizes::NAMED_BUMPS);
             let rate = |x: &SafeSummary, i: usize| x.scenarios.get(i).map_or(0.0, |r| r.large);
             let ours = format!(
                 "onto the large bump at #1 / #5: UN {:.0} % / {:.0} %, Hybrid {:.0} % / {:.0} % of trials; UN rollovers {}/{}",
@@ -354,7 +382,12 @@ pub fn claims(
                 un.rollovers,
                 un.trials
             );
-            claim(c2, ours, format!("UN − Hybrid (bumps of #1 and #5 per trial) {}: Welch 95 %", show(&d)), v)
+            let stats = format!(
+                "UN − Hybrid (bumps of #1 and #5 per trial) {}: Welch 95 %, against 0 and the effect size {:.1}",
+                show(&d),
+                effect_sizes::NAMED_BUMPS
+            );
+            claim(c2, ours, stats, v)
         }
         _ => Claim::missing("Q3", c2, "needs UN and Hybrid"),
     });
@@ -362,10 +395,13 @@ pub fn claims(
     let c3 = "NP avoids the high bumps at #1 and #5 (fewer crossed than UN) but not the largest at #3 (crosses it)";
     out.push(match (un, np, &tun, &tnp) {
         (Some(un), Some(np), Some(tun), Some(tnp)) => {
-            let (v, d) = larger(&tun.named_large, &tnp.named_large);
-            let crosses = tnp.largest.iter().sum::<f64>();
-            let crosses_v = if crosses > 0.0 {
+            let (v, d) = larger(&tun.named_large, &tnp.named_large, effect_sizes::NAMED_BUMPS);
+            let crosses = tnp.largest.iter().sum::<f64>() as usize;
+            let (lo, hi) = wilson(crosses, tnp.largest.len());
+            let crosses_v = if crosses > 0 {
                 Verdict::Supported
+            } else if hi < effect_sizes::MOSTLY {
+                Verdict::Contradicted
             } else {
                 Verdict::Inconclusive
             };
@@ -381,8 +417,12 @@ pub fn claims(
                     100.0 * rate(np, 2)
                 ),
                 format!(
-                    "UN − NP (bumps of #1 and #5 per trial) {}: Welch 95 %; \"crosses it\" holds once an NP trial drives onto #3's largest bump",
-                    show(&d)
+                    "UN − NP (bumps of #1 and #5 per trial) {}: Welch 95 %, against 0 and the effect size {:.1}; \"crosses it\" holds once an NP trial drives onto #3's largest bump, fails when the share's Wilson 95 % interval ({:.2} to {:.2}) lies below {:.1}",
+                    show(&d),
+                    effect_sizes::NAMED_BUMPS,
+                    lo,
+                    hi,
+                    effect_sizes::MOSTLY
                 ),
                 crate::analysis::claims::all_of(&[v, crosses_v]),
             )
@@ -393,14 +433,18 @@ pub fn claims(
     let c4 = "Hybrid slows down and detours (lower mean speed and a longer path per metre of course than UN)";
     out.push(match (un, hy, &tun, &thy) {
         (Some(un), Some(hy), Some(tun), Some(thy)) => {
-            let (v1, d1) = larger(&tun.speed, &thy.speed);
-            let (v2, d2) = larger(&thy.detour, &tun.detour);
+            let slower = effect_sizes::SLOWER * target_speed;
+            let (v1, d1) = larger(&tun.speed, &thy.speed, slower);
+            let (v2, d2) = larger(&thy.detour, &tun.detour, effect_sizes::DETOUR);
             let ours = format!(
                 "mean speed Hybrid {:.2} vs UN {:.2} m/s; path per metre {:.3} vs {:.3}",
                 hy.mean_speed, un.mean_speed, hy.detour, un.detour
             );
             let (speed, path) = (show(&d1), show(&d2));
-            let stats = format!("speed UN − Hybrid {speed}, path per metre Hybrid − UN {path}: Welch 95 %");
+            let stats = format!(
+                "speed UN − Hybrid {speed}, path per metre Hybrid − UN {path}: Welch 95 %, against 0 and the effect sizes {slower:.2} m/s and {:.3}",
+                effect_sizes::DETOUR
+            );
             claim(c4, ours, stats, crate::analysis::claims::all_of(&[v1, v2]))
         }
         _ => Claim::missing("Q3", c4, "needs UN and Hybrid"),
@@ -414,7 +458,8 @@ pub fn claims(
             let mut stats = Vec::new();
             for (n, t) in [("UN", &tun), ("NP", &tnp), ("Hybrid", &thy)] {
                 if let Some(t) = t {
-                    let (v, d) = larger(&t.impact, &tco.impact);
+                    let size = effect_sizes::MOTION * mean_interval(&t.impact).mean.abs();
+                    let (v, d) = larger(&t.impact, &tco.impact, size);
                     vs.push(v);
                     stats.push(format!("{n} − Cons. {}", show(&d)));
                 }
@@ -425,7 +470,11 @@ pub fn claims(
                     .map(|x| format!("{} {:.4}", x.method, x.mean_impact))
                     .collect::<Vec<_>>()
                     .join(", "),
-                format!("per-trial means, Welch 95 %: {}", stats.join(", ")),
+                format!(
+                    "per-trial means, Welch 95 %, against 0 and a fall of {:.0} %: {}",
+                    100.0 * effect_sizes::MOTION,
+                    stats.join(", ")
+                ),
                 crate::analysis::claims::all_of(&vs),
             )
         }
@@ -593,8 +642,8 @@ pub fn markdown(
         "\n## Q3: uncertainty-aware deployment off-road\n\n\
          The terrain-aware PENN (the run's MLP with a {p}×{p} patch encoder, conv 1→{c1}→{c2}, kernel 3, stride 2) was \
          trained for {e} epochs on Ours' exploration transitions with every patch replaced by N(0, {sd:.3}²) noise; SMPPI, \
-         T = {t}, K = {k}, target {v:.1} km/h, {n} trial(s) per method along a {len:.0} m route {wid:.0} m wide (edges and \
-         obstacles in M) through the scenarios {names}. 𝔘 is uncertainty sampling (eq. 5) in the paper's space of the \
+         T = {t}, K = {k}, target {v:.1} km/h, {n} trial(s) per method along a {len:.0} m route {wid:.0} m wide at the scenarios and {trail:.0} m \
+         between them (edges and obstacles in M) through the scenarios {names}. 𝔘 is uncertainty sampling (eq. 5) in the paper's space of the \
          scaled next-state residual Δx̃ = ẋ·Δt/s (see Units).\n",
         p = sc.encoder.patch_cells,
         c1 = sc.encoder.conv1_channels,
@@ -607,6 +656,7 @@ pub fn markdown(
         n = sc.trials,
         len = c.route().length,
         wid = c.width * c.scale,
+        trail = c.trail_width * c.scale,
         names = c
             .scenarios
             .iter()
@@ -796,8 +846,13 @@ pub fn report(r: &mut Report) -> Result<()> {
     }
     if !trials.is_empty() {
         write_outputs(store, &summary)?;
-        r.claims
-            .extend(claims(&summary, &trials, &gates, mechanism.as_ref()));
+        r.claims.extend(claims(
+            &summary,
+            &trials,
+            &gates,
+            mechanism.as_ref(),
+            cfg.safe.target_speed as f64,
+        ));
         r.sections
             .push(markdown(cfg, &summary, mechanism.as_ref(), &gates));
         let world = course(cfg)?;
@@ -853,6 +908,7 @@ mod tests {
     use super::*;
     use crate::config::GateConfig;
     use crate::phases::safe::gates::{FlatRuns, ScenarioPass};
+    use crate::phases::safe::{Crossing, PathPoint};
 
     fn claim() -> Claim {
         Claim::new("Q3", "a claim", "ours".into(), "Welch".into(), Verdict::Supported)
@@ -909,6 +965,100 @@ mod tests {
             &Gates::judge(&g, None, Some(runs(5, 8.0)), Some(runs(5, 8.0))),
         );
         assert_eq!(cs[0].verdict, Verdict::NotEvaluated);
+    }
+
+    /// A trial that drove onto the large bumps of the scenarios in `large`, with a per-trial
+    /// wobble `w` in its speed and motions (so the groups have spread).
+    fn trial(method: Deployment, k: usize, large: &[usize], w: f64) -> SafeTrial {
+        let motion = Motion {
+            sum: 100.0 * (1.0 + w),
+            max: 2.0 + w,
+            count: 100,
+        };
+        SafeTrial {
+            method,
+            trial: k,
+            completed: true,
+            ending: Ending::Goal,
+            time: 30.0,
+            mean_speed: 7.0 + w,
+            distance: 200.0,
+            progress: 1.0,
+            motions: [motion; 6],
+            crossings: large
+                .iter()
+                .map(|&scenario| Crossing {
+                    scenario,
+                    class: TerrainClass::LargeBump,
+                    height: 0.8,
+                    speed: 7.0,
+                })
+                .collect(),
+            path: (0..=200)
+                .map(|i| PathPoint {
+                    t: 0.1 * i as f64,
+                    s: i as f32,
+                    x: i as f32,
+                    y: 0.0,
+                    speed: 7.0,
+                    impact: 0.1 * (1.0 + w) as f32,
+                    uncertainty: 0.02,
+                })
+                .collect(),
+        }
+    }
+
+    fn verdict_of(trials: &MethodTrials, starts: &str) -> Verdict {
+        let cfg = ExperimentConfig::quick();
+        let g = GateConfig::paper();
+        let gates = Gates::judge(&g, Some(scripted(1.0)), Some(runs(5, 8.0)), Some(runs(5, 8.0)));
+        let summary = summarize(&cfg, trials);
+        claims(&summary, trials, &gates, None, 8.33)
+            .into_iter()
+            .find(|c| c.claim.starts_with(starts))
+            .expect("the claim")
+            .verdict
+    }
+
+    #[test]
+    fn the_bump_claims_are_supported_by_a_difference_and_contradicted_by_its_absence() {
+        let group = |m: Deployment, large: &[usize]| {
+            let ts = (0..10)
+                .map(|k| trial(m, k, large, 0.05 * k as f64))
+                .collect::<Vec<_>>();
+            (m, ts)
+        };
+        let methods = [
+            Deployment::Un,
+            Deployment::Np,
+            Deployment::Hybrid,
+            Deployment::Conservative,
+        ];
+        // The paper's picture: UN onto #1 and #5, the others onto neither.
+        let paper: MethodTrials = methods
+            .iter()
+            .map(|&m| group(m, if m == Deployment::Un { &[0, 4] } else { &[] }))
+            .collect();
+        assert_eq!(verdict_of(&paper, "UN drives over"), Verdict::Supported);
+        // Every method onto both: no difference, and the interval (a point at 0) rules out the
+        // paper's 2 per trial.
+        let same: MethodTrials = methods.iter().map(|&m| group(m, &[0, 4])).collect();
+        assert_eq!(verdict_of(&same, "UN drives over"), Verdict::Contradicted);
+        // Identical groups of motion and speed: Hybrid is neither slower nor on a longer path
+        // by the stated sizes, and not smoother than UN by 10 %.
+        assert_eq!(verdict_of(&same, "Hybrid slows down"), Verdict::Contradicted);
+        assert_eq!(
+            verdict_of(&same, "Hybrid and Conservative have lower"),
+            Verdict::Contradicted
+        );
+        // Half the UN trials onto one bump, Hybrid onto none: 0.5 per trial with a wide
+        // interval holds both 0 and 1 only with few trials; with ten it is supported (> 0).
+        let mut half = same.clone();
+        half[0].1 = (0..10)
+            .map(|k| trial(Deployment::Un, k, if k % 2 == 0 { &[0] } else { &[] }, 0.0))
+            .collect();
+        half[2].1 = (0..10).map(|k| trial(Deployment::Hybrid, k, &[], 0.0)).collect();
+        assert_eq!(verdict_of(&half, "UN drives over"), Verdict::Supported);
     }
 
     #[test]

@@ -1,7 +1,8 @@
-//! The command line: `experiments explore|deploy|yardstick|speed|safe|wheeled|ablate|all|report|bench`.
+//! The command line: `experiments explore|deploy|yardstick|speed|safe|wheeled|ablate|all|report|bench|export`.
 
 use crate::bench::{self, BenchArgs};
 use crate::config::ExperimentConfig;
+use crate::export::{self, ExportArgs};
 use crate::phases::phase::{Invocation, Phase, Ran};
 use crate::phases::{self, explore};
 use crate::report;
@@ -33,6 +34,8 @@ pub enum Command {
     Report(ReportArgs),
     /// Performance figures, each beside the FMA peak measured in the same run.
     Bench(BenchArgs),
+    /// A model file as safetensors (and a check file for the Python reference).
+    Export(ExportArgs),
 }
 
 impl std::fmt::Debug for Command {
@@ -42,6 +45,7 @@ impl std::fmt::Debug for Command {
             Command::All(a) => f.debug_tuple("all").field(a).finish(),
             Command::Report(a) => f.debug_tuple("report").field(a).finish(),
             Command::Bench(a) => f.debug_tuple("bench").field(a).finish(),
+            Command::Export(a) => f.debug_tuple("export").field(a).finish(),
         }
     }
 }
@@ -67,6 +71,9 @@ impl CommandFactory for Cli {
             .subcommand(BenchArgs::augment_args(clap::Command::new("bench").about(
                 "Performance figures, each beside the FMA peak measured in the same run.",
             )))
+            .subcommand(ExportArgs::augment_args(clap::Command::new("export").about(
+                "Write a model file as safetensors (weights + metadata) for PyTorch and NumPy users.",
+            )))
     }
 
     fn command_for_update() -> clap::Command {
@@ -83,6 +90,7 @@ impl FromArgMatches for Cli {
             "all" => Command::All(RunArgs::from_arg_matches(sub)?),
             "report" => Command::Report(ReportArgs::from_arg_matches(sub)?),
             "bench" => Command::Bench(BenchArgs::from_arg_matches(sub)?),
+            "export" => Command::Export(ExportArgs::from_arg_matches(sub)?),
             n => match phases::by_name(n) {
                 Some(p) => Command::Phase(p, RunArgs::from_arg_matches(sub)?),
                 None => return Err(clap::Error::new(clap::error::ErrorKind::InvalidSubcommand)),
@@ -176,6 +184,7 @@ pub fn main() -> Result<()> {
 pub fn run(cli: Cli) -> Result<()> {
     match cli.command {
         Command::Bench(args) => bench::run(&args),
+        Command::Export(args) => export::run(&args),
         Command::Report(args) => {
             let store = Store::new(&args.out);
             let cfg: ExperimentConfig = read_json(&store.config())?

@@ -13,6 +13,7 @@ pub mod bench;
 pub mod cli;
 pub mod config;
 pub mod drive;
+pub mod export;
 pub mod phases;
 pub mod render;
 pub mod report;
@@ -31,7 +32,7 @@ mod layers {
             "render" | "config" => 1,
             "drive" => 2,
             "phases" => 3,
-            "report" | "bench" => 4,
+            "report" | "bench" | "export" => 4,
             "cli" => 5,
             _ => return None,
         })

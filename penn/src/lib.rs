@@ -24,6 +24,7 @@ mod data;
 mod error;
 mod fused;
 pub mod infer;
+pub mod interop;
 mod layout;
 mod model;
 mod normalize;

@@ -61,7 +61,7 @@ struct NamedTensor {
 /// Writes `bytes` to `path` through a temporary file in the same folder (`.NAME.PID.tmp`,
 /// flushed to disk, then renamed over `path`), so an interrupted save leaves the old file or the
 /// new one, never a torn file; a failed write removes its temporary file.
-fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
+pub(crate) fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
     let Some(name) = path.file_name() else {
         return Err(std::io::Error::other("path has no file name"));
     };
@@ -79,19 +79,7 @@ impl Penn {
     /// The model file's bytes, as [`Penn::save`] writes them (for a caller that writes files
     /// its own way, e.g. into a results store).
     pub fn to_json(&self) -> Vec<u8> {
-        let model = ModelContent {
-            config: self.config.clone(),
-            normalizer: self.normalizer.clone(),
-            meta: self.meta.clone(),
-            tensors: self
-                .parameters()
-                .into_iter()
-                .map(|(name, t)| NamedTensor {
-                    name,
-                    tensor: t.clone(),
-                })
-                .collect(),
-        };
+        let model = self.content();
         let file = ModelFile {
             format: FORMAT.to_string(),
             version: VERSION,
@@ -149,69 +137,140 @@ impl Penn {
             model: file,
             ..
         } = serde_json::from_value(header).map_err(|e| corrupt(e.to_string()))?;
-        file.config.validate()?;
-        let expected = expected_shapes(&file.config);
-        if expected.len() != file.tensors.len() {
-            return Err(PennError::DimensionMismatch {
-                what: format!("number of tensors in {}", path.display()),
-                expected: expected.len().to_string(),
-                found: file.tensors.len().to_string(),
-            });
-        }
-        for ((name, dims), t) in expected.iter().zip(&file.tensors) {
-            if *name != t.name || t.tensor.dims() != dims.as_slice() {
-                return Err(PennError::DimensionMismatch {
-                    what: format!("tensor `{}` in {}", t.name, path.display()),
-                    expected: format!("`{name}` {dims:?}"),
-                    found: format!("`{}` {:?}", t.name, t.tensor.dims()),
-                });
-            }
-            if !t.tensor.all_finite() {
-                return Err(PennError::NonFiniteWeights {
-                    path: path.to_path_buf(),
-                    tensor: t.name.clone(),
-                });
-            }
-        }
-        let n = file.config.state_dim;
-        let p = file.config.pair_dim();
-        let norm = &file.normalizer;
-        if norm.pair_mean.len() != p
-            || norm.pair_std.len() != p
-            || norm.target_mean.len() != n
-            || norm.target_std.len() != n
-        {
-            return Err(PennError::DimensionMismatch {
-                what: format!("normalization statistics in {}", path.display()),
-                expected: format!("{p} input and {n} target components"),
-                found: format!("{} and {}", norm.pair_mean.len(), norm.target_mean.len()),
-            });
-        }
-        let finite = |v: &[f64]| v.iter().all(|x| x.is_finite());
-        let spread = |v: &[f64]| v.iter().all(|&x| x.is_finite() && x > 0.0);
-        if !(finite(&norm.pair_mean) && finite(&norm.target_mean)) {
-            return Err(corrupt("a normalization mean is not finite".into()));
-        }
-        if !(spread(&norm.pair_std) && spread(&norm.target_std)) {
-            return Err(corrupt(
-                "a normalization standard deviation is not a positive finite number".into(),
-            ));
-        }
         // Structure first (the more telling error), then the checksum of the content.
+        let ModelContent {
+            config,
+            normalizer,
+            meta,
+            tensors,
+        } = file;
+        let tensors: Vec<(String, Tensor<f32>)> = tensors.into_iter().map(|t| (t.name, t.tensor)).collect();
+        check_parts(&config, &normalizer, &tensors, path)?;
+        let file = ModelContent {
+            config,
+            normalizer,
+            meta,
+            tensors: tensors
+                .into_iter()
+                .map(|(name, tensor)| NamedTensor { name, tensor })
+                .collect(),
+        };
         let found = content_checksum(&file);
         if found != checksum {
             return Err(corrupt(format!(
                 "the content's checksum is {found}, the file says {checksum}: the file was edited or damaged"
             )));
         }
-        let mut model = Penn::new(file.config, 0)?;
-        model.normalizer = file.normalizer;
-        model.meta = file.meta;
-        for (dst, src) in model.parameters_mut().into_iter().zip(file.tensors) {
-            *dst = src.tensor;
-        }
-        Ok(model)
+        let tensors = file.tensors.into_iter().map(|t| (t.name, t.tensor)).collect();
+        assemble(file.config, file.normalizer, file.meta, tensors)
     }
+
+    /// The checksum a model file of this model carries ([`fnv1a`] of its content as this build
+    /// serializes it, 16 hex digits): the same string [`Penn::to_json`] writes.
+    pub fn checksum(&self) -> String {
+        content_checksum(&self.content())
+    }
+
+    fn content(&self) -> ModelContent {
+        ModelContent {
+            config: self.config.clone(),
+            normalizer: self.normalizer.clone(),
+            meta: self.meta.clone(),
+            tensors: self
+                .parameters()
+                .into_iter()
+                .map(|(name, t)| NamedTensor {
+                    name,
+                    tensor: t.clone(),
+                })
+                .collect(),
+        }
+    }
+}
+
+/// Checks a model's parts as read from a file (`path` for the messages): the config, every
+/// tensor's name, order and shape against it, finite weights, and the normalization statistics.
+///
+/// # Errors
+/// [`PennError::InvalidConfig`], [`PennError::DimensionMismatch`],
+/// [`PennError::NonFiniteWeights`] or [`PennError::Corrupt`].
+pub(crate) fn check_parts(
+    config: &PennConfig,
+    norm: &Normalizer,
+    tensors: &[(String, Tensor<f32>)],
+    path: &Path,
+) -> Result<(), PennError> {
+    let corrupt = |message: String| PennError::Corrupt {
+        path: path.to_path_buf(),
+        message,
+    };
+    config.validate()?;
+    let expected = expected_shapes(config);
+    if expected.len() != tensors.len() {
+        return Err(PennError::DimensionMismatch {
+            what: format!("number of tensors in {}", path.display()),
+            expected: expected.len().to_string(),
+            found: tensors.len().to_string(),
+        });
+    }
+    for ((name, dims), (found, t)) in expected.iter().zip(tensors) {
+        if name != found || t.dims() != dims.as_slice() {
+            return Err(PennError::DimensionMismatch {
+                what: format!("tensor `{found}` in {}", path.display()),
+                expected: format!("`{name}` {dims:?}"),
+                found: format!("`{found}` {:?}", t.dims()),
+            });
+        }
+        if !t.all_finite() {
+            return Err(PennError::NonFiniteWeights {
+                path: path.to_path_buf(),
+                tensor: found.clone(),
+            });
+        }
+    }
+    let n = config.state_dim;
+    let p = config.pair_dim();
+    if norm.pair_mean.len() != p
+        || norm.pair_std.len() != p
+        || norm.target_mean.len() != n
+        || norm.target_std.len() != n
+    {
+        return Err(PennError::DimensionMismatch {
+            what: format!("normalization statistics in {}", path.display()),
+            expected: format!("{p} input and {n} target components"),
+            found: format!("{} and {}", norm.pair_mean.len(), norm.target_mean.len()),
+        });
+    }
+    let finite = |v: &[f64]| v.iter().all(|x| x.is_finite());
+    let spread = |v: &[f64]| v.iter().all(|&x| x.is_finite() && x > 0.0);
+    if !(finite(&norm.pair_mean) && finite(&norm.target_mean)) {
+        return Err(corrupt("a normalization mean is not finite".into()));
+    }
+    if !(spread(&norm.pair_std) && spread(&norm.target_std)) {
+        return Err(corrupt(
+            "a normalization standard deviation is not a positive finite number".into(),
+        ));
+    }
+    Ok(())
+}
+
+/// A model from parts that passed [`check_parts`].
+///
+/// # Errors
+/// [`PennError::InvalidConfig`] (the config was checked: never in practice).
+pub(crate) fn assemble(
+    config: PennConfig,
+    normalizer: Normalizer,
+    meta: TrainingMeta,
+    tensors: Vec<(String, Tensor<f32>)>,
+) -> Result<Penn, PennError> {
+    let mut model = Penn::new(config, 0)?;
+    model.normalizer = normalizer;
+    model.meta = meta;
+    for (dst, (_, src)) in model.parameters_mut().into_iter().zip(tensors) {
+        *dst = src;
+    }
+    Ok(model)
 }
 
 #[cfg(test)]

@@ -237,15 +237,8 @@ impl SafeConfig {
         if !(c.approach.is_finite() && c.approach >= 0.0 && c.approach < c.bend_length) {
             return bad("course", "approach must be ≥ 0 and shorter than the bend_length");
         }
-        if !(c.taper.is_finite()
-            && c.taper >= 0.0
-            && c.taper <= c.approach
-            && c.taper <= c.lead_in.min(c.lead_out))
-        {
-            return bad(
-                "course",
-                "taper must be ≥ 0, at most the approach and at most the lead_in and the lead_out",
-            );
+        if !(c.taper.is_finite() && c.taper >= 0.0 && c.taper <= c.stretch) {
+            return bad("course", "taper must be ≥ 0 and at most the stretch");
         }
         if c.scenarios.is_empty() || c.width * c.scale < 2.0 * c.margin + 1.0 {
             return bad(

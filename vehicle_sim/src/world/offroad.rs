@@ -3,7 +3,9 @@
 //! The route is the paper's "track" off-road: an open centreline with edges, M = 1 beyond them
 //! (less a margin) like the race track, so the Track cost of eq. (13) keeps every method on it.
 //! It runs along +x: a straight lead-in, then five straight scenario stretches joined by
-//! S-bends that shift the route sideways, then a lead-out. Each scenario is a named layout of
+//! bends (straight by default, or S-bends that shift the route sideways), then a lead-out. The
+//! route is a trail between the scenarios and widens into a clearing at each, so every method
+//! enters a scenario on its centreline and chooses its way on the stretch. Each scenario is a named layout of
 //! features placed relative to the start of its stretch (`along` the route, `offset` to its
 //! left): smooth bumps, ridges across the whole width, patches of randomly patterned rough
 //! terrain, and trees, bushes and wooden pillars (in M). The paper's course (after SCATE) is not
@@ -209,19 +211,20 @@ pub struct OffroadConfig {
     /// 1.5 m on each side leaves the centre of gravity 13 m, so a 6 m wide bump on the
     /// centreline has 3.5 m of flat ground beside it.
     pub width: f64,
-    /// Route width everywhere else — lead-in, bends, lead-out [m]. Default 7 (a band of
-    /// ±2 m for the centre of gravity): every method enters a scenario near its centreline,
-    /// heading along it, and the way round a bump is a choice made on the stretch. With the
-    /// race track's 8 m and no `approach` the controllers rode the band's edge, 2.4 m off the
-    /// centreline; with 6 m, one of two trials over the flattened route overshot the band
-    /// leaving a bend and left the route. With 16 m throughout, the ±3 m bends left a straight line open through every
-    /// stretch (3.5–6.5 m left of the first one's centreline), and the uncertainty-blind
-    /// controller drove it past #3's and #5's large bumps in 10 of 10 trials.
+    /// Route width everywhere else — lead-in, bends, lead-out [m]. Default 6 (a band of
+    /// ±1.5 m for the centre of gravity): every method enters a scenario near its centreline,
+    /// heading along it, and the way round a bump is a choice made on the stretch. With 16 m
+    /// throughout and ±3 m S-bends, a straight line ran through every stretch 3.5–6.5 m left of
+    /// the first one's centreline, and the uncertainty-blind controller drove it past #3's and
+    /// #5's large bumps in 10 of 10 trials.
     pub trail_width: f64,
-    /// Length over which the route widens from `trail_width` to `width` before each stretch
-    /// [m]. Default 6. After a stretch it narrows back over the S-bend (`bend_length −
-    /// approach`, 16 m: 17° of edge), gently enough for a method that left a stretch at its
-    /// edge to merge; with 6 m there (40°) 2 of 5 uncertainty-blind trials left the route.
+    /// Length over which the route widens from `trail_width` to `width` at the start of each
+    /// stretch [m]. Default 4: the trail ends 6–7 m before the large bumps of #1, #3 and #5.
+    /// With the widening 6 m before the stretch, the controllers' headings wandered by ±0.1 rad
+    /// over the 17 m to #3's bump and met it up to 3.6 m off its centreline. After a stretch
+    /// the route narrows back over `bend_length − approach` (16 m: 17° of edge), gently enough
+    /// for a method that left a stretch at its edge to merge; with 6 m there (40°) 2 of 5
+    /// uncertainty-blind trials left the route.
     pub taper: f64,
     /// Straight before the first scenario [m].
     pub lead_in: f64,
@@ -230,15 +233,16 @@ pub struct OffroadConfig {
     /// Length of the route between two stretches [m]: an S-bend, then `approach` metres
     /// straight. Default 26.
     pub bend_length: f64,
-    /// The straight end of each bend, in line with the next stretch [m]. Default 10: on the
-    /// trail, a method leaves the bend near the centreline and heading along it, 16 m before
-    /// #3's bump (uncertainty-blind trials on a 6 m trail: within ±0.8 m); without it the
-    /// controllers left each bend on its inner edge, still turning, and met #3 3.4 m off its
-    /// centreline.
+    /// The straight end of each bend, in line with the next stretch [m]. Default 10: with
+    /// S-bends, a method leaves the bend on the trail near its centreline and heading along it
+    /// (uncertainty-blind trials on a 6 m trail: within ±0.8 m); without it the controllers
+    /// left each bend on its inner edge, still turning, and met #3 3.4 m off its centreline.
     pub approach: f64,
-    /// Sideways shift of each S-bend [m], alternately left and right: a cosine shift of 3 m
-    /// over 16 m (`bend_length − approach`) turns by at most 16° with a smallest radius of 17 m
-    /// (a lateral acceleration of 4.1 m/s² at 30 km/h, within μg = 6.9 m/s²).
+    /// Sideways shift of each S-bend [m], alternately left and right, a cosine over
+    /// `bend_length − approach` (3 m over 16 m: at most 16°, a smallest radius of 17 m). Default
+    /// 0, a straight route: with 3 m, the trail's edge on the outside of the shift closed in at
+    /// 25° while the route narrowed, and 2 of 3 uncertainty-blind trials over the flattened
+    /// course overshot the trail entering #5 and left the route.
     pub bend_shift: f64,
     /// Straight after the last scenario [m]. Default 36: longer than the controller's horizon
     /// reaches at 30 km/h (35 steps of 0.1 s, 29 m), so with the trials' goal 6 m into it the
@@ -282,13 +286,13 @@ impl Default for OffroadConfig {
     fn default() -> Self {
         OffroadConfig {
             width: 16.0,
-            trail_width: 7.0,
-            taper: 6.0,
+            trail_width: 6.0,
+            taper: 4.0,
             lead_in: 12.0,
             stretch: 20.0,
             bend_length: 26.0,
             approach: 10.0,
-            bend_shift: 3.0,
+            bend_shift: 0.0,
             lead_out: 36.0,
             scenarios: Self::paper_scenarios(),
             grid_cell: 0.05,
@@ -421,7 +425,7 @@ impl OffroadConfig {
     }
 
     /// The route's half width along it: `(arc length, half width)` knots [m, at scale], the
-    /// trail's outside the stretches, the full width on them, linear over `taper` before each
+    /// trail's outside the stretches, the full width on them, linear over `taper` at the start of each
     /// and over the S-bend after it ([`Region::Route`]).
     pub fn half_widths(&self) -> Vec<(f64, f64)> {
         let s = self.scale;
@@ -430,8 +434,8 @@ impl OffroadConfig {
         let mut knots = vec![(0.0, trail)];
         for (s0, s1) in self.stretch_arcs() {
             knots.extend([
-                (s0 - taper, trail),
-                (s0, full),
+                (s0, trail),
+                (s0 + taper, full),
                 (s1, full),
                 (s1 + narrowing, trail),
             ]);
@@ -801,16 +805,16 @@ mod tests {
         let hw = |s: f64| world.region.half_width_at(s).unwrap();
         let (s0, s1) = arcs[2];
         assert_eq!(hw(s0 + 10.0), full);
-        assert_eq!(hw(s0 - c.taper), trail);
-        assert!((hw(s0 - 0.5 * c.taper) - 0.5 * (trail + full)).abs() < 1e-12);
+        assert_eq!(hw(s0), trail);
+        assert!((hw(s0 + 0.5 * c.taper) - 0.5 * (trail + full)).abs() < 1e-12);
         assert!((hw(s1 + 0.5 * (c.bend_length - c.approach)) - 0.5 * (trail + full)).abs() < 0.05);
-        assert_eq!(hw(arcs[3].0 - c.taper - 1.0), trail);
+        assert_eq!(hw(arcs[3].0 - 1.0), trail);
         assert_eq!(hw(-5.0), trail);
         assert_eq!(hw(route.length + 5.0), trail);
         // The region and M follow it: at the middle of the bend after #3 and at #3's middle,
         // a point 0.3 m inside the edge is in the region and one 0.3 m outside is not; M is
         // free 0.3 m inside the band (edge − margin) and set 0.3 m outside it.
-        for at in [s0 + 10.0, arcs[3].0 - c.taper - 1.0, s0 - 0.5 * c.taper] {
+        for at in [s0 + 10.0, arcs[3].0 - 1.0, s0 + 0.5 * c.taper] {
             let (x, y, yaw) = route.pose_at(at);
             let (nx, ny) = (-yaw.sin(), yaw.cos());
             let h = hw(at);
@@ -843,7 +847,10 @@ mod tests {
                 assert!((c.centre_y(x) - y0).abs() < 1e-9, "stretch {i} at x = {x}");
             }
         }
-        // The bends alternate: 0, 3, 0, 3, 0 m.
+        // The bends alternate: 0, 3, 0, 3, 0 m (with S-bends; the default route is straight).
+        assert!(c.stretch_start(1).1.abs() < 1e-12);
+        let c = OffroadConfig { bend_shift: 3.0, ..c };
+        let route = c.route();
         let ys: Vec<f64> = (0..5).map(|i| c.stretch_start(i).1).collect();
         assert_eq!(ys, vec![0.0, 3.0, 0.0, 3.0, 0.0]);
         // No heading beyond 17° and no radius below 16 m (the docs' 16° and 17 m).

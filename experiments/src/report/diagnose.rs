@@ -473,10 +473,13 @@ fn reason(
         format!("{o}; {}.{}", versus(Us, Jdrx), spread(()))
     } else if claim.starts_with("Ours covers the widest") {
         let others: Vec<Exploration> = cfg.methods.iter().copied().filter(|&m| m != Ours).collect();
-        let orders: Vec<String> = others
-            .iter()
-            .map(|&m| order("Ours", m.name(), area, "β–r area"))
-            .collect();
+        let fast = claim.contains("at speed");
+        let (f, what): (fn(&SeedSummary) -> f64, &str) = if fast {
+            (|x| x.beta_r_area_at_speed, "β–r area at speed")
+        } else {
+            (area, "β–r area")
+        };
+        let orders: Vec<String> = others.iter().map(|&m| order("Ours", m.name(), f, what)).collect();
         format!(
             "{}. {}.{}",
             orders.join(", "),
@@ -535,6 +538,35 @@ fn reason(
             versus(Ours, b),
             end(Ours),
             end(b)
+        )
+    } else if claim.starts_with("Ours has the lowest speed cost") {
+        let cost = |m: Exploration| {
+            c.trials
+                .iter()
+                .find(|(x, _)| *x == m)
+                .map_or(String::new(), |(_, ts)| {
+                    let done: Vec<f64> = ts.iter().filter(|t| t.completed).map(|t| t.speed_cost).collect();
+                    let failed: Vec<f64> = ts.iter().filter(|t| !t.completed).map(|t| t.speed_cost).collect();
+                    let mean = |v: &[f64], what: &str| match v.len() {
+                        0 => format!("no {what}"),
+                        n => format!("{:.1} over its {n} {what}", v.iter().sum::<f64>() / n as f64),
+                    };
+                    format!(
+                        "{}: {}, {}",
+                        m.name(),
+                        mean(&done, "completed laps"),
+                        mean(&failed, "failed trials")
+                    )
+                })
+        };
+        format!(
+            "the speed cost per trial (m²/s²) — {}: a trial that leaves the track ends slow or stopped, so the cost \
+             follows the completion rate as much as the speed on a lap.",
+            cfg.methods
+                .iter()
+                .map(|&m| cost(m))
+                .collect::<Vec<_>>()
+                .join("; ")
         )
     } else if claim.starts_with("JDRX completes no lap") {
         let first = c

@@ -131,6 +131,65 @@ pub fn binned_rates(
     })
 }
 
+/// Fig. direct_inference (d): the largest |β| of every trial against its model's exploration
+/// iteration, per method (side by side within an iteration), with the Stable term's 0.3 rad.
+/// The y range leaves its top third empty for the legend.
+pub fn max_sideslip(path: &Path, trials: &[(Exploration, Vec<Trial>)], iterations: usize) -> Result<()> {
+    svg_figure(path, (800, 450), |root| {
+        let top = trials
+            .iter()
+            .flat_map(|(_, ts)| ts.iter().map(|t| t.max_abs_sideslip))
+            .fold(0.3f64, f64::max);
+        let ymax = 1.5 * top;
+        let n = trials.len().max(1) as f64;
+        let mut chart = ChartBuilder::on(root)
+            .caption(
+                "Largest |β| of each deployment trial (Stable's limit 0.3 rad dashed)",
+                ("sans-serif", 20),
+            )
+            .margin(15)
+            .x_label_area_size(45)
+            .y_label_area_size(60)
+            .build_cartesian_2d(0.0..(iterations as f64 + 1.0), 0.0..ymax)
+            .map_err(err)?;
+        chart
+            .configure_mesh()
+            .x_desc("exploration iteration of the deployed model")
+            .y_desc("max |β| over the trial [rad]")
+            .draw()
+            .map_err(err)?;
+        // The 0.3 rad limit, dashed: 20 dashes across.
+        let span = iterations as f64 + 1.0;
+        let dashes = (0..20).map(|i| {
+            let x = i as f64 * span / 20.0;
+            PathElement::new(
+                vec![(x, 0.3), (x + 0.5 * span / 20.0, 0.3)],
+                BLACK.stroke_width(1),
+            )
+        });
+        chart.draw_series(dashes).map_err(err)?;
+        for (mi, (m, ts)) in trials.iter().enumerate() {
+            let c = color(*m);
+            let dx = 0.6 * (mi as f64 / n - 0.5);
+            chart
+                .draw_series(
+                    ts.iter()
+                        .map(|t| Circle::new((t.iteration as f64 + dx, t.max_abs_sideslip), 3, c.filled())),
+                )
+                .map_err(err)?
+                .label(m.name())
+                .legend(move |(x, y)| Circle::new((x + 7, y), 4, c.filled()));
+        }
+        chart
+            .configure_series_labels()
+            .position(SeriesLabelPosition::UpperRight)
+            .background_style(WHITE.mix(0.8))
+            .border_style(BLACK)
+            .draw()
+            .map_err(err)
+    })
+}
+
 /// Fig. direct_inference (c): mean speed cost per model with its 95 % CI band (with several
 /// seeds, both averaged over the seeds' models of the same iteration).
 pub fn speed_cost(path: &Path, trials: &[(Exploration, Vec<Trial>)], iterations: usize) -> Result<()> {

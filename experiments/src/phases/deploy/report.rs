@@ -4,7 +4,7 @@
 
 use super::figures::{self, TrialRate};
 use crate::analysis::claims::{Claim, all_of, rate};
-use crate::analysis::stats::{Verdict, compare_rates, wilson};
+use crate::analysis::stats::{Verdict, compare_rates, sign_of_mean, welch_difference, wilson};
 use crate::config::ExperimentConfig;
 use crate::drive::Run;
 use crate::phases::deploy::Trial;
@@ -89,6 +89,11 @@ pub struct MethodSummary {
     pub hull_volume: f64,
     /// Area of the 2-D convex hull of all (β, r) collected [rad·rad/s] (mean over seeds).
     pub beta_r_area: f64,
+    /// The same over the samples at speed (mean over seeds).
+    pub beta_r_area_at_speed: f64,
+    /// Samples at speed, and their shares with |β| in [0.1, 0.2) and [0.2, 0.3] rad (means
+    /// over seeds).
+    pub at_speed: (f64, f64, f64),
     /// Largest |β| collected [rad] (over every seed).
     pub max_abs_sideslip: f64,
     /// Deployment trials found.
@@ -146,6 +151,12 @@ pub fn summaries(
             transitions: mean(&|x| x.transitions as f64),
             hull_volume: mean(&|x| x.hull_volume),
             beta_r_area: mean(&|x| x.beta_r_area),
+            beta_r_area_at_speed: mean(&|x| x.beta_r_area_at_speed),
+            at_speed: (
+                mean(&|x| x.at_speed.0 as f64),
+                mean(&|x| x.at_speed.1),
+                mean(&|x| x.at_speed.2),
+            ),
             max_abs_sideslip: mine.iter().map(|x| x.max_abs_sideslip).fold(0.0, f64::max),
             trials: ts.len(),
             laps,
@@ -197,6 +208,51 @@ pub fn claims(
                     .collect::<Vec<_>>()
                     .join(", "),
                 format!("one-sided Fisher exact: {}", ps.join(", ")),
+                all_of(&vs),
+            );
+        }
+        _ => push("Q2", claim, na.into(), "–".into(), Verdict::NotEvaluated),
+    }
+    // The paper's Fig. speed: "Our method has effectively regulated the speed cost compared to
+    // the other methods". Welch on the per-trial means: the claim is about the mean the figure
+    // plots, and with ≥ 20 trials per method its interval is close to normal despite the skew
+    // the failed trials (ended slow) give the costs.
+    let claim = "Ours has the lowest speed cost (per-trial mean, completed and failed trials)";
+    let costs = |m: Exploration| -> Vec<f64> {
+        trials
+            .iter()
+            .find(|(x, _)| *x == m)
+            .map_or(Vec::new(), |(_, ts)| ts.iter().map(|t| t.speed_cost).collect())
+    };
+    match deployed(Ours) {
+        Some(_) if all_deployed && cfg.methods.len() > 1 => {
+            let ours = costs(Ours);
+            let mut vs = Vec::new();
+            let mut ds = Vec::new();
+            for &m in cfg.methods.iter().filter(|&&m| m != Ours) {
+                let d = welch_difference(&costs(m), &ours);
+                vs.push(sign_of_mean(&d));
+                ds.push(format!(
+                    "{} − Ours {:+.2} ({:+.2} to {:+.2})",
+                    m.name(),
+                    d.mean,
+                    d.lo,
+                    d.hi
+                ));
+            }
+            push(
+                "Q2",
+                claim,
+                s.iter()
+                    .filter(|x| x.trials > 0)
+                    .map(|x| format!("{} {:.2}", x.method, x.mean_speed_cost))
+                    .collect::<Vec<_>>()
+                    .join(", ")
+                    + " m²/s²",
+                format!(
+                    "Welch 95 % interval of the difference of per-trial means, each method against Ours: {}",
+                    ds.join(", ")
+                ),
                 all_of(&vs),
             );
         }
@@ -329,6 +385,24 @@ pub fn markdown(cfg: &ExperimentConfig, s: &[MethodSummary], per_seed: &[SeedSum
             x.mean_lap_time.map_or("–".to_string(), |t| format!("{t:.1}"))
         );
     }
+    let _ = writeln!(
+        m,
+        "\nAt speed (|v| ≥ {} m/s, the β–r claim's samples; means over the seeds): the drifting data the paper's Q1 is about, \
+         \"β around 0.2 rad, and even around 0.3 rad\".\n\n\
+         | Method | Samples at speed | β–r area at speed [rad²/s] | abs(β) 0.1–0.2 rad | abs(β) 0.2–0.3 rad |\n|---|---|---|---|---|",
+        crate::phases::explore::report::AT_SPEED
+    );
+    for x in s {
+        let _ = writeln!(
+            m,
+            "| {} | {:.0} | {:.3} | {:.1} % | {:.1} % |",
+            x.method,
+            x.at_speed.0,
+            x.beta_r_area_at_speed,
+            100.0 * x.at_speed.1,
+            100.0 * x.at_speed.2
+        );
+    }
     if cfg.seeds.len() > 1 {
         let _ = writeln!(m, "\nPer seed:\n");
         let head = [
@@ -389,13 +463,14 @@ pub fn report(r: &mut Report) -> Result<()> {
     r.claims.extend(claims(cfg, &trials, &s));
     if !trials.is_empty() {
         let (bin, n) = (cfg.deploy.bin_iterations, cfg.explore.iterations);
-        let rates = [
-            ("lap_completions.svg", TrialRate::LapCompletion),
-            ("sideslip_violations.svg", TrialRate::SideslipViolation),
-        ];
-        for (file, rate) in rates {
-            figures::binned_rates(&store.figure(file), rate, &trials, bin, n)?;
-        }
+        figures::binned_rates(
+            &store.figure("lap_completions.svg"),
+            TrialRate::LapCompletion,
+            &trials,
+            bin,
+            n,
+        )?;
+        figures::max_sideslip(&store.figure("sideslip_violations.svg"), &trials, n)?;
         figures::speed_cost(&store.figure("speed_cost.svg"), &trials, n)?;
         write_bytes(
             &store.root.join("deploy").join("trials.csv"),
@@ -411,7 +486,7 @@ pub fn report(r: &mut Report) -> Result<()> {
         );
         r.figure(
             "sideslip_violations.svg",
-            "Fig. direct_inference (d): trials with |β| > 0.3",
+            "Fig. direct_inference (d): the largest |β| of each trial against the 0.3 rad limit (the rates are in the claim table)",
         );
     }
     if let Some(run) = &showcase {

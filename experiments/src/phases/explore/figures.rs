@@ -1,7 +1,9 @@
 //! Fig. volume and Fig. coverage.
 
-use crate::drive::Run;
+use crate::analysis::hull::convex_hull;
+use crate::drive::{Run, Sample};
 use crate::phases::explore::Progress;
+use crate::phases::explore::report::AT_SPEED;
 use crate::render::plot::{Band, banded_line, bands, color, err, last_iteration, legend, svg_figure};
 use anyhow::Result;
 use mppi::strategy::Exploration;
@@ -110,8 +112,50 @@ pub fn coverage(path: &Path, data: &[(Exploration, Vec<Run>)], iterations: &[usi
                 chart
                     .draw_series(pts.map(|p| Circle::new(p, 1, c.mix(0.5).filled())))
                     .map_err(err)?;
+                // The hull outlines the REPORT's areas measure: every sample (thin), the samples
+                // at speed (thick, the β–r claim's).
+                for (fast, width) in [(false, 1), (true, 3)] {
+                    let ring = hull_ring(runs.iter().take(it).flat_map(|r| r.samples.iter()), fast);
+                    let ring: Vec<(f64, f64)> = ring
+                        .into_iter()
+                        .map(|(b, r)| (b.clamp(-bmax, bmax), r.clamp(-rmax, rmax)))
+                        .collect();
+                    if ring.len() > 2 {
+                        chart
+                            .draw_series(std::iter::once(PathElement::new(
+                                ring,
+                                BLACK.mix(0.8).stroke_width(width),
+                            )))
+                            .map_err(err)?;
+                    }
+                }
             }
         }
         Ok(())
     })
+}
+
+/// The 2-D convex hull of (β, r) of `samples` (only those at |v| ≥ [`AT_SPEED`] when `fast`),
+/// as a closed ring in order round its centroid.
+fn hull_ring<'a>(samples: impl Iterator<Item = &'a Sample>, fast: bool) -> Vec<(f64, f64)> {
+    let pts: Vec<f64> = samples
+        .filter(|x| !fast || (x.truth[0] as f64).hypot(x.truth[1] as f64) >= AT_SPEED)
+        .flat_map(|x| [x.sideslip(), x.truth[2] as f64])
+        .collect();
+    let hull = convex_hull(&pts, 2);
+    let mut ring: Vec<(f64, f64)> = hull
+        .vertices
+        .iter()
+        .map(|&i| (pts[2 * i], pts[2 * i + 1]))
+        .collect();
+    if ring.is_empty() {
+        return ring;
+    }
+    let n = ring.len() as f64;
+    let (cx, cy) = ring
+        .iter()
+        .fold((0.0, 0.0), |(a, b), p| (a + p.0 / n, b + p.1 / n));
+    ring.sort_by(|p, q| (p.1 - cy).atan2(p.0 - cx).total_cmp(&(q.1 - cy).atan2(q.0 - cx)));
+    ring.push(ring[0]);
+    ring
 }

@@ -75,6 +75,12 @@ pub fn collect(cfg: &ExperimentConfig, store: &Store) -> Result<(Vec<Explored>, 
     Ok((explored, missing))
 }
 
+/// The speed floor of the β–r claim [m/s]: the paper's point is drifting data "with β around
+/// 0.2 rad, and even around 0.3 rad" taken at speed; below 5 m/s (a third of the exploration's
+/// 50 km/h target, under the race track's slowest corner speed) a large β is a skid from
+/// standstill or crawling, which every method collects at its start.
+pub const AT_SPEED: f64 = 5.0;
+
 /// One exploration cell's numbers (Q1).
 #[derive(Clone, Debug, Default, Serialize, Deserialize)]
 pub struct SeedSummary {
@@ -90,6 +96,12 @@ pub struct SeedSummary {
     pub hull_volume: f64,
     /// Area of the 2-D convex hull of all (β, r) collected [rad·rad/s].
     pub beta_r_area: f64,
+    /// The same over the samples at speed, |v| ≥ [`AT_SPEED`] [rad·rad/s].
+    #[serde(default)]
+    pub beta_r_area_at_speed: f64,
+    /// Samples at speed, and of them the shares with |β| in [0.1, 0.2) and [0.2, 0.3] rad.
+    #[serde(default)]
+    pub at_speed: (usize, f64, f64),
     /// Largest |β| collected [rad].
     pub max_abs_sideslip: f64,
     /// Deployment trials of this cell's models (deploy's report).
@@ -110,6 +122,21 @@ pub fn seed_summaries(explored: &[Explored]) -> Vec<SeedSummary> {
                 .flat_map(|r| r.samples.iter())
                 .flat_map(|x| [x.sideslip(), x.truth[2] as f64])
                 .collect();
+            let fast: Vec<f64> = e
+                .runs
+                .iter()
+                .flat_map(|r| r.samples.iter())
+                .filter(|x| (x.truth[0] as f64).hypot(x.truth[1] as f64) >= AT_SPEED)
+                .flat_map(|x| [x.sideslip(), x.truth[2] as f64])
+                .collect();
+            let n_fast = fast.len() / 2;
+            let share = |lo: f64, hi: f64| {
+                let k = fast
+                    .chunks_exact(2)
+                    .filter(|p| (lo..hi).contains(&p[0].abs()))
+                    .count();
+                k as f64 / n_fast.max(1) as f64
+            };
             let last = e.progress.rows.last();
             SeedSummary {
                 trials: 0,
@@ -120,6 +147,12 @@ pub fn seed_summaries(explored: &[Explored]) -> Vec<SeedSummary> {
                 transitions: last.map_or(0, |r| r.transitions),
                 hull_volume: last.map_or(0.0, |r| r.hull_volume),
                 beta_r_area: convex_hull(&br, 2).volume,
+                beta_r_area_at_speed: if n_fast >= 3 {
+                    convex_hull(&fast, 2).volume
+                } else {
+                    0.0
+                },
+                at_speed: (n_fast, share(0.1, 0.2), share(0.2, 0.3 + 1e-12)),
                 max_abs_sideslip: br.chunks_exact(2).map(|p| p[0].abs()).fold(0.0, f64::max),
             }
         })
@@ -187,6 +220,7 @@ pub fn claims(cfg: &ExperimentConfig, per_seed: &[SeedSummary]) -> Vec<Claim> {
     let na = "not evaluated: cells missing";
     let vol = |x: &SeedSummary| x.hull_volume;
     let area = |x: &SeedSummary| x.beta_r_area;
+    let area_fast = |x: &SeedSummary| x.beta_r_area_at_speed;
     // Q1, from the per-seed ratios.
     let claim = "Hull volume: Ours ≈ RN (within a factor 2)";
     if explored(Ours).is_some() && explored(Rn).is_some() {
@@ -236,29 +270,42 @@ pub fn claims(cfg: &ExperimentConfig, per_seed: &[SeedSummary]) -> Vec<Claim> {
     } else {
         push("Q1", claim, na.into(), "–".into(), Verdict::NotEvaluated);
     }
-    let claim = "Ours covers the widest β–r region (area of the 2-D hull of (β, r))";
     let others: Vec<Exploration> = cfg.methods.iter().copied().filter(|&m| m != Ours).collect();
-    if explored(Ours).is_some() && !others.is_empty() && others.iter().all(|&m| explored(m).is_some()) {
-        let mut texts = Vec::new();
-        let mut vs = Vec::new();
-        let mut n = 0;
-        for &m in &others {
-            let (r, mi) = seed_ratios(cfg, per_seed, Ours, m, area);
-            texts.push(format!("Ours/{} {}", m.name(), ratio_text(&r, &mi)));
-            vs.push(sign_of_mean(&mi));
-            n = mi.n;
-        }
-        push(
-            "Q1",
-            claim,
-            texts.join("; "),
+    let rows: [(String, fn(&SeedSummary) -> f64); 2] = [
+        (
             format!(
-                "t interval of the mean log area ratio over {n} seed(s): supported if every one lies above 1"
+                "Ours covers the widest β–r region at speed (2-D hull of (β, r) over samples at |v| ≥ {AT_SPEED} m/s)"
             ),
-            all_of(&vs),
-        );
-    } else {
-        push("Q1", claim, na.into(), "–".into(), Verdict::NotEvaluated);
+            area_fast,
+        ),
+        (
+            "Ours covers the widest β–r region, every sample (2-D hull of (β, r))".to_string(),
+            area,
+        ),
+    ];
+    for (claim, f) in rows {
+        if explored(Ours).is_some() && !others.is_empty() && others.iter().all(|&m| explored(m).is_some()) {
+            let mut texts = Vec::new();
+            let mut vs = Vec::new();
+            let mut n = 0;
+            for &m in &others {
+                let (r, mi) = seed_ratios(cfg, per_seed, Ours, m, f);
+                texts.push(format!("Ours/{} {}", m.name(), ratio_text(&r, &mi)));
+                vs.push(sign_of_mean(&mi));
+                n = mi.n;
+            }
+            push(
+                "Q1",
+                &claim,
+                texts.join("; "),
+                format!(
+                    "t interval of the mean log area ratio over {n} seed(s): supported if every one lies above 1"
+                ),
+                all_of(&vs),
+            );
+        } else {
+            push("Q1", &claim, na.into(), "–".into(), Verdict::NotEvaluated);
+        }
     }
     out
 }
@@ -308,7 +355,7 @@ pub fn report(r: &mut Report) -> Result<()> {
         );
         r.figure(
             "coverage.svg",
-            "Fig. coverage: β–r of the data collected up to the shown iterations",
+            "Fig. coverage: β–r of the data collected up to the shown iterations; thin outline: the hull of every sample, thick: of the samples at |v| ≥ 5 m/s (the β–r claims' areas)",
         );
     }
     r.put(Explorations { cells, per_seed });

@@ -97,7 +97,7 @@ pub struct TaskCostConfig {
     pub uncertainty: UncertaintyTerm,
     /// Penalty per step while the heading points backwards along the course (cos ψ < 0, the
     /// course running toward +x, its bends within ±17°). Not one of the paper's terms: the off-road
-    /// route is 16 m wide, room to turn round in; 0 switches it off.
+    /// route is up to 16 m wide, room to turn round in; 0 switches it off.
     #[serde(default)]
     pub wrong_way_penalty: f32,
 }

@@ -830,7 +830,7 @@ mod worlds_and_events {
         assert_eq!(w.map.value(w.spawn.x, w.spawn.y), 0.0);
         let route = w.centreline.as_ref().unwrap();
         assert!(!route.closed);
-        // Along x it is the configured length; the S-bends add 1.4 m of arc.
+        // Along x it is the configured length (S-bends, when configured, add arc).
         assert!((route.points.last().unwrap().0 - cfg.length()).abs() < 1e-9);
         assert!(
             (0.0..2.0).contains(&(route.length - cfg.length())),

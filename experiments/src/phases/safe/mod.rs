@@ -1,7 +1,8 @@
 //! Q3, uncertainty-aware deployment off-road (Experiments C, eq. 14–16, Fig. safe, Table safe).
 //!
-//! **The course** ([`vehicle_sim::world::OffroadConfig`]) is a 16 m wide route — the paper's
-//! "track" off-road, an open centreline with its edges in M — through five scenarios after the
+//! **The course** ([`vehicle_sim::world::OffroadConfig`]) is a route — the paper's "track"
+//! off-road, an open centreline with its edges in M, a 6 m trail that opens to 16 m at each
+//! scenario so every method meets it on its centreline — through five scenarios after the
 //! paper's Fig. safe: a large bump with room beside it, a ridge across the whole width, the
 //! largest bump among moderate ones, a rough patch with a smooth way round, and a bump beside
 //! trees and pillars. Every method drives SMPPI (T = 35, the deployment controller of Q2 built

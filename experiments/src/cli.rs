@@ -234,8 +234,12 @@ pub fn resolve(args: &RunArgs) -> Result<ExperimentConfig> {
     if let Some(names) = &args.methods {
         let mut methods = Vec::new();
         for n in names {
-            let m = Exploration::from_name(n.trim())
-                .with_context(|| format!("unknown method `{n}` in --methods (use Ours, US, JDRX, RN)"))?;
+            let m = Exploration::from_name(n.trim()).with_context(|| {
+                format!(
+                    "unknown method `{}` in --methods (use Ours, US, JDRX, RN)",
+                    crate::config::clip_echo(n)
+                )
+            })?;
             if !methods.contains(&m) {
                 methods.push(m);
             }

@@ -54,6 +54,34 @@ impl ConfigError {
     }
 }
 
+/// Characters of user input an error message repeats at most.
+pub const ECHO_LIMIT: usize = 120;
+
+/// `s` as an error message repeats it: whole up to [`ECHO_LIMIT`] characters, else its first
+/// [`ECHO_LIMIT`] and "… (N bytes)".
+pub fn clip_echo(s: &str) -> String {
+    match s.char_indices().nth(ECHO_LIMIT) {
+        None => s.to_string(),
+        Some((at, _)) => format!("{}… ({} bytes)", &s[..at], s.len()),
+    }
+}
+
+/// A message with every backtick-quoted part (serde's and ours: the user's key or value) cut by
+/// [`clip_echo`], and the whole cut to 4 × [`ECHO_LIMIT`] characters.
+pub fn clip_quoted(message: &str) -> String {
+    let parts: Vec<&str> = message.split('`').collect();
+    let joined = parts
+        .iter()
+        .enumerate()
+        .map(|(i, p)| if i % 2 == 1 { clip_echo(p) } else { p.to_string() })
+        .collect::<Vec<_>>()
+        .join("`");
+    match joined.char_indices().nth(4 * ECHO_LIMIT) {
+        None => joined,
+        Some((at, _)) => format!("{}… ({} bytes)", &joined[..at], joined.len()),
+    }
+}
+
 /// Controller settings beyond Table I.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -352,7 +380,7 @@ impl ExperimentConfig {
             "paper" => Ok(Self::paper()),
             "quick" => Ok(Self::quick()),
             "study" => Ok(Self::study()),
-            other => Err(ConfigError::Preset(other.into())),
+            other => Err(ConfigError::Preset(clip_echo(other))),
         }
     }
 
@@ -369,7 +397,7 @@ impl ExperimentConfig {
             merge(&mut v, &seeds_key(o));
         }
         let c: ExperimentConfig =
-            serde_json::from_value(v).map_err(|e| ConfigError::Schema(e.to_string()))?;
+            serde_json::from_value(v).map_err(|e| ConfigError::Schema(clip_quoted(&e.to_string())))?;
         c.validate()?;
         Ok(c)
     }
@@ -382,7 +410,7 @@ impl ExperimentConfig {
         let mut v = serde_json::to_value(self).expect("configs serialize");
         merge(&mut v, &seeds_key(overrides));
         let c: ExperimentConfig =
-            serde_json::from_value(v).map_err(|e| ConfigError::Schema(e.to_string()))?;
+            serde_json::from_value(v).map_err(|e| ConfigError::Schema(clip_quoted(&e.to_string())))?;
         c.validate()?;
         Ok(c)
     }
@@ -619,6 +647,30 @@ mod tests {
         let paper = ExperimentConfig::paper();
         let line = paper.deploy.track.centreline().unwrap();
         assert!(paper.memory_estimate(&line).0 < 2.0 * GIB);
+    }
+
+    #[test]
+    fn long_user_input_is_echoed_cut_and_an_unknown_preset_is_refused() {
+        let long = "v".repeat(10_000_000);
+        for o in [
+            serde_json::json!({ "vehicle": long }),
+            serde_json::json!({ "explore": { long.clone(): 1 } }),
+        ] {
+            let e = problem(o);
+            assert!(e.len() < 700, "{} bytes: {}", e.len(), &e[..200]);
+            assert!(e.contains("… (10000000 bytes)"), "{e}");
+        }
+        let e = problem(serde_json::json!({ "preset": long }));
+        assert!(
+            e.contains("`preset`") && e.contains("(10000000 bytes)") && e.len() < 400,
+            "{e}"
+        );
+        let e = ExperimentConfig::resolve(&long, None).unwrap_err().to_string();
+        assert!(e.len() < 300, "{e}");
+        // Short input is echoed whole.
+        assert_eq!(clip_echo("Ours"), "Ours");
+        let e = problem(serde_json::json!({ "preset": "fast" }));
+        assert!(e.contains("`fast` is not a preset"), "{e}");
     }
 
     #[test]

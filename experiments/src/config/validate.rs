@@ -17,6 +17,15 @@ impl ExperimentConfig {
         if self.methods.is_empty() {
             return bad("methods", "needs at least one method");
         }
+        if !["paper", "quick", "study"].contains(&self.preset.as_str()) {
+            return bad(
+                "preset",
+                &format!(
+                    "`{}` is not a preset (the preset a run started from: `quick`, `study` or `paper`)",
+                    super::clip_echo(&self.preset)
+                ),
+            );
+        }
         if self.seeds.is_empty() {
             return bad("seeds", "needs at least one seed");
         }
@@ -186,7 +195,7 @@ impl ControllerConfig {
         let bad = ConfigError::invalid;
         let params = vehicle_sim::VehicleParams::preset(vehicle).map_err(|e| ConfigError::Invalid {
             field: "vehicle".into(),
-            problem: e.to_string(),
+            problem: super::clip_quoted(&e.to_string()),
         })?;
         let t = &self.table;
         // The control period holds whole periods of the vehicle's speed loop (10 ms in every

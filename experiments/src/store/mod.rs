@@ -13,10 +13,12 @@
 
 mod atomic;
 pub mod cells;
+mod finite;
 pub mod lock;
 
-use anyhow::{Context, Result};
+use anyhow::{Context, Result, bail};
 pub use atomic::sweep_stale_temps;
+pub use finite::first_non_finite;
 use mppi::strategy::Exploration;
 use serde::Serialize;
 use serde::de::DeserializeOwned;
@@ -90,7 +92,20 @@ impl Store {
 }
 
 /// Writes `value` as pretty JSON to `path` atomically (temp file + rename), creating folders.
+/// Every results file is written here, so every float in one reads back: a NaN or infinite
+/// value is refused before anything is written, naming its path in the value
+/// ([`first_non_finite`]; JSON has no such numbers, `serde_json` would write `null`).
+///
+/// # Errors
+/// A non-finite float, or a failed write.
 pub fn write_json<T: Serialize>(path: &Path, value: &T) -> Result<()> {
+    if let Some((field, v)) = first_non_finite(value) {
+        bail!(
+            "refusing to write {}: `{field}` is {v} (a results file holds finite numbers only; the run produced a \
+             non-finite value there: check the configuration values that feed it)",
+            path.display()
+        );
+    }
     let bytes = serde_json::to_vec_pretty(value)?;
     write_bytes(path, &bytes)
 }

@@ -169,6 +169,18 @@ pub struct ReportArgs {
     pub out: PathBuf,
 }
 
+/// Whether `root` holds no file but `config.json` (and the runs' hidden lock and temporary
+/// files).
+fn holds_only_config(root: &std::path::Path) -> bool {
+    std::fs::read_dir(root).is_ok_and(|entries| {
+        entries.flatten().all(|e| {
+            let name = e.file_name();
+            let name = name.to_string_lossy();
+            name == "config.json" || name.starts_with('.')
+        })
+    })
+}
+
 /// Parses the command line and runs it.
 ///
 /// # Errors
@@ -323,6 +335,18 @@ fn experiment(args: &RunArgs, phases: &[&'static dyn Phase]) -> Result<()> {
     // `config.json` are one step for every process starting into this folder.
     lock::with_config_lock(&store.root, || {
         match read_json::<ExperimentConfig>(&store.config()) {
+            // A folder that holds nothing but its configuration (a run refused or stopped
+            // before its first result) takes the corrected one.
+            Ok(Some(old)) if old.hash() != cfg.hash() && holds_only_config(&store.root) => {
+                if !args.quiet {
+                    eprintln!(
+                        "{} held only a config.json of another configuration (hash {}) and no results: replaced by this one",
+                        args.out.display(),
+                        old.hash()
+                    );
+                }
+                write_json(&store.config(), &cfg)
+            }
             Ok(Some(old)) if old.hash() != cfg.hash() => bail!(
                 "{} holds results of another configuration (hash {} vs {}); use another --out or remove the folder",
                 args.out.display(),

@@ -83,3 +83,61 @@ fn a_second_writer_is_refused_and_a_killed_writer_leaves_no_lock() {
         String::from_utf8_lossy(&again.stderr)
     );
 }
+
+/// A folder whose only file is the `config.json` of another configuration (a run refused or
+/// stopped before its first result) takes the corrected configuration; once it holds a result,
+/// another configuration is refused.
+#[test]
+fn a_folder_with_only_a_config_takes_a_corrected_one() {
+    let out = std::env::temp_dir().join(format!("experiments-cli-config-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&out);
+    let run = |seed: &str| {
+        Command::new(env!("CARGO_BIN_EXE_experiments"))
+            .args([
+                "explore",
+                "--quiet",
+                "--budget",
+                "0",
+                "--methods",
+                "Ours",
+                "--seed",
+                seed,
+                "--out",
+            ])
+            .arg(&out)
+            .output()
+            .unwrap()
+    };
+    let hash = || {
+        let v: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(out.join("config.json")).unwrap()).unwrap();
+        v["seeds"].clone()
+    };
+    // A run that left only its config.json (as one aborted after writing it does).
+    assert!(run("1").status.success());
+    assert_eq!(hash(), serde_json::json!([1]));
+    for e in std::fs::read_dir(&out).unwrap().flatten() {
+        if e.file_name() != "config.json" {
+            std::fs::remove_file(e.path()).unwrap();
+        }
+    }
+    let second = run("2");
+    assert!(
+        second.status.success(),
+        "{}",
+        String::from_utf8_lossy(&second.stderr)
+    );
+    assert_eq!(
+        hash(),
+        serde_json::json!([2]),
+        "the corrected configuration replaced the first"
+    );
+    // A result in the folder: another configuration is refused, and config.json stays.
+    std::fs::write(out.join("REPORT.md"), "a result").unwrap();
+    let third = run("3");
+    let stderr = String::from_utf8_lossy(&third.stderr);
+    assert_eq!(third.status.code(), Some(1), "{stderr}");
+    assert!(stderr.contains("another configuration"), "{stderr}");
+    assert_eq!(hash(), serde_json::json!([2]));
+    std::fs::remove_dir_all(&out).unwrap();
+}

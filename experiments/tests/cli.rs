@@ -141,3 +141,48 @@ fn a_folder_with_only_a_config_takes_a_corrected_one() {
     assert_eq!(hash(), serde_json::json!([2]));
     std::fs::remove_dir_all(&out).unwrap();
 }
+
+/// `--resume` rebuilds a deleted or damaged model of a finished iteration from its episodes:
+/// the same bytes as the original.
+#[test]
+fn resume_rebuilds_a_missing_middle_model_bit_for_bit() {
+    let dir = std::env::temp_dir().join(format!("experiments-cli-repair-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let cfg = dir.join("tiny.json");
+    std::fs::write(
+        &cfg,
+        r#"{"explore": {"iterations": 3, "samples": 32, "episode_seconds": 5,
+                        "coverage_iterations": [1],
+                        "field": {"size": 16.0, "mu": 0.7, "map_cell": 0.5, "margin": 1.0, "ramp": 0.0}},
+            "train": {"epochs": 2}}"#,
+    )
+    .unwrap();
+    let out = dir.join("results");
+    let explore = |extra: &[&str]| {
+        let o = Command::new(env!("CARGO_BIN_EXE_experiments"))
+            .args(["explore", "--quiet", "--methods", "Ours"])
+            .args(extra)
+            .arg("--config")
+            .arg(&cfg)
+            .arg("--out")
+            .arg(&out)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    };
+    explore(&[]);
+    let models = out.join("explore/seed_0/Ours/models");
+    let original: Vec<Vec<u8>> = (1..=3)
+        .map(|i| std::fs::read(models.join(format!("iter_{i:04}.json"))).unwrap())
+        .collect();
+    // Delete the middle model and damage the first: both come back, byte for byte.
+    std::fs::remove_file(models.join("iter_0002.json")).unwrap();
+    std::fs::write(models.join("iter_0001.json"), b"{\"format\": \"penn-model\"").unwrap();
+    explore(&["--resume"]);
+    for (i, bytes) in original.iter().enumerate() {
+        let now = std::fs::read(models.join(format!("iter_{:04}.json", i + 1))).unwrap();
+        assert!(now == *bytes, "model {} differs after the repair", i + 1);
+    }
+    std::fs::remove_dir_all(&dir).unwrap();
+}

@@ -187,7 +187,7 @@ pub fn require_explored(need: &str, inv: &Invocation, missing: &[String]) -> Res
         return Ok(());
     }
     anyhow::bail!(
-        "{need} in {}: {} (run `explore` with the same configuration)",
+        "{need} in {}: {} (run `explore --resume` with the same configuration: it runs what is missing and rebuilds a deleted or damaged model from its episodes)",
         inv.store.root.display(),
         missing.join(", ")
     )

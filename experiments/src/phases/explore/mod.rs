@@ -183,16 +183,36 @@ pub fn run_method(
         write_iterations_csv(store, seed, method, &progress, false)?;
     }
     progress.config_hash = hash;
-    let mut model = if progress.finished == 0 {
-        Penn::new(cfg.penn.clone(), seed_for(seed, "penn", mi, 0))?
-    } else {
-        Penn::load(&store.model(seed, method, progress.finished))?
-    };
+    // The finished iterations' data, and their models: one that is missing or does not load is
+    // rebuilt from the model before it and the data so far, as the iteration trained it (the
+    // same seed, so the same bytes).
     let mut data = TransitionDataset::new(&cfg.penn);
+    let mut model = Penn::new(cfg.penn.clone(), seed_for(seed, "penn", mi, 0))?;
+    let mut rebuilt = Vec::new();
     for i in 1..=progress.finished {
-        let run: Run = read_json(&store.run(seed, method, i))?
-            .with_context(|| format!("missing episode {i} of {} seed {seed}", method.name()))?;
+        let run: Run = read_json(&store.run(seed, method, i))?.with_context(|| {
+            format!(
+                "missing episode {i} of {} seed {seed} ({}): the iterations from {i} on cannot be rebuilt; delete {} to redo the cell",
+                method.name(),
+                store.run(seed, method, i).display(),
+                store.progress(seed, method).display()
+            )
+        })?;
         data.push_episode(&cfg.penn, &run.episode())?;
+        match Penn::load(&store.model(seed, method, i)) {
+            Ok(m) => model = m,
+            Err(_) => {
+                train_iteration(cfg, &mut model, &data, seed, mi, i)?;
+                write_bytes(&store.model(seed, method, i), &model.to_json())?;
+                rebuilt.push(i);
+            }
+        }
+    }
+    if !rebuilt.is_empty() {
+        bar.println(format!(
+            "{} seed {seed}: rebuilt the missing or damaged model(s) of iteration(s) {rebuilt:?} from their episodes",
+            method.name()
+        ));
     }
     bar.inc(progress.finished as u64);
     let world = Arc::new(cfg.explore.field.build());
@@ -265,31 +285,14 @@ pub fn run_method(
                 .map(|p| [p[0], p[1], p[2], p[3], p[4]])
                 .collect();
         }
-        let train = TrainConfig {
-            seed: seed_for(seed, "train", mi, it),
-            ..cfg.train.clone()
-        };
-        let (train_loss, test_nll, test_rmse) = match penn::train(&mut model, &data, &train, |_| {}) {
-            Ok(report) => {
-                let b = report.best();
-                (
-                    Some(b.train_loss),
-                    Some(b.test_nll),
-                    Some([b.test_rmse[0], b.test_rmse[1], b.test_rmse[2]]),
+        let (train_loss, test_nll, test_rmse) = train_iteration(cfg, &mut model, &data, seed, mi, i)
+            .with_context(|| {
+                format!(
+                    "training {} after iteration {i}; the model of iteration {} is kept",
+                    method.name(),
+                    i - 1
                 )
-            }
-            // Fewer transitions than a split needs (the first episodes may end at once).
-            Err(PennError::NotEnoughData(_)) => (None, None, None),
-            Err(e) => {
-                return Err(e).with_context(|| {
-                    format!(
-                        "training {} after iteration {i}; the model of iteration {} is kept",
-                        method.name(),
-                        i - 1
-                    )
-                });
-            }
-        };
+            })?;
         let speeds: Vec<f64> = run.samples.iter().map(|s| s.speed()).collect();
         progress.rows.push(IterationRow {
             iteration: i,
@@ -319,6 +322,35 @@ pub fn run_method(
         bar.inc(1);
     }
     Ok(progress)
+}
+
+/// The training of iteration `i` (its seed) on the data so far: the best epoch's train loss,
+/// test NLL and test RMSE, or none when there are fewer transitions than a split needs (the
+/// first episodes may end at once; the model is then unchanged).
+fn train_iteration(
+    cfg: &ExperimentConfig,
+    model: &mut Penn,
+    data: &TransitionDataset,
+    seed: u64,
+    mi: u64,
+    i: usize,
+) -> Result<(Option<f64>, Option<f64>, Option<[f64; 3]>), PennError> {
+    let train = TrainConfig {
+        seed: seed_for(seed, "train", mi, i as u64),
+        ..cfg.train.clone()
+    };
+    match penn::train(model, data, &train, |_| {}) {
+        Ok(report) => {
+            let b = report.best();
+            Ok((
+                Some(b.train_loss),
+                Some(b.test_nll),
+                Some([b.test_rmse[0], b.test_rmse[1], b.test_rmse[2]]),
+            ))
+        }
+        Err(PennError::NotEnoughData(_)) => Ok((None, None, None)),
+        Err(e) => Err(e),
+    }
 }
 
 /// A CSV cell of a value spanning decades (the bonuses), six significant digits; empty for

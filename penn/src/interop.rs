@@ -174,7 +174,8 @@ impl Penn {
                 .collect();
             tensors.push((name.clone(), Tensor::from_vec(view.shape(), data)));
         }
-        check_parts(&config, &normalizer, &tensors, path)?;
+        let parts: Vec<(&str, &Tensor<f32>)> = tensors.iter().map(|(n, t)| (n.as_str(), t)).collect();
+        check_parts(&config, &normalizer, &parts, path)?;
         let model = assemble(config, normalizer, training, tensors)?;
         if let Some(expected) = meta.get("source_checksum") {
             let found = model.checksum();

@@ -138,23 +138,12 @@ impl Penn {
             ..
         } = serde_json::from_value(header).map_err(|e| corrupt(e.to_string()))?;
         // Structure first (the more telling error), then the checksum of the content.
-        let ModelContent {
-            config,
-            normalizer,
-            meta,
-            tensors,
-        } = file;
-        let tensors: Vec<(String, Tensor<f32>)> = tensors.into_iter().map(|t| (t.name, t.tensor)).collect();
-        check_parts(&config, &normalizer, &tensors, path)?;
-        let file = ModelContent {
-            config,
-            normalizer,
-            meta,
-            tensors: tensors
-                .into_iter()
-                .map(|(name, tensor)| NamedTensor { name, tensor })
-                .collect(),
-        };
+        let parts: Vec<(&str, &Tensor<f32>)> = file
+            .tensors
+            .iter()
+            .map(|t| (t.name.as_str(), &t.tensor))
+            .collect();
+        check_parts(&file.config, &file.normalizer, &parts, path)?;
         let found = content_checksum(&file);
         if found != checksum {
             return Err(corrupt(format!(
@@ -197,7 +186,7 @@ impl Penn {
 pub(crate) fn check_parts(
     config: &PennConfig,
     norm: &Normalizer,
-    tensors: &[(String, Tensor<f32>)],
+    tensors: &[(&str, &Tensor<f32>)],
     path: &Path,
 ) -> Result<(), PennError> {
     let corrupt = |message: String| PennError::Corrupt {
@@ -213,8 +202,8 @@ pub(crate) fn check_parts(
             found: tensors.len().to_string(),
         });
     }
-    for ((name, dims), (found, t)) in expected.iter().zip(tensors) {
-        if name != found || t.dims() != dims.as_slice() {
+    for ((name, dims), &(found, t)) in expected.iter().zip(tensors) {
+        if name.as_str() != found || t.dims() != dims.as_slice() {
             return Err(PennError::DimensionMismatch {
                 what: format!("tensor `{found}` in {}", path.display()),
                 expected: format!("`{name}` {dims:?}"),
@@ -224,7 +213,7 @@ pub(crate) fn check_parts(
         if !t.all_finite() {
             return Err(PennError::NonFiniteWeights {
                 path: path.to_path_buf(),
-                tensor: found.clone(),
+                tensor: found.to_string(),
             });
         }
     }

@@ -21,7 +21,7 @@ const TINY: &str = r##"{
   "safe": {"samples": 32, "trials": 1, "train_epochs": 2, "goal_margin": 4.0, "map_noise_alternative": null,
            "gates": {"trials": 1},
            "course": {"grid_cell": 0.1, "roadside": [2, 2, 1], "lead_in": 6.0, "stretch": 10.0,
-                      "bend_length": 8.0, "lead_out": 8.0, "scenarios": [
+                      "bend_length": 8.0, "approach": 2.0, "lead_out": 8.0, "scenarios": [
              {"name": "#1 bump", "features": [
                {"bump": {"along": 5.0, "offset": 0.0, "height": 0.6, "radius": 2.0, "stretch": 1.0}}]},
              {"name": "#2 rough by a pillar", "features": [
@@ -292,8 +292,8 @@ fn tiny_explore_and_deploy_write_valid_files() {
         );
     }
     assert!(report.contains("## What the data show") && report.contains("## Yardstick"));
-    assert_eq!(report.matches("| Q1 |").count(), 4);
-    assert_eq!(report.matches("| Q2 |").count(), 4);
+    assert_eq!(report.matches("| Q1 |").count(), 5);
+    assert_eq!(report.matches("| Q2 |").count(), 5);
     assert!(report.contains("## Deployment at speed"));
     assert!(report.contains("## Appendix: ablations of the learned dynamics"));
     assert_eq!(report.matches("| Appendix |").count(), 2);
@@ -834,6 +834,7 @@ mod safe {
         // A start inside M.
         let mut v: serde_json::Value = serde_json::from_str(TINY).unwrap();
         v["safe"]["course"]["margin"] = 3.5.into();
+        v["safe"]["course"]["trail_width"] = 8.0.into();
         let bad = d.join("inside.json");
         std::fs::write(&bad, v.to_string()).unwrap();
         let from = super::reference();

@@ -324,6 +324,9 @@ pub fn run_method(
     Ok(progress)
 }
 
+/// The best epoch's train loss, test NLL and test RMSE of an iteration's training.
+type TrainScores = (Option<f64>, Option<f64>, Option<[f64; 3]>);
+
 /// The training of iteration `i` (its seed) on the data so far: the best epoch's train loss,
 /// test NLL and test RMSE, or none when there are fewer transitions than a split needs (the
 /// first episodes may end at once; the model is then unchanged).
@@ -334,7 +337,7 @@ fn train_iteration(
     seed: u64,
     mi: u64,
     i: usize,
-) -> Result<(Option<f64>, Option<f64>, Option<[f64; 3]>), PennError> {
+) -> Result<TrainScores, PennError> {
     let train = TrainConfig {
         seed: seed_for(seed, "train", mi, i as u64),
         ..cfg.train.clone()

@@ -159,6 +159,9 @@ pub fn seed_summaries(explored: &[Explored]) -> Vec<SeedSummary> {
         .collect()
 }
 
+/// A per-seed Q1 quantity.
+type SeedQuantity = fn(&SeedSummary) -> f64;
+
 /// The per-seed ratios a/b of a Q1 quantity, for the seeds where both methods finished, and
 /// the t interval of their mean logarithm.
 fn seed_ratios(
@@ -271,7 +274,7 @@ pub fn claims(cfg: &ExperimentConfig, per_seed: &[SeedSummary]) -> Vec<Claim> {
         push("Q1", claim, na.into(), "–".into(), Verdict::NotEvaluated);
     }
     let others: Vec<Exploration> = cfg.methods.iter().copied().filter(|&m| m != Ours).collect();
-    let rows: [(String, fn(&SeedSummary) -> f64); 2] = [
+    let rows: [(String, SeedQuantity); 2] = [
         (
             format!(
                 "Ours covers the widest β–r region at speed (2-D hull of (β, r) over samples at |v| ≥ {AT_SPEED} m/s)"

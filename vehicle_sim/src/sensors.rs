@@ -60,6 +60,22 @@ impl NoiseModel {
         NoiseModel::Additive { std: [0.0; 3] }
     }
 
+    /// The same noise for a vehicle whose velocities are `speed` × and yaw rates `rate` × these
+    /// (a world scaled by L at speeds scaled by V: `speed` V, `rate` V / L): an additive σ is a
+    /// share of each component's range, so it scales with the range; a proportional one is
+    /// already relative and stays (its floor scales with the velocities).
+    pub fn scaled(&self, speed: f64, rate: f64) -> Self {
+        match *self {
+            NoiseModel::Additive { std } => NoiseModel::Additive {
+                std: [std[0] * speed, std[1] * speed, std[2] * rate],
+            },
+            NoiseModel::Proportional { fraction, floor } => NoiseModel::Proportional {
+                fraction,
+                floor: floor * speed,
+            },
+        }
+    }
+
     /// The standard deviation of component `d` (0 v_x, 1 v_y, 2 r) at the true value `y`.
     #[inline]
     pub fn std(&self, d: usize, y: f64) -> f64 {
@@ -220,5 +236,30 @@ impl Sensors {
             pedals: [s.d.throttle, s.d.brake_pedal],
             ground_height: world.terrain.height(x.position.x, x.position.y),
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn scaled_noise_scales_velocities_and_rates_apart() {
+        let n = NoiseModel::paper().scaled(1.0 / 3.0, 5.0 / 3.0);
+        let NoiseModel::Additive { std } = n else {
+            panic!("additive stays additive")
+        };
+        for (got, want) in std.iter().zip([0.2, 0.1, 0.1]) {
+            assert!((got - want).abs() < 1e-12, "{std:?}");
+        }
+        assert_eq!(NoiseModel::paper().scaled(1.0, 1.0), NoiseModel::paper());
+        let p = NoiseModel::ten_percent_of_value().scaled(0.5, 2.0);
+        assert_eq!(
+            p,
+            NoiseModel::Proportional {
+                fraction: 0.1,
+                floor: 0.005
+            }
+        );
     }
 }

@@ -4,6 +4,22 @@
 use crate::analysis::stats::{Verdict, wilson};
 use serde::{Deserialize, Serialize};
 
+/// One set-up check's verdict (a gate: a scripted or oracle run showing that the set-up can
+/// show the effect a claim is about; a failed gate makes the claim "not testable").
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct GateCheck {
+    /// Its name in the report (`a`, `b`, … of Q3; `oracle` of Q4).
+    pub gate: String,
+    /// What it checks.
+    pub what: String,
+    /// What was measured.
+    pub measured: String,
+    /// What it had to reach.
+    pub bound: String,
+    /// Whether it held (None: not run yet).
+    pub passed: Option<bool>,
+}
+
 /// A claim of the paper and what this run says about it.
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct Claim {

@@ -88,18 +88,21 @@ pub fn clip_quoted(message: &str) -> String {
 pub struct ControllerConfig {
     /// Table I (λ = 10 of the SMPPI reference is the MPPI exploration temperature).
     pub table: TableI,
-    /// Steering-wheel angle bound [rad] (Defender: 0.52 rad road-wheel × ratio 17).
-    pub steer_limit: f32,
     /// Desired-speed bounds [m/s].
     pub speed_range: [f32; 2],
-    /// SMPPI's bounds on U̇ per second (steering wheel [rad/s], v_des [m/s²]), converted to its
-    /// integration step; they bound the sampled rates as well as the nominal's. Steering: the
-    /// actuator's 0.6 rad/s at the road wheels × ratio 17. v_des: 20 m/s², 3.2 σ of the
-    /// sampled v_des rate (σ = √0.4 per iteration): a bound below σ (5 m/s² = 0.8 σ) clips
-    /// most samples on one side whenever the nominal rate is not 0, and the clipped samples
-    /// pull every update back toward a zero rate — the deployment could not accelerate (see
-    /// ARCHITECTURE.md, "Smooth MPPI at speed").
-    pub rate_limits: [f32; 2],
+    /// SMPPI's bound on the v_des rate [m/s²], converted to its integration step; it bounds
+    /// the sampled rates as well as the nominal's. 20 m/s², 3.2 σ of the sampled v_des rate
+    /// (σ = √0.4 per iteration): a bound below σ (5 m/s² = 0.8 σ) clips most samples on one
+    /// side whenever the nominal rate is not 0, and the clipped samples pull every update back
+    /// toward a zero rate — the deployment could not accelerate (see ARCHITECTURE.md, "Smooth
+    /// MPPI at speed"). The steering bounds are the vehicle's own ([`ActionLimits`]).
+    pub speed_rate_limit: f32,
+    /// SMPPI's own bound on the steering rate [rad/s of steering wheel]: 20 rad/s, the first
+    /// author's deployment node's 2.0 rad per 0.1 s (`d_steer_max` in `mppi_deploy.py` of
+    /// tkkim-robot/safe_control). The bound used is the smaller of this and the vehicle's
+    /// actuator rate ([`ActionLimits`]): the Defender's actuator (10.2 rad/s) is the slower,
+    /// the robot's servo (194 rad/s) the faster.
+    pub steer_rate_limit: f32,
     /// Fraction of λ weighting MPPI's noise cross-term (see `mppi::GaussianConfig`).
     pub mppi_cross_term: f32,
     /// Fraction of λ weighting SMPPI's noise cross-term on the derivatives. It damps the
@@ -123,12 +126,61 @@ pub struct ControllerConfig {
     pub smppi_members: MemberChoice,
 }
 
-impl ControllerConfig {
-    /// SMPPI's bounds on U̇ in its own integration step: the nominal actions change by at most
-    /// `rate_limits · Δt` per control period.
-    pub fn smppi_rate_bounds(&self) -> [f32; 2] {
-        let k = self.table.dt / self.smppi_integration_step;
-        [self.rate_limits[0] * k, self.rate_limits[1] * k]
+/// The controllers' action space for one vehicle: the action is (δ, v_des), δ the angle of the
+/// vehicle's steering wheel, which its actuator receives as δ / ratio at the road wheels
+/// (`vehicle_sim::Steering`). The steering bounds come from the actuator, in those units: lock
+/// `max_angle · ratio`; rate `max_rate · ratio`, capped by SMPPI's own bound
+/// `controller.steer_rate_limit` (20 rad/s). For the Defender 0.52 rad × 17 = 8.84 rad and
+/// min(0.6 rad/s × 17, 20) = 10.2 rad/s; for the 1:5 robot, whose virtual steering wheel has the
+/// Defender's range (ratio 24.1), 0.3665 rad × 24.1 = 8.84 rad and min(its servo's 8.055 rad/s
+/// × 24.1 = 194 rad/s, 20) = 20 rad/s. Measured on the scaled track over the fitted bicycle
+/// (3 laps per domain): with the Defender's 10.2 rad/s the robot left the track in the first
+/// sharp curve in both domains; with the servo's 194 rad/s the nominal steering swung from lock to
+/// lock within a few iterations and it left after 2 and 1 laps; with 19–49 rad/s it drove 3 of 3
+/// in both. The ratio is the one mapping between the two vehicles: Table I's sampling variances,
+/// given in the Defender's steering-wheel radians, mean the same share of lock on both, and the
+/// same code builds both vehicles' controllers.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ActionLimits {
+    /// Steering-wheel angle bound [rad].
+    pub steer: f32,
+    /// Steering-wheel rate bound of SMPPI [rad/s].
+    pub steer_rate: f32,
+    /// Desired-speed bounds [m/s].
+    pub speed: [f32; 2],
+    /// v_des rate bound of SMPPI [m/s²].
+    pub speed_rate: f32,
+}
+
+impl ActionLimits {
+    /// The limits of `vehicle` under the controller settings `c`.
+    pub fn new(vehicle: &vehicle_sim::VehicleParams, c: &ControllerConfig) -> Self {
+        let s = &vehicle.steering;
+        ActionLimits {
+            steer: (s.max_angle * s.ratio) as f32,
+            steer_rate: ((s.max_rate * s.ratio) as f32).min(c.steer_rate_limit),
+            speed: c.speed_range,
+            speed_rate: c.speed_rate_limit,
+        }
+    }
+
+    /// SMPPI's bounds on U̇ in its own integration step (`table.dt / smppi_integration_step` of
+    /// the per-second bounds): the nominal actions change by at most the per-second bound · Δt
+    /// per control period.
+    pub fn smppi_rate_bounds(&self, c: &ControllerConfig) -> [f32; 2] {
+        let k = c.table.dt / c.smppi_integration_step;
+        [self.steer_rate * k, self.speed_rate * k]
+    }
+}
+
+impl ExperimentConfig {
+    /// The action limits of the configuration's vehicle.
+    ///
+    /// # Panics
+    /// On an unknown vehicle preset, which [`ExperimentConfig::validate`] refuses.
+    pub fn action_limits(&self) -> ActionLimits {
+        let v = vehicle_sim::VehicleParams::preset(&self.vehicle).expect("validated vehicle preset");
+        ActionLimits::new(&v, &self.controller)
     }
 }
 
@@ -250,9 +302,9 @@ impl ExperimentConfig {
             train: TrainConfig::default(),
             controller: ControllerConfig {
                 table: TableI::default(),
-                steer_limit: 0.52 * 17.0,
                 speed_range: [0.0, 25.0],
-                rate_limits: [10.2, 20.0],
+                speed_rate_limit: 20.0,
+                steer_rate_limit: 20.0,
                 mppi_cross_term: 0.01,
                 smppi_cross_term: 0.2,
                 smppi_integration_step: 1.0,
@@ -330,9 +382,9 @@ impl ExperimentConfig {
         c.safe.trials = 3;
         c.safe.gates.trials = 2;
         c.safe.train_epochs = 20;
-        // Q4: 10 iterations per domain, two laps of the last model.
+        // Q4: 10 iterations per domain, three laps of the last model and of the oracle.
         c.wheeled.iterations = 10;
-        c.wheeled.showcase_laps = 2;
+        c.wheeled.showcase_laps = 3;
         c.ablate = AblateConfig::quick();
         c
     }
@@ -367,7 +419,8 @@ impl ExperimentConfig {
         c.deploy.bin_iterations = 9;
         c.safe.trials = 10;
         c.safe.gates.trials = 5;
-        c.wheeled.iterations = 15;
+        c.wheeled.iterations = 21;
+        c.wheeled.showcase_laps = 10;
         c
     }
 

@@ -235,8 +235,9 @@ impl ControllerConfig {
             return bad("controller.table.smoothing", "weights must be ≥ 0");
         }
         let c = self;
-        if !positive(c.steer_limit as f64) {
-            return bad("controller.steer_limit", "must be positive");
+        let s = &params.steering;
+        if !(positive(s.max_angle * s.ratio) && positive(s.max_rate * s.ratio)) {
+            return bad("vehicle", "the preset's steering lock and rate must be positive");
         }
         if !(non_negative(c.speed_range[0] as f64)
             && positive(c.speed_range[1] as f64)
@@ -244,8 +245,11 @@ impl ControllerConfig {
         {
             return bad("controller.speed_range", "needs 0 ≤ min < max, both finite");
         }
-        if !c.rate_limits.iter().all(|&r| positive(r as f64)) {
-            return bad("controller.rate_limits", "must be positive");
+        if !positive(c.speed_rate_limit as f64) {
+            return bad("controller.speed_rate_limit", "must be positive");
+        }
+        if !positive(c.steer_rate_limit as f64) {
+            return bad("controller.steer_rate_limit", "must be positive");
         }
         if !positive(c.smppi_integration_step as f64) {
             return bad("controller.smppi_integration_step", "must be positive");

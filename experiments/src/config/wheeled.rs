@@ -59,8 +59,20 @@ pub struct WheeledConfig {
     pub scale: f64,
     /// Exploration iterations per domain. Paper: 300.
     pub iterations: usize,
-    /// Laps of the last model's run. Paper: 10.
+    /// Laps of the last model's run, and of the oracle's (the fitted bicycle's). Paper: 10.
     pub showcase_laps: usize,
+    /// The oracle gate: the share of `showcase_laps` the deployment controller over the fitted
+    /// dynamic bicycle must complete for the lap claim to be testable. 0.9 (9 of 10).
+    pub oracle_completion: f64,
+    /// The oracle gate: its mean speed over the run, as a share of `target_speed`. 0.8
+    /// (3.33 m/s). Measured over 10 laps on the scaled track (K = 600, sensor noise scaled to
+    /// the robot): 3.50 m/s (Coulomb) and 3.41 m/s (MF), 10/10 laps each; without sensor noise
+    /// 3.43 and 3.48. The Defender's oracle drives its track at 91 % of its target; the robot's
+    /// at 82–84 %, because the Speed term is in absolute (m/s)²: at a third of the speed its
+    /// pull against the same temperature is a ninth, and the controller slows to 1.4–2.8 m/s in
+    /// the sharp curves whose grip allows 4.2–4.8. A bound of 3.5 m/s (84 %) would fail the MF
+    /// domain by 0.09 m/s on a controller that laps 10 of 10.
+    pub oracle_speed_share: f64,
 }
 
 impl WheeledConfig {
@@ -72,6 +84,8 @@ impl WheeledConfig {
             scale: 0.2,
             iterations: 300,
             showcase_laps: 10,
+            oracle_completion: 0.9,
+            oracle_speed_share: 0.8,
         }
     }
 
@@ -92,6 +106,15 @@ impl WheeledConfig {
         }
         if self.iterations == 0 || self.showcase_laps == 0 {
             return bad("iterations", "iterations and showcase_laps must be at least 1");
+        }
+        if !(self.oracle_completion.is_finite()
+            && self.oracle_completion > 0.0
+            && self.oracle_completion <= 1.0)
+        {
+            return bad("oracle_completion", "must lie in (0, 1]");
+        }
+        if !(self.oracle_speed_share.is_finite() && (0.0..=1.0).contains(&self.oracle_speed_share)) {
+            return bad("oracle_speed_share", "must lie in [0, 1]");
         }
         Ok(())
     }

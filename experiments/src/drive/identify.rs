@@ -4,6 +4,9 @@
 //! * **Geometry and inertia** from the preset: total mass, CG position, steering ratio, and the
 //!   yaw inertia of the whole vehicle (the sprung body's I_zz, its offset from the total CG, and
 //!   the axles as point masses at the wheel centres).
+//! * **Every speed scales with the speed the model is fitted around**: the constants below are
+//!   the Defender's at the race track's 45 km/h ([`LAUNCH_SPEED`]); a fit around v uses them ×
+//!   v / [`LAUNCH_SPEED`] (the 1:5 robot's 15 km/h: cornering at 2, 3 and 4 m/s).
 //! * **Steady-state cornering.** At each speed of [`CORNERING_SPEEDS`] and steering-wheel angle
 //!   of [`CORNERING_STEERS`] the simulator holds the action for [`SETTLE_SECONDS`] and the
 //!   last second is averaged. Steady state gives both axle forces from the lateral acceleration
@@ -11,9 +14,9 @@
 //!   δ. Per axle, the cornering stiffness C is the least-squares slope through the origin of
 //!   the points below 40 % of the largest force, and the peak D of D tanh(Cα/D) is the value of
 //!   a grid search that fits all points best (at least the largest force seen).
-//! * **Speed loop.** From rest with v_des = [`LAUNCH_SPEED`]: the drive limit a (50–100 % of the
+//! * **Speed loop.** From rest with v_des = v: the drive limit a (50–100 % of the
 //!   largest acceleration over any 0.5 s window) and the lag τ are the grid pair whose
-//!   first-order, rate-limited response matches the recorded speed best. From [`LAUNCH_SPEED`]
+//!   first-order, rate-limited response matches the recorded speed best. From v
 //!   with v_des = 0: the largest deceleration over a 0.5 s window is the braking limit.
 
 use anyhow::Result;
@@ -24,13 +27,14 @@ use std::sync::Arc;
 use vehicle_sim::world::FieldConfig;
 use vehicle_sim::{Action, NoiseModel, Sim, SimConfig, VehicleModel, VehicleParams, World};
 
-/// Speeds of the cornering points [m/s].
+/// Speeds of the cornering points at [`LAUNCH_SPEED`] [m/s].
 pub const CORNERING_SPEEDS: [f64; 3] = [6.0, 9.0, 12.0];
 /// Steering-wheel angles of the cornering points [rad].
 pub const CORNERING_STEERS: [f64; 9] = [0.3, 0.6, 1.0, 1.5, 2.2, 3.0, 4.0, 5.5, 7.5];
 /// How long each cornering point is held [s] (the last second is averaged).
 pub const SETTLE_SECONDS: f64 = 6.0;
-/// The launch's desired speed and the braking run's start [m/s] (the race track's 45 km/h).
+/// The launch's desired speed and the braking run's start of a fit around the race track's
+/// 45 km/h [m/s]; the speed every other constant here is given at.
 pub const LAUNCH_SPEED: f64 = 12.5;
 
 /// One steady-state cornering point.
@@ -61,6 +65,8 @@ pub struct Identification {
     pub launch: Vec<[f64; 2]>,
     /// The braking run: (t, v_x) every 0.1 s.
     pub braking: Vec<[f64; 2]>,
+    /// The speed the fit is around: the launch's v_des and the braking run's start [m/s].
+    pub launch_speed: f64,
 }
 
 /// A large flat field with the track's friction for the identification runs.
@@ -69,13 +75,17 @@ fn open_field(mu: f64) -> Arc<World> {
 }
 
 /// Fits the dynamic bicycle to the preset `vehicle` on flat ground of friction `mu`, for the
-/// control period `dt`.
+/// control period `dt`, around the speed `speed` (the deployment's target).
 ///
 /// # Errors
 /// An unknown or invalid preset.
 // Long because the identification is one experiment in the simulator: cornering sweeps, the
 // launch, and the fits of each, sharing one world and vehicle.
-pub fn identify(vehicle: &str, mu: f64, dt: f64) -> Result<Identification> {
+pub fn identify(vehicle: &str, mu: f64, dt: f64, speed: f64) -> Result<Identification> {
+    anyhow::ensure!(
+        speed.is_finite() && speed > 0.0,
+        "identification speed {speed} m/s: must be positive"
+    );
     let params = VehicleParams::preset(vehicle)?;
     let model = Arc::new(VehicleModel::new(params.clone())?);
     let world = open_field(mu);
@@ -90,9 +100,10 @@ pub fn identify(vehicle: &str, mu: f64, dt: f64) -> Result<Identification> {
         + ms.unsprung_rear * b * b;
     let ratio = params.steering.ratio;
 
+    let scale = speed / LAUNCH_SPEED;
     let grid: Vec<(f64, f64)> = CORNERING_SPEEDS
         .iter()
-        .flat_map(|&v| CORNERING_STEERS.iter().map(move |&s| (v, s)))
+        .flat_map(|&v| CORNERING_STEERS.iter().map(move |&s| (v * scale, s)))
         .collect();
     let cornering: Vec<CorneringPoint> = grid
         .par_iter()
@@ -162,8 +173,8 @@ pub fn identify(vehicle: &str, mu: f64, dt: f64) -> Result<Identification> {
         }
         out
     };
-    let launch = trace(0.0, LAUNCH_SPEED, 12.0);
-    let braking = trace(LAUNCH_SPEED, 0.0, 5.0);
+    let launch = trace(0.0, speed, 12.0);
+    let braking = trace(speed, 0.0, 5.0);
     let window_rate = |t: &[[f64; 2]]| -> f64 {
         t.windows(6)
             .map(|w| (w[5][1] - w[0][1]) / (w[5][0] - w[0][0]))
@@ -177,7 +188,7 @@ pub fn identify(vehicle: &str, mu: f64, dt: f64) -> Result<Identification> {
         let a = peak * (0.5 + 0.01 * i as f64);
         for j in 1..=60 {
             let tau = j as f64 * 0.05;
-            let e = launch_error(&launch, tau, a);
+            let e = launch_error(&launch, speed, tau, a);
             if e < best {
                 (max_accel, speed_lag, best) = (a, tau, e);
             }
@@ -204,18 +215,19 @@ pub fn identify(vehicle: &str, mu: f64, dt: f64) -> Result<Identification> {
         cornering,
         launch,
         braking,
+        launch_speed: speed,
     })
 }
 
 /// Squared error of the first-order, rate-limited response v̇ = clamp((v* − v)/τ, ·, a_max)
-/// against a recorded launch toward [`LAUNCH_SPEED`].
-fn launch_error(launch: &[[f64; 2]], tau: f64, max_accel: f64) -> f64 {
+/// against a recorded launch toward v* = `target`.
+fn launch_error(launch: &[[f64; 2]], target: f64, tau: f64, max_accel: f64) -> f64 {
     let mut v = launch[0][1];
     let mut err = 0.0;
     for w in launch.windows(2) {
         let h = (w[1][0] - w[0][0]) / 10.0;
         for _ in 0..10 {
-            v += ((LAUNCH_SPEED - v) / tau).min(max_accel) * h;
+            v += ((target - v) / tau).min(max_accel) * h;
         }
         err += (v - w[1][1]).powi(2);
     }
@@ -262,17 +274,23 @@ pub fn bicycle(id: &Identification) -> DynamicBicycle {
 mod tests {
     use super::*;
 
-    #[test]
-    fn the_fitted_bicycle_reproduces_the_simulators_steady_cornering_and_launch() {
-        let id = identify("defender110", 0.7, 0.1).unwrap();
+    /// The fit of `vehicle` around `speed` reproduces the simulator: peak lateral acceleration
+    /// within `grip` g, the yaw rate of every cornering point in the linear range within 10 %,
+    /// the launch within 4.8 % of `speed` RMS (0.6 m/s for the Defender) with 90 % of it reached
+    /// within 0.5 s of the simulator, and the braking limit between 0.4 `speed` per second (5 m/s²
+    /// for the Defender) and 0.8 g.
+    fn check_fit(vehicle: &str, speed: f64, grip: (f64, f64)) {
+        let id = identify(vehicle, 0.7, 0.1, speed).unwrap();
         let bike = bicycle(&id);
         let peak = id
             .cornering
             .iter()
             .map(|p| p.lateral_accel.abs())
             .fold(0.0, f64::max);
-        // The Defender on μ = 0.7: grip-limited near 0.7 g, as the tyres' friction says.
-        assert!(peak > 0.6 * 9.81 && peak < 0.75 * 9.81, "peak a_y {peak}");
+        assert!(
+            peak > grip.0 * 9.81 && peak < grip.1 * 9.81,
+            "{vehicle}: peak a_y {peak}"
+        );
         let mut checked = 0;
         for p in id.cornering.iter().filter(|p| p.lateral_accel.abs() < 0.7 * peak) {
             let mut s = [0.0, 0.0, 0.0, p.speed as f32, 0.0, 0.0];
@@ -282,37 +300,52 @@ mod tests {
             let r = p.state[2] as f32;
             assert!(
                 (s[5] - r).abs() < 0.1 * r.abs() + 0.01,
-                "{} m/s, steer {}: r {} vs simulator {r}",
+                "{vehicle}, {} m/s, steer {}: r {} vs simulator {r}",
                 p.speed,
                 p.steer,
                 s[5]
             );
             checked += 1;
         }
-        assert!(checked >= 12, "{checked} points in the linear range");
-        // The launch (gear shifts and all) within 0.6 m/s RMS of the simulator, and 90 % of
-        // the target reached within 0.5 s of when the simulator reaches it.
+        assert!(checked >= 12, "{vehicle}: {checked} points in the linear range");
         let mut s = [0.0f32; 6];
         let (mut sq, mut t_model, mut t_sim) = (0.0, None, None);
         for w in id.launch.windows(2) {
-            s = bike.advance(s, 0.0, LAUNCH_SPEED as f32);
+            s = bike.advance(s, 0.0, speed as f32);
             sq += (s[3] as f64 - w[1][1]).powi(2);
-            if s[3] as f64 > 0.9 * LAUNCH_SPEED && t_model.is_none() {
+            if s[3] as f64 > 0.9 * speed && t_model.is_none() {
                 t_model = Some(w[1][0]);
             }
-            if w[1][1] > 0.9 * LAUNCH_SPEED && t_sim.is_none() {
+            if w[1][1] > 0.9 * speed && t_sim.is_none() {
                 t_sim = Some(w[1][0]);
             }
         }
         let rms = (sq / (id.launch.len() - 1) as f64).sqrt();
-        assert!(rms < 0.6, "launch RMS error {rms} m/s");
+        assert!(rms < 0.048 * speed, "{vehicle}: launch RMS error {rms} m/s");
         let (tm, ts) = (t_model.unwrap(), t_sim.unwrap());
-        assert!((tm - ts).abs() <= 0.5, "90 % of the target at {tm} s vs {ts} s");
         assert!(
-            id.params.max_decel > 5.0 && id.params.max_decel < 0.8 * 9.81,
-            "braking {}",
+            (tm - ts).abs() <= 0.5,
+            "{vehicle}: 90 % of the target at {tm} s vs {ts} s"
+        );
+        assert!(
+            id.params.max_decel as f64 > 0.4 * speed && id.params.max_decel < 0.8 * 9.81,
+            "{vehicle}: braking {}",
             id.params.max_decel
         );
+    }
+
+    #[test]
+    fn the_fitted_bicycle_reproduces_the_simulators_steady_cornering_and_launch() {
+        // The Defender on μ = 0.7 around 45 km/h: grip-limited near 0.7 g, gear shifts and all.
+        check_fit("defender110", LAUNCH_SPEED, (0.6, 0.75));
+    }
+
+    #[test]
+    fn the_robots_fit_at_its_own_speeds_reproduces_both_domains() {
+        // The 1:5 robot around 15 km/h: cornering at 2, 3 and 4 m/s.
+        for vehicle in ["autorally", "autorally-coulomb"] {
+            check_fit(vehicle, 15.0 / 3.6, (0.55, 0.8));
+        }
     }
 
     #[test]

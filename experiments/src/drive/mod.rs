@@ -298,11 +298,12 @@ pub fn trial_sim(
     Sim::new(vehicle.clone(), world, config, cfg.explore.noise, seed, 0.0)
 }
 
+/// The action bounds of the configuration's vehicle ([`crate::config::ActionLimits`]).
 fn bounds(cfg: &ExperimentConfig) -> Bounds {
-    let c = &cfg.controller;
+    let a = cfg.action_limits();
     Bounds {
-        lower: vec![-c.steer_limit, c.speed_range[0]],
-        upper: vec![c.steer_limit, c.speed_range[1]],
+        lower: vec![-a.steer, a.speed[0]],
+        upper: vec![a.steer, a.speed[1]],
     }
 }
 
@@ -414,7 +415,7 @@ pub fn smooth_controller_for<D: Situated>(
     let t = &cfg.controller.table;
     let k = task.samples;
     let cost = TaskCost::new(task.cost.clone(), WorldMap(world), t.smppi_horizon);
-    let r = cfg.controller.smppi_rate_bounds();
+    let r = cfg.action_limits().smppi_rate_bounds(&cfg.controller);
     let sampler = SmoothSampler::new(SmoothConfig {
         horizon: t.smppi_horizon,
         std: t.smppi_variance.iter().map(|v| v.sqrt()).collect(),

@@ -47,7 +47,7 @@ pub fn scripted_runs(
     let kappa = line.curvature();
     let (wheelbase, ratio) = (params.geometry.wheelbase, params.steering.ratio);
     let mu_g = world.terrain.mu(0.0, 0.0) * 9.81;
-    let steer_limit = cfg.controller.steer_limit as f64;
+    let steer_limit = cfg.action_limits().steer as f64;
     let (v_lo, v_hi) = (
         cfg.controller.speed_range[0] as f64,
         cfg.controller.speed_range[1] as f64,

@@ -262,7 +262,7 @@ fn other_reasons(
         for w in wheeled {
             out.push(format!(
                 "*Q4, {}*: the hull grows {:.0}×; the last model completes {} of {} laps at a mean {:.2} m/s (target \
-                 {:.2}), ending {}; deployed models lap {} of {} times, {} off-track endings in all.",
+                 {:.2}), ending {}; deployed models lap {} of {} times, {} off-track endings in all; the oracle {}.",
                 w.domain.name(),
                 w.hull_last / w.hull_first.max(f64::MIN_POSITIVE),
                 w.showcase_laps,
@@ -272,7 +272,11 @@ fn other_reasons(
                 w.ending,
                 w.deployed_laps,
                 w.deployed,
-                w.off_track
+                w.off_track,
+                w.oracle.as_ref().map_or("has not run".into(), |g| format!(
+                    "(the controller over the fitted bicycle) completes {} of {} at {:.2} m/s",
+                    g.laps, g.requested, g.mean_speed
+                ))
             ));
         }
     }

@@ -605,6 +605,7 @@ fn deployment_holds_speed_over_the_fitted_bicycle() {
         &cfg.vehicle,
         cfg.deploy.track.mu,
         cfg.controller.table.dt as f64,
+        cfg.deploy.target_speed as f64,
     )
     .unwrap();
     let world = Arc::new(cfg.deploy.track.build().unwrap());
@@ -623,7 +624,7 @@ fn deployment_holds_speed_over_the_fitted_bicycle() {
     let (v, _) = mean_speed(serde_json::json!({"deploy": {"speed_weight": 0.0}}));
     println!("no speed term: {v:.2} m/s");
     assert!(v < THRESHOLD, "without the Speed term: {v:.2} m/s");
-    let (v, _) = mean_speed(serde_json::json!({"controller": {"rate_limits": [10.2, 5.0]}}));
+    let (v, _) = mean_speed(serde_json::json!({"controller": {"speed_rate_limit": 5.0}}));
     println!("v_des rate 5 m/s²: {v:.2} m/s");
     assert!(v < THRESHOLD, "with the v_des rate bound at 5 m/s²: {v:.2} m/s");
 }
@@ -859,9 +860,19 @@ mod wheeled {
             assert_eq!(rows.len(), 2);
             assert!(r.join(format!("wheeled/{d}/deploy/showcase.json")).exists());
             assert!(r.join(format!("figures/wheeled_{d}.svg")).exists());
+            for f in ["bicycle.json", "oracle.json", "gates.json"] {
+                assert!(r.join(format!("wheeled/{d}/{f}")).exists(), "{d}/{f}");
+            }
+            let gate: experiments::phases::wheeled::oracle::OracleGate = serde_json::from_str(
+                &std::fs::read_to_string(r.join(format!("wheeled/{d}/gates.json"))).unwrap(),
+            )
+            .unwrap();
+            assert_eq!(gate.requested, 1);
+            assert!(gate.check.passed.is_some());
         }
         let report = std::fs::read_to_string(r.join("REPORT.md")).unwrap();
         assert!(report.contains("## Q4: the 1:5 wheeled robot"));
+        assert!(report.contains("### Q4 set-up checks"));
         let d = fresh_dir("wheeled-bad");
         let cfg = tiny_config(&d);
         let out = d.join("results");

@@ -229,7 +229,8 @@ pub struct TireParams {
 pub struct Steering {
     /// Steering-wheel angle per road-wheel angle. The action δ of the paper is the steering-wheel
     /// angle; the actuator receives δ / ratio. For the 1:5 robot this is a virtual steering wheel
-    /// with the Defender's range, so the paper's sampling variances keep their meaning.
+    /// with the Defender's range, so the paper's sampling variances keep their meaning; its
+    /// limits are the servo's (`max_angle`, `max_rate`) times the ratio.
     pub ratio: f64,
     /// Maximum mean road-wheel angle [rad].
     pub max_angle: f64,

@@ -336,10 +336,15 @@ impl VehicleParams {
                 model: TireModel::MagicFormula(MagicFormula::commonroad_load_dependent(53.0)),
             },
             steering: Steering {
-                // A virtual steering wheel with the Defender's range: ±8.84 rad ↔ ±0.3665 rad.
+                // A virtual steering wheel with the Defender's range: ±8.84 rad ↔ ±0.3665 rad,
+                // so the controllers' action (δ, v_des) keeps Table I's units on both vehicles.
                 ratio: 0.52 * 17.0 / 0.3665,
+                // The servo's own limits, from the AutoRally platform's description
+                // (AutoRally/autorally, `autorally_description/urdf/autoRallyPlatform.urdf.xacro`):
+                // steering joints ±21° = ±0.3665 rad; a Savox SV-0235MG servo at 7.4 V, no-load
+                // speed 0.13 s per 60° = 8.055 rad/s (194 rad/s of the virtual wheel).
                 max_angle: 0.3665,
-                max_rate: 8.06,
+                max_rate: 8.055,
                 time_constant: 0.03,
                 ackermann: 1.0,
             },

@@ -265,8 +265,9 @@ pub fn speed_cost(path: &Path, trials: &[(Exploration, Vec<Trial>)], iterations:
     })
 }
 
-/// Fig. direct_inference (a): the track and the showcase laps coloured by speed.
-pub fn showcase(path: &Path, world: &World, run: &Run, laps: usize) -> Result<()> {
+/// Fig. direct_inference (a): the track and the showcase laps coloured by speed; with
+/// `reference`, that run's first lap dashed in black over them (Q4's oracle).
+pub fn showcase(path: &Path, world: &World, run: &Run, laps: usize, reference: Option<&Run>) -> Result<()> {
     svg_figure(path, (800, 700), |root| {
         let line = world.centreline.as_ref().expect("a track");
         let half = match world.region {
@@ -329,11 +330,24 @@ pub fn showcase(path: &Path, world: &World, run: &Run, laps: usize) -> Result<()
                 )))
                 .map_err(err)?;
         }
-        root.draw(&Text::new(
-            format!("blue: 0 m/s … red: {vmax:.1} m/s"),
-            (60, 60),
-            ("sans-serif", 14),
-        ))
-        .map_err(err)
+        if let Some(r) = reference {
+            // Its first lap: the samples up to its first lap time (all of them without a lap).
+            let end = r.laps.first().copied().unwrap_or(f64::INFINITY);
+            let pts: Vec<(f64, f64)> = r
+                .samples
+                .iter()
+                .take_while(|s| s.t <= end)
+                .map(|s| (s.p[0] as f64, s.p[1] as f64))
+                .collect();
+            chart
+                .draw_series(DashedLineSeries::new(pts, 6, 4, BLACK.stroke_width(1)))
+                .map_err(err)?;
+        }
+        let key = match reference {
+            Some(_) => format!("blue: 0 m/s … red: {vmax:.1} m/s; dashed: the oracle's first lap"),
+            None => format!("blue: 0 m/s … red: {vmax:.1} m/s"),
+        };
+        root.draw(&Text::new(key, (60, 60), ("sans-serif", 14)))
+            .map_err(err)
     })
 }

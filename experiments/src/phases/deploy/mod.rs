@@ -2,6 +2,7 @@
 //! the race track counter-clockwise with SMPPI, T = 35, 45 km/h, Track + Speed + Stable and no
 //! information gain. A trial is one lap attempt; each (seed, method, iteration) is a cell.
 
+pub mod corners;
 pub mod figures;
 pub mod report;
 
@@ -43,6 +44,9 @@ pub struct Trial {
     pub max_abs_sideslip: f64,
     /// How it ended.
     pub ending: Ending,
+    /// How it took each corner it reached ([`corners::passes`]).
+    #[serde(default)]
+    pub corners: Vec<corners::CornerPass>,
 }
 
 impl Trial {
@@ -206,6 +210,8 @@ pub fn run_trial(cfg: &ExperimentConfig, store: &Store, world: Arc<World>, cell:
     let sd = (costs.iter().map(|c| (c - mean).powi(2)).sum::<f64>() / (n - 1.0).max(1.0)).sqrt();
     let max_beta = run.samples.iter().map(|s| s.sideslip().abs()).fold(0.0, f64::max);
     let completed = !run.laps.is_empty();
+    let scale = cfg.deploy.track.scale;
+    let passes = corners::passes(&world, &corners::corners(&world, scale), scale, &run);
     Ok(Trial {
         seed,
         method,
@@ -222,6 +228,7 @@ pub fn run_trial(cfg: &ExperimentConfig, store: &Store, world: Arc<World>, cell:
         sideslip_violation: max_beta > 0.3,
         max_abs_sideslip: max_beta,
         ending: run.ending,
+        corners: passes,
     })
 }
 

@@ -8,6 +8,7 @@ use crate::analysis::stats::{Verdict, compare_rates, sign_of_mean, welch_differe
 use crate::config::ExperimentConfig;
 use crate::drive::Run;
 use crate::phases::deploy::Trial;
+use crate::phases::deploy::corners::{Corner, CornerPass, DRIFT_SIDESLIP, EXIT_LENGTH, corners};
 use crate::phases::explore::report::{Explorations, Explored, SeedSummary};
 use crate::phases::phase::Report;
 use crate::render::markdown::{columns, table};
@@ -175,6 +176,9 @@ pub fn summaries(
 }
 
 /// Q2's claims, from the trials of every seed pooled.
+/// The sideslip claim of Q2.
+pub const SIDESLIP_CLAIM: &str = "RN exceeds |β| > 0.3 more often than Ours";
+
 pub fn claims(
     cfg: &ExperimentConfig,
     trials: &[(Exploration, Vec<Trial>)],
@@ -309,7 +313,7 @@ pub fn claims(
         }
         None => push("Q2", claim, na.into(), "–".into(), Verdict::NotEvaluated),
     }
-    let claim = "RN exceeds |β| > 0.3 more often than Ours";
+    let claim = SIDESLIP_CLAIM;
     match (deployed(Rn), deployed(Ours)) {
         (Some(r), Some(o)) => {
             let (v, p, q) = compare_rates(r.sideslip_violations, r.trials, o.sideslip_violations, o.trials);
@@ -328,6 +332,185 @@ pub fn claims(
         _ => push("Q2", claim, na.into(), "–".into(), Verdict::NotEvaluated),
     }
     out
+}
+
+/// The fitted bicycle's lap of the speed study with the chosen settings (`speed/study.json`),
+/// if the study ran: the controller's own line through the corners over a good model.
+///
+/// # Errors
+/// An unreadable `speed/study.json`.
+pub fn bicycle_lap(store: &Store) -> Result<Option<crate::phases::speed::SpeedTrial>> {
+    use crate::config::ModelKind;
+    use crate::phases::speed::{CHOSEN, Study};
+    let study: Option<Study> = read_json(&store.root.join("speed").join("study.json"))?;
+    Ok(study.and_then(|st| {
+        st.models
+            .into_iter()
+            .find(|t| t.model == ModelKind::Bicycle && t.variant == CHOSEN)
+    }))
+}
+
+/// The largest |β| of a lap over the three sharpest corners, if it reached any.
+pub fn sharpest_sideslip(corners: &[Corner], passes: &[CornerPass]) -> Option<f64> {
+    passes
+        .iter()
+        .filter(|p| corners.iter().any(|c| c.number == p.corner && c.sharpest))
+        .map(|p| p.max_abs_sideslip)
+        .reduce(f64::max)
+}
+
+/// The |β| claim under its gate: the fitted bicycle's fastest line through the three sharpest
+/// corners must drift (|β| ≥ [`DRIFT_SIDESLIP`]) for a claim about drifting to be testable on
+/// this track.
+fn drift_gate(claims: &mut [Claim], corners: &[Corner], bicycle: Option<&crate::phases::speed::SpeedTrial>) {
+    let Some(b) = bicycle else { return };
+    let Some(beta) = sharpest_sideslip(corners, &b.corners) else {
+        return;
+    };
+    if beta >= DRIFT_SIDESLIP {
+        return;
+    }
+    for c in claims.iter_mut().filter(|c| c.claim == SIDESLIP_CLAIM) {
+        c.verdict = Verdict::NotTestable;
+        c.statistics = format!(
+            "{} — not testable: the fitted bicycle's lap takes the three sharpest corners ({}) at abs(β) ≤ {beta:.3} rad < {DRIFT_SIDESLIP}: our track does not ask for the drifting the paper's does (see Corners)",
+            c.statistics,
+            sharpest_names(corners)
+        );
+    }
+}
+
+/// "#5, #8, #2" of the three sharpest corners.
+fn sharpest_names(corners: &[Corner]) -> String {
+    corners
+        .iter()
+        .filter(|c| c.sharpest)
+        .map(|c| format!("#{}", c.number))
+        .collect::<Vec<_>>()
+        .join(", ")
+}
+
+/// `deploy/corners.csv`: one row per trial and corner reached (the fitted bicycle's lap as
+/// method `bicycle`, seed and iteration 0).
+pub fn corners_csv(
+    corners: &[Corner],
+    trials: &[(Exploration, Vec<Trial>)],
+    bicycle: Option<&crate::phases::speed::SpeedTrial>,
+) -> String {
+    let mut s = String::from(
+        "seed,method,iteration,corner,radius,sharp,sharpest,entry_speed,min_speed,max_abs_sideslip,left_track\n",
+    );
+    let rows = trials
+        .iter()
+        .flat_map(|(m, ts)| {
+            ts.iter()
+                .map(move |t| (t.seed, m.name(), t.iteration, &t.corners))
+        })
+        .chain(bicycle.map(|b| (0, "bicycle", 0, &b.corners)));
+    for (seed, method, iteration, passes) in rows {
+        for p in passes {
+            let Some(c) = corners.iter().find(|c| c.number == p.corner) else {
+                continue;
+            };
+            let _ = writeln!(
+                s,
+                "{seed},{method},{iteration},{},{:.3},{},{},{},{},{},{}",
+                c.number,
+                c.radius,
+                c.sharp,
+                c.sharpest,
+                p.entry_speed,
+                p.min_speed,
+                p.max_abs_sideslip,
+                p.left_track
+            );
+        }
+    }
+    s
+}
+
+/// The Corners section: per sharp corner and method, what the trials did there, and the fitted
+/// bicycle's lap beside them.
+pub fn corners_markdown(
+    corners: &[Corner],
+    trials: &[(Exploration, Vec<Trial>)],
+    bicycle: Option<&crate::phases::speed::SpeedTrial>,
+) -> String {
+    let mut m = String::new();
+    let _ = writeln!(
+        m,
+        "
+### Corners
+
+The paper: \"at the sharpest corners #3, #7 and #8 … the vehicle should gently slow down before entering the corners and drift continuously\".          Our track's curves, numbered #1–#{} in driving order from the start line (our layout is our own: its three sharpest are {}).          Per sharp corner and method, over the trials that reached it: mean entry and minimum speed, the largest abs(β), and how many left the track there (in it or within {:.0} m after);          `deploy/corners.csv` has every trial and corner.
+
+         | Corner | Radius [m] | Method | Reached | Entry speed [m/s] | Min speed [m/s] | max abs(β) [rad] | Left the track there |\n|---|---|---|---|---|---|---|---|",
+        corners.len(),
+        sharpest_names(corners),
+        EXIT_LENGTH
+    );
+    let mean = |xs: &[f64]| xs.iter().sum::<f64>() / xs.len().max(1) as f64;
+    for c in corners.iter().filter(|c| c.sharp) {
+        let label = format!("#{}{}", c.number, if c.sharpest { " (sharpest)" } else { "" });
+        let mut rows: Vec<(String, Vec<&CornerPass>)> = trials
+            .iter()
+            .map(|(meth, ts)| {
+                let ps = ts
+                    .iter()
+                    .flat_map(|t| t.corners.iter().filter(|p| p.corner == c.number))
+                    .collect();
+                (meth.name().to_string(), ps)
+            })
+            .collect();
+        if let Some(b) = bicycle {
+            rows.push((
+                "fitted bicycle (speed study)".into(),
+                b.corners.iter().filter(|p| p.corner == c.number).collect(),
+            ));
+        }
+        for (name, ps) in rows {
+            if ps.is_empty() {
+                let _ = writeln!(m, "| {label} | {:.1} | {name} | 0 | – | – | – | – |", c.radius);
+                continue;
+            }
+            let entry: Vec<f64> = ps.iter().map(|p| p.entry_speed).collect();
+            let low: Vec<f64> = ps.iter().map(|p| p.min_speed).collect();
+            let _ = writeln!(
+                m,
+                "| {label} | {:.1} | {name} | {} | {:.2} | {:.2} | {:.3} | {} |",
+                c.radius,
+                ps.len(),
+                mean(&entry),
+                mean(&low),
+                ps.iter().map(|p| p.max_abs_sideslip).fold(0.0, f64::max),
+                ps.iter().filter(|p| p.left_track).count()
+            );
+        }
+    }
+    match bicycle.and_then(|b| sharpest_sideslip(corners, &b.corners)) {
+        Some(beta) if beta < DRIFT_SIDESLIP => {
+            let _ = writeln!(
+                m,
+                "
+The fitted bicycle's lap — the deployment controller's fastest line over a good model of the vehicle — takes the three sharpest corners                  at abs(β) ≤ {beta:.3} rad, below the {DRIFT_SIDESLIP} rad of drifting: **our track does not ask for the drifting the paper's does**, so the                  claim about sideslip violations (\"{SIDESLIP_CLAIM}\") cannot be tested here."
+            );
+        }
+        Some(beta) => {
+            let _ = writeln!(
+                m,
+                "
+The fitted bicycle's lap takes the three sharpest corners at up to abs(β) = {beta:.3} rad (≥ {DRIFT_SIDESLIP}): the track asks for drifting."
+            );
+        }
+        None => {
+            let _ = writeln!(
+                m,
+                "
+The speed study's bicycle lap is not in this folder (run `speed`): no line to compare with."
+            );
+        }
+    }
+    m
 }
 
 /// The deploy trials as CSV.
@@ -460,8 +643,17 @@ pub fn report(r: &mut Report) -> Result<()> {
         x.laps = mine.iter().filter(|t| t.completed).count();
     }
     let s = summaries(cfg, &trials, &per_seed);
-    r.claims.extend(claims(cfg, &trials, &s));
+    let mut cs = claims(cfg, &trials, &s);
+    let world = cfg.deploy.track.build()?;
+    let track_corners = corners(&world, cfg.deploy.track.scale);
+    let bicycle = bicycle_lap(store)?;
+    drift_gate(&mut cs, &track_corners, bicycle.as_ref());
+    r.claims.extend(cs);
     if !trials.is_empty() {
+        write_bytes(
+            &store.root.join("deploy").join("corners.csv"),
+            corners_csv(&track_corners, &trials, bicycle.as_ref()).as_bytes(),
+        )?;
         let (bin, n) = (cfg.deploy.bin_iterations, cfg.explore.iterations);
         figures::binned_rates(
             &store.figure("lap_completions.svg"),
@@ -490,19 +682,23 @@ pub fn report(r: &mut Report) -> Result<()> {
         );
     }
     if let Some(run) = &showcase {
-        let world = cfg.deploy.track.build()?;
         figures::showcase(
             &store.figure("showcase.svg"),
             &world,
             run,
             cfg.deploy.showcase_laps,
+            None,
         )?;
         r.figure(
             "showcase.svg",
             "Fig. direct_inference (a): the last Ours model's laps, coloured by speed",
         );
     }
-    r.sections.push(markdown(cfg, &s, &per_seed));
+    let mut section = markdown(cfg, &s, &per_seed);
+    if !trials.is_empty() {
+        section.push_str(&corners_markdown(&track_corners, &trials, bicycle.as_ref()));
+    }
+    r.sections.push(section);
     r.summarize("methods", &s)?;
     r.summarize("seeds", &per_seed)?;
     r.put(Deployments {
@@ -512,4 +708,92 @@ pub fn report(r: &mut Report) -> Result<()> {
         methods: s,
     });
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn corner(number: usize, sharpest: bool) -> Corner {
+        Corner {
+            number,
+            span: [10.0 * number as f64, 10.0 * number as f64 + 5.0],
+            radius: 12.0,
+            sharp: true,
+            sharpest,
+        }
+    }
+
+    fn pass(corner: usize, beta: f64) -> CornerPass {
+        CornerPass {
+            corner,
+            entry_speed: 11.0,
+            min_speed: 9.0,
+            max_abs_sideslip: beta,
+            left_track: false,
+        }
+    }
+
+    fn bicycle(passes: Vec<CornerPass>) -> crate::phases::speed::SpeedTrial {
+        crate::phases::speed::SpeedTrial {
+            model: crate::config::ModelKind::Bicycle,
+            variant: "chosen".into(),
+            index: 0,
+            completed: true,
+            lap_time: Some(70.0),
+            progress: 1.0,
+            mean_speed: 11.0,
+            corner_min_speed: vec![],
+            max_abs_sideslip: 0.3,
+            sideslip_fraction: 0.0,
+            mean_steer_change: 0.0,
+            mean_speed_change: 0.0,
+            mean_ess: 100.0,
+            ending: "Laps".into(),
+            corners: passes,
+            trace: vec![],
+        }
+    }
+
+    #[test]
+    fn the_sideslip_claim_is_not_testable_when_the_bicycle_takes_the_sharpest_corners_without_drift() {
+        let cs = [
+            corner(1, false),
+            corner(2, true),
+            corner(3, true),
+            corner(4, true),
+        ];
+        let claim = || {
+            Claim::new(
+                "Q2",
+                SIDESLIP_CLAIM,
+                "o".into(),
+                "s".into(),
+                Verdict::Inconclusive,
+            )
+        };
+        // |β| 0.25 at a corner that is not among the sharpest does not count.
+        let b = bicycle(vec![pass(1, 0.25), pass(2, 0.05), pass(3, 0.08), pass(4, 0.02)]);
+        assert_eq!(sharpest_sideslip(&cs, &b.corners), Some(0.08));
+        let mut claims = vec![
+            claim(),
+            Claim::new("Q2", "other", "o".into(), "s".into(), Verdict::Supported),
+        ];
+        drift_gate(&mut claims, &cs, Some(&b));
+        assert_eq!(claims[0].verdict, Verdict::NotTestable);
+        assert!(
+            claims[0].statistics.contains("#2, #3, #4"),
+            "{}",
+            claims[0].statistics
+        );
+        assert_eq!(claims[1].verdict, Verdict::Supported);
+        // A drifting line, or no bicycle lap: the claim stands.
+        let mut claims = vec![claim()];
+        drift_gate(&mut claims, &cs, Some(&bicycle(vec![pass(3, 0.12)])));
+        assert_eq!(claims[0].verdict, Verdict::Inconclusive);
+        drift_gate(&mut claims, &cs, None);
+        assert_eq!(claims[0].verdict, Verdict::Inconclusive);
+        let md = corners_markdown(&cs, &[], Some(&b));
+        assert!(md.contains("does not ask for the drifting"), "{md}");
+    }
 }

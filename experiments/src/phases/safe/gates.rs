@@ -90,7 +90,7 @@ fn pass(cfg: &ExperimentConfig, alone: &vehicle_sim::world::OffroadConfig, i: us
     let model = vehicle(cfg)?;
     let p = &model.params;
     let (wheelbase, ratio) = (p.geometry.wheelbase, p.steering.ratio);
-    let steer_limit = cfg.controller.steer_limit as f64;
+    let steer_limit = cfg.action_limits().steer as f64;
     let v = cfg.safe.target_speed as f64;
     let s = course.scale;
     let world = Arc::new(alone.build());
@@ -231,20 +231,7 @@ impl FlatRuns {
     }
 }
 
-/// One gate's verdict.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct GateCheck {
-    /// `a`, `b` or `c`.
-    pub gate: String,
-    /// What it checks.
-    pub what: String,
-    /// What was measured.
-    pub measured: String,
-    /// What it had to reach.
-    pub bound: String,
-    /// Whether it held (None: not run yet).
-    pub passed: Option<bool>,
-}
+pub use crate::analysis::claims::GateCheck;
 
 /// `safe/gates.json`: the three gates' runs and verdicts.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]

@@ -433,7 +433,13 @@ fn fitted_bicycle(cfg: &ExperimentConfig, store: &Store) -> Result<DynamicBicycl
     let id = match read_json(&path)? {
         Some(id) => id,
         None => {
-            let id = identify(&cfg.vehicle, cfg.safe.course.mu, cfg.controller.table.dt as f64)?;
+            // The Defender's bicycle of the speed study (fitted around the race track's target).
+            let id = identify(
+                &cfg.vehicle,
+                cfg.safe.course.mu,
+                cfg.controller.table.dt as f64,
+                cfg.deploy.target_speed as f64,
+            )?;
             write_json(&path, &id)?;
             id
         }

@@ -75,6 +75,9 @@ pub struct SpeedTrial {
     pub mean_ess: f64,
     /// How it ended.
     pub ending: String,
+    /// How it took each corner it reached (`deploy::corners::passes`).
+    #[serde(default)]
+    pub corners: Vec<crate::phases::deploy::corners::CornerPass>,
     /// Along the lap, per control step: distance driven [m], speed [m/s], v_des [m/s],
     /// steering-wheel angle [rad], lateral offset from the centreline [m] (left positive).
     pub trace: Vec<[f32; 5]>,
@@ -91,7 +94,12 @@ pub fn bicycle_model(cfg: &ExperimentConfig, store: &Store) -> Result<Identifica
     if let Some(id) = read_json(&p)? {
         return Ok(id);
     }
-    let id = identify(&cfg.vehicle, cfg.deploy.track.mu, cfg.controller.table.dt as f64)?;
+    let id = identify(
+        &cfg.vehicle,
+        cfg.deploy.track.mu,
+        cfg.controller.table.dt as f64,
+        cfg.deploy.target_speed as f64,
+    )?;
     write_json(&p, &id)?;
     Ok(id)
 }
@@ -202,7 +210,15 @@ fn mean_abs_change(run: &Run, k: usize) -> f64 {
 }
 
 /// The metrics of a lap.
-pub fn measure(world: &World, model: ModelKind, variant: &str, run: &Run, along: &[f64]) -> SpeedTrial {
+pub fn measure(
+    world: &World,
+    scale: f64,
+    model: ModelKind,
+    variant: &str,
+    run: &Run,
+    along: &[f64],
+) -> SpeedTrial {
+    use crate::phases::deploy::corners;
     let line = world.centreline.as_ref().expect("a track");
     let n = run.samples.len().max(1) as f64;
     let speed = |s: &crate::drive::Sample| s.speed();
@@ -239,6 +255,7 @@ pub fn measure(world: &World, model: ModelKind, variant: &str, run: &Run, along:
         mean_speed_change: mean_abs_change(run, 1),
         mean_ess: run.samples.iter().map(|s| s.ess as f64).sum::<f64>() / n,
         ending: run.ending.label(),
+        corners: corners::passes(world, &corners::corners(world, scale), scale, run),
         trace: run
             .samples
             .iter()
@@ -276,7 +293,7 @@ pub fn trial(
             seed,
         )?,
     };
-    let mut t = measure(&world, kind, variant, &run, &along);
+    let mut t = measure(&world, cfg.deploy.track.scale, kind, variant, &run, &along);
     t.index = index;
     Ok(t)
 }

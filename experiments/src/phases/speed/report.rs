@@ -59,8 +59,8 @@ pub fn markdown(cfg: &ExperimentConfig, st: &Study) -> String {
         cfg.speed.scripted.minutes,
         c.smppi_temperature,
         c.smppi_cross_term,
-        c.rate_limits[0],
-        c.rate_limits[1],
+        cfg.action_limits().steer_rate,
+        c.speed_rate_limit,
     );
     m.push_str(&summary_table(&summarize(&st.models)));
     for (kind, why) in &st.skipped {

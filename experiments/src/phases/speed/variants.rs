@@ -42,7 +42,7 @@ pub const BEFORE: Variant = Variant {
     suspect: "the settings before the fix: λ = 30, cross-term 0.01, v_des rate bound 5 m/s²",
     change: |c| {
         let k = &mut c.controller;
-        (k.smppi_temperature, k.smppi_cross_term, k.rate_limits[1]) = (30.0, 0.01, 5.0);
+        (k.smppi_temperature, k.smppi_cross_term, k.speed_rate_limit) = (30.0, 0.01, 5.0);
     },
 };
 
@@ -71,11 +71,13 @@ pub const VARIANTS: &[Variant] = &[
         |c| c.controller.smppi_integration_step = 0.1,
     ),
     Variant::new("speed_rate_5", "v_des rate bound 5 m/s² (before)", |c| {
-        c.controller.rate_limits[1] = 5.0
+        c.controller.speed_rate_limit = 5.0
     }),
-    Variant::new("steer_rate_x4", "steering rate bound ×4", |c| {
-        c.controller.rate_limits[0] *= 4.0
-    }),
+    Variant::new(
+        "steer_rate_half",
+        "steering rate bound ÷2 (the vehicle's actuator caps it from above)",
+        |c| c.controller.steer_rate_limit = 0.5 * c.action_limits().steer_rate,
+    ),
     Variant::new(
         "per_rollout",
         "one member per rollout (TS∞) instead of a fresh one per step (eq. 4)",

@@ -535,6 +535,8 @@ mod tests {
         &["ablate", "track", "margin"],
         &["controller", "table", "num_samples"],
         &["safe"],
+        &["controller"],
+        &["wheeled"],
     ];
 
     /// `study` derives from `quick`: retuning `quick` must not change the configuration of the

@@ -2,7 +2,7 @@
 # Copies the small outputs of a finished results folder into a reference-run folder of the
 # repository: REPORT.md, summary.json, config.json, timing*.json, the figures and every CSV
 # (per-iteration rows of each exploration cell, the trials, the yardstick, the speed study,
-# Q3's table, gate runs' verdicts and 𝔘 per terrain, the appendix's tables and dataset-free
+# Q3's table, gate runs' verdicts and 𝔘 per terrain, Q4's oracle gates and fitted bicycles, the appendix's tables and dataset-free
 # outputs) — not the models, episodes or
 # datasets. Adds machine.json: the CPU model, core count and ISA flags of this machine (run it
 # on the machine that produced the folder).
@@ -17,7 +17,8 @@ mkdir -p "$dest"
 dest=$(cd "$dest" && pwd)
 cd "$src"
 find . \( -name 'REPORT.md' -o -name 'summary.json' -o -name 'config.json' -o -name 'timing*.json' \
-    -o -name '*.svg' -o -name '*.csv' -o -path './safe/gates.json' -o -path './safe/mechanism.json' \) \
+    -o -name '*.svg' -o -name '*.csv' -o -path './safe/gates.json' -o -path './safe/mechanism.json' \
+    -o -path './wheeled/*/gates.json' -o -path './wheeled/*/bicycle.json' \) \
     ! -name 'dataset.csv' ! -path './wheeled/*/config.json' -print0 |
   while IFS= read -r -d '' f; do
     mkdir -p "$dest/$(dirname "$f")"

@@ -159,6 +159,10 @@ pub struct RunArgs {
     /// configuration's).
     #[arg(long)]
     pub domain: Option<String>,
+    /// Run even if the estimated work is beyond the limit (60 days of compute on 2 cores; see
+    /// `experiments::config::work`).
+    #[arg(long)]
+    pub force: bool,
 }
 
 /// Options of `report`.
@@ -291,6 +295,8 @@ fn bar(args: &RunArgs, len: usize, what: &str) -> ProgressBar {
 fn experiment(args: &RunArgs, phases: &[&'static dyn Phase]) -> Result<()> {
     let start = Instant::now();
     let cfg = resolve(args)?;
+    // The work estimate, before anything is written (the memory estimate is in `validate`).
+    cfg.check_work(args.force)?;
     let store = Store::new(&args.out);
     let explore: &dyn Phase = &explore::Explore;
     let explores = phases.iter().any(|p| p.name() == explore.name());

@@ -10,6 +10,7 @@ pub mod scripted;
 pub mod speed;
 mod validate;
 pub mod wheeled;
+pub mod work;
 
 pub use ablate::{AblateConfig, DrivingStyle};
 use mppi::MemberChoice;
@@ -349,11 +350,12 @@ impl ExperimentConfig {
     /// every 4th model deployed on the full track, 2 showcase laps, the speed study on 15
     /// minutes of scripted driving with one lap per setting, Q3 with K = 300 and 3 trials per
     /// method along the five-scenario route after 2 trials per gate, Q4 with 10 iterations per
-    /// domain.
+    /// domain and 3 laps of its oracle and last model.
     ///
     /// Sized to stay within 30 minutes of `all` on 2 cores: on a 2-core Zen 3 (AVX2) it took
-    /// 26 min 41 s (`docs/reference-run/quick/`), Q3 532 s of it (its gates and the route's five
-    /// scenarios; 310 s on the old open corridor, where trials ended early). Q3's K is 300 so
+    /// 28 min 44 s (`docs/reference-run/quick/`), Q3 632 s of it (its gates and the route's five
+    /// scenarios; 310 s on the old open corridor, where trials ended early) and Q4 218 s (its
+    /// oracle and last model drive 3 laps each; 149 s with 2 laps and no oracle). Q3's K is 300 so
     /// that the route fits: a trial with an uncertainty term costs ≈ 45 s at K = 300, ≈ 55 s at
     /// K = 400.
     ///
@@ -409,6 +411,13 @@ impl ExperimentConfig {
     /// The reference run (`docs/reference-run/study/`) took 1 h 35 min there (explore 45 min,
     /// deploy 34 min, the rest 16 min). The first reference run had three seeds (27 trials per
     /// method), sized when exploration and deployment steps cost 2–4× what they cost now.
+    ///
+    /// Q4: 21 iterations per domain, every 3rd model one lap, the last model's and the oracle's
+    /// 10 laps (the paper's). Measured with `wheeled --preset study` alone
+    /// (`docs/reference-run/q4-study/`, 1365 s while the machine also ran a quick explore and
+    /// deploy): the hull grew 1.22× (Coulomb) and 1.01× (MF) over the last third (iterations
+    /// 14–21), so it has stopped growing by 2× (the earlier study run's 15 iterations, before the
+    /// robot's own limits, grew 1.5× over their last third in the MF domain).
     pub fn study() -> Self {
         let mut c = Self::quick();
         c.preset = "study".into();

@@ -306,6 +306,16 @@ impl ExploreConfig {
         if self.coverage_iterations.contains(&0) {
             return bad("explore.coverage_iterations", "iterations are counted from 1");
         }
+        // One panel of the coverage figure each.
+        if self.coverage_iterations.len() > 16 {
+            return bad(
+                "explore.coverage_iterations",
+                &format!(
+                    "at most 16 iterations (one figure panel each), got {}",
+                    self.coverage_iterations.len()
+                ),
+            );
+        }
         Ok(())
     }
 }
@@ -364,7 +374,7 @@ fn machine_memory() -> f64 {
 }
 
 /// A simulator settings error as a config error under `prefix`.
-fn prefixed(prefix: &str, e: vehicle_sim::SimError) -> ConfigError {
+pub(super) fn prefixed(prefix: &str, e: vehicle_sim::SimError) -> ConfigError {
     match e {
         vehicle_sim::SimError::InvalidWorld { field, problem } => ConfigError::Invalid {
             field: format!("{prefix}.{field}"),

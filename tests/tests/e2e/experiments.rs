@@ -338,6 +338,33 @@ fn an_interrupted_run_resumed_equals_the_uninterrupted_run() {
     assert_eq!(before, data_files(&out));
 }
 
+/// A count that would run for ever is refused before anything is written, naming the key the
+/// user set and `--force`; the folder then takes a corrected configuration.
+#[test]
+fn a_run_estimated_beyond_the_work_limit_is_refused_before_its_folder_is_written() {
+    let d = fresh_dir("work-limit");
+    let out = d.join("results");
+    for (patch, key) in [
+        (
+            r#"{"explore": {"iterations": 1000000000000}}"#,
+            "explore.iterations",
+        ),
+        (r#"{"ablate": {"minutes": 1e30}}"#, "ablate.minutes"),
+    ] {
+        let cfg = d.join("huge.json");
+        std::fs::write(&cfg, patch).unwrap();
+        let e = format!("{:#}", try_exec("explore", &out, &cfg, &[]).unwrap_err());
+        assert!(e.contains(key) && e.contains("--force"), "{e}");
+        assert!(
+            !out.join("config.json").exists(),
+            "a refused run wrote its configuration"
+        );
+    }
+    // Nothing was written: the corrected configuration runs there.
+    exec("explore", &out, &tiny_config(&d), &["--budget", "1"]);
+    assert!(out.join("config.json").exists());
+}
+
 #[test]
 fn two_shards_merged_equal_one_unsharded_run() {
     let d = fresh_dir("shards");

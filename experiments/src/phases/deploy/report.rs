@@ -439,11 +439,10 @@ pub fn corners_markdown(
     let mut m = String::new();
     let _ = writeln!(
         m,
-        "
-### Corners
-
-The paper: \"at the sharpest corners #3, #7 and #8 … the vehicle should gently slow down before entering the corners and drift continuously\".          Our track's curves, numbered #1–#{} in driving order from the start line (our layout is our own: its three sharpest are {}).          Per sharp corner and method, over the trials that reached it: mean entry and minimum speed, the largest abs(β), and how many left the track there (in it or within {:.0} m after);          `deploy/corners.csv` has every trial and corner.
-
+        "\n### Corners\n\nThe paper: \"at the sharpest corners #3, #7 and #8 … the vehicle should gently slow down before entering the corners and drift continuously\". \
+         Our track's curves, numbered #1–#{} in driving order from the start line (our layout is our own: its three sharpest are {}). \
+         Per sharp corner and method, over the trials that reached it: mean entry and minimum speed, the largest abs(β), and how many left the track there (in it or within {:.0} m after); \
+         `deploy/corners.csv` has every trial and corner.\n\n\
          | Corner | Radius [m] | Method | Reached | Entry speed [m/s] | Min speed [m/s] | max abs(β) [rad] | Left the track there |\n|---|---|---|---|---|---|---|---|",
         corners.len(),
         sharpest_names(corners),
@@ -491,22 +490,21 @@ The paper: \"at the sharpest corners #3, #7 and #8 … the vehicle should gently
         Some(beta) if beta < DRIFT_SIDESLIP => {
             let _ = writeln!(
                 m,
-                "
-The fitted bicycle's lap — the deployment controller's fastest line over a good model of the vehicle — takes the three sharpest corners                  at abs(β) ≤ {beta:.3} rad, below the {DRIFT_SIDESLIP} rad of drifting: **our track does not ask for the drifting the paper's does**, so the                  claim about sideslip violations (\"{SIDESLIP_CLAIM}\") cannot be tested here."
+                "\nThe fitted bicycle's lap — the deployment controller's fastest line over a good model of the vehicle — takes the three sharpest corners \
+                 at abs(β) ≤ {beta:.3} rad, below the {DRIFT_SIDESLIP} rad of drifting: **our track does not ask for the drifting the paper's does**, so the \
+                 claim about sideslip violations (\"{SIDESLIP_CLAIM}\") cannot be tested here."
             );
         }
         Some(beta) => {
             let _ = writeln!(
                 m,
-                "
-The fitted bicycle's lap takes the three sharpest corners at up to abs(β) = {beta:.3} rad (≥ {DRIFT_SIDESLIP}): the track asks for drifting."
+                "\nThe fitted bicycle's lap takes the three sharpest corners at up to abs(β) = {beta:.3} rad (≥ {DRIFT_SIDESLIP}): the track asks for drifting."
             );
         }
         None => {
             let _ = writeln!(
                 m,
-                "
-The speed study's bicycle lap is not in this folder (run `speed`): no line to compare with."
+                "\nThe speed study's bicycle lap is not in this folder (run `speed`): no line to compare with."
             );
         }
     }

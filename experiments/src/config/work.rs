@@ -23,7 +23,7 @@ pub const SIM_SECOND_S: f64 = 0.02;
 /// The speed study's controller variants (its ablation's rows), for the estimate.
 pub const SPEED_VARIANTS: f64 = 16.0;
 /// The largest estimated work accepted without `--force` [s]: 60 days of compute. The `paper`
-/// preset is about a week.
+/// preset is estimated at 11 days (275 h; `quick` 1.2 h against its measured 0.48 h).
 pub const WORK_LIMIT_S: f64 = 60.0 * 86_400.0;
 
 /// One term of the estimate.

@@ -219,6 +219,30 @@ pub fn identify(vehicle: &str, mu: f64, dt: f64, speed: f64) -> Result<Identific
     })
 }
 
+/// The dynamic bicycle of `cfg`'s vehicle fitted on flat ground of friction `mu` for its control
+/// period, around its deployment's target speed: read from `path` if it is there, else
+/// identified and written there (the speed study's, Q3's gate (c) and Q4's oracle).
+///
+/// # Errors
+/// An unreadable or unwritable `path`, an invalid preset.
+pub fn fitted(
+    cfg: &crate::config::ExperimentConfig,
+    mu: f64,
+    path: &std::path::Path,
+) -> Result<Identification> {
+    if let Some(id) = crate::store::read_json(path)? {
+        return Ok(id);
+    }
+    let id = identify(
+        &cfg.vehicle,
+        mu,
+        cfg.controller.table.dt as f64,
+        cfg.deploy.target_speed as f64,
+    )?;
+    crate::store::write_json(path, &id)?;
+    Ok(id)
+}
+
 /// Squared error of the first-order, rate-limited response v̇ = clamp((v* − v)/τ, ·, a_max)
 /// against a recorded launch toward v* = `target`.
 fn launch_error(launch: &[[f64; 2]], target: f64, tau: f64, max_accel: f64) -> f64 {

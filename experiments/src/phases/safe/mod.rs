@@ -58,7 +58,7 @@ pub use report::{
 };
 
 use crate::config::{ExperimentConfig, SafeMethod};
-use crate::drive::identify::{bicycle, identify};
+use crate::drive::identify::{bicycle, fitted};
 use crate::drive::{
     Controller, DeployTask, Ending, drive_watched, seed_for, smooth_controller_for, trial_sim, vehicle,
 };
@@ -429,21 +429,8 @@ fn finished(store: &Store, cfg: &ExperimentConfig, cell: &SafeCell) -> Result<bo
 
 /// The fitted bicycle of gate (c) (cached in `safe/bicycle.json`).
 fn fitted_bicycle(cfg: &ExperimentConfig, store: &Store) -> Result<DynamicBicycle> {
-    let path = dir(store).join("bicycle.json");
-    let id = match read_json(&path)? {
-        Some(id) => id,
-        None => {
-            // The Defender's bicycle of the speed study (fitted around the race track's target).
-            let id = identify(
-                &cfg.vehicle,
-                cfg.safe.course.mu,
-                cfg.controller.table.dt as f64,
-                cfg.deploy.target_speed as f64,
-            )?;
-            write_json(&path, &id)?;
-            id
-        }
-    };
+    // The Defender's bicycle of the speed study (fitted around the race track's target).
+    let id = fitted(cfg, cfg.safe.course.mu, &dir(store).join("bicycle.json"))?;
     Ok(bicycle(&id))
 }
 

@@ -21,7 +21,7 @@ pub use summary::{CellSummary, summarize, summary_table, trials_csv};
 
 use crate::config::ExperimentConfig;
 use crate::config::ModelKind;
-use crate::drive::identify::{Identification, identify};
+use crate::drive::identify::{Identification, fitted};
 use crate::drive::scripted::scripted_runs;
 use crate::drive::{Run, drive, seed_for, smooth_controller, trial_sim, vehicle};
 use crate::phases::deploy::distance_along;
@@ -90,18 +90,7 @@ fn path(store: &Store, name: &str) -> std::path::PathBuf {
 
 /// The identification of (a) (cached in `speed/bicycle.json`).
 pub fn bicycle_model(cfg: &ExperimentConfig, store: &Store) -> Result<Identification> {
-    let p = path(store, "bicycle.json");
-    if let Some(id) = read_json(&p)? {
-        return Ok(id);
-    }
-    let id = identify(
-        &cfg.vehicle,
-        cfg.deploy.track.mu,
-        cfg.controller.table.dt as f64,
-        cfg.deploy.target_speed as f64,
-    )?;
-    write_json(&p, &id)?;
-    Ok(id)
+    fitted(cfg, cfg.deploy.track.mu, &path(store, "bicycle.json"))
 }
 
 /// Trains a PENN on `data` for the study's epochs (seeded from the config).

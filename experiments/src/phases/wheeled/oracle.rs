@@ -10,7 +10,7 @@
 
 use crate::analysis::claims::GateCheck;
 use crate::config::ExperimentConfig;
-use crate::drive::identify::{Identification, bicycle, identify};
+use crate::drive::identify::{bicycle, fitted};
 use crate::drive::{Run, seed_for};
 use crate::phases::speed::drive_track;
 use crate::store::{Store, read_json, write_json};
@@ -101,20 +101,7 @@ pub fn run(cfg: &ExperimentConfig, store: &Store, resume: bool) -> Result<Oracle
     if resume && let (Some(g), Some(_)) = (read_gate(store)?, read_run(store)?) {
         return Ok(g);
     }
-    let id_path = path(store, "bicycle.json");
-    let id: Identification = match read_json(&id_path)? {
-        Some(id) => id,
-        None => {
-            let id = identify(
-                &cfg.vehicle,
-                cfg.deploy.track.mu,
-                cfg.controller.table.dt as f64,
-                cfg.deploy.target_speed as f64,
-            )?;
-            write_json(&id_path, &id)?;
-            id
-        }
-    };
+    let id = fitted(cfg, cfg.deploy.track.mu, &path(store, "bicycle.json"))?;
     let world = Arc::new(cfg.deploy.track.build()?);
     let laps = cfg.deploy.showcase_laps;
     let length = world.centreline.as_ref().expect("a track").length;

@@ -91,17 +91,29 @@ impl ExperimentConfig {
             + sp.ablation_models.len() as f64 * SPEED_VARIANTS * sp.ablation_trials as f64;
         let p_speed_laps = 6.0 * psp.trials as f64
             + psp.ablation_models.len() as f64 * SPEED_VARIANTS * psp.ablation_trials as f64;
+        // The factors every lap and every exploration episode share.
+        let lap: [Factor; 3] = [
+            ("deploy.time_limit_factor", lap_steps, p_lap_steps),
+            ("deploy.samples", d.samples as f64, pd.samples as f64),
+            ("controller.table.smppi_horizon", smppi_t, p_smppi_t),
+        ];
+        let episode: [Factor; 3] = [
+            ("explore.episode_seconds", ep_steps, p_ep_steps),
+            ("explore.samples", e.samples as f64, pe.samples as f64),
+            ("controller.table.mppi_horizon", mppi_t, p_mppi_t),
+        ];
         vec![
             term(
                 "exploration rollouts",
                 ROLLOUT_STEP_S,
                 &[
-                    ("seeds", cells, p_cells),
-                    ("explore.iterations", it, pe.iterations as f64),
-                    ("explore.episode_seconds", ep_steps, p_ep_steps),
-                    ("explore.samples", e.samples as f64, pe.samples as f64),
-                    ("controller.table.mppi_horizon", mppi_t, p_mppi_t),
-                ],
+                    &[
+                        ("seeds", cells, p_cells),
+                        ("explore.iterations", it, pe.iterations as f64),
+                    ][..],
+                    &episode[..],
+                ]
+                .concat(),
             ),
             // Iteration i trains on i episodes.
             term(
@@ -122,26 +134,26 @@ impl ExperimentConfig {
                 "deployment trials",
                 ROLLOUT_STEP_S,
                 &[
-                    ("seeds", cells, p_cells),
-                    ("explore.iterations", models, p_models),
-                    ("deploy.time_limit_factor", lap_steps, p_lap_steps),
-                    ("deploy.samples", d.samples as f64, pd.samples as f64),
-                    ("controller.table.smppi_horizon", smppi_t, p_smppi_t),
-                ],
+                    &[
+                        ("seeds", cells, p_cells),
+                        ("explore.iterations", models, p_models),
+                    ][..],
+                    &lap[..],
+                ]
+                .concat(),
             ),
             term(
                 "showcase laps",
                 ROLLOUT_STEP_S,
                 &[
-                    (
+                    &[(
                         "deploy.showcase_laps",
                         d.showcase_laps as f64,
                         pd.showcase_laps as f64,
-                    ),
-                    ("deploy.time_limit_factor", lap_steps, p_lap_steps),
-                    ("deploy.samples", d.samples as f64, pd.samples as f64),
-                    ("controller.table.smppi_horizon", smppi_t, p_smppi_t),
-                ],
+                    )][..],
+                    &lap[..],
+                ]
+                .concat(),
             ),
             term(
                 "speed study: scripted driving",
@@ -172,11 +184,10 @@ impl ExperimentConfig {
                 "speed study: laps",
                 ROLLOUT_STEP_S,
                 &[
-                    ("speed.ablation_trials", speed_laps, p_speed_laps),
-                    ("deploy.time_limit_factor", lap_steps, p_lap_steps),
-                    ("deploy.samples", d.samples as f64, pd.samples as f64),
-                    ("controller.table.smppi_horizon", smppi_t, p_smppi_t),
-                ],
+                    &[("speed.ablation_trials", speed_laps, p_speed_laps)][..],
+                    &lap[..],
+                ]
+                .concat(),
             ),
             term(
                 "Q3 trials",
@@ -212,20 +223,21 @@ impl ExperimentConfig {
                 "Q4 exploration",
                 ROLLOUT_STEP_S,
                 &[
-                    (
-                        "wheeled.domains",
-                        w.domains.len() as f64,
-                        p.wheeled.domains.len() as f64,
-                    ),
-                    (
-                        "wheeled.iterations",
-                        w.iterations as f64,
-                        p.wheeled.iterations as f64,
-                    ),
-                    ("explore.episode_seconds", ep_steps, p_ep_steps),
-                    ("explore.samples", e.samples as f64, pe.samples as f64),
-                    ("controller.table.mppi_horizon", mppi_t, p_mppi_t),
-                ],
+                    &[
+                        (
+                            "wheeled.domains",
+                            w.domains.len() as f64,
+                            p.wheeled.domains.len() as f64,
+                        ),
+                        (
+                            "wheeled.iterations",
+                            w.iterations as f64,
+                            p.wheeled.iterations as f64,
+                        ),
+                    ][..],
+                    &episode[..],
+                ]
+                .concat(),
             ),
             term(
                 "Q4 training",
@@ -251,21 +263,22 @@ impl ExperimentConfig {
                 "Q4 laps",
                 ROLLOUT_STEP_S,
                 &[
-                    (
-                        "wheeled.domains",
-                        w.domains.len() as f64,
-                        p.wheeled.domains.len() as f64,
-                    ),
-                    (
-                        "wheeled.iterations",
-                        (w.iterations as f64 / d.every as f64).ceil() + 2.0 * w.showcase_laps as f64,
-                        (p.wheeled.iterations as f64 / pd.every as f64).ceil()
-                            + 2.0 * p.wheeled.showcase_laps as f64,
-                    ),
-                    ("deploy.time_limit_factor", lap_steps, p_lap_steps),
-                    ("deploy.samples", d.samples as f64, pd.samples as f64),
-                    ("controller.table.smppi_horizon", smppi_t, p_smppi_t),
-                ],
+                    &[
+                        (
+                            "wheeled.domains",
+                            w.domains.len() as f64,
+                            p.wheeled.domains.len() as f64,
+                        ),
+                        (
+                            "wheeled.iterations",
+                            (w.iterations as f64 / d.every as f64).ceil() + 2.0 * w.showcase_laps as f64,
+                            (p.wheeled.iterations as f64 / pd.every as f64).ceil()
+                                + 2.0 * p.wheeled.showcase_laps as f64,
+                        ),
+                    ][..],
+                    &lap[..],
+                ]
+                .concat(),
             ),
             term(
                 "appendix: scripted driving",

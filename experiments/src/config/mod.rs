@@ -223,8 +223,10 @@ pub struct DeployConfig {
     pub time_limit_factor: f64,
     /// Iterations per bin of the per-bin figures. Paper: 50.
     pub bin_iterations: usize,
-    /// Laps of the last Ours model's trajectory figure. Paper: 10.
-    pub showcase_laps: usize,
+    /// Consecutive laps the last model of every method and seed drives (its one-lap trial is
+    /// the first of them); Fig. direct_inference (a) draws the first seed's Ours laps. Paper: 10
+    /// ("our method at 300 iterations for driving 10 laps").
+    pub last_model_laps: usize,
     /// α₂, the weight of the Speed term against Track's 10000·0.9ᵗ·M. Paper: 1.
     pub speed_weight: f32,
 }
@@ -336,7 +338,7 @@ impl ExperimentConfig {
                 track: TrackConfig::race(0),
                 time_limit_factor: 2.5,
                 bin_iterations: 50,
-                showcase_laps: 10,
+                last_model_laps: 10,
                 speed_weight: 1.0,
             },
             speed: SpeedConfig::paper(),
@@ -347,7 +349,7 @@ impl ExperimentConfig {
     }
 
     /// Every code path at a reduced scale: 20 iterations, K = 800 (explore) / 600 (deploy),
-    /// every 4th model deployed on the full track, 2 showcase laps, the speed study on 15
+    /// every 4th model deployed on the full track, the last models driving 2 laps, the speed study on 15
     /// minutes of scripted driving with one lap per setting, Q3 with K = 300 and 3 trials per
     /// method along the five-scenario route after 2 trials per gate, Q4 with 10 iterations per
     /// domain and 3 laps of its oracle and last model.
@@ -373,7 +375,7 @@ impl ExperimentConfig {
         c.deploy.every = 4;
         c.deploy.time_limit_factor = 2.0;
         c.deploy.bin_iterations = 10;
-        c.deploy.showcase_laps = 2;
+        c.deploy.last_model_laps = 2;
         c.speed.scripted.minutes = 15.0;
         c.speed.train_epochs = 50;
         c.speed.trials = 1;
@@ -426,6 +428,7 @@ impl ExperimentConfig {
         c.explore.coverage_iterations = vec![3, 9, 18, 27];
         c.deploy.every = 3;
         c.deploy.bin_iterations = 9;
+        c.deploy.last_model_laps = 10;
         c.safe.trials = 10;
         c.safe.gates.trials = 5;
         c.wheeled.iterations = 21;
@@ -546,6 +549,8 @@ mod tests {
         &["safe"],
         &["controller"],
         &["wheeled"],
+        &["deploy", "showcase_laps"],
+        &["deploy", "last_model_laps"],
     ];
 
     /// `study` derives from `quick`: retuning `quick` must not change the configuration of the

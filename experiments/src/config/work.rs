@@ -143,14 +143,17 @@ impl ExperimentConfig {
                 .concat(),
             ),
             term(
-                "showcase laps",
+                "the last models' laps",
                 ROLLOUT_STEP_S,
                 &[
-                    &[(
-                        "deploy.showcase_laps",
-                        d.showcase_laps as f64,
-                        pd.showcase_laps as f64,
-                    )][..],
+                    &[
+                        ("seeds", cells, p_cells),
+                        (
+                            "deploy.last_model_laps",
+                            d.last_model_laps as f64,
+                            pd.last_model_laps as f64,
+                        ),
+                    ][..],
                     &lap[..],
                 ]
                 .concat(),

@@ -200,6 +200,10 @@ pub struct Run {
     pub last: Sample,
     /// Lap times [s] of completed laps.
     pub laps: Vec<f64>,
+    /// Control steps driven when each lap was completed (the lap ended within the last of
+    /// them); absent from files written before it was recorded.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub lap_steps: Vec<usize>,
     /// How it ended.
     pub ending: Ending,
 }
@@ -216,6 +220,34 @@ impl Run {
         }
         e.actions.extend_from_slice(&[0.0, 0.0]);
         e
+    }
+
+    /// The run a one-lap drive of at most `steps` control steps would have recorded, from this
+    /// longer drive from the same start, controller and seeds (the loop does not depend on its
+    /// limits, so the shorter drive is this one's prefix): it ends after the first lap, after
+    /// `steps` steps, or at this run's terminal event, whichever comes first. Samples, laps and
+    /// ending are the shorter drive's; `last` has its observed state (its action and
+    /// diagnostics are this run's for that step).
+    pub fn first_lap(&self, steps: usize) -> Run {
+        // Steps this run executed: the event's step was cut from the samples.
+        let executed = self.samples.len() + usize::from(self.ending.event().is_some());
+        let lap = self.lap_steps.first().copied().unwrap_or(usize::MAX);
+        let stop = lap.min(steps).min(executed);
+        let (n, ending) = if stop == executed && self.ending.event().is_some() {
+            (self.samples.len(), self.ending.clone())
+        } else if stop == lap {
+            (stop, Ending::Laps)
+        } else {
+            (stop, Ending::TimeUp)
+        };
+        let kept = self.lap_steps.iter().take_while(|&&k| k <= stop).count();
+        Run {
+            samples: self.samples[..n].to_vec(),
+            last: self.samples.get(n).copied().unwrap_or(self.last),
+            laps: self.laps[..kept].to_vec(),
+            lap_steps: self.lap_steps[..kept].to_vec(),
+            ending,
+        }
     }
 }
 
@@ -509,6 +541,7 @@ pub fn drive_watched(
     let mut current = Sample::exact(sim.state());
     let mut samples = Vec::new();
     let mut lap_times = Vec::new();
+    let mut lap_steps = Vec::new();
     let steps = (seconds / dt).round() as usize;
     let mut ending = Ending::TimeUp;
     for _ in 0..steps {
@@ -529,6 +562,7 @@ pub fn drive_watched(
             for e in &r.events {
                 if let Event::LapCompleted { time, .. } = e {
                     lap_times.push(*time);
+                    lap_steps.push(samples.len());
                 }
                 if e.is_terminal() && terminal.is_none() {
                     terminal = Some(e.clone());
@@ -566,6 +600,7 @@ pub fn drive_watched(
         samples,
         last: current,
         laps: lap_times,
+        lap_steps,
         ending,
     }
 }

@@ -7,7 +7,7 @@
 //! <out>/explore/seed_S/<method>/models/iter_NNNN.json  the PENN after iteration N
 //! <out>/explore/seed_S/<method>/iterations.csv     the rows as CSV
 //! <out>/deploy/seed_S/<method>/iter_NNNN.json      the trial of model N of seed S
-//! <out>/deploy/showcase.json                       the first seed's last Ours model's laps
+//! <out>/deploy/seed_S/<method>/laps.json          the laps of its last model
 //! <out>/figures/*.svg, <out>/REPORT.md, <out>/timing.json
 //! ```
 
@@ -80,9 +80,13 @@ impl Store {
             .join(format!("iter_{i:04}.json"))
     }
 
-    /// The showcase laps.
-    pub fn showcase(&self) -> PathBuf {
-        self.root.join("deploy").join("showcase.json")
+    /// The laps the last model of the exploration cell (`seed`, `m`) drove.
+    pub fn laps(&self, seed: u64, m: Exploration) -> PathBuf {
+        self.root
+            .join("deploy")
+            .join(format!("seed_{seed}"))
+            .join(m.name())
+            .join("laps.json")
     }
 
     /// A figure.

@@ -14,7 +14,7 @@ use std::sync::OnceLock;
 const TINY: &str = r##"{
   "explore": {"iterations": 3, "samples": 48, "episode_seconds": 5, "coverage_iterations": [1, 3],
               "field": {"size": 16.0, "mu": 0.7, "map_cell": 0.5, "margin": 1.0, "ramp": 0.0}},
-  "deploy": {"samples": 48, "every": 1, "bin_iterations": 2, "showcase_laps": 1, "time_limit_factor": 1.0,
+  "deploy": {"samples": 48, "every": 1, "bin_iterations": 2, "last_model_laps": 2, "time_limit_factor": 1.0,
              "track": {"scale": 0.25, "width": 8.0, "margin": 0.9, "map_cell": 0.25}},
   "train": {"epochs": 3},
   "speed": {"scripted": {"minutes": 0.5}, "train_epochs": 2, "trials": 1, "ablation_trials": 0},
@@ -271,7 +271,16 @@ fn tiny_explore_and_deploy_write_valid_files() {
         let svg = std::fs::read_to_string(out.join("figures").join(format!("{f}.svg"))).unwrap();
         assert!(svg.starts_with("<svg") && svg.len() > 1000, "{f}.svg");
     }
+    // The last model of each method drove its 2 laps; its trial is the first of them.
+    let (header, laps) = csv(&out.join("deploy/laps.csv"));
+    assert_eq!(header[..4], ["seed", "method", "requested", "completed"]);
+    assert_eq!(laps.len(), 4, "one row per exploration cell");
+    for row in &laps {
+        assert_eq!(row[2], "2");
+        assert!(out.join(format!("deploy/seed_0/{}/laps.json", row[1])).exists());
+    }
     let report = std::fs::read_to_string(out.join("REPORT.md")).unwrap();
+    assert!(report.contains("### The last model's 2 laps"), "{report}");
     assert!(report.contains("| Exp. | Paper's claim | This run | Statistics | Verdict |"));
     // Every claim row ends in one of the five verdicts.
     for row in report
@@ -885,7 +894,10 @@ mod wheeled {
         for d in ["coulomb", "mf"] {
             let (_, rows) = csv(&r.join(format!("wheeled/{d}/explore/seed_0/Ours/iterations.csv")));
             assert_eq!(rows.len(), 2);
-            assert!(r.join(format!("wheeled/{d}/deploy/showcase.json")).exists());
+            assert!(
+                r.join(format!("wheeled/{d}/deploy/seed_0/Ours/laps.json"))
+                    .exists()
+            );
             assert!(r.join(format!("figures/wheeled_{d}.svg")).exists());
             for f in ["bicycle.json", "oracle.json", "gates.json"] {
                 assert!(r.join(format!("wheeled/{d}/{f}")).exists(), "{d}/{f}");

@@ -146,6 +146,7 @@ mod tests {
             samples,
             last,
             laps: Vec::new(),
+            lap_steps: Vec::new(),
             ending: Ending::Event(vehicle_sim::Event::OutOfBounds),
         }
     }

@@ -3,7 +3,7 @@
 
 use crate::drive::Run;
 use crate::phases::deploy::Trial;
-use crate::render::plot::{color, err, legend, svg_figure};
+use crate::render::plot::{Key, color, err, svg_figure, with_legend};
 use anyhow::Result;
 use mppi::strategy::Exploration;
 use plotters::prelude::*;
@@ -20,7 +20,7 @@ pub(crate) fn binned_bars(
     iterations: usize,
     hit: impl Fn(&Trial) -> bool,
 ) -> Result<()> {
-    svg_figure(path, (800, 450), |root| {
+    svg_figure(path, (900, 450), |root| {
         let bins = iterations.div_ceil(bin).max(1);
         // Per method and bin: (k, n).
         let values: Vec<Vec<(usize, usize)>> = trials
@@ -37,7 +37,12 @@ pub(crate) fn binned_bars(
             .collect();
         let ymax = 1.05;
         let n = trials.len().max(1) as f64;
-        let mut chart = ChartBuilder::on(root)
+        let keys: Vec<(String, Key)> = trials
+            .iter()
+            .map(|(m, _)| (m.name().to_string(), Key::Bar(color(*m).to_rgba())))
+            .collect();
+        let plot = with_legend(root, &keys, 60)?;
+        let mut chart = ChartBuilder::on(&plot)
             .caption(title, ("sans-serif", 20))
             .margin(15)
             .x_label_area_size(45)
@@ -66,11 +71,7 @@ pub(crate) fn binned_bars(
             let bar = |(b, k, n): (usize, usize, usize)| {
                 Rectangle::new([(x0(b), 0.0), (x0(b) + w * 0.9, k as f64 / n as f64)], c.filled())
             };
-            chart
-                .draw_series(bins().map(bar))
-                .map_err(err)?
-                .label(m.name())
-                .legend(move |(x, y)| Rectangle::new([(x, y - 5), (x + 15, y + 5)], c.filled()));
+            chart.draw_series(bins().map(bar)).map_err(err)?;
             // Wilson 95 % interval of each bin's rate.
             let whisker = |(b, k, n): (usize, usize, usize)| {
                 let (lo, hi) = crate::analysis::stats::wilson(k, n);
@@ -79,7 +80,7 @@ pub(crate) fn binned_bars(
             };
             chart.draw_series(bins().map(whisker)).map_err(err)?;
         }
-        legend(&mut chart)
+        Ok(())
     })
 }
 
@@ -133,16 +134,21 @@ pub fn binned_rates(
 
 /// Fig. direct_inference (d): the largest |β| of every trial against its model's exploration
 /// iteration, per method (side by side within an iteration), with the Stable term's 0.3 rad.
-/// The y range leaves its top third empty for the legend.
 pub fn max_sideslip(path: &Path, trials: &[(Exploration, Vec<Trial>)], iterations: usize) -> Result<()> {
-    svg_figure(path, (800, 450), |root| {
+    svg_figure(path, (900, 450), |root| {
         let top = trials
             .iter()
             .flat_map(|(_, ts)| ts.iter().map(|t| t.max_abs_sideslip))
             .fold(0.3f64, f64::max);
-        let ymax = 1.5 * top;
+        let ymax = 1.1 * top;
         let n = trials.len().max(1) as f64;
-        let mut chart = ChartBuilder::on(root)
+        let mut keys: Vec<(String, Key)> = trials
+            .iter()
+            .map(|(m, _)| (m.name().to_string(), Key::Dot(color(*m).to_rgba())))
+            .collect();
+        keys.push(("0.3 rad".into(), Key::Dashed(BLACK.to_rgba())));
+        let plot = with_legend(root, &keys, 60)?;
+        let mut chart = ChartBuilder::on(&plot)
             .caption(
                 "Largest |β| of each deployment trial (Stable's limit 0.3 rad dashed)",
                 ("sans-serif", 20),
@@ -176,17 +182,9 @@ pub fn max_sideslip(path: &Path, trials: &[(Exploration, Vec<Trial>)], iteration
                     ts.iter()
                         .map(|t| Circle::new((t.iteration as f64 + dx, t.max_abs_sideslip), 3, c.filled())),
                 )
-                .map_err(err)?
-                .label(m.name())
-                .legend(move |(x, y)| Circle::new((x + 7, y), 4, c.filled()));
+                .map_err(err)?;
         }
-        chart
-            .configure_series_labels()
-            .position(SeriesLabelPosition::UpperRight)
-            .background_style(WHITE.mix(0.8))
-            .border_style(BLACK)
-            .draw()
-            .map_err(err)
+        Ok(())
     })
 }
 
@@ -214,13 +212,15 @@ pub fn speed_cost(path: &Path, trials: &[(Exploration, Vec<Trial>)], iterations:
         })
         .collect();
     let trials = &trials[..];
-    svg_figure(path, (800, 450), |root| {
+    svg_figure(path, (900, 450), |root| {
         let ymax = trials
             .iter()
             .flat_map(|(_, ts)| ts.iter().map(|t| t.speed_cost + t.speed_cost_ci95))
             .fold(1.0, f64::max)
             * 1.1;
-        let mut chart = ChartBuilder::on(root)
+        let keys: Vec<(String, Key)> = trials.iter().map(|(m, _)| Key::method(*m)).collect();
+        let plot = with_legend(root, &keys, 60)?;
+        let mut chart = ChartBuilder::on(&plot)
             .caption(
                 "Speed cost per deployed model (mean ± 95 % CI)",
                 ("sans-serif", 20),
@@ -257,18 +257,16 @@ pub fn speed_cost(path: &Path, trials: &[(Exploration, Vec<Trial>)], iterations:
                     ts.iter().map(|t| (t.iteration as f64, t.speed_cost)),
                     c.stroke_width(2),
                 ))
-                .map_err(err)?
-                .label(m.name())
-                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2)));
+                .map_err(err)?;
         }
-        legend(&mut chart)
+        Ok(())
     })
 }
 
 /// Fig. direct_inference (a): the track and the showcase laps coloured by speed; with
 /// `reference`, that run's first lap dashed in black over them (Q4's oracle).
 pub fn showcase(path: &Path, world: &World, run: &Run, laps: usize, reference: Option<&Run>) -> Result<()> {
-    svg_figure(path, (800, 700), |root| {
+    svg_figure(path, (930, 700), |root| {
         let line = world.centreline.as_ref().expect("a track");
         let half = match world.region {
             vehicle_sim::world::Region::Track { half_width } => half_width,
@@ -282,7 +280,23 @@ pub fn showcase(path: &Path, world: &World, run: &Run, laps: usize, reference: O
         let pad = 2.0 * half + 5.0;
         let span = (x1 - x0).max(y1 - y0) + 2.0 * pad;
         let (cx, cy) = (0.5 * (x0 + x1), 0.5 * (y0 + y1));
-        let mut chart = ChartBuilder::on(root)
+        let speeds: Vec<f64> = run.samples.iter().map(|s| s.speed()).collect();
+        let vmax = speeds.iter().copied().fold(1.0, f64::max);
+        // Blue (slow) to red (fast).
+        let hue = |v: f64| HSLColor(0.66 * (1.0 - v / vmax), 0.9, 0.45);
+        let mut keys: Vec<(String, Key)> = [0.0, 0.5, 1.0]
+            .map(|f| {
+                (
+                    format!("{:.1} m/s", f * vmax),
+                    Key::Line(hue(f * vmax).to_rgba(), 3),
+                )
+            })
+            .into();
+        if reference.is_some() {
+            keys.push(("oracle, 1st lap".into(), Key::Dashed(BLACK.to_rgba())));
+        }
+        let plot = with_legend(root, &keys, 60)?;
+        let mut chart = ChartBuilder::on(&plot)
             .caption(
                 format!(
                     "Last Ours model, {} of {laps} laps counter-clockwise, coloured by speed",
@@ -315,11 +329,8 @@ pub fn showcase(path: &Path, world: &World, run: &Run, laps: usize, reference: O
                 .draw_series(LineSeries::new(edge(side), BLACK.stroke_width(1)))
                 .map_err(err)?;
         }
-        let speeds: Vec<f64> = run.samples.iter().map(|s| s.speed()).collect();
-        let vmax = speeds.iter().copied().fold(1.0, f64::max);
         for (w, pair) in run.samples.windows(2).enumerate() {
-            let v = speeds[w] / vmax;
-            let c = HSLColor(0.66 * (1.0 - v), 0.9, 0.45);
+            let c = hue(speeds[w]);
             chart
                 .draw_series(std::iter::once(PathElement::new(
                     vec![
@@ -343,11 +354,6 @@ pub fn showcase(path: &Path, world: &World, run: &Run, laps: usize, reference: O
                 .draw_series(DashedLineSeries::new(pts, 6, 4, BLACK.stroke_width(1)))
                 .map_err(err)?;
         }
-        let key = match reference {
-            Some(_) => format!("blue: 0 m/s … red: {vmax:.1} m/s; dashed: the oracle's first lap"),
-            None => format!("blue: 0 m/s … red: {vmax:.1} m/s"),
-        };
-        root.draw(&Text::new(key, (60, 60), ("sans-serif", 14)))
-            .map_err(err)
+        Ok(())
     })
 }

@@ -1,9 +1,12 @@
 //! Q2, direct deployment (Experiments B): every saved exploration model (or every N-th) drives
 //! the race track counter-clockwise with SMPPI, T = 35, 45 km/h, Track + Speed + Stable and no
-//! information gain. A trial is one lap attempt; each (seed, method, iteration) is a cell.
+//! information gain. A trial is one lap attempt; each (seed, method, iteration) is a cell. The
+//! last model of every exploration cell drives `last_model_laps` consecutive laps (the paper's
+//! Fig. direct_inference (a): 10 laps at 300 iterations), its trial being the first of them.
 
 pub mod corners;
 pub mod figures;
+pub mod laps;
 pub mod report;
 
 use crate::config::ExperimentConfig;
@@ -179,26 +182,9 @@ pub fn drive_track(
     ))
 }
 
-/// Runs the trial of one cell.
-pub fn run_trial(cfg: &ExperimentConfig, store: &Store, world: Arc<World>, cell: Cell) -> Result<Trial> {
-    let Cell {
-        seed,
-        method,
-        iteration,
-    } = cell;
-    let model = Penn::load(&store.model(seed, method, iteration)).with_context(|| {
-        format!(
-            "the model of {} seed {seed} iteration {iteration} (run explore first)",
-            method.name()
-        )
-    })?;
-    let run = drive_track(
-        cfg,
-        &model,
-        world.clone(),
-        1,
-        seed_for(seed, "deploy", method as u64, iteration as u64),
-    )?;
+/// The trial of `cell` from the drive `run` of its model ([`Run::first_lap`] of a longer
+/// drive gives the same trial as a one-lap drive).
+fn trial_of(cfg: &ExperimentConfig, world: &World, cell: Cell, run: &Run) -> Trial {
     let v_target = cfg.deploy.target_speed as f64;
     let costs: Vec<f64> = run
         .samples
@@ -211,29 +197,100 @@ pub fn run_trial(cfg: &ExperimentConfig, store: &Store, world: Arc<World>, cell:
     let max_beta = run.samples.iter().map(|s| s.sideslip().abs()).fold(0.0, f64::max);
     let completed = !run.laps.is_empty();
     let scale = cfg.deploy.track.scale;
-    let passes = corners::passes(&world, &corners::corners(&world, scale), scale, &run);
-    Ok(Trial {
-        seed,
-        method,
-        iteration,
+    let passes = corners::passes(world, &corners::corners(world, scale), scale, run);
+    Trial {
+        seed: cell.seed,
+        method: cell.method,
+        iteration: cell.iteration,
         completed,
         lap_time: run.laps.first().copied(),
         progress: if completed {
             1.0
         } else {
-            lap_progress(&world, &run).min(1.0)
+            lap_progress(world, run).min(1.0)
         },
         speed_cost: mean,
         speed_cost_ci95: 1.96 * sd / n.sqrt(),
         sideslip_violation: max_beta > 0.3,
         max_abs_sideslip: max_beta,
-        ending: run.ending,
+        ending: run.ending.clone(),
         corners: passes,
+    }
+}
+
+/// Control steps of a one-lap trial: `time_limit_factor` × lap length / target speed.
+fn trial_steps(cfg: &ExperimentConfig, world: &World) -> usize {
+    let seconds = cfg.deploy.time_limit_factor * lap_length(world) / cfg.deploy.target_speed as f64;
+    (seconds / cfg.controller.table.dt as f64).round() as usize
+}
+
+/// Loads the model of `cell`.
+fn load_model(store: &Store, cell: Cell) -> Result<Penn> {
+    Penn::load(&store.model(cell.seed, cell.method, cell.iteration)).with_context(|| {
+        format!(
+            "the model of {} seed {} iteration {} (run explore first)",
+            cell.method.name(),
+            cell.seed,
+            cell.iteration
+        )
     })
 }
 
+/// The seed of `cell`'s drive (its trial, and for the last model its laps).
+fn drive_seed(cell: Cell) -> u64 {
+    seed_for(cell.seed, "deploy", cell.method as u64, cell.iteration as u64)
+}
+
+/// The seed of the drive of the last model of (`seed`, `method`): its laps (and trial).
+pub fn last_model_seed(cfg: &ExperimentConfig, seed: u64, method: Exploration) -> u64 {
+    drive_seed(Cell {
+        seed,
+        method,
+        iteration: cfg.explore.iterations,
+    })
+}
+
+/// Runs the trial of one cell: one lap attempt.
+///
+/// # Errors
+/// An unreadable model or an unbuildable vehicle.
+pub fn run_trial(cfg: &ExperimentConfig, store: &Store, world: Arc<World>, cell: Cell) -> Result<Trial> {
+    let model = load_model(store, cell)?;
+    let run = drive_track(cfg, &model, world.clone(), 1, drive_seed(cell))?;
+    Ok(trial_of(cfg, &world, cell, &run))
+}
+
+/// Runs the last model of an exploration cell: `last_model_laps` consecutive laps from the
+/// seed of its trial, and the trial as their first lap.
+///
+/// # Errors
+/// An unreadable model or an unbuildable vehicle.
+pub fn run_laps(
+    cfg: &ExperimentConfig,
+    store: &Store,
+    world: Arc<World>,
+    cell: Cell,
+) -> Result<(Run, Trial)> {
+    let model = load_model(store, cell)?;
+    let run = drive_track(
+        cfg,
+        &model,
+        world.clone(),
+        cfg.deploy.last_model_laps,
+        drive_seed(cell),
+    )?;
+    let trial = trial_of(cfg, &world, cell, &run.first_lap(trial_steps(cfg, &world)));
+    Ok((run, trial))
+}
+
+/// Whether `cell` holds its exploration cell's last model (which drives the laps).
+fn is_last(cfg: &ExperimentConfig, cell: Cell) -> bool {
+    cell.iteration == cfg.explore.iterations
+}
+
 /// Runs the deploy cells of `cells`' shard (skipping finished ones when resuming); returns
-/// how many the shard holds.
+/// how many the shard holds. A last model's cell drives its laps and writes them beside its
+/// trial.
 ///
 /// # Errors
 /// An unbuildable track, unreadable models, failed writes.
@@ -241,39 +298,35 @@ pub fn run_cells(cfg: &ExperimentConfig, store: &Store, cells: Cells, bar: &Prog
     cells.run(
         &self::cells(cfg),
         bar,
-        |c| Ok(read_trial(&store.trial(c.seed, c.method, c.iteration))?.is_some()),
+        |c| {
+            let trial = read_trial(&store.trial(c.seed, c.method, c.iteration))?.is_some();
+            let laps = !is_last(cfg, *c) || read_json::<Run>(&store.laps(c.seed, c.method))?.is_some();
+            Ok(trial && laps)
+        },
         |_| Ok(Some(Arc::new(cfg.deploy.track.build()?))),
-        |c| format!("{} seed {} model {}", c.method.name(), c.seed, c.iteration),
+        |c| {
+            let what = if is_last(cfg, *c) {
+                format!("{} laps of", cfg.deploy.last_model_laps)
+            } else {
+                "a lap of".into()
+            };
+            format!("{} seed {} {what} model {}", c.method.name(), c.seed, c.iteration)
+        },
         |world, &cell| {
-            let trial = run_trial(cfg, store, world.clone(), cell)?;
+            let trial = if is_last(cfg, cell) {
+                let (run, trial) = run_laps(cfg, store, world.clone(), cell)?;
+                write_json(&store.laps(cell.seed, cell.method), &run)?;
+                trial
+            } else {
+                run_trial(cfg, store, world.clone(), cell)?
+            };
             write_json(&store.trial(cell.seed, cell.method, cell.iteration), &trial)
         },
     )
 }
 
-/// The showcase: the first seed's last Ours model driving `showcase_laps` laps; None without
-/// Ours.
-pub fn run_showcase(cfg: &ExperimentConfig, store: &Store, resume: bool) -> Result<Option<Run>> {
-    if !cfg.methods.contains(&Exploration::Ours) {
-        return Ok(None);
-    }
-    if resume && let Some(run) = read_json::<Run>(&store.showcase())? {
-        return Ok(Some(run));
-    }
-    let model = Penn::load(&store.model(cfg.seed(), Exploration::Ours, cfg.explore.iterations))?;
-    let world = Arc::new(cfg.deploy.track.build()?);
-    let run = drive_track(
-        cfg,
-        &model,
-        world,
-        cfg.deploy.showcase_laps,
-        seed_for(cfg.seed(), "showcase", 0, 0),
-    )?;
-    write_json(&store.showcase(), &run)?;
-    Ok(Some(run))
-}
-
-/// Q2 as a phase: one cell per (seed, method, deployed model), plus the showcase laps.
+/// Q2 as a phase: one cell per (seed, method, deployed model); the last model's cell drives
+/// its laps.
 pub struct Deploy;
 
 impl Phase for Deploy {
@@ -300,21 +353,93 @@ impl Phase for Deploy {
         )
     }
     fn steps(&self, inv: &Invocation) -> usize {
-        let all = cells(inv.cfg);
-        inv.cells.mine(&all).len() + inv.cells.shard.has(all.len()) as usize
+        inv.cells.mine(&cells(inv.cfg)).len()
     }
     fn run(&self, inv: &Invocation, bar: &ProgressBar) -> Result<Ran> {
-        let (cfg, store) = (inv.cfg, inv.store);
-        let n = run_cells(cfg, store, inv.cells, bar)?;
-        // The showcase is the cell after the last trial.
-        if inv.cells.shard.has(cells(cfg).len()) {
-            bar.set_message("showcase laps of the last Ours model");
-            run_showcase(cfg, store, inv.cells.resume)?;
-            bar.inc(1);
-        }
-        Ok(Ran::done(n))
+        Ok(Ran::done(run_cells(inv.cfg, inv.store, inv.cells, bar)?))
     }
     fn report(&self, r: &mut Report) -> Result<()> {
         report::report(r)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::drive::drive_policy;
+    use crate::drive::scripted::pursue;
+    use vehicle_sim::{VehicleModel, VehicleParams};
+
+    /// Pure pursuit of the centreline at 5 m/s; from step `off` on, full lock to the left.
+    fn pursuit(
+        cfg: &ExperimentConfig,
+        world: &Arc<World>,
+        off: usize,
+    ) -> impl FnMut(&[f32], &Sample, f32) -> ([f32; 2], mppi::StepInfo) {
+        let params = VehicleParams::preset(&cfg.vehicle).unwrap();
+        let (wheelbase, ratio) = (params.geometry.wheelbase, params.steering.ratio);
+        let lock = cfg.action_limits().steer as f64;
+        let line = world.centreline.clone().unwrap();
+        let mut step = 0;
+        move |_, current, yaw| {
+            let (px, py) = (current.p[0] as f64, current.p[1] as f64);
+            let (s, _) = line.project(px, py);
+            let (tx, ty, _) = line.pose_at((s + 4.0).rem_euclid(line.length));
+            let road = pursue(wheelbase, (px, py, yaw as f64), (tx, ty), 4.0);
+            let steer = if step >= off {
+                lock
+            } else {
+                (road * ratio).clamp(-lock, lock)
+            };
+            step += 1;
+            ([steer as f32, 5.0], mppi::StepInfo::default())
+        }
+    }
+
+    /// A drive of `seconds` stopping after `laps`, from the same start and seed every time.
+    fn run(cfg: &ExperimentConfig, world: &Arc<World>, seconds: f64, laps: usize, off: usize) -> Run {
+        let params = VehicleParams::preset(&cfg.vehicle).unwrap();
+        let vehicle = Arc::new(VehicleModel::new(params).unwrap());
+        let mut sim = trial_sim(cfg, &vehicle, world.clone(), SimConfig::default(), 7);
+        drive_policy(cfg, &mut sim, seconds, Some(laps), pursuit(cfg, world, off))
+    }
+
+    /// The last model's trial is the first lap of its laps: the same trial a one-lap drive
+    /// gives, whether the lap is completed, the time runs out first, or the vehicle leaves.
+    #[test]
+    fn the_first_lap_of_a_longer_drive_is_the_one_lap_trial() {
+        let mut cfg = ExperimentConfig::quick();
+        cfg.deploy.track = cfg.deploy.track.scaled(0.5);
+        let world = Arc::new(cfg.deploy.track.build().unwrap());
+        let cell = Cell {
+            seed: 0,
+            method: Exploration::Ours,
+            iteration: 1,
+        };
+        let dt = cfg.controller.table.dt as f64;
+        let lap_seconds = lap_length(&world) / 5.0;
+        // (time limit of the one-lap drive, step the vehicle turns off the track, ending).
+        for (seconds, off, ending) in [
+            (1.5 * lap_seconds, usize::MAX, "Laps"),
+            (0.5 * lap_seconds, usize::MAX, "TimeUp"),
+            (1.5 * lap_seconds, 60, "OutOfBounds"),
+        ] {
+            let one = run(&cfg, &world, seconds, 1, off);
+            let long = run(&cfg, &world, 3.5 * lap_seconds, 3, off);
+            let first = long.first_lap((seconds / dt).round() as usize);
+            assert_eq!(one.ending.name(), ending);
+            assert_eq!(
+                (&first.samples, &first.laps, &first.ending),
+                (&one.samples, &one.laps, &one.ending)
+            );
+            assert_eq!((first.last.truth, first.last.p), (one.last.truth, one.last.p));
+            assert_eq!(
+                trial_of(&cfg, &world, cell, &first),
+                trial_of(&cfg, &world, cell, &one)
+            );
+            if ending == "Laps" {
+                assert_eq!(long.laps.len(), 3, "the longer drive laps on");
+            }
+        }
     }
 }

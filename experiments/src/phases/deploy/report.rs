@@ -9,6 +9,7 @@ use crate::config::ExperimentConfig;
 use crate::drive::Run;
 use crate::phases::deploy::Trial;
 use crate::phases::deploy::corners::{Corner, CornerPass, DRIFT_SIDESLIP, EXIT_LENGTH, corners};
+use crate::phases::deploy::laps::LastLaps;
 use crate::phases::explore::report::{Explorations, Explored, SeedSummary};
 use crate::phases::phase::Report;
 use crate::render::markdown::{columns, table};
@@ -21,12 +22,12 @@ use std::fmt::Write as _;
 /// Deployment trials per method, every seed's, in cell order (seed, then iteration).
 pub type MethodTrials = Vec<(Exploration, Vec<Trial>)>;
 
-/// What deploy's report read: the trials, the showcase laps, and the Q1/Q2 numbers.
+/// What deploy's report read: the trials, the last models' laps, and the Q1/Q2 numbers.
 pub struct Deployments {
     /// Trials per method.
     pub trials: MethodTrials,
-    /// The first seed's last Ours model's laps.
-    pub showcase: Option<Run>,
+    /// Every last model's laps.
+    pub laps: Vec<LastLaps>,
     /// Every exploration cell's numbers with its deployments counted.
     pub per_seed: Vec<SeedSummary>,
     /// Per-method numbers.
@@ -42,12 +43,15 @@ pub struct Collected<'a> {
     pub trials: &'a [(Exploration, Vec<Trial>)],
 }
 
-/// Reads every deployment trial of `cfg` in `store` and the showcase laps, and names the
+/// Every exploration cell's last-model laps found: (seed, method, laps).
+pub type CellLaps = Vec<(u64, Exploration, Run)>;
+
+/// Reads every deployment trial of `cfg` in `store` and the last models' laps, and names the
 /// missing ones.
 ///
 /// # Errors
 /// A file that exists but cannot be read or parsed.
-pub fn collect(cfg: &ExperimentConfig, store: &Store) -> Result<(MethodTrials, Option<Run>, Vec<String>)> {
+pub fn collect(cfg: &ExperimentConfig, store: &Store) -> Result<(MethodTrials, CellLaps, Vec<String>)> {
     let mut trials = Vec::new();
     let mut missing = Vec::new();
     for &m in &cfg.methods {
@@ -67,11 +71,14 @@ pub fn collect(cfg: &ExperimentConfig, store: &Store) -> Result<(MethodTrials, O
             trials.push((m, ts));
         }
     }
-    let showcase = read_json::<Run>(&store.showcase())?;
-    if showcase.is_none() && cfg.methods.contains(&Exploration::Ours) {
-        missing.push("deploy showcase (last Ours model)".into());
+    let mut laps = Vec::new();
+    for (seed, m) in cfg.explore_cells() {
+        match read_json::<Run>(&store.laps(seed, m))? {
+            Some(run) => laps.push((seed, m, run)),
+            None => missing.push(format!("deploy {} seed {seed} last model's laps", m.name())),
+        }
     }
-    Ok((trials, showcase, missing))
+    Ok((trials, laps, missing))
 }
 
 /// Per-method numbers behind the claims: Q1 averaged over the seeds that finished, Q2 pooled
@@ -626,7 +633,7 @@ pub fn markdown(cfg: &ExperimentConfig, s: &[MethodSummary], per_seed: &[SeedSum
 /// Unreadable cells or unwritable files.
 pub fn report(r: &mut Report) -> Result<()> {
     let (cfg, store) = (r.cfg, r.store);
-    let (trials, showcase, missing) = collect(cfg, store)?;
+    let (trials, runs, missing) = collect(cfg, store)?;
     r.missing.extend(missing);
     let mut per_seed = r
         .get::<Explorations>()
@@ -679,20 +686,33 @@ pub fn report(r: &mut Report) -> Result<()> {
             "Fig. direct_inference (d): the largest |β| of each trial against the 0.3 rad limit (the rates are in the claim table)",
         );
     }
-    if let Some(run) = &showcase {
-        figures::showcase(
-            &store.figure("showcase.svg"),
-            &world,
-            run,
-            cfg.deploy.showcase_laps,
-            None,
+    let requested = cfg.deploy.last_model_laps;
+    let laps: Vec<LastLaps> = runs
+        .iter()
+        .map(|(seed, m, run)| LastLaps::of(&world, *seed, *m, requested, run))
+        .collect();
+    if !laps.is_empty() {
+        write_bytes(
+            &store.root.join("deploy").join("laps.csv"),
+            super::laps::csv(&laps).as_bytes(),
         )?;
+    }
+    let showcase = runs
+        .iter()
+        .find(|(seed, m, _)| *seed == cfg.seed() && *m == Exploration::Ours);
+    if let Some((_, _, run)) = showcase {
+        figures::showcase(&store.figure("showcase.svg"), &world, run, requested, None)?;
         r.figure(
             "showcase.svg",
-            "Fig. direct_inference (a): the last Ours model's laps, coloured by speed",
+            "Fig. direct_inference (a): the first seed's last Ours model driving its laps, coloured by speed",
         );
     }
     let mut section = markdown(cfg, &s, &per_seed);
+    section.push_str(&super::laps::markdown(
+        &laps,
+        &cfg.methods,
+        cfg.deploy.target_speed as f64,
+    ));
     if !trials.is_empty() {
         section.push_str(&corners_markdown(&track_corners, &trials, bicycle.as_ref()));
     }
@@ -701,7 +721,7 @@ pub fn report(r: &mut Report) -> Result<()> {
     r.summarize("seeds", &per_seed)?;
     r.put(Deployments {
         trials,
-        showcase,
+        laps,
         per_seed,
         methods: s,
     });

@@ -4,7 +4,9 @@ use crate::analysis::hull::convex_hull;
 use crate::drive::{Run, Sample};
 use crate::phases::explore::Progress;
 use crate::phases::explore::report::AT_SPEED;
-use crate::render::plot::{Band, banded_line, bands, color, err, last_iteration, legend, svg_figure};
+use crate::render::plot::{
+    Band, Key, banded_line, bands, color, err, last_iteration, svg_figure, with_legend,
+};
 use anyhow::Result;
 use mppi::strategy::Exploration;
 use plotters::prelude::*;
@@ -17,7 +19,7 @@ pub(crate) const COVERAGE_POINTS: usize = 1500;
 /// Fig. volume: hull volume against iteration, one line per method (log scale): the mean over
 /// the seeds given, with a band from the smallest to the largest seed's volume.
 pub fn hull_volume(path: &Path, runs: &[(Exploration, Vec<&Progress>)]) -> Result<()> {
-    svg_figure(path, (800, 500), |root| {
+    svg_figure(path, (900, 500), |root| {
         let lines: Vec<(Exploration, Vec<Band>)> = runs
             .iter()
             .map(|(m, ps)| {
@@ -42,7 +44,9 @@ pub fn hull_volume(path: &Path, runs: &[(Exploration, Vec<&Progress>)]) -> Resul
         } else {
             "Convex-hull volume of the collected (vx, vy, r, δ, v_des)".to_string()
         };
-        let mut chart = ChartBuilder::on(root)
+        let keys: Vec<(String, Key)> = lines.iter().map(|(m, _)| Key::method(*m)).collect();
+        let plot = with_legend(root, &keys, 60)?;
+        let mut chart = ChartBuilder::on(&plot)
             .caption(caption, ("sans-serif", 18))
             .margin(15)
             .x_label_area_size(45)
@@ -58,7 +62,7 @@ pub fn hull_volume(path: &Path, runs: &[(Exploration, Vec<&Progress>)]) -> Resul
         for (m, pts) in &lines {
             banded_line(&mut chart, *m, pts, seeds > 1)?;
         }
-        legend(&mut chart)
+        Ok(())
     })
 }
 

@@ -3,7 +3,7 @@
 
 use super::SafeTrial;
 use crate::config::ExperimentConfig;
-use crate::render::plot::{err, svg_figure};
+use crate::render::plot::{Key, err, svg_figure, with_legend};
 use anyhow::Result;
 use mppi::strategy::Deployment;
 use plotters::prelude::*;
@@ -246,8 +246,14 @@ pub fn safe_uncertainty(
         RGBColor(31, 119, 180),
         RGBColor(44, 160, 44),
     ];
-    svg_figure(path, (1000, 460), |root| {
-        let mut chart = ChartBuilder::on(root)
+    svg_figure(path, (1120, 460), |root| {
+        let keys: Vec<(String, Key)> = series
+            .iter()
+            .enumerate()
+            .map(|(k, (name, _))| (name.clone(), Key::Line(colours[k % colours.len()].to_rgba(), 2)))
+            .collect();
+        let plot = with_legend(root, &keys, 60)?;
+        let mut chart = ChartBuilder::on(&plot)
             .caption("𝔘 of the executed action along the route", ("sans-serif", 18))
             .margin(15)
             .x_label_area_size(40)
@@ -298,21 +304,12 @@ pub fn safe_uncertainty(
                 )))
                 .map_err(err)?;
         }
-        for (k, (name, pts)) in series.iter().enumerate() {
+        for (k, (_, pts)) in series.iter().enumerate() {
             let col = colours[k % colours.len()];
             chart
                 .draw_series(LineSeries::new(pts.clone(), col.stroke_width(2)))
-                .map_err(err)?
-                .label(name.clone())
-                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], col.stroke_width(2)));
+                .map_err(err)?;
         }
-        // Right of the middle: the lines run along the bottom, the scenario names along the top.
-        chart
-            .configure_series_labels()
-            .position(SeriesLabelPosition::MiddleRight)
-            .background_style(WHITE.mix(0.8))
-            .border_style(BLACK)
-            .draw()
-            .map_err(err)
+        Ok(())
     })
 }

@@ -64,7 +64,7 @@ pub fn domain_config(cfg: &ExperimentConfig, d: Domain) -> Result<ExperimentConf
     c.explore.field = cfg.explore.field.scaled(w.scale);
     c.deploy.target_speed = w.target_speed;
     c.deploy.track = cfg.deploy.track.scaled(w.scale);
-    c.deploy.showcase_laps = w.showcase_laps;
+    c.deploy.last_model_laps = w.showcase_laps;
     c.validate().with_context(|| {
         format!(
             "the {} domain's configuration (worlds scaled by {})",
@@ -118,14 +118,16 @@ pub fn run_domain(
         &ProgressBar::hidden(),
     )?;
     anyhow::ensure!(p.finished == dc.explore.iterations, "exploration stopped early");
-    bar.set_message(format!("{}: deploying", d.name()));
+    bar.set_message(format!(
+        "{}: deploying (the last model {} laps)",
+        d.name(),
+        dc.deploy.last_model_laps
+    ));
     let cells = Cells {
         shard: Shard::ALL,
         resume,
     };
     deploy::run_cells(&dc, &st, cells, &ProgressBar::hidden())?;
-    bar.set_message(format!("{}: {} laps", d.name(), dc.deploy.showcase_laps));
-    deploy::run_showcase(&dc, &st, resume)?;
     Ok(())
 }
 
@@ -204,7 +206,7 @@ pub fn collect(cfg: &ExperimentConfig, root: &Store) -> Result<(Vec<DomainResult
                 None => missing.push(format!("wheeled {} deploy model {}", d.name(), c.iteration)),
             }
         }
-        let run = read_json::<Run>(&st.showcase())?;
+        let run = read_json::<Run>(&st.laps(dc.seed(), Exploration::Ours))?;
         if run.is_none() {
             missing.push(format!("wheeled {}: the last model's laps", d.name()));
         }
@@ -226,7 +228,7 @@ pub fn collect(cfg: &ExperimentConfig, root: &Store) -> Result<(Vec<DomainResult
                 deployed_laps: trials.iter().filter(|t| t.completed).count(),
                 deployed: trials.len(),
                 showcase_laps: run.as_ref().map_or(0, |r| r.laps.len()),
-                showcase_requested: dc.deploy.showcase_laps,
+                showcase_requested: dc.deploy.last_model_laps,
                 mean_speed: speeds.iter().sum::<f64>() / speeds.len().max(1) as f64,
                 sideslip_events: sideslip_events(run.as_ref()),
                 off_track: run.as_ref().is_some_and(|r| off(&r.ending)) as usize
@@ -423,7 +425,7 @@ pub fn report(r: &mut Report) -> Result<()> {
                     &store.figure(&file),
                     &world,
                     run,
-                    dc.deploy.showcase_laps,
+                    dc.deploy.last_model_laps,
                     oracle_run.as_ref(),
                 )?;
                 let (panel, label) = match sum.domain {
@@ -575,6 +577,7 @@ mod tests {
             ],
             last: Sample::default(),
             laps: vec![45.0; laps],
+            lap_steps: (1..=laps).map(|k| 100 * k / laps.max(1)).collect(),
             ending: Ending::Laps,
         };
         // 10 laps requested: ≥ 9 at ≥ 0.8 × 4.17 = 3.33 m/s.

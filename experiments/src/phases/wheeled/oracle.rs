@@ -10,11 +10,13 @@
 
 use crate::analysis::claims::GateCheck;
 use crate::config::ExperimentConfig;
+use crate::drive::Run;
 use crate::drive::identify::{bicycle, fitted};
-use crate::drive::{Run, seed_for};
+use crate::phases::deploy;
 use crate::phases::speed::drive_track;
 use crate::store::{Store, read_json, write_json};
 use anyhow::Result;
+use mppi::strategy::Exploration;
 use serde::{Deserialize, Serialize};
 use std::path::PathBuf;
 use std::sync::Arc;
@@ -40,7 +42,7 @@ impl OracleGate {
     /// The gate of an oracle run under `cfg` (a domain's configuration).
     pub fn judge(cfg: &ExperimentConfig, run: &Run) -> OracleGate {
         let w = &cfg.wheeled;
-        let requested = cfg.deploy.showcase_laps;
+        let requested = cfg.deploy.last_model_laps;
         let n = run.samples.len().max(1) as f64;
         let mean_speed = run.samples.iter().map(|s| s.speed()).sum::<f64>() / n;
         let max_abs_sideslip = run.samples.iter().map(|s| s.sideslip().abs()).fold(0.0, f64::max);
@@ -103,11 +105,11 @@ pub fn run(cfg: &ExperimentConfig, store: &Store, resume: bool) -> Result<Oracle
     }
     let id = fitted(cfg, cfg.deploy.track.mu, &path(store, "bicycle.json"))?;
     let world = Arc::new(cfg.deploy.track.build()?);
-    let laps = cfg.deploy.showcase_laps;
+    let laps = cfg.deploy.last_model_laps;
     let length = world.centreline.as_ref().expect("a track").length;
     let seconds = cfg.deploy.time_limit_factor * laps as f64 * length / cfg.deploy.target_speed as f64;
-    // The last model's seed (`deploy::run_showcase`): the same sensor noise and sampling streams.
-    let seed = seed_for(cfg.seed(), "showcase", 0, 0);
+    // The last model's seed: the same sensor noise and sampling streams.
+    let seed = deploy::last_model_seed(cfg, cfg.seed(), Exploration::Ours);
     let run = drive_track(cfg, bicycle(&id), world, seed, seconds, Some(laps))?;
     let gate = OracleGate::judge(cfg, &run);
     write_json(&path(store, "oracle.json"), &run)?;

@@ -1,6 +1,6 @@
 //! The yardstick's figure: every saved model's one-step and 10-step RMSE per iteration.
 
-use crate::render::plot::{Band, banded_line, bands, err, last_iteration, legend, svg_figure};
+use crate::render::plot::{Band, Key, banded_line, bands, err, last_iteration, svg_figure, with_legend};
 use anyhow::Result;
 use mppi::strategy::Exploration;
 use plotters::prelude::*;
@@ -14,8 +14,9 @@ pub fn yardstick(
     methods: &[Exploration],
 ) -> Result<()> {
     use crate::phases::yardstick::{HORIZON, Score, total};
-    svg_figure(path, (1100, 460), |root| {
-        let panels = root.split_evenly((1, 2));
+    svg_figure(path, (1200, 460), |root| {
+        let keys: Vec<(String, Key)> = methods.iter().map(|&m| Key::method(m)).collect();
+        let panels = with_legend(root, &keys, 60)?.split_evenly((1, 2));
         let titles = [
             "one step ahead".to_string(),
             format!("{HORIZON} steps ahead (the MPPI horizon)"),
@@ -58,7 +59,6 @@ pub fn yardstick(
             for (m, pts) in &lines {
                 banded_line(&mut chart, *m, pts, true)?;
             }
-            legend(&mut chart)?;
         }
         Ok(())
     })

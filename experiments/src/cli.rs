@@ -24,7 +24,8 @@ pub struct Cli {
     pub command: Command,
 }
 
-/// The subcommands: one per [`phases::ALL`] entry, then `all`, `report` and `bench`.
+/// The subcommands: one per [`phases::ALL`] entry, then `all`, `report`, `bench`, `export`
+/// and `ranges`.
 pub enum Command {
     /// One experiment.
     Phase(&'static dyn Phase, RunArgs),
@@ -36,6 +37,8 @@ pub enum Command {
     Bench(BenchArgs),
     /// A model file as safetensors (and a check file for the Python reference).
     Export(ExportArgs),
+    /// The documented range of every numeric configuration value.
+    Ranges,
 }
 
 impl std::fmt::Debug for Command {
@@ -46,6 +49,7 @@ impl std::fmt::Debug for Command {
             Command::Report(a) => f.debug_tuple("report").field(a).finish(),
             Command::Bench(a) => f.debug_tuple("bench").field(a).finish(),
             Command::Export(a) => f.debug_tuple("export").field(a).finish(),
+            Command::Ranges => f.write_str("ranges"),
         }
     }
 }
@@ -59,21 +63,27 @@ impl CommandFactory for Cli {
             .subcommand_required(true)
             .arg_required_else_help(true);
         for p in phases::ALL {
-            c = c.subcommand(RunArgs::augment_args(
-                clap::Command::new(p.name()).about(p.info().help),
-            ));
+            // `about` after the arguments: theirs would replace the phase's.
+            c = c.subcommand(RunArgs::augment_args(clap::Command::new(p.name())).about(p.info().help));
         }
         let all = format!("{}, then report.", names.join(", then "));
-        c.subcommand(RunArgs::augment_args(clap::Command::new("all").about(all)))
-            .subcommand(ReportArgs::augment_args(clap::Command::new("report").about(
-                "Merge whatever cells a results folder holds into figures and REPORT.md.",
-            )))
-            .subcommand(BenchArgs::augment_args(clap::Command::new("bench").about(
-                "Performance figures, each beside the FMA peak measured in the same run.",
-            )))
-            .subcommand(ExportArgs::augment_args(clap::Command::new("export").about(
-                "Write a model file as safetensors (weights + metadata) for PyTorch and NumPy users.",
-            )))
+        c.subcommand(RunArgs::augment_args(clap::Command::new("all")).about(all))
+            .subcommand(
+                ReportArgs::augment_args(clap::Command::new("report"))
+                    .about("Merge whatever cells a results folder holds into figures and REPORT.md."),
+            )
+            .subcommand(
+                BenchArgs::augment_args(clap::Command::new("bench"))
+                    .about("Performance figures, each beside the FMA peak measured in the same run."),
+            )
+            .subcommand(
+                ExportArgs::augment_args(clap::Command::new("export")).about(
+                    "Write a model file as safetensors (weights + metadata) for PyTorch and NumPy users.",
+                ),
+            )
+            .subcommand(clap::Command::new("ranges").about(
+                "Print the documented range of every numeric configuration value (what `--config` may set).",
+            ))
     }
 
     fn command_for_update() -> clap::Command {
@@ -91,6 +101,7 @@ impl FromArgMatches for Cli {
             "report" => Command::Report(ReportArgs::from_arg_matches(sub)?),
             "bench" => Command::Bench(BenchArgs::from_arg_matches(sub)?),
             "export" => Command::Export(ExportArgs::from_arg_matches(sub)?),
+            "ranges" => Command::Ranges,
             n => match phases::by_name(n) {
                 Some(p) => Command::Phase(p, RunArgs::from_arg_matches(sub)?),
                 None => return Err(clap::Error::new(clap::error::ErrorKind::InvalidSubcommand)),
@@ -127,7 +138,8 @@ pub struct RunArgs {
     #[arg(long, default_value = "results")]
     pub out: PathBuf,
     /// JSON file of overrides of any preset value, e.g. `{"explore": {"iterations": 50}}`
-    /// (a previous run's `config.json` reproduces that run).
+    /// (a previous run's `config.json` reproduces that run); every numeric value must lie in
+    /// its documented range (`experiments ranges` lists them).
     #[arg(long)]
     pub config: Option<PathBuf>,
     /// Exploration methods, comma-separated (Ours, US, JDRX, RN); default all.
@@ -201,6 +213,10 @@ pub fn run(cli: Cli) -> Result<()> {
     match cli.command {
         Command::Bench(args) => bench::run(&args),
         Command::Export(args) => export::run(&args),
+        Command::Ranges => {
+            print!("{}", crate::config::ranges::markdown());
+            Ok(())
+        }
         Command::Report(args) => {
             let store = Store::new(&args.out);
             let cfg: ExperimentConfig = read_json(&store.config())?

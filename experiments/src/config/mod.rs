@@ -5,6 +5,7 @@
 //! work starts.
 
 pub mod ablate;
+pub mod ranges;
 pub mod safe;
 pub mod scripted;
 pub mod speed;
@@ -29,13 +30,25 @@ pub use wheeled::{Domain, WheeledConfig};
 /// A configuration problem, named by its field.
 #[derive(Debug, thiserror::Error)]
 pub enum ConfigError {
-    /// A value is out of range.
+    /// A value is invalid.
     #[error("invalid config value `{field}`: {problem}")]
     Invalid {
         /// Dotted path of the field.
         field: String,
         /// What is wrong.
         problem: String,
+    },
+    /// A value lies outside its documented range ([`ranges::RANGES`]).
+    #[error("invalid config value `{field}` = {value}: must be in {range} ({why})")]
+    OutOfRange {
+        /// The key as the user writes it.
+        field: String,
+        /// The value, as written.
+        value: String,
+        /// The range.
+        range: String,
+        /// Unit and why.
+        why: &'static str,
     },
     /// The overrides do not fit the schema (unknown field, wrong type).
     #[error("config overrides do not fit the schema: {0}")]
@@ -47,7 +60,7 @@ pub enum ConfigError {
 
 impl ConfigError {
     /// `Err(Invalid)` for `field`, the validators' early return.
-    fn invalid<T>(field: &str, problem: &str) -> Result<T, ConfigError> {
+    pub(crate) fn invalid<T>(field: &str, problem: &str) -> Result<T, ConfigError> {
         Err(ConfigError::Invalid {
             field: field.into(),
             problem: problem.into(),
@@ -660,7 +673,7 @@ mod tests {
             ),
             (
                 serde_json::json!({"deploy": {"track": {"margin": -1.0}}}),
-                "deploy.track.width",
+                "deploy.track.margin",
             ),
             (
                 serde_json::json!({"controller": {"table": {"smoothing": [-0.4, 0.1]}}}),
@@ -695,23 +708,25 @@ mod tests {
 
     #[test]
     fn sizes_beyond_the_machine_are_refused_by_the_memory_estimate() {
+        // Each value within its range, the run beyond the machine.
         let cases = [
-            serde_json::json!({"explore": {"samples": 1_000_000_000_000u64}}),
-            serde_json::json!({"controller": {"table": {"smppi_horizon": 1_000_000_000_000u64}}}),
-            serde_json::json!({"penn": {"members": 1_000_000_000_000u64}}),
-            serde_json::json!({"explore": {"field": {"map_cell": 1e-6}}}),
-            serde_json::json!({"deploy": {"track": {"map_cell": 1e-6}}}),
-            serde_json::json!({"explore": {"episode_seconds": 1e15}}),
+            serde_json::json!({"explore": {"samples": 100_000}, "penn": {"members": 64, "hidden": [4096, 4096, 4096, 4096]}}),
+            serde_json::json!({"explore": {"field": {"size": 10_000.0, "map_cell": 0.01}}}),
+            serde_json::json!({"deploy": {"track": {"scale": 10.0, "map_cell": 0.01}}}),
         ];
         for o in cases {
             let e = problem(o.clone());
             assert!(e.contains("GiB"), "{o}: {e}");
         }
-        // The refusal names the key that was written.
+        // The refusal names a key that was written.
+        let e = problem(serde_json::json!({"explore": {"field": {"size": 10_000.0, "map_cell": 0.01}}}));
+        assert!(e.contains("`explore.field.map_cell`"), "{e}");
+        // Beyond its range, a value is refused by its own key before any estimate.
         let e = problem(serde_json::json!({"explore": {"samples": 1_000_000_000_000u64}}));
-        assert!(e.contains("`explore.samples`"), "{e}");
-        let e = problem(serde_json::json!({"penn": {"members": 1_000_000_000_000u64}}));
-        assert!(e.contains("`penn.members`"), "{e}");
+        assert!(
+            e.contains("`explore.samples` = 1e12: must be in [1, 100000]"),
+            "{e}"
+        );
         // The presets fit.
         let paper = ExperimentConfig::paper();
         let line = paper.deploy.track.centreline().unwrap();

@@ -14,6 +14,19 @@ impl ExperimentConfig {
     /// [`ConfigError::Invalid`].
     pub fn validate(&self) -> Result<(), ConfigError> {
         let bad = ConfigError::invalid;
+        // Non-finite first: JSON has no such numbers (an f32 field given 1e39 holds ∞), and
+        // they would read as `null` in the range check.
+        if let Some((path, x)) = crate::store::first_non_finite(self) {
+            return bad(
+                &path,
+                &format!("= {x}: must be finite (beyond ±3.4e38 an f32 field is infinite)"),
+            );
+        }
+        let json = serde_json::to_value(self).map_err(|e| ConfigError::Invalid {
+            field: "config".into(),
+            problem: e.to_string(),
+        })?;
+        super::ranges::check(&json)?;
         if self.methods.is_empty() {
             return bad("methods", "needs at least one method");
         }

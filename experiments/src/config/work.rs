@@ -381,22 +381,26 @@ mod tests {
             "the paper preset: {} days",
             paper / 86_400.0
         );
+        // Values each within its range whose run is not.
         for (patch, key) in [
             (
-                serde_json::json!({"explore": {"iterations": 1_000_000_000_000u64}}),
+                serde_json::json!({"explore": {"iterations": 10_000, "samples": 100_000}}),
                 "explore.iterations",
             ),
-            (serde_json::json!({"ablate": {"minutes": 1e30}}), "ablate.minutes"),
             (
-                serde_json::json!({"deploy": {"samples": 2_000_000u64}}),
+                serde_json::json!({"ablate": {"minutes": 6000.0, "epochs": 10_000, "history": (1..=20).collect::<Vec<usize>>()}}),
+                "ablate.minutes",
+            ),
+            (
+                serde_json::json!({"deploy": {"samples": 100_000, "every": 1}, "explore": {"iterations": 1000}}),
                 "deploy.samples",
             ),
             (
-                serde_json::json!({"train": {"epochs": 100_000_000u64}}),
+                serde_json::json!({"train": {"epochs": 10_000}, "explore": {"iterations": 1000}}),
                 "train.epochs",
             ),
             (
-                serde_json::json!({"wheeled": {"iterations": 10_000_000u64}}),
+                serde_json::json!({"wheeled": {"iterations": 10_000}, "train": {"epochs": 1000}}),
                 "wheeled.iterations",
             ),
         ] {

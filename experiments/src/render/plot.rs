@@ -64,7 +64,7 @@ impl Key {
 /// Width of the legend strip for `entries` [px]: the longest label at the legend's font.
 fn legend_width(entries: &[(String, Key)]) -> u32 {
     let longest = entries.iter().map(|(l, _)| l.chars().count()).max().unwrap_or(0);
-    40 + 8 * longest as u32
+    36 + 7 * longest as u32
 }
 
 /// Splits `root` into the plot (left) and a legend strip (right) wide enough for `entries`,

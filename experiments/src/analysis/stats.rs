@@ -104,6 +104,46 @@ pub fn compare_rates(a: usize, na: usize, b: usize, nb: usize) -> (Verdict, f64,
     (v, p, q)
 }
 
+/// Power of the one-sided Fisher exact test of "A's rate exceeds B's" at [`ALPHA`]: the
+/// probability, over A ~ Bin(`na`, `pa`) and B ~ Bin(`nb`, `pb`), that the test on the drawn
+/// counts gives p < [`ALPHA`]. Exact (every pair of counts), O(na·nb·(na + nb)).
+pub fn fisher_power(pa: f64, na: usize, pb: f64, nb: usize) -> f64 {
+    let lf = ln_factorials(na.max(nb));
+    let pmf = |n: usize, p: f64| -> Vec<f64> {
+        (0..=n)
+            .map(|k| {
+                let ln_c = lf[n] - lf[k] - lf[n - k];
+                match (k, p) {
+                    (0, p) if p <= 0.0 => 1.0,
+                    (_, p) if p <= 0.0 => 0.0,
+                    (k, p) if p >= 1.0 => f64::from(u8::from(k == n)),
+                    _ => (ln_c + k as f64 * p.ln() + (n - k) as f64 * (1.0 - p).ln()).exp(),
+                }
+            })
+            .collect()
+    };
+    let (fa, fb) = (pmf(na, pa), pmf(nb, pb));
+    let mut power = 0.0;
+    for (b, wb) in fb.iter().enumerate() {
+        // The test is monotone in a: the rejecting a form an upper tail; find where it starts.
+        if let Some(a0) = (0..=na).find(|&a| fisher_greater(a, na, b, nb) < ALPHA) {
+            power += wb * fa[a0..].iter().sum::<f64>();
+        }
+    }
+    power.min(1.0)
+}
+
+/// The smallest difference A − B of rates (on a grid of 0.01) that `na` against `nb` trials
+/// detect with the one-sided Fisher exact test at p < [`ALPHA`] with probability ≥ `power`,
+/// when B's rate is `pb`; `None` if even A = 1 is not detected that often.
+pub fn detectable_difference(pb: f64, na: usize, nb: usize, power: f64) -> Option<f64> {
+    (1..=100)
+        .map(|k| k as f64 / 100.0)
+        .map(|d| (pb + d).min(1.0))
+        .find(|&pa| fisher_power(pa, na, pb, nb) >= power)
+        .map(|pa| pa - pb)
+}
+
 /// Regularized incomplete beta I_x(a, b), by the continued fraction of Lentz's method
 /// (DLMF 8.17.22), with the symmetry I_x(a, b) = 1 − I_{1−x}(b, a) where it converges slowly.
 fn incomplete_beta(x: f64, a: f64, b: f64) -> f64 {
@@ -328,6 +368,51 @@ mod tests {
     }
 
     use super::*;
+
+    /// The exact power against a seeded simulation of the test (20 000 experiments) and a
+    /// brute-force sum over every pair of counts.
+    #[test]
+    fn fisher_power_matches_simulation_and_the_brute_force_sum() {
+        use rand::SeedableRng;
+        use rand_distr::{Binomial, Distribution};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+        for (pa, na, pb, nb) in [(0.6, 45, 0.3, 45), (0.5, 20, 0.1, 30), (0.3, 12, 0.3, 12)] {
+            let exact = fisher_power(pa, na, pb, nb);
+            let (da, db) = (
+                Binomial::new(na as u64, pa).unwrap(),
+                Binomial::new(nb as u64, pb).unwrap(),
+            );
+            let runs = 20_000;
+            let hits = (0..runs)
+                .filter(|_| {
+                    fisher_greater(da.sample(&mut rng) as usize, na, db.sample(&mut rng) as usize, nb) < ALPHA
+                })
+                .count();
+            let simulated = hits as f64 / runs as f64;
+            assert!(
+                (exact - simulated).abs() < 0.012,
+                "{pa} {na} {pb} {nb}: {exact} vs {simulated}"
+            );
+            let binom = |n: usize, p: f64, k: usize| {
+                let c: f64 = (0..k).map(|i| (n - i) as f64 / (i + 1) as f64).product();
+                c * p.powi(k as i32) * (1.0 - p).powi((n - k) as i32)
+            };
+            let brute: f64 = (0..=na)
+                .flat_map(|a| (0..=nb).map(move |b| (a, b)))
+                .filter(|&(a, b)| fisher_greater(a, na, b, nb) < ALPHA)
+                .map(|(a, b)| binom(na, pa, a) * binom(nb, pb, b))
+                .sum();
+            assert!((exact - brute).abs() < 1e-9, "{exact} vs {brute}");
+        }
+        // Equal rates: the test's size, at most α.
+        assert!(fisher_power(0.3, 40, 0.3, 40) <= ALPHA);
+        // More trials detect smaller differences.
+        let d = |n| detectable_difference(0.3, n, n, 0.8).unwrap();
+        assert!(d(90) < d(45) && d(45) < d(15), "{} {} {}", d(90), d(45), d(15));
+        assert!(fisher_power(0.3 + d(45), 45, 0.3, 45) >= 0.8);
+        assert!(fisher_power(0.3 + d(45) - 0.01, 45, 0.3, 45) < 0.8);
+        assert_eq!(detectable_difference(0.9, 3, 3, 0.8), None);
+    }
 
     #[test]
     fn wilson_matches_newcombes_published_intervals() {

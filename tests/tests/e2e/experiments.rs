@@ -354,11 +354,15 @@ fn a_run_estimated_beyond_the_work_limit_is_refused_before_its_folder_is_written
     let d = fresh_dir("work-limit");
     let out = d.join("results");
     for (patch, key) in [
+        // Each value within its range (`experiments ranges`), the run beyond the limit.
         (
-            r#"{"explore": {"iterations": 1000000000000}}"#,
+            r#"{"explore": {"iterations": 10000, "samples": 100000}}"#,
             "explore.iterations",
         ),
-        (r#"{"ablate": {"minutes": 1e30}}"#, "ablate.minutes"),
+        (
+            r#"{"wheeled": {"iterations": 10000}, "train": {"epochs": 1000}}"#,
+            "wheeled.iterations",
+        ),
     ] {
         let cfg = d.join("huge.json");
         std::fs::write(&cfg, patch).unwrap();

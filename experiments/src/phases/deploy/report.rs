@@ -518,6 +518,94 @@ pub fn corners_markdown(
     m
 }
 
+/// The REPORT's power check of the Q2 rate claims, from the trial counts the configuration
+/// plans (every seed's deployed models per method): the smallest difference of rates each
+/// comparison detects with the one-sided Fisher exact test at p < 0.05 with 80 % power, at the
+/// rate this run measured for the method compared against and at fixed rates.
+pub fn power_markdown(cfg: &ExperimentConfig, s: &[MethodSummary]) -> String {
+    let planned = super::cells(cfg);
+    let per_method = planned.len() / cfg.methods.len().max(1);
+    let third = cfg.explore.iterations as f64 / 3.0;
+    let early = planned
+        .iter()
+        .filter(|c| c.method == cfg.methods[0] && c.iteration as f64 <= third)
+        .count();
+    let late = per_method - early;
+    let measured = |m: &str, f: &dyn Fn(&MethodSummary) -> usize| {
+        s.iter()
+            .find(|x| x.method == m && x.trials > 0)
+            .map(|x| f(x) as f64 / x.trials as f64)
+    };
+    let laps = |x: &MethodSummary| x.laps;
+    let slips = |x: &MethodSummary| x.sideslip_violations;
+    let rows: Vec<(String, usize, usize, Option<f64>)> = vec![
+        (
+            "Ours completes more laps than RN".into(),
+            per_method,
+            per_method,
+            measured("RN", &laps),
+        ),
+        (
+            "Ours completes more laps than US".into(),
+            per_method,
+            per_method,
+            measured("US", &laps),
+        ),
+        (
+            "RN exceeds abs(β) > 0.3 more often than Ours".into(),
+            per_method,
+            per_method,
+            measured("Ours", &slips),
+        ),
+        (
+            format!("US: early models (≤ {third:.0}) lap more than late ones"),
+            early,
+            late,
+            // The late models' rate is the claim's own row above.
+            None,
+        ),
+    ];
+    let show = |d: Option<f64>| d.map_or("not even 1.0".to_string(), |d| format!("+{d:.2}"));
+    let mut m = String::new();
+    let _ = writeln!(
+        m,
+        "\n### Power of the rate claims\n\n\
+         Planned by this configuration: {per_method} deployment trials per method ({} seed(s) × {} deployed models). \
+         For each rate comparison, the smallest difference of rates (A − B) that the one-sided Fisher exact test at p < 0.05 \
+         detects with 80 % power (exact, over every pair of counts), when B's rate is the one this run measured and when it is \
+         0.1, 0.3 or 0.5. The paper shows these rates as bar charts (Fig. complete, Fig. instability) without numbers; its text: \
+         JDRX completes no lap, Ours the most and steadily more, RN violates the stabilizing constraint \"far more frequently\". \
+         A claim left inconclusive with an observed difference below its detectable one needs more trials, not a different method.\n",
+        cfg.seeds.len(),
+        per_method / cfg.seeds.len().max(1)
+    );
+    let body = rows.into_iter().map(|(claim, na, nb, pb)| {
+        let at = |pb: f64| show(crate::analysis::stats::detectable_difference(pb, na, nb, 0.8));
+        vec![
+            claim,
+            format!("{na} vs {nb}"),
+            pb.map_or("–".into(), |pb| format!("{pb:.2}: {}", at(pb))),
+            at(0.1),
+            at(0.3),
+            at(0.5),
+        ]
+    });
+    table(
+        &mut m,
+        &[
+            "Claim (A > B)",
+            "Trials A vs B",
+            "B's rate here: detectable A − B",
+            "B at 0.1",
+            "B at 0.3",
+            "B at 0.5",
+        ]
+        .map(String::from),
+        body,
+    );
+    m
+}
+
 /// The deploy trials as CSV.
 pub fn trials_csv(trials: &[(Exploration, Vec<Trial>)]) -> String {
     let mut s = String::from(
@@ -708,6 +796,7 @@ pub fn report(r: &mut Report) -> Result<()> {
         );
     }
     let mut section = markdown(cfg, &s, &per_seed);
+    section.push_str(&power_markdown(cfg, &s));
     section.push_str(&super::laps::markdown(
         &laps,
         &cfg.methods,

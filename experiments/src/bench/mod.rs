@@ -1,9 +1,13 @@
 //! `experiments bench`: the performance figures the issues ask for, each measured in the same run
-//! as the machine's FMA peak (the roofline), best of several repetitions.
+//! as the machine's FMA peak (the roofline, measured before and after): every timed figure the
+//! median of its repetitions with the fastest beside it (`*_min`), and the CPU other processes
+//! used meanwhile (`load`).
 
 pub mod roofline;
+pub mod spread;
 
 use crate::bench::roofline::{PROBE_FMAS_PER_ITER, fma_peak_probe};
+use crate::bench::spread::{CpuCounters, Spread};
 use anyhow::Result;
 use penn::ISA;
 use penn::{Episode, InferenceEngine, Penn, PennConfig, TrainConfig, TransitionDataset, Uncertainty};
@@ -20,7 +24,8 @@ pub struct BenchArgs {
     /// Print one JSON object with stable keys instead of a table.
     #[arg(long)]
     pub json: bool,
-    /// Repetitions per figure (the best is reported).
+    /// Repetitions per figure: its median and its fastest run are reported (fewer than 5 make
+    /// the median a rough one).
     #[arg(long, default_value_t = 7)]
     pub repeats: usize,
 }
@@ -69,6 +74,8 @@ fn fma_peak(threads: usize, repeats: usize) -> f64 {
 // order they are printed, each beside the same peak.
 pub fn run(args: &BenchArgs) -> Result<()> {
     let threads = rayon::current_num_threads();
+    let cores = std::thread::available_parallelism().map_or(threads, |n| n.get());
+    let before = CpuCounters::now();
     let mut out = Map::new();
     let peak_1t = fma_peak(1, args.repeats);
     let peak = fma_peak(threads, args.repeats);
@@ -87,16 +94,17 @@ pub fn run(args: &BenchArgs) -> Result<()> {
         .collect();
     let mut ws = engine.workspace(k);
     engine.predict(&inputs, None, Uncertainty::Jrd, &mut ws);
-    let secs = best_of(args.repeats * 3, || {
+    let forward = Spread::of(args.repeats * 3, || {
         black_box(
             engine
                 .predict(&inputs, None, Uncertainty::Jrd, &mut ws)
                 .uncertainty[0],
         );
     });
+    let secs = forward.median();
     let flops = 2.0 * engine.members() as f64 * k as f64 * engine.mlp_macs() as f64;
     let gflops = flops / secs / 1e9;
-    out.insert("ensemble_forward_ms".into(), json!(secs * 1e3));
+    forward.put(&mut out, "ensemble_forward_ms", 1e3);
     out.insert("ensemble_forward_gflops".into(), json!(gflops));
     out.insert("ensemble_forward_pct_peak".into(), json!(100.0 * gflops / peak));
 
@@ -109,12 +117,14 @@ pub fn run(args: &BenchArgs) -> Result<()> {
         train_fraction: 1.0 - 1.0 / data.len() as f64,
         ..TrainConfig::default()
     };
-    let mut epoch_secs = f64::INFINITY;
-    for _ in 0..args.repeats.clamp(1, 3) {
+    let mut epochs = Vec::new();
+    for _ in 0..args.repeats.max(1) {
         let report = penn::train(&mut model, &data, &config, |_| {})?;
-        epoch_secs = epoch_secs.min(report.epochs[0].train_seconds);
+        epochs.push(report.epochs[0].train_seconds);
     }
-    out.insert("train_epoch_s".into(), json!(epoch_secs));
+    let epochs = Spread::from(epochs);
+    let epoch_secs = epochs.median();
+    epochs.put(&mut out, "train_epoch_s", 1.0);
     // An epoch's multiply-adds: each member's forward over every training transition, and the
     // backward's two products per layer (weights and inputs; none for the first layer's input).
     let first_layer = (engine.input_dim() * PennConfig::paper().hidden[0]) as f64;
@@ -127,7 +137,7 @@ pub fn run(args: &BenchArgs) -> Result<()> {
 
     // The appendix's deterministic models (B = 1, L2, H = 4) on its dataset's size: 70 minutes
     // at 10 Hz, 7:3, so 29 400 training transitions per epoch.
-    let ablation_epoch = |first_layer: penn::FirstLayer| -> Result<f64> {
+    let ablation_epoch = |first_layer: penn::FirstLayer| -> Result<Spread> {
         let pc = PennConfig {
             members: 1,
             first_layer,
@@ -141,33 +151,38 @@ pub fn run(args: &BenchArgs) -> Result<()> {
             loss: penn::Loss::L2,
             ..TrainConfig::default()
         };
-        let mut best = f64::INFINITY;
-        for _ in 0..args.repeats.clamp(1, 3) {
+        let mut times = Vec::new();
+        for _ in 0..args.repeats.max(1) {
             let report = penn::train(&mut model, &data, &config, |_| {})?;
-            best = best.min(report.epochs[0].train_seconds);
+            times.push(report.epochs[0].train_seconds);
         }
-        Ok(best)
+        Ok(Spread::from(times))
     };
-    let mlp_l2_s = ablation_epoch(penn::FirstLayer::Dense)?;
-    let gru_s = ablation_epoch(penn::FirstLayer::Gru)?;
-    let lstm_s = ablation_epoch(penn::FirstLayer::Lstm)?;
-    out.insert("mlp_l2_train_epoch_s".into(), json!(mlp_l2_s));
-    out.insert("gru_train_epoch_s".into(), json!(gru_s));
-    out.insert("lstm_train_epoch_s".into(), json!(lstm_s));
+    let mut ablation = Vec::new();
+    for (key, layer) in [
+        ("mlp_l2_train_epoch_s", penn::FirstLayer::Dense),
+        ("gru_train_epoch_s", penn::FirstLayer::Gru),
+        ("lstm_train_epoch_s", penn::FirstLayer::Lstm),
+    ] {
+        let spread = ablation_epoch(layer)?;
+        spread.put(&mut out, key, 1.0);
+        ablation.push(spread.median());
+    }
+    let [mlp_l2_s, gru_s, lstm_s] = [ablation[0], ablation[1], ablation[2]];
 
     // MPPI exploration and SMPPI deployment steps with the paper's PENN.
-    let [(explore_ms, explore_t), (deploy_ms, deploy_t), (q2_ms, q2_t)] = controllers(args.repeats);
-    for (name, ms, t) in [
-        ("mppi_explore", explore_ms, explore_t),
-        ("smppi_deploy", deploy_ms, deploy_t),
-        ("smppi_q2", q2_ms, q2_t),
+    let [(explore, explore_t), (deploy, deploy_t), (q2, q2_t)] = controllers(args.repeats);
+    for (name, spread, t) in [
+        ("mppi_explore", &explore, explore_t),
+        ("smppi_deploy", &deploy, deploy_t),
+        ("smppi_q2", &q2, q2_t),
     ] {
-        out.insert(format!("{name}_breakdown_ms"), breakdown(ms, t));
+        out.insert(format!("{name}_breakdown_ms"), breakdown(spread.min() * 1e3, t));
+        spread.put(&mut out, &format!("{name}_step_ms"), 1e3);
     }
+    let (explore_ms, deploy_ms, q2_ms) = (explore.median() * 1e3, deploy.median() * 1e3, q2.median() * 1e3);
     let macs = engine.members() as f64 * k as f64 * engine.mlp_macs() as f64;
     let roofline = |ms: f64, horizon: f64| 100.0 * (2.0 * macs * horizon / (ms * 1e-3) / 1e9) / peak;
-    out.insert("mppi_explore_step_ms".into(), json!(explore_ms));
-    out.insert("smppi_deploy_step_ms".into(), json!(deploy_ms));
     out.insert(
         "mppi_explore_pct_roofline".into(),
         json!(roofline(explore_ms, 10.0)),
@@ -177,7 +192,6 @@ pub fn run(args: &BenchArgs) -> Result<()> {
         json!(roofline(deploy_ms, 35.0)),
     );
     // Q2's controller needs one member per sample and step: its roofline is 1/B of the above.
-    out.insert("smppi_q2_step_ms".into(), json!(q2_ms));
     out.insert(
         "smppi_q2_pct_roofline".into(),
         json!(roofline(q2_ms, 35.0) / engine.members() as f64),
@@ -193,9 +207,10 @@ pub fn run(args: &BenchArgs) -> Result<()> {
     );
 
     // Q3: one SMPPI step of the terrain-aware PENN, built as `safe` builds it.
-    let (safe_ms, patch_ms, safe_macs) = safe_step(args.repeats)?;
-    out.insert("safe_step_ms".into(), json!(safe_ms));
-    out.insert("safe_patches_ms".into(), json!(patch_ms));
+    let (safe, patches, safe_macs) = safe_step(args.repeats)?;
+    safe.put(&mut out, "safe_step_ms", 1e3);
+    patches.put(&mut out, "safe_patches_ms", 1e3);
+    let (safe_ms, patch_ms) = (safe.median() * 1e3, patches.median() * 1e3);
     out.insert(
         "safe_step_pct_roofline".into(),
         json!(100.0 * (2.0 * safe_macs / (safe_ms * 1e-3) / 1e9) / peak),
@@ -212,8 +227,16 @@ pub fn run(args: &BenchArgs) -> Result<()> {
     out.insert("elevation_patch_us".into(), json!(patch_us));
 
     // The 5-D hull of Fig. volume over 100 000 (x, u) points.
-    let hull_s = hull_100k(args.repeats.min(3));
-    out.insert("hull_100k_s".into(), json!(hull_s));
+    let hull = hull_100k(args.repeats);
+    hull.put(&mut out, "hull_100k_s", 1.0);
+    let hull_s = hull.median();
+    // The peak again, and what else ran: a bench beside other work says so.
+    let peak_after = fma_peak(threads, args.repeats);
+    out.insert("fma_peak_gflops_after".into(), json!(peak_after));
+    let load = before
+        .zip(CpuCounters::now())
+        .map(|(a, b)| a.others_since(&b, cores));
+    out.insert("load".into(), json!(load));
 
     // No bf16 inference path exists: it is kept only where it can be measured, and this build's
     // CPU is checked for the instructions it would need.
@@ -227,7 +250,11 @@ pub fn run(args: &BenchArgs) -> Result<()> {
         println!("{}", serde_json::to_string_pretty(&Value::Object(out))?);
     } else {
         println!("machine: {threads} threads, kernels: {ISA}");
-        println!("f32 FMA peak        {peak:>9.1} GFLOP/s (1 thread {peak_1t:.1})");
+        println!(
+            "f32 FMA peak        {peak:>9.1} GFLOP/s (1 thread {peak_1t:.1}; {peak_after:.1} after the bench); other processes used {} core(s) meanwhile; times are medians of {} runs",
+            load.map_or("an unknown number of".to_string(), |l| format!("{l:.2}")),
+            args.repeats.max(1)
+        );
         let pct = 100.0 * gflops / peak;
         println!(
             "ensemble forward    {:>9.3} ms      B=5 K=5000 20-40-80-120-40-6, {gflops:.1} GFLOP/s = {pct:.1} % of peak (targets ≤ 12.5 ms, ≥ 75 %)",
@@ -281,15 +308,15 @@ pub fn run(args: &BenchArgs) -> Result<()> {
     Ok(())
 }
 
-/// Best time [s] of the 5-D Quickhull volume of 100 000 Gaussian points (a dense cloud, like
-/// the exploration data; its hull has a few thousand vertices).
-fn hull_100k(repeats: usize) -> f64 {
+/// Times [s] of the 5-D Quickhull volume of 100 000 Gaussian points (a dense cloud, like the
+/// exploration data; its hull has a few thousand vertices).
+fn hull_100k(repeats: usize) -> Spread {
     let mut rng = ChaCha8Rng::seed_from_u64(5);
     let normal = rand_distr::StandardNormal;
     let pts: Vec<f64> = (0..100_000 * 5)
         .map(|_| rand_distr::Distribution::<f64>::sample(&normal, &mut rng))
         .collect();
-    best_of(repeats.max(1), || {
+    Spread::of(repeats, || {
         black_box(crate::analysis::hull::convex_hull(black_box(&pts), 5));
     })
 }
@@ -313,29 +340,30 @@ fn breakdown(ms: f64, t: mppi::StepTimes) -> Value {
     Value::Object(m)
 }
 
-/// The fastest of `repeats` bench steps of `c` [ms], with where that step's time went.
-fn best_step<D: mppi::Situated>(
+/// The times [s] of `repeats` bench steps of `c`, with where the fastest step's time went.
+fn steps<D: mppi::Situated>(
     repeats: usize,
     c: &mut crate::drive::Controller<D>,
     past: &[f32],
-) -> (f64, mppi::StepTimes) {
-    let mut best = (f64::INFINITY, mppi::StepTimes::default());
+) -> (Spread, mppi::StepTimes) {
+    let (mut times, mut best) = (Vec::new(), (f64::INFINITY, mppi::StepTimes::default()));
     for _ in 0..repeats.max(1) {
         let t = Instant::now();
         black_box(c.step_for_bench(past, [10.0, 0.2, 0.05], [0.0; 3]));
-        let ms = t.elapsed().as_secs_f64() * 1e3;
-        if ms < best.0 {
-            best = (ms, c.times());
+        let secs = t.elapsed().as_secs_f64();
+        times.push(secs);
+        if secs < best.0 {
+            best = (secs, c.times());
         }
     }
-    best
+    (Spread::from(times), best.1)
 }
 
-/// Best-of-`repeats` times [ms], with their breakdowns, of one MPPI exploration step
+/// The times, with the fastest step's breakdown, of one MPPI exploration step
 /// (K = 5000, T = 10, JRD, Table I's Σ), one SMPPI deployment step (K = 5000, T = 35,
 /// uncertainty sampling, Hybrid cost) and one Q2 SMPPI step (no uncertainty term) with the
 /// paper's PENN.
-fn controllers(repeats: usize) -> [(f64, mppi::StepTimes); 3] {
+fn controllers(repeats: usize) -> [(Spread, mppi::StepTimes); 3] {
     use crate::config::ExperimentConfig;
     use crate::drive::{DeployTask, exploration_controller, smooth_controller_for};
     use mppi::*;
@@ -386,18 +414,18 @@ fn controllers(repeats: usize) -> [(f64, mppi::StepTimes); 3] {
     )
     .expect("paper PENN");
     let mut deploy = smooth_controller_for(&cfg, &task, d, world.clone(), 2);
-    let e = best_step(repeats, &mut explore, &past);
-    let d = best_step(repeats, &mut deploy, &past);
+    let e = steps(repeats, &mut explore, &past);
+    let d = steps(repeats, &mut deploy, &past);
     // Q2's deployment controller (no uncertainty term: each sample's drawn member only).
     let mut q2 = crate::drive::deployment_controller(&cfg, &model, world, 3);
-    [e, d, best_step(repeats, &mut q2, &past)]
+    [e, d, steps(repeats, &mut q2, &past)]
 }
 
 /// One SMPPI step of Q3 at the paper's K = 5000, T = 35 (Hybrid, uncertainty sampling) on the
 /// off-road course, the controller and dynamics built by `safe`'s own builders; the time of
 /// the step's K × T patches alone (filled as the adapter fills them); and the step's
 /// multiply-adds (encoder + MLP, all members).
-fn safe_step(repeats: usize) -> Result<(f64, f64, f64)> {
+fn safe_step(repeats: usize) -> Result<(Spread, Spread, f64)> {
     use crate::config::ExperimentConfig;
     use crate::drive::smooth_controller_for;
     use crate::phases::safe::{self, ElevationPatches, terrain_config};
@@ -418,14 +446,14 @@ fn safe_step(repeats: usize) -> Result<(f64, f64, f64)> {
         .flat_map(|_| [8.0f32, 0.1, 0.02, 0.3, 8.3])
         .collect();
     let mut ctl = smooth_controller_for(&cfg, &safe::task(&cfg, &hybrid), d, world.clone(), 3);
-    let step = best_of(repeats, || {
+    let step = Spread::of(repeats, || {
         black_box(ctl.step_for_bench(&past, [8.0, 0.1, 0.02], [world.spawn.x as f32 + 20.0, 0.0, 0.0]));
     });
     let (k, t) = (cfg.safe.samples, cfg.controller.table.smppi_horizon);
     let source = ElevationPatches::new(world, &cfg.safe.encoder)?;
     let p = cfg.safe.encoder.patch_len();
     let mut buf = vec![0.0f32; k * p];
-    let patches = best_of(repeats, || {
+    let patches = Spread::of(repeats, || {
         for step in 0..t {
             buf.par_chunks_mut(64 * p).enumerate().for_each(|(c, out)| {
                 for (i, o) in out.chunks_exact_mut(p).enumerate() {
@@ -441,11 +469,11 @@ fn safe_step(repeats: usize) -> Result<(f64, f64, f64)> {
     let encoder = s1 * s1 * e.conv1_channels * 9 + s2 * s2 * e.conv2_channels * 9 * e.conv1_channels;
     let engine = InferenceEngine::new(&model);
     let macs = (engine.members() * k * t * (encoder + engine.mlp_macs())) as f64;
-    Ok((step * 1e3, patches * 1e3, macs))
+    Ok((step, patches, macs))
 }
 
 /// Real-time factors of the Defender on flat ground and off-road, and the cost of one 32×32
-/// elevation patch, each the best of `repeats` runs.
+/// elevation patch, each from the median of `repeats` runs.
 fn simulator(repeats: usize) -> (f64, f64, f64) {
     use std::sync::Arc;
     use vehicle_sim::world::{FieldConfig, OffroadConfig};
@@ -453,7 +481,7 @@ fn simulator(repeats: usize) -> (f64, f64, f64) {
     let model = Arc::new(VehicleModel::new(VehicleParams::defender110()).expect("preset is valid"));
     let seconds = 20.0;
     let run = |world: Arc<vehicle_sim::World>, config: SimConfig, speed: f64, steer_amp: f64| {
-        best_of(repeats, || {
+        Spread::of(repeats, || {
             let mut sim = Sim::new(
                 model.clone(),
                 world.clone(),
@@ -476,23 +504,23 @@ fn simulator(repeats: usize) -> (f64, f64, f64) {
         }
         .build(),
     );
-    let flat = seconds / run(field, SimConfig::default(), 15.0, 2.0);
+    let flat = seconds / run(field, SimConfig::default(), 15.0, 2.0).median();
     let course = Arc::new(OffroadConfig::default().build());
-    let offroad = seconds / run(course.clone(), SimConfig::offroad(), 6.0, 0.5);
+    let offroad = seconds / run(course.clone(), SimConfig::offroad(), 6.0, 0.5).median();
     let e = course
         .elevation
         .as_ref()
         .expect("the course has an elevation map");
     let mut patch = vec![0.0f32; 32 * 32];
     let n = 5000;
-    let secs = best_of(repeats, || {
+    let secs = Spread::of(repeats, || {
         for i in 0..n {
             let t = i as f32 * 0.01;
             e.patch(10.0 + t, (t * 0.7).sin() * 5.0, t, 32, 0.1, &mut patch);
             black_box(patch[0]);
         }
     });
-    (flat, offroad, secs / n as f64 * 1e6)
+    (flat, offroad, secs.median() / n as f64 * 1e6)
 }
 
 /// Transitions of a smooth synthetic system with random states and actions.

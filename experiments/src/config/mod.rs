@@ -406,41 +406,38 @@ impl ExperimentConfig {
         c
     }
 
-    /// The scale at which the Q1/Q2 claims can be decided, within 2.5 hours of `all` on
-    /// 2 cores: `quick`'s per-cell sizes (K = 800 / 600, 30 s episodes, the full race track)
-    /// with five seeds of 27 exploration iterations and every 3rd model of each deployed
-    /// (45 trials per method), the speed study with one lap per setting, Q3 at `quick`'s K = 300
-    /// with 10 trials per method and 5 per gate (measured in a `quick` run: a trial with an
-    /// uncertainty term ≈ 45 s, a UN trial ≈ 32 s, so ≈ 30 minutes), Q4 (15 iterations) and
-    /// the appendix at `quick`'s scale.
+    /// The scale at which each claim can be decided: `quick`'s per-cell sizes (K = 800 / 600,
+    /// 30 s episodes, the full race track) with the paper's shape of Q1/Q2 at a third of its
+    /// length — three seeds of 100 exploration iterations per method (the paper's US "after 100
+    /// iterations" and its 10/30/100 coverage panels), every 5th model deployed (20 per cell,
+    /// 60 trials per method; bins of 20 iterations, the paper's 50 of 300) and every last
+    /// model's 10 laps (Fig. direct_inference (a)); Q3 with 10 trials per method after 5 per
+    /// gate; Q4 with 21 iterations per domain and 10 laps of the last model and the oracle; the
+    /// appendix at `quick`'s scale.
     ///
-    /// How the numbers were chosen (measured on a 2-core Zen 3 with AVX2, from the fresh-clone
-    /// `quick` run of `docs/reference-run/quick/`): an exploration iteration at K = 800 costs
-    /// about 4.7 s (379 s for 4 methods × 20 iterations), a deployment trial about 11 s (235 s
-    /// for 20 trials and 2 showcase laps), and the speed study, Q3, Q4 and the appendix
-    /// 230 s, 209 s, ≈ 200 s and 42 s. Five seeds (Q1's orderings get a t interval with 4
-    /// degrees of freedom) of 27 iterations (≈ 45 min) and every 3rd model (45 trials per
-    /// method, ≈ 33 min: a lap-rate difference of 0.6 vs 0.3 is then decided by Fisher's exact
-    /// test at p < 0.01) leave ample room in the 2.5 hours for a slower or busier machine.
+    /// Sizing, from the phases of a `quick` run on a 2-core Zen 3 (AVX2; 29 min 01 s, this
+    /// session's run of the same code): an exploration iteration at K = 800 costs 3.7 s of
+    /// rollouts (295 s for 4 methods × 20 iterations; training is ≈ 8 % there) plus its training,
+    /// which grows with the data (10 epochs over ≈ 300 transitions per iteration so far, 10 µs
+    /// per sample-epoch): 12 cells × 100 iterations ≈ 74 min of rollouts + 30 min of training
+    /// ≈ 1 h 45 min. A deployment lap costs ≈ 10 s (247 s for 20 trials and 4 extra laps):
+    /// 240 trials + 12 × 9 further laps ≈ 58 min. Q3 ≈ 30 min (a trial with an uncertainty term
+    /// ≈ 45 s at K = 300), Q4 ≈ 23 min (`docs/reference-run/q4-study/`), the speed study, the
+    /// yardstick (1200 models) and the appendix ≈ 10 min. In all ≈ 3 h 45 min on 2 cores.
     ///
-    /// The reference run (`docs/reference-run/study/`) took 1 h 35 min there (explore 45 min,
-    /// deploy 34 min, the rest 16 min). The first reference run had three seeds (27 trials per
-    /// method), sized when exploration and deployment steps cost 2–4× what they cost now.
-    ///
-    /// Q4: 21 iterations per domain, every 3rd model one lap, the last model's and the oracle's
-    /// 10 laps (the paper's). Measured with `wheeled --preset study` alone
-    /// (`docs/reference-run/q4-study/`, 1365 s while the machine also ran a quick explore and
-    /// deploy): the hull grew 1.22× (Coulomb) and 1.01× (MF) over the last third (iterations
-    /// 14–21), so it has stopped growing by 2× (the earlier study run's 15 iterations, before the
-    /// robot's own limits, grew 1.5× over their last third in the MF domain).
+    /// The power this buys (REPORT "Power of the rate claims", `analysis::stats::
+    /// detectable_difference`): 60 trials per method detect a lap-rate difference of +0.24 over
+    /// a rate of 0.3 (+0.19 over 0.1, +0.11 over none) with the one-sided Fisher test at p < 0.05
+    /// and 80 % power, where the earlier 45 needed +0.28; US's early models (≤ 33: 6 per seed,
+    /// 18 trials) against its late ones (42) need +0.38 over 0.3.
     pub fn study() -> Self {
         let mut c = Self::quick();
         c.preset = "study".into();
-        c.seeds = vec![0, 1, 2, 3, 4];
-        c.explore.iterations = 27;
-        c.explore.coverage_iterations = vec![3, 9, 18, 27];
-        c.deploy.every = 3;
-        c.deploy.bin_iterations = 9;
+        c.seeds = vec![0, 1, 2];
+        c.explore.iterations = 100;
+        c.explore.coverage_iterations = vec![10, 30, 60, 100];
+        c.deploy.every = 5;
+        c.deploy.bin_iterations = 20;
         c.deploy.last_model_laps = 10;
         c.safe.trials = 10;
         c.safe.gates.trials = 5;
@@ -564,6 +561,11 @@ mod tests {
         &["wheeled"],
         &["deploy", "showcase_laps"],
         &["deploy", "last_model_laps"],
+        &["seeds"],
+        &["explore", "iterations"],
+        &["explore", "coverage_iterations"],
+        &["deploy", "every"],
+        &["deploy", "bin_iterations"],
     ];
 
     /// `study` derives from `quick`: retuning `quick` must not change the configuration of the

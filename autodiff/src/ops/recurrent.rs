@@ -1,23 +1,26 @@
 //! Recurrent cells for every ensemble member at once: the GRU and LSTM cells that the appendix's
 //! model ablation puts in place of the PENN's first layer.
 //!
-//! Each cell is composed from ops that are gradient-checked on their own: two fused ensemble
-//! linear layers give all gate pre-activations (`x W_x + b_x` and `h W_h + b_h`, the gates side by
-//! side in the last axis), then sigmoid, tanh and element-wise products form the gates. The
-//! backward of a cell is therefore the chain of those ops' backwards, with no hand-written
-//! gradient of its own. The price is measured in `experiments bench` (`gru_train_epoch_s`,
-//! `lstm_train_epoch_s` beside `mlp_l2_train_epoch_s`, B = 1, 29 400 transitions): on a 2-core
-//! AVX2 machine 0.25 s and 0.38 s against the MLP's 0.032 s, 7.9× and 11.8×. The FLOPs account
-//! for 2.1× and 2.5× (H = 4 steps of both gate products against one 20×40 layer); the rest is
-//! the ~17 small ops per step that a fused cell would replace by one. The appendix's models train
-//! once per run, so the composed cells stay the reference; a fused cell is the way to close the
-//! gap.
+//! Two fused ensemble linear layers give all gate pre-activations (`x W_x + b_x` and
+//! `h W_h + b_h`, the gates side by side in the last axis); one fused op then forms the gates and
+//! the new state, forward and backward in one pass over the elements ([`Graph::gru_cell`],
+//! [`Graph::lstm_cell`]), in place of the ~12 (GRU) and ~14 (LSTM) small element-wise ops of the
+//! composed cells ([`Graph::gru_cell_composed`], [`Graph::lstm_cell_composed`]), which stay as
+//! the reference: every value and gradient of a fused cell is the composed cell's, bit for bit
+//! in f32 and f64 (each quantity is the same sequence of IEEE operations; tests), and both are
+//! gradient-checked against finite differences. The fused op's output holds the new state and
+//! the gates its backward needs (`[h', r, z, n]`, `[h', c', i, f, g, o, tanh c']`, so they live
+//! in the graph's pooled memory), and the cell returns slices of it. The price is measured in
+//! `experiments bench` (`gru_train_epoch_s`, `lstm_train_epoch_s` beside
+//! `mlp_l2_train_epoch_s`, B = 1, 29 400 transitions).
 //!
 //! Shapes: `x` is `[B,N,I]` (or `[N,I]`, shared by the members), `h` and `c` are `[B,N,D]`,
 //! `w_x` is `[B,I,G·D]`, `w_h` is `[B,D,G·D]`, `b_x`, `b_h` are `[B,G·D]`, with G = 3 gates for
 //! the GRU and 4 for the LSTM.
 
 use super::linear::Activation;
+use crate::scalar::sigmoid;
+use crate::tape::{Backward, BackwardCtx};
 use crate::{Float, Graph, Var};
 
 /// The weights of one recurrent cell, as graph variables (see the module docs for shapes).
@@ -31,6 +34,115 @@ pub struct CellWeights {
     pub w_h: Var,
     /// Hidden-side gate biases `[B,G·D]`.
     pub b_h: Var,
+}
+
+/// The fused GRU gates: inputs (x-side pre-activations, h-side pre-activations, h), output
+/// `[h', r, z, n]` along the last axis.
+struct GruBackward;
+
+impl<T: Float> Backward<T> for GruBackward {
+    fn name(&self) -> &'static str {
+        "gru_gates"
+    }
+
+    fn backward(&self, ctx: &mut BackwardCtx<'_, T>) {
+        let (gh, h, out, g) = (ctx.input(1), ctx.input(2), ctx.output(), ctx.grad_output());
+        let d = h.shape().last();
+        let rows = h.numel() / d.max(1);
+        let (mut dgx, mut dgh, mut dh) = (
+            ctx.scratch(rows * 3 * d),
+            ctx.scratch(rows * 3 * d),
+            ctx.scratch(rows * d),
+        );
+        for row in 0..rows {
+            let (o, go) = (&out.data()[row * 4 * d..][..4 * d], &g.data()[row * 4 * d..][..d]);
+            let (hr, hv) = (&gh.data()[row * 3 * d..][..3 * d], &h.data()[row * d..][..d]);
+            let (dx, dhh) = (&mut dgx[row * 3 * d..][..3 * d], &mut dgh[row * 3 * d..][..3 * d]);
+            for j in 0..d {
+                let (r, z, n) = (o[d + j], o[2 * d + j], o[3 * d + j]);
+                let gj = go[j];
+                // The composed chain's backward, op by op (see `gru_cell_composed`).
+                let dhmn = gj * z;
+                let dn = gj + (-dhmn);
+                let dz = gj * (hv[j] - n);
+                let dan = dn * (T::ONE - n * n);
+                let dr = dan * hr[2 * d + j];
+                let dhn = dan * r;
+                let daz = dz * (z * (T::ONE - z));
+                let dar = dr * (r * (T::ONE - r));
+                (dx[j], dx[d + j], dx[2 * d + j]) = (dar, daz, dan);
+                (dhh[j], dhh[d + j], dhh[2 * d + j]) = (dar, daz, dhn);
+                dh[row * d + j] = dhmn;
+            }
+        }
+        for (i, buf) in [(0, dgx), (1, dgh), (2, dh)] {
+            if ctx.wants_grad(i) {
+                let acc = ctx.grad_mut(i).data_mut();
+                for (a, &v) in acc.iter_mut().zip(&buf) {
+                    *a += v;
+                }
+            }
+            ctx.recycle(buf);
+        }
+    }
+}
+
+/// The fused LSTM gates: inputs (x-side pre-activations, h-side pre-activations, c), output
+/// `[h', c', i, f, g, o, tanh c']` along the last axis.
+struct LstmBackward;
+
+impl<T: Float> Backward<T> for LstmBackward {
+    fn name(&self) -> &'static str {
+        "lstm_gates"
+    }
+
+    fn backward(&self, ctx: &mut BackwardCtx<'_, T>) {
+        let (c, out, g) = (ctx.input(2), ctx.output(), ctx.grad_output());
+        let d = c.shape().last();
+        let rows = c.numel() / d.max(1);
+        let (mut da, mut dc) = (ctx.scratch(rows * 4 * d), ctx.scratch(rows * d));
+        for row in 0..rows {
+            let (o, go) = (
+                &out.data()[row * 7 * d..][..7 * d],
+                &g.data()[row * 7 * d..][..2 * d],
+            );
+            let cv = &c.data()[row * d..][..d];
+            let dar = &mut da[row * 4 * d..][..4 * d];
+            for j in 0..d {
+                let (i, f, gg, og, tc) = (
+                    o[2 * d + j],
+                    o[3 * d + j],
+                    o[4 * d + j],
+                    o[5 * d + j],
+                    o[6 * d + j],
+                );
+                // The composed chain's backward, op by op (see `lstm_cell_composed`): ∂h' and
+                // ∂c' as the slices of the output gathered them, tanh(c')'s share added to ∂c'.
+                let (dhn, dcn_in) = (go[j], go[d + j]);
+                let do_ = dhn * tc;
+                let dtc = dhn * og;
+                let dcn = dcn_in + dtc * (T::ONE - tc * tc);
+                let di = dcn * gg;
+                let dg = dcn * i;
+                let df = dcn * cv[j];
+                dc[row * d + j] = dcn * f;
+                dar[j] = di * (i * (T::ONE - i));
+                dar[d + j] = df * (f * (T::ONE - f));
+                dar[2 * d + j] = dg * (T::ONE - gg * gg);
+                dar[3 * d + j] = do_ * (og * (T::ONE - og));
+            }
+        }
+        for (i, buf) in [(0, &da), (1, &da), (2, &dc)] {
+            if ctx.wants_grad(i) {
+                let acc = ctx.grad_mut(i).data_mut();
+                for (a, &v) in acc.iter_mut().zip(buf.iter()) {
+                    *a += v;
+                }
+            }
+        }
+        ctx.recycle(da);
+        ctx.recycle(dc);
+    }
 }
 
 impl<T: Float> Graph<T> {
@@ -53,6 +165,44 @@ impl<T: Float> Graph<T> {
     /// If the shapes do not line up (see the module docs).
     #[track_caller]
     pub fn gru_cell(&mut self, x: Var, h: Var, w: &CellWeights) -> Var {
+        let d = self.shape(h).last();
+        assert_eq!(
+            self.shape(w.w_h).last(),
+            3 * d,
+            "gru_cell: w_h must be [B,D,3D] for h of width {d}"
+        );
+        let (gx, gh) = self.gate_inputs(x, h, w);
+        let mut dims = self.shape(h).dims().to_vec();
+        *dims.last_mut().expect("rank ≥ 1") = 4 * d;
+        let mut value = self.alloc_any(&dims);
+        let rows = self.shape(h).numel() / d.max(1);
+        let (xa, ha, hv) = (self.value(gx).data(), self.value(gh).data(), self.value(h).data());
+        for (row, o) in value.data_mut().chunks_exact_mut(4 * d).enumerate().take(rows) {
+            let (xr, hr, hh) = (
+                &xa[row * 3 * d..][..3 * d],
+                &ha[row * 3 * d..][..3 * d],
+                &hv[row * d..][..d],
+            );
+            for j in 0..d {
+                // The composed cell's operations, in its order.
+                let r = sigmoid(xr[j] + hr[j]);
+                let z = sigmoid(xr[d + j] + hr[d + j]);
+                let n = (xr[2 * d + j] + r * hr[2 * d + j]).tanh();
+                let hmn = hh[j] - n;
+                (o[j], o[d + j], o[2 * d + j], o[3 * d + j]) = (n + z * hmn, r, z, n);
+            }
+        }
+        let packed = self.push_op(value, &[gx, gh, h], GruBackward);
+        self.slice_last(packed, 0, d)
+    }
+
+    /// [`Graph::gru_cell`] composed from the element-wise ops (the reference the fused cell is
+    /// tested against, value and gradient).
+    ///
+    /// # Panics
+    /// If the shapes do not line up (see the module docs).
+    #[track_caller]
+    pub fn gru_cell_composed(&mut self, x: Var, h: Var, w: &CellWeights) -> Var {
         let d = self.shape(h).last();
         assert_eq!(
             self.shape(w.w_h).last(),
@@ -95,6 +245,59 @@ impl<T: Float> Graph<T> {
     /// If the shapes do not line up (see the module docs).
     #[track_caller]
     pub fn lstm_cell(&mut self, x: Var, h: Var, c: Var, w: &CellWeights) -> (Var, Var) {
+        let d = self.shape(h).last();
+        assert_eq!(
+            self.shape(w.w_h).last(),
+            4 * d,
+            "lstm_cell: w_h must be [B,D,4D] for h of width {d}"
+        );
+        assert_eq!(
+            self.shape(c),
+            self.shape(h),
+            "lstm_cell: c and h must have the same shape"
+        );
+        let (gx, gh) = self.gate_inputs(x, h, w);
+        let mut dims = self.shape(h).dims().to_vec();
+        *dims.last_mut().expect("rank ≥ 1") = 7 * d;
+        let mut value = self.alloc_any(&dims);
+        let rows = self.shape(h).numel() / d.max(1);
+        let (xa, ha, cv) = (self.value(gx).data(), self.value(gh).data(), self.value(c).data());
+        for (row, o) in value.data_mut().chunks_exact_mut(7 * d).enumerate().take(rows) {
+            let (xr, hr, cc) = (
+                &xa[row * 4 * d..][..4 * d],
+                &ha[row * 4 * d..][..4 * d],
+                &cv[row * d..][..d],
+            );
+            for j in 0..d {
+                // The composed cell's operations, in its order.
+                let i = sigmoid(xr[j] + hr[j]);
+                let f = sigmoid(xr[d + j] + hr[d + j]);
+                let g = (xr[2 * d + j] + hr[2 * d + j]).tanh();
+                let og = sigmoid(xr[3 * d + j] + hr[3 * d + j]);
+                let c_next = f * cc[j] + i * g;
+                let tc = c_next.tanh();
+                o[j] = og * tc;
+                o[d + j] = c_next;
+                (
+                    o[2 * d + j],
+                    o[3 * d + j],
+                    o[4 * d + j],
+                    o[5 * d + j],
+                    o[6 * d + j],
+                ) = (i, f, g, og, tc);
+            }
+        }
+        let packed = self.push_op(value, &[gx, gh, c], LstmBackward);
+        (self.slice_last(packed, 0, d), self.slice_last(packed, d, 2 * d))
+    }
+
+    /// [`Graph::lstm_cell`] composed from the element-wise ops (the reference the fused cell is
+    /// tested against, value and gradient).
+    ///
+    /// # Panics
+    /// If the shapes do not line up (see the module docs).
+    #[track_caller]
+    pub fn lstm_cell_composed(&mut self, x: Var, h: Var, c: Var, w: &CellWeights) -> (Var, Var) {
         let d = self.shape(h).last();
         assert_eq!(
             self.shape(w.w_h).last(),
@@ -247,6 +450,113 @@ mod tests {
             let c0 = uniform(&[b, n, d], -0.8, 0.8, seed + 6);
             check(
                 |g, v| unroll(g, v, steps, lstm),
+                &[&x, &h0, &wx, &bx, &wh, &bh, &c0],
+            );
+        }
+    }
+
+    /// `steps` steps of the fused or the composed cell over params cast to `T`; the loss
+    /// `Σ out ⊙ R` and every input's gradient.
+    fn fused_and_composed<T: Float>(lstm: bool, fused: bool, shared: bool) -> (Vec<T>, Vec<Vec<T>>) {
+        let (b, n, i, d, steps) = (2, 5, 3, 4, 4);
+        let gates = if lstm { 4 } else { 3 };
+        let x = if shared {
+            uniform(&[n, i * steps], -1.5, 1.5, 11)
+        } else {
+            uniform(&[b, n, i * steps], -1.5, 1.5, 11)
+        };
+        let inputs = [
+            x,
+            uniform(&[b, n, d], -0.8, 0.8, 12),
+            uniform(&[b, i, gates * d], -0.9, 0.9, 13),
+            uniform(&[b, gates * d], -0.5, 0.5, 14),
+            uniform(&[b, d, gates * d], -0.9, 0.9, 15),
+            uniform(&[b, gates * d], -0.5, 0.5, 16),
+            uniform(&[b, n, d], -0.8, 0.8, 17),
+            uniform(&[b, n, d], -1.0, 1.0, 18),
+        ];
+        let mut g = Graph::<T>::new();
+        let v: Vec<Var> = inputs.iter().map(|t| g.param(t.cast())).collect();
+        let w = CellWeights {
+            w_x: v[2],
+            b_x: v[3],
+            w_h: v[4],
+            b_h: v[5],
+        };
+        let (mut h, mut c) = (v[1], v[6]);
+        for t in 0..steps {
+            let xt = g.slice_last(v[0], t * i, (t + 1) * i);
+            (h, c) = match (lstm, fused) {
+                (true, true) => g.lstm_cell(xt, h, c, &w),
+                (true, false) => g.lstm_cell_composed(xt, h, c, &w),
+                (false, true) => (g.gru_cell(xt, h, &w), c),
+                (false, false) => (g.gru_cell_composed(xt, h, &w), c),
+            };
+        }
+        let out = if lstm { g.add(h, c) } else { h };
+        let weighted = g.mul(out, v[7]);
+        let loss = g.sum(weighted);
+        let value = g.value(out).data().to_vec();
+        let grads = g.backward(loss).unwrap();
+        let wanted = if lstm { 7 } else { 6 };
+        (
+            value,
+            v[..wanted]
+                .iter()
+                .map(|&p| grads.get(p).unwrap().data().to_vec())
+                .collect(),
+        )
+    }
+
+    /// The fused cells give the composed cells' values and gradients bit for bit, in f32 and
+    /// f64, with per-member and shared inputs.
+    #[test]
+    fn fused_cells_equal_the_composed_cells_bit_for_bit() {
+        fn same<T: Float>(lstm: bool, shared: bool) {
+            let (fv, fg) = fused_and_composed::<T>(lstm, true, shared);
+            let (cv, cg) = fused_and_composed::<T>(lstm, false, shared);
+            assert!(fv.iter().zip(&cv).all(|(a, b)| a == b), "values, lstm {lstm}");
+            for (k, (a, b)) in fg.iter().zip(&cg).enumerate() {
+                assert_eq!(a.len(), b.len());
+                assert!(
+                    a.iter().zip(b).all(|(x, y)| x == y),
+                    "gradient of input {k}, lstm {lstm}, shared {shared}"
+                );
+            }
+        }
+        for (lstm, shared) in [(false, false), (true, false), (false, true), (true, true)] {
+            same::<f32>(lstm, shared);
+            same::<f64>(lstm, shared);
+        }
+    }
+
+    #[test]
+    fn composed_cells_match_finite_differences() {
+        let (b, n, i, d) = (2, 3, 2, 3);
+        for lstm in [false, true] {
+            let gates = if lstm { 4 } else { 3 };
+            let x = uniform(&[b, n, i], -1.0, 1.0, 21);
+            let h0 = uniform(&[b, n, d], -0.8, 0.8, 22);
+            let wx = uniform(&[b, i, gates * d], -0.7, 0.7, 23);
+            let bx = uniform(&[b, gates * d], -0.5, 0.5, 24);
+            let wh = uniform(&[b, d, gates * d], -0.7, 0.7, 25);
+            let bh = uniform(&[b, gates * d], -0.5, 0.5, 26);
+            let c0 = uniform(&[b, n, d], -0.8, 0.8, 27);
+            check(
+                |g, v| {
+                    let w = CellWeights {
+                        w_x: v[2],
+                        b_x: v[3],
+                        w_h: v[4],
+                        b_h: v[5],
+                    };
+                    if lstm {
+                        let (h, c) = g.lstm_cell_composed(v[0], v[1], v[6], &w);
+                        g.add(h, c)
+                    } else {
+                        g.gru_cell_composed(v[0], v[1], &w)
+                    }
+                },
                 &[&x, &h0, &wx, &bx, &wh, &bh, &c0],
             );
         }

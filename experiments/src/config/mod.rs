@@ -367,10 +367,11 @@ impl ExperimentConfig {
     /// method along the five-scenario route after 2 trials per gate, Q4 with 10 iterations per
     /// domain and 3 laps of its oracle and last model.
     ///
-    /// Sized to stay within 30 minutes of `all` on 2 cores: on a 2-core Zen 3 (AVX2) it took
-    /// 28 min 44 s (`docs/reference-run/quick/`), Q3 632 s of it (its gates and the route's five
-    /// scenarios; 310 s on the old open corridor, where trials ended early) and Q4 218 s (its
-    /// oracle and last model drive 3 laps each; 149 s with 2 laps and no oracle). Q3's K is 300 so
+    /// Sized to stay within 30 minutes of `all` on 2 cores: on a 2-core Zen 3 (AVX2), a fresh
+    /// clone alone on the machine, it took 25 min 41 s (`docs/reference-run/quick/`), Q3 518 s
+    /// of it (its gates and the route's five scenarios), deploy 249 s (the last models' 2 laps
+    /// add one lap each: their trial is the first lap) and Q4 157 s; the same code took
+    /// 29 min 01 s beside a compiler (the speed study 420 s instead of 327 s). Q3's K is 300 so
     /// that the route fits: a trial with an uncertainty term costs ≈ 45 s at K = 300, ≈ 55 s at
     /// K = 400.
     ///

@@ -565,7 +565,7 @@ pub fn power_markdown(cfg: &ExperimentConfig, s: &[MethodSummary]) -> String {
             None,
         ),
     ];
-    let show = |d: Option<f64>| d.map_or("not even 1.0".to_string(), |d| format!("+{d:.2}"));
+    let show = |d: Option<f64>| d.map_or("undetectable (even A at 1)".to_string(), |d| format!("+{d:.2}"));
     let mut m = String::new();
     let _ = writeln!(
         m,
@@ -584,7 +584,13 @@ pub fn power_markdown(cfg: &ExperimentConfig, s: &[MethodSummary]) -> String {
         vec![
             claim,
             format!("{na} vs {nb}"),
-            pb.map_or("–".into(), |pb| format!("{pb:.2}: {}", at(pb))),
+            pb.map_or("–".into(), |pb| {
+                if pb >= 1.0 {
+                    format!("{pb:.2}: none possible")
+                } else {
+                    format!("{pb:.2}: {}", at(pb))
+                }
+            }),
             at(0.1),
             at(0.3),
             at(0.5),

@@ -61,6 +61,15 @@ check() {
 # cfg FILE JSON: writes a config file.
 cfg() { printf '%s\n' "$2" > "$1"; }
 
+# refused_config NAME PATTERN SUBCOMMAND JSON: `SUBCOMMAND --config` of a file holding JSON is
+# refused (see `refused`), into a results folder of its own ($W/rN, which must stay unwritten).
+configs=0
+refused_config() {
+  configs=$((configs + 1))
+  cfg "$W/c$configs.json" "$4"
+  refused "$1" "$2" "$X" "$3" --quiet --config "$W/c$configs.json" --out "$W/r$configs"
+}
+
 # The tiny exploration: 3 iterations of 5 s on a 16 m field, K = 48, two methods.
 TINY='{"explore": {"iterations": 3, "samples": 48, "episode_seconds": 5, "coverage_iterations": [1, 3],
   "field": {"size": 16.0, "mu": 0.7, "map_cell": 0.5, "margin": 1.0, "ramp": 0.0}},
@@ -77,25 +86,16 @@ explore() { "$X" explore --quiet --methods Ours,RN --config "$@"; }
 
 echo "probing $X in $W"
 echo "configuration refusals (nothing written):"
-cfg "$W/c1.json" '{"explore": {"iteratons": 3}}'
-refused "an unknown key is named" 'iteratons' "$X" explore --quiet --config "$W/c1.json" --out "$W/r1"
-cfg "$W/c2.json" '{"explore": {"field": {"sizee": 3}}}'
-refused "an unknown nested key is named" 'sizee' "$X" explore --quiet --config "$W/c2.json" --out "$W/r2"
-cfg "$W/c3.json" '{"explore": {"iterations": "three"}}'
-refused "a wrong type is named" 'iterations|invalid type' "$X" explore --quiet --config "$W/c3.json" --out "$W/r3"
-cfg "$W/c4.json" '{"controller": {"table": {"dt": 0.105}}, "penn": {"dt": 0.105}}'
-refused "a control period that is no multiple of 10 ms" 'dt' "$X" explore --quiet --config "$W/c4.json" --out "$W/r4"
-cfg "$W/c5.json" '{"explore": {"noise": {"kind": "proportional", "fraction": 1e30, "floor": 0.01}}}'
-refused "noise fraction 1e30: its range" '`explore.noise.fraction` = 1e30: must be in \[0, 1\]' "$X" explore --quiet --config "$W/c5.json" --out "$W/r5"
-cfg "$W/c6.json" '{"explore": {"samples": 1000000000000}}'
-refused "explore.samples 1e12 names explore.samples" '`explore.samples` = 1e12' "$X" explore --quiet --config "$W/c6.json" --out "$W/r6"
-cfg "$W/c7.json" '{"train": {"batch_size": 1000000000000}}'
-refused "train.batch_size 1e12 is refused, not aborted" '`train.batch_size` = 1e12' "$X" explore --quiet --config "$W/c7.json" --out "$W/r7"
+refused_config "an unknown key is named" 'iteratons' explore '{"explore": {"iteratons": 3}}'
+refused_config "an unknown nested key is named" 'sizee' explore '{"explore": {"field": {"sizee": 3}}}'
+refused_config "a wrong type is named" 'iterations|invalid type' explore '{"explore": {"iterations": "three"}}'
+refused_config "a control period that is no multiple of 10 ms" 'dt' explore '{"controller": {"table": {"dt": 0.105}}, "penn": {"dt": 0.105}}'
+refused_config "noise fraction 1e30: its range" '`explore.noise.fraction` = 1e30: must be in \[0, 1\]' explore '{"explore": {"noise": {"kind": "proportional", "fraction": 1e30, "floor": 0.01}}}'
+refused_config "explore.samples 1e12 names explore.samples" '`explore.samples` = 1e12' explore '{"explore": {"samples": 1000000000000}}'
+refused_config "train.batch_size 1e12 is refused, not aborted" '`train.batch_size` = 1e12' explore '{"train": {"batch_size": 1000000000000}}'
 check "the refused run left no folder" test ! -e "$W/r7"
-cfg "$W/c8.json" '{"explore": {"iterations": 1000000000000}}'
-refused "explore.iterations 1e12" '`explore.iterations` = 1e12' "$X" explore --quiet --config "$W/c8.json" --out "$W/r8"
-cfg "$W/c9.json" '{"ablate": {"minutes": 1e30}}'
-refused "ablate.minutes 1e30" '`ablate.minutes` = 1e30' "$X" ablate --quiet --config "$W/c9.json" --out "$W/r9"
+refused_config "explore.iterations 1e12" '`explore.iterations` = 1e12' explore '{"explore": {"iterations": 1000000000000}}'
+refused_config "ablate.minutes 1e30" '`ablate.minutes` = 1e30' ablate '{"ablate": {"minutes": 1e30}}'
 python3 -c "import json; print(json.dumps({'explore': {'coverage_iterations': list(range(1, 2000001))}}))" > "$W/c10.json"
 t0=$(date +%s)
 refused "a coverage list of 2 million entries" 'coverage_iterations' "$X" explore --quiet --config "$W/c10.json" --out "$W/r10"
@@ -110,18 +110,12 @@ refused "an unknown --preset" 'unknown preset `fast`' "$X" explore --quiet --pre
 refused "an unknown method" 'FOO|method' "$X" explore --quiet --methods Ours,FOO --config "$T" --out "$W/r15"
 run "$X" explore --quiet --shard 3/2 --config "$T" --out "$W/r16"
 if [ $rc -ne 0 ] && ! grep -q panicked "$W/out" && grep -qi shard "$W/out"; then ok "a shard beyond its count"; else bad "a shard beyond its count" "exit $rc: $(head -c 300 "$W/out")"; fi
-cfg "$W/c17.json" '{"seeds": [1, 1]}'
-refused "a seed listed twice" 'seeds' "$X" explore --quiet --config "$W/c17.json" --out "$W/r17"
-cfg "$W/c18.json" '{"seeds": []}'
-refused "no seeds" 'seeds' "$X" explore --quiet --config "$W/c18.json" --out "$W/r18"
-cfg "$W/c19.json" '{"deploy": {"track": {"mu": -0.7}}}'
-refused "negative friction" '`deploy.track.mu` = -0.7' "$X" deploy --quiet --config "$W/c19.json" --out "$W/r19"
-cfg "$W/c20.json" '{"explore": {"target_speed": 1e39}}'
-refused "1e39 in an f32 field is not finite" 'explore.target_speed' "$X" explore --quiet --config "$W/c20.json" --out "$W/r20"
-cfg "$W/c21.json" '{"explore": {"field": {"size": 10000.0, "map_cell": 0.01}}}'
-refused "in range, beyond the memory" 'GiB' "$X" explore --quiet --config "$W/c21.json" --out "$W/r21"
-cfg "$W/c22.json" '{"explore": {"iterations": 10000, "samples": 100000}}'
-refused "in range, beyond the work limit, names the key" 'explore.iterations.*--force' "$X" explore --quiet --config "$W/c22.json" --out "$W/r22"
+refused_config "a seed listed twice" 'seeds' explore '{"seeds": [1, 1]}'
+refused_config "no seeds" 'seeds' explore '{"seeds": []}'
+refused_config "negative friction" '`deploy.track.mu` = -0.7' deploy '{"deploy": {"track": {"mu": -0.7}}}'
+refused_config "1e39 in an f32 field is not finite" 'explore.target_speed' explore '{"explore": {"target_speed": 1e39}}'
+refused_config "in range, beyond the memory" 'GiB' explore '{"explore": {"field": {"size": 10000.0, "map_cell": 0.01}}}'
+refused_config "in range, beyond the work limit, names the key" 'explore.iterations.*--force' explore '{"explore": {"iterations": 10000, "samples": 100000}}'
 refused "a missing config file is named" 'nothere.json' "$X" explore --quiet --config "$W/nothere.json" --out "$W/r23"
 printf '{"explore": {"iterations": 3,}}\n' > "$W/c24.json"
 refused "a config file that is not JSON is named" 'c24.json' "$X" explore --quiet --config "$W/c24.json" --out "$W/r24"

@@ -146,11 +146,35 @@ impl<T: Float> Backward<T> for LstmBackward {
 }
 
 impl<T: Float> Graph<T> {
-    /// The gate pre-activations (`x W_x + b_x`, `h W_h + b_h`), each `[B,N,G·D]`.
-    fn gate_inputs(&mut self, x: Var, h: Var, w: &CellWeights) -> (Var, Var) {
+    /// Checks a cell's shapes (`gates` gate blocks in `w_h`, `c` shaped like `h`) and returns
+    /// the hidden width D and the gate pre-activations (`x W_x + b_x`, `h W_h + b_h`), each
+    /// `[B,N,G·D]`.
+    #[track_caller]
+    fn cell_inputs(
+        &mut self,
+        cell: &str,
+        gates: usize,
+        x: Var,
+        h: Var,
+        c: Option<Var>,
+        w: &CellWeights,
+    ) -> (usize, Var, Var) {
+        let d = self.shape(h).last();
+        assert_eq!(
+            self.shape(w.w_h).last(),
+            gates * d,
+            "{cell}: w_h must be [B,D,{gates}D] for h of width {d}"
+        );
+        if let Some(c) = c {
+            assert_eq!(
+                self.shape(c),
+                self.shape(h),
+                "{cell}: c and h must have the same shape"
+            );
+        }
         let from_x = self.ensemble_linear(x, w.w_x, w.b_x, Activation::Identity);
         let from_h = self.ensemble_linear(h, w.w_h, w.b_h, Activation::Identity);
-        (from_x, from_h)
+        (d, from_x, from_h)
     }
 
     /// One GRU step (Cho et al. 2014, in the formulation of PyTorch's `nn.GRU`), gates in the
@@ -165,13 +189,7 @@ impl<T: Float> Graph<T> {
     /// If the shapes do not line up (see the module docs).
     #[track_caller]
     pub fn gru_cell(&mut self, x: Var, h: Var, w: &CellWeights) -> Var {
-        let d = self.shape(h).last();
-        assert_eq!(
-            self.shape(w.w_h).last(),
-            3 * d,
-            "gru_cell: w_h must be [B,D,3D] for h of width {d}"
-        );
-        let (gx, gh) = self.gate_inputs(x, h, w);
+        let (d, gx, gh) = self.cell_inputs("gru_cell", 3, x, h, None, w);
         let mut dims = self.shape(h).dims().to_vec();
         *dims.last_mut().expect("rank ≥ 1") = 4 * d;
         let mut value = self.alloc_any(&dims);
@@ -203,13 +221,7 @@ impl<T: Float> Graph<T> {
     /// If the shapes do not line up (see the module docs).
     #[track_caller]
     pub fn gru_cell_composed(&mut self, x: Var, h: Var, w: &CellWeights) -> Var {
-        let d = self.shape(h).last();
-        assert_eq!(
-            self.shape(w.w_h).last(),
-            3 * d,
-            "gru_cell: w_h must be [B,D,3D] for h of width {d}"
-        );
-        let (gx, gh) = self.gate_inputs(x, h, w);
+        let (d, gx, gh) = self.cell_inputs("gru_cell", 3, x, h, None, w);
         let (xr, xz, xn) = (
             self.slice_last(gx, 0, d),
             self.slice_last(gx, d, 2 * d),
@@ -245,18 +257,7 @@ impl<T: Float> Graph<T> {
     /// If the shapes do not line up (see the module docs).
     #[track_caller]
     pub fn lstm_cell(&mut self, x: Var, h: Var, c: Var, w: &CellWeights) -> (Var, Var) {
-        let d = self.shape(h).last();
-        assert_eq!(
-            self.shape(w.w_h).last(),
-            4 * d,
-            "lstm_cell: w_h must be [B,D,4D] for h of width {d}"
-        );
-        assert_eq!(
-            self.shape(c),
-            self.shape(h),
-            "lstm_cell: c and h must have the same shape"
-        );
-        let (gx, gh) = self.gate_inputs(x, h, w);
+        let (d, gx, gh) = self.cell_inputs("lstm_cell", 4, x, h, Some(c), w);
         let mut dims = self.shape(h).dims().to_vec();
         *dims.last_mut().expect("rank ≥ 1") = 7 * d;
         let mut value = self.alloc_any(&dims);
@@ -298,18 +299,7 @@ impl<T: Float> Graph<T> {
     /// If the shapes do not line up (see the module docs).
     #[track_caller]
     pub fn lstm_cell_composed(&mut self, x: Var, h: Var, c: Var, w: &CellWeights) -> (Var, Var) {
-        let d = self.shape(h).last();
-        assert_eq!(
-            self.shape(w.w_h).last(),
-            4 * d,
-            "lstm_cell: w_h must be [B,D,4D] for h of width {d}"
-        );
-        assert_eq!(
-            self.shape(c),
-            self.shape(h),
-            "lstm_cell: c and h must have the same shape"
-        );
-        let (gx, gh) = self.gate_inputs(x, h, w);
+        let (d, gx, gh) = self.cell_inputs("lstm_cell", 4, x, h, Some(c), w);
         let a = self.add(gx, gh);
         let ai = self.slice_last(a, 0, d);
         let i = self.sigmoid(ai);

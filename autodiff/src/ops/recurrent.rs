@@ -21,7 +21,7 @@
 use super::linear::Activation;
 use crate::scalar::sigmoid;
 use crate::tape::{Backward, BackwardCtx};
-use crate::{Float, Graph, Var};
+use crate::{Float, Graph, Tensor, Var};
 
 /// The weights of one recurrent cell, as graph variables (see the module docs for shapes).
 #[derive(Clone, Copy, Debug)]
@@ -177,6 +177,32 @@ impl<T: Float> Graph<T> {
         (d, from_x, from_h)
     }
 
+    /// A fused cell's packed output, `[B,N,width·D]` for the state `[B,N,D]`: `row(x-side,
+    /// h-side, state, out)` fills each row from its `gates·D` pre-activations of either side and
+    /// its state.
+    fn fused_rows(
+        &self,
+        (gx, gh, state): (Var, Var, Var),
+        gates: usize,
+        width: usize,
+        mut row: impl FnMut(&[T], &[T], &[T], &mut [T]),
+    ) -> Tensor<T> {
+        let d = self.shape(state).last();
+        let mut dims = self.shape(state).dims().to_vec();
+        *dims.last_mut().expect("rank ≥ 1") = width * d;
+        let mut value = self.alloc_any(&dims);
+        let (xa, ha, sv) = (
+            self.value(gx).data(),
+            self.value(gh).data(),
+            self.value(state).data(),
+        );
+        for (r, o) in value.data_mut().chunks_exact_mut(width * d).enumerate() {
+            let g = gates * d;
+            row(&xa[r * g..][..g], &ha[r * g..][..g], &sv[r * d..][..d], o);
+        }
+        value
+    }
+
     /// One GRU step (Cho et al. 2014, in the formulation of PyTorch's `nn.GRU`), gates in the
     /// order (r, z, n):
     ///
@@ -190,17 +216,7 @@ impl<T: Float> Graph<T> {
     #[track_caller]
     pub fn gru_cell(&mut self, x: Var, h: Var, w: &CellWeights) -> Var {
         let (d, gx, gh) = self.cell_inputs("gru_cell", 3, x, h, None, w);
-        let mut dims = self.shape(h).dims().to_vec();
-        *dims.last_mut().expect("rank ≥ 1") = 4 * d;
-        let mut value = self.alloc_any(&dims);
-        let rows = self.shape(h).numel() / d.max(1);
-        let (xa, ha, hv) = (self.value(gx).data(), self.value(gh).data(), self.value(h).data());
-        for (row, o) in value.data_mut().chunks_exact_mut(4 * d).enumerate().take(rows) {
-            let (xr, hr, hh) = (
-                &xa[row * 3 * d..][..3 * d],
-                &ha[row * 3 * d..][..3 * d],
-                &hv[row * d..][..d],
-            );
+        let value = self.fused_rows((gx, gh, h), 3, 4, |xr, hr, hh, o| {
             for j in 0..d {
                 // The composed cell's operations, in its order.
                 let r = sigmoid(xr[j] + hr[j]);
@@ -209,7 +225,7 @@ impl<T: Float> Graph<T> {
                 let hmn = hh[j] - n;
                 (o[j], o[d + j], o[2 * d + j], o[3 * d + j]) = (n + z * hmn, r, z, n);
             }
-        }
+        });
         let packed = self.push_op(value, &[gx, gh, h], GruBackward);
         self.slice_last(packed, 0, d)
     }
@@ -258,17 +274,7 @@ impl<T: Float> Graph<T> {
     #[track_caller]
     pub fn lstm_cell(&mut self, x: Var, h: Var, c: Var, w: &CellWeights) -> (Var, Var) {
         let (d, gx, gh) = self.cell_inputs("lstm_cell", 4, x, h, Some(c), w);
-        let mut dims = self.shape(h).dims().to_vec();
-        *dims.last_mut().expect("rank ≥ 1") = 7 * d;
-        let mut value = self.alloc_any(&dims);
-        let rows = self.shape(h).numel() / d.max(1);
-        let (xa, ha, cv) = (self.value(gx).data(), self.value(gh).data(), self.value(c).data());
-        for (row, o) in value.data_mut().chunks_exact_mut(7 * d).enumerate().take(rows) {
-            let (xr, hr, cc) = (
-                &xa[row * 4 * d..][..4 * d],
-                &ha[row * 4 * d..][..4 * d],
-                &cv[row * d..][..d],
-            );
+        let value = self.fused_rows((gx, gh, c), 4, 7, |xr, hr, cc, o| {
             for j in 0..d {
                 // The composed cell's operations, in its order.
                 let i = sigmoid(xr[j] + hr[j]);
@@ -287,7 +293,7 @@ impl<T: Float> Graph<T> {
                     o[6 * d + j],
                 ) = (i, f, g, og, tc);
             }
-        }
+        });
         let packed = self.push_op(value, &[gx, gh, c], LstmBackward);
         (self.slice_last(packed, 0, d), self.slice_last(packed, d, 2 * d))
     }

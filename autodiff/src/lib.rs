@@ -42,7 +42,8 @@ pub use error::Error;
 pub use gradcheck::{GradcheckOptions, GradcheckReport, gradcheck};
 pub use ops::linear::Activation;
 pub use ops::loss::{
-    GaussianNllOptions, bounded_log_variance, nll_element, nll_element_grad, nll_penalty_grad, nll_total,
+    GaussianNllOptions, bounded_log_variance, mse_grad_scale, mse_value, nll_element, nll_element_grad,
+    nll_penalty_grad, nll_total,
 };
 pub use ops::recurrent::CellWeights;
 pub use optim::{Adam, AdamConfig, Sgd};

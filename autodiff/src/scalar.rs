@@ -48,8 +48,13 @@ pub trait Float:
     fn ln_1p(self) -> Self;
     /// Square root.
     fn sqrt(self) -> Self;
-    /// Hyperbolic tangent.
+    /// Hyperbolic tangent: libm's for f64; for f32 a branch-free polynomial (`tanh_f32`, within
+    /// 1.5 ulp), which loops vectorize.
     fn tanh(self) -> Self;
+    /// Logistic sigmoid 1 / (1 + e^{−x}), evaluated without overflow for large |x|: for f64 by
+    /// libm's exponential, for f32 branch-free (`sigmoid_f32`, within 2.5 ulp), which loops
+    /// vectorize.
+    fn sigmoid(self) -> Self;
     /// Absolute value.
     fn abs(self) -> Self;
     /// Larger of two values (NaN-ignoring, as `f64::max`).
@@ -61,8 +66,9 @@ pub trait Float:
 }
 
 macro_rules! impl_float {
-    ($t:ty) => {
+    ($t:ty; $($own:item)*) => {
         impl Float for $t {
+            $($own)*
             const ZERO: Self = 0.0;
             const ONE: Self = 1.0;
             const NAME: &'static str = stringify!($t);
@@ -74,7 +80,7 @@ macro_rules! impl_float {
             fn to_f64(self) -> f64 {
                 self as f64
             }
-            forward!($t: exp, ln, ln_1p, sqrt, tanh, abs; max, min);
+            forward!($t: exp, ln, ln_1p, sqrt, abs; max, min);
             #[inline(always)]
             fn is_finite(self) -> bool {
                 <$t>::is_finite(self)
@@ -102,8 +108,81 @@ macro_rules! forward {
     };
 }
 
-impl_float!(f32);
-impl_float!(f64);
+impl_float! { f32;
+    #[inline(always)]
+    fn tanh(self) -> Self {
+        tanh_f32(self)
+    }
+    #[inline(always)]
+    fn sigmoid(self) -> Self {
+        sigmoid_f32(self)
+    }
+}
+
+impl_float! { f64;
+    #[inline(always)]
+    fn tanh(self) -> Self {
+        f64::tanh(self)
+    }
+    #[inline(always)]
+    fn sigmoid(self) -> Self {
+        if self >= 0.0 {
+            1.0 / (1.0 + (-self).exp())
+        } else {
+            let e = self.exp();
+            e / (1.0 + e)
+        }
+    }
+}
+
+/// e^x for x ≤ 88 in f32 without a libm call, so that loops over it vectorize: Cephes' `expf`
+/// (S. L. Moshier), x = n·ln 2 + r with |r| ≤ ln 2 / 2 (ln 2 in two parts, n rounded to nearest
+/// by the 1.5·2²³ shift), e^r by its degree-7 polynomial, times 2ⁿ built in the exponent bits.
+/// Below −87 (where e^x < 1.7·10⁻³⁸, the smallest normal floats) it returns 0; above 88 it
+/// returns e^88; NaN stays NaN. Within 1 ulp of e^x elsewhere (test: 0.98 at worst).
+#[inline(always)]
+fn exp_f32(x: f32) -> f32 {
+    const SHIFT: f32 = 12_582_912.0;
+    // `clamp` keeps NaN (a clamp by max/min would not).
+    let c = x.clamp(-87.0, 88.0);
+    let t = c * std::f32::consts::LOG2_E + SHIFT;
+    let n = t - SHIFT;
+    let k = (t.to_bits() as i32).wrapping_sub(SHIFT.to_bits() as i32);
+    let r = c - n * 0.693_359_4 - n * -2.121_944_4e-4;
+    let p = ((((1.987_569_2e-4 * r + 1.398_199_9e-3) * r + 8.333_452e-3) * r + 4.166_579_6e-2) * r
+        + 0.166_666_65)
+        * r
+        + 0.5;
+    let e = (p * (r * r) + r + 1.0) * f32::from_bits((k.wrapping_add(127) as u32) << 23);
+    if x < -87.0 { 0.0 } else { e }
+}
+
+/// tanh x in f32 without a libm call, so that loops over it vectorize: Cephes' `tanhf`, an odd
+/// degree-11 polynomial for |x| < 0.625, else ±(1 − 2 / (e^{2|x|} + 1)) with [`exp_f32`]. Within
+/// 1.5 ulp of tanh x (test: 1.29 at worst, near 0.627); NaN stays NaN, ±∞ gives ±1.
+#[inline(always)]
+pub fn tanh_f32(x: f32) -> f32 {
+    let z = x * x;
+    let small = ((((-5.704_988_7e-3 * z + 2.063_909e-2) * z - 5.373_971_6e-2) * z + 0.133_314_42) * z
+        - 0.333_332_8)
+        * z
+        * x
+        + x;
+    let a = x.abs();
+    let large = (1.0 - 2.0 / (exp_f32(2.0 * a) + 1.0)).copysign(x);
+    if a < 0.625 { small } else { large }
+}
+
+/// The logistic sigmoid in f32 without a libm call, so that loops over it vectorize:
+/// 1 / (1 + e) for x ≥ 0, else e / (1 + e), with e = e^{−|x|} by [`exp_f32`] (0 below x = −87,
+/// where σ(x) < 1.7·10⁻³⁸). Within 2.5 ulp of σ(x) elsewhere (test: 2.31 at worst, near −1.95);
+/// NaN stays NaN.
+#[inline(always)]
+pub fn sigmoid_f32(x: f32) -> f32 {
+    let e = exp_f32(-x.abs());
+    let (hi, lo) = (1.0 / (1.0 + e), e / (1.0 + e));
+    if x >= 0.0 { hi } else { lo }
+}
 
 /// Numerically stable softplus, ln(1 + eˣ) = max(x, 0) + ln(1 + e^{−|x|}).
 #[inline]
@@ -111,13 +190,78 @@ pub fn softplus<T: Float>(x: T) -> T {
     x.max(T::ZERO) + (-x.abs()).exp().ln_1p()
 }
 
-/// Logistic sigmoid 1 / (1 + e^{−x}), evaluated without overflow for large |x|.
-#[inline]
+/// Logistic sigmoid 1 / (1 + e^{−x}) ([`Float::sigmoid`]).
+#[inline(always)]
 pub fn sigmoid<T: Float>(x: T) -> T {
-    if x >= T::ZERO {
-        T::ONE / (T::ONE + (-x).exp())
-    } else {
-        let e = x.exp();
-        e / (T::ONE + e)
+    x.sigmoid()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The distance from `got` to the exact `want`, in units of the f32 spacing at `want`.
+    fn ulps(got: f32, want: f64) -> f64 {
+        let w = want as f32;
+        let spacing = (f32::from_bits(w.abs().to_bits() + 1) - w.abs()) as f64;
+        (got as f64 - want).abs() / spacing
+    }
+
+    /// Every 61st f32 between `lo` and `hi` of either sign (≈ 10⁶ per decade pair), and the ends.
+    fn grid(lo: f32, hi: f32) -> impl Iterator<Item = f32> {
+        let (a, b) = (lo.to_bits(), hi.to_bits());
+        (a..=b).step_by(61).chain([b]).flat_map(|bits| {
+            let x = f32::from_bits(bits);
+            [x, -x]
+        })
+    }
+
+    /// The worst error in ulps of `f` against `exact` over `xs`, and where.
+    fn worst(
+        xs: impl Iterator<Item = f32>,
+        f: impl Fn(f32) -> f32,
+        exact: impl Fn(f64) -> f64,
+    ) -> (f64, f32) {
+        xs.map(|x| (ulps(f(x), exact(x as f64)), x))
+            .fold((0.0, 0.0), |a, b| if b.0 > a.0 { b } else { a })
+    }
+
+    #[test]
+    fn the_f32_exponential_is_within_one_ulp() {
+        let (e, at) = worst(grid(1e-6, 87.0).filter(|&x| x <= 88.0), exp_f32, f64::exp);
+        assert!(e <= 1.0, "exp: {e} ulp at {at}");
+        assert_eq!(exp_f32(0.0), 1.0);
+        assert_eq!(exp_f32(-87.5), 0.0);
+        assert!(exp_f32(f32::NAN).is_nan());
+    }
+
+    #[test]
+    fn the_f32_tanh_is_within_one_and_a_half_ulp() {
+        let (e, at) = worst(grid(1e-30, 12.0), tanh_f32, f64::tanh);
+        assert!(e <= 1.5, "tanh: {e} ulp at {at}");
+        assert_eq!(tanh_f32(0.0), 0.0);
+        assert_eq!(
+            (tanh_f32(f32::INFINITY), tanh_f32(f32::NEG_INFINITY)),
+            (1.0, -1.0)
+        );
+        assert_eq!((tanh_f32(50.0), tanh_f32(-50.0)), (1.0, -1.0));
+        assert!(tanh_f32(f32::NAN).is_nan());
+    }
+
+    #[test]
+    fn the_f32_sigmoid_is_within_two_and_a_half_ulp() {
+        let exact = |x: f64| 1.0 / (1.0 + (-x).exp());
+        let (e, at) = worst(grid(1e-30, 87.0), sigmoid_f32, exact);
+        assert!(e <= 2.5, "sigmoid: {e} ulp at {at}");
+        // Below −87 σ is below the smallest normal float: 0.
+        for x in [-87.5f32, -100.0, -1e30, f32::NEG_INFINITY] {
+            assert!(sigmoid_f32(x) == 0.0 && exact(x as f64) < 1.7e-38);
+        }
+        assert_eq!((sigmoid_f32(0.0), sigmoid_f32(f32::INFINITY)), (0.5, 1.0));
+        assert!(sigmoid_f32(f32::NAN).is_nan());
+        // The trait's f64 sigmoid is the same formula with libm's exponential.
+        for x in [-3.0f64, -0.1, 0.0, 0.7, 40.0] {
+            assert!((x.sigmoid() - exact(x)).abs() < 1e-16);
+        }
     }
 }

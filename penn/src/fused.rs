@@ -1,19 +1,28 @@
-//! The training step of a dense PENN (eq. 2, 18–19) without the tape: every (member, row block)
-//! of the minibatch runs its whole forward, its NLL and its whole backward as one task, so a
-//! step is one parallel pass instead of one per op (the tape's ops each split and join their
-//! own work, and on a 2-core machine the joins and the serial code between them cost as much
-//! as the products).
+//! The training step of a PENN without a map encoder (eq. 2, 18–19; the appendix's GRU and LSTM
+//! first layers; the NLL or the L2 loss) without the tape: every (member, row block) of the
+//! minibatch runs its whole forward, its loss and its whole backward as one task, so a step is
+//! one parallel pass instead of one per op (the tape's ops each split and join their own work,
+//! and on a 2-core machine the joins and the serial code between them cost as much as the
+//! products).
 //!
-//! The task runs the tape's own per-block functions (`autodiff::ops::linear::block_*`,
-//! [`autodiff::nll_element`]) on the tape's row blocks ([`BLOCK_ROWS`]), and the partials are
-//! summed in the tape's order, so the loss and every gradient are the tape's bit for bit (the
-//! tests compare them, and the tape's ops are checked against finite differences in f64). A
-//! step whose loss or gradients are not finite is left to the tape, which names the op.
+//! The task runs the tape's own per-block functions (`autodiff::ops::linear::block_*`, the
+//! recurrent cells' rows [`gru_row`] and [`lstm_row`] with their backwards,
+//! [`autodiff::nll_element`]) on the tape's row blocks ([`BLOCK_ROWS`]), each on the values the
+//! tape's ops would hand it (a gradient the tape accumulates into a zeroed buffer is `0 + v`
+//! here too), and the partials are summed in the tape's order (for a recurrent layer's weights,
+//! used once per step of the window: the last step first, as the tape's backward meets them).
+//! So the loss and every gradient are the tape's bit for bit (the tests compare them, and the
+//! tape's ops are checked against finite differences in f64). A step whose loss or gradients
+//! are not finite is left to the tape, which names the op.
 
-use crate::Penn;
+use crate::{FirstLayer, Penn};
 use autodiff::ops::linear::{BLOCK_ROWS, block_forward, block_input_grad, block_mask, block_weight_grad};
+use autodiff::ops::recurrent::{
+    GRU_PACKED, LSTM_PACKED, gru_row, gru_row_backward, lstm_row, lstm_row_backward,
+};
 use autodiff::{
-    Activation, GaussianNllOptions, Tensor, nll_element, nll_element_grad, nll_penalty_grad, nll_total,
+    Activation, GaussianNllOptions, Tensor, mse_grad_scale, mse_value, nll_element, nll_element_grad,
+    nll_penalty_grad, nll_total,
 };
 use rayon::prelude::*;
 
@@ -25,6 +34,16 @@ pub(crate) struct Minibatch<'a> {
     pub orders: &'a [Vec<usize>],
     pub lo: usize,
     pub rows: usize,
+}
+
+/// The loss a step minimizes, as the training loop puts it on the tape.
+#[derive(Clone, Copy, Debug)]
+pub(crate) enum StepLoss {
+    /// [`autodiff::Graph::gaussian_nll`] of the members' means and log-variances.
+    Nll(GaussianNllOptions),
+    /// B × [`autodiff::Graph::mse`] of the members' means (each member's own mean loss; the
+    /// log-variance bounds get no gradient).
+    L2,
 }
 
 /// The buffers of the fused step, made once per training run.
@@ -40,51 +59,144 @@ struct Net {
     members: usize,
     history_dim: usize,
     state_dim: usize,
-    /// (inputs, outputs) of each layer.
+    /// (inputs, outputs) of each layer (for a recurrent first layer, its input side: one pair
+    /// to the gates).
     dims: Vec<(usize, usize)>,
-    /// Where each layer's weight partial starts in a task's `partial` (its bias partial follows).
+    /// Where each dense layer's weight partial starts in a task's `partial` (its bias partial
+    /// follows; a recurrent first layer's partials are the cell's).
     offsets: Vec<usize>,
+    /// The recurrent first layer, if any.
+    cell: Option<Cell>,
+}
+
+/// A recurrent first layer's sizes.
+#[derive(Clone, Copy)]
+struct Cell {
+    lstm: bool,
+    /// Steps of the window, H.
+    steps: usize,
+    /// Inputs per step, n + m.
+    pair: usize,
+    /// Hidden width D.
+    hidden: usize,
+    /// Gate pre-activations per row, G·D.
+    gates: usize,
+    /// Packed output per row ([`GRU_PACKED`] or [`LSTM_PACKED`] times D).
+    packed: usize,
+}
+
+impl Cell {
+    /// One step's partials: x-side weights `[pair, G·D]` and bias, h-side weights `[D, G·D]`
+    /// and bias.
+    fn span(&self) -> usize {
+        (self.pair + 1 + self.hidden + 1) * self.gates
+    }
 }
 
 /// One (member, row block)'s working memory, for up to [`BLOCK_ROWS`] rows.
 struct Task {
     x: Vec<f32>,
     y: Vec<f32>,
-    /// Every layer's output, `[rows, O_l]`.
+    /// Every dense layer's output, `[rows, O_l]` (for a recurrent first layer, unused at 0).
     acts: Vec<Vec<f32>>,
     /// The gradient flowing back, and its masked copy (each `[rows, widest layer]`).
     grad: Vec<f32>,
     masked: Vec<f32>,
-    /// Per element: its NLL term and its (∂/∂max, ∂/∂min) contributions.
+    /// Per element: its loss term and its (∂/∂max, ∂/∂min) contributions.
     terms: Vec<f32>,
     bounds: Vec<[f32; 2]>,
-    /// Per layer: the block's weight partial `[I, O]` then its bias partial `[O]`.
+    /// Per dense layer: the block's weight partial `[I, O]` then its bias partial `[O]`.
     partial: Vec<f32>,
+    /// A recurrent first layer's memory.
+    cell: Option<CellTask>,
+}
+
+/// A recurrent first layer's working memory for one task.
+struct CellTask {
+    /// Per step: its inputs `[rows, pair]`, x-side and h-side gate pre-activations
+    /// `[rows, G·D]`, packed output.
+    xs: Vec<Vec<f32>>,
+    gx: Vec<Vec<f32>>,
+    gh: Vec<Vec<f32>>,
+    packed: Vec<Vec<f32>>,
+    /// The states before each step and after the last, `[rows, D]` each (zero at 0); the cell
+    /// states for an LSTM.
+    hs: Vec<Vec<f32>>,
+    cs: Vec<Vec<f32>>,
+    /// Backward: the gradients reaching h' and c', the gates' gradients, the state's.
+    go_h: Vec<f32>,
+    go_c: Vec<f32>,
+    dgx: Vec<f32>,
+    dgh: Vec<f32>,
+    dh: Vec<f32>,
+    dc: Vec<f32>,
+    /// The masked (identity) gradients of the x-side and h-side products.
+    mx: Vec<f32>,
+    mh: Vec<f32>,
+    /// Per step: [`Cell::span`] partials.
+    partial: Vec<f32>,
+}
+
+impl CellTask {
+    fn new(c: &Cell, rows: usize) -> Self {
+        let per = |w: usize, n: usize| (0..n).map(|_| vec![0.0; rows * w]).collect::<Vec<_>>();
+        CellTask {
+            xs: per(c.pair, c.steps),
+            gx: per(c.gates, c.steps),
+            gh: per(c.gates, c.steps),
+            packed: per(c.packed, c.steps),
+            hs: per(c.hidden, c.steps + 1),
+            cs: per(c.hidden, if c.lstm { c.steps + 1 } else { 0 }),
+            go_h: vec![0.0; rows * c.hidden],
+            go_c: vec![0.0; rows * c.hidden],
+            dgx: vec![0.0; rows * c.gates],
+            dgh: vec![0.0; rows * c.gates],
+            dh: vec![0.0; rows * c.hidden],
+            dc: vec![0.0; rows * c.hidden],
+            mx: vec![0.0; rows * c.gates],
+            mh: vec![0.0; rows * c.gates],
+            partial: vec![0.0; c.steps * c.span()],
+        }
+    }
 }
 
 impl FusedStep {
     /// The step for `model` at minibatches of up to `batch_size` rows per member; `None` for a
-    /// model with a map encoder or a recurrent first layer (the tape trains those).
+    /// model with a map encoder (the tape trains those).
     pub fn new(model: &Penn, batch_size: usize) -> Option<Self> {
-        if model.encoder().is_some() || model.recurrent.is_some() {
+        if model.encoder().is_some() {
             return None;
         }
+        let config = model.config();
         let dims: Vec<(usize, usize)> = model
             .layers()
             .iter()
             .map(|l| (l.weight.dims()[1], l.weight.dims()[2]))
             .collect();
+        let cell = match (config.first_layer, &model.recurrent) {
+            (FirstLayer::Dense, _) | (_, None) => None,
+            (layer, Some(_)) => {
+                let lstm = layer == FirstLayer::Lstm;
+                let d = config.hidden[0];
+                Some(Cell {
+                    lstm,
+                    steps: config.history,
+                    pair: config.pair_dim(),
+                    hidden: d,
+                    gates: layer.gates() * d,
+                    packed: if lstm { LSTM_PACKED } else { GRU_PACKED } * d,
+                })
+            }
+        };
         let mut offsets = Vec::with_capacity(dims.len());
         let mut partial_len = 0;
-        for &(ni, no) in &dims {
+        for (l, &(ni, no)) in dims.iter().enumerate() {
             offsets.push(partial_len);
-            partial_len += ni * no + no;
+            if l > 0 || cell.is_none() {
+                partial_len += ni * no + no;
+            }
         }
-        let (members, hist, n) = (
-            model.config().members,
-            model.config().history_dim(),
-            model.config().state_dim,
-        );
+        let (members, hist, n) = (config.members, config.history_dim(), config.state_dim);
         let widest = dims.iter().map(|&(ni, no)| ni.max(no)).max().unwrap_or(0);
         let rows = BLOCK_ROWS.min(batch_size);
         let task = || Task {
@@ -96,6 +208,7 @@ impl FusedStep {
             terms: vec![0.0; rows * n],
             bounds: vec![[0.0; 2]; rows * n],
             partial: vec![0.0; partial_len],
+            cell: cell.as_ref().map(|c| CellTask::new(c, rows)),
         };
         let tasks = (0..members * batch_size.div_ceil(BLOCK_ROWS))
             .map(|_| task())
@@ -108,6 +221,7 @@ impl FusedStep {
                 state_dim: n,
                 dims,
                 offsets,
+                cell,
             },
             tasks,
             grads,
@@ -119,91 +233,135 @@ impl FusedStep {
         &self.grads
     }
 
-    /// Forward, NLL and backward of one minibatch: the loss of [`autodiff::Graph::gaussian_nll`]
+    /// Forward, loss and backward of one minibatch: the loss the training loop's tape computes
     /// (members summed), with the gradients in [`FusedStep::grads`]; `None` if the loss or a
     /// gradient is not finite.
-    pub fn run(&mut self, model: &Penn, batch: &Minibatch<'_>, options: GaussianNllOptions) -> Option<f32> {
+    pub fn run(&mut self, model: &Penn, batch: &Minibatch<'_>, loss: StepLoss) -> Option<f32> {
         let net = &self.net;
         let (b, n, rows) = (net.members, net.state_dim, batch.rows);
         let blocks = rows.div_ceil(BLOCK_ROWS).max(1);
         let (max_logvar, min_logvar) = model.logvar_bounds();
         let (hi, lo) = (max_logvar.data(), min_logvar.data());
-        // The NLL's seed gradient is 1: each element's weight is 1/(N·n), as the op's.
-        let scale = 1.0f32 / ((rows * n) as f64) as f32;
+        let scale = match loss {
+            // The NLL's seed gradient is 1: each element's weight is 1/(N·n), as the op's.
+            StepLoss::Nll(_) => 1.0f32 / ((rows * n) as f64) as f32,
+            // The loss is B·mse: the mse's gradient is 0 + 1·B, its factor 2/(B·N·n) of that.
+            StepLoss::L2 => mse_grad_scale(0.0 + 1.0 * b as f32, b * rows * n),
+        };
         let (tasks, _) = self.tasks.split_at_mut(b * blocks);
         tasks.par_iter_mut().enumerate().for_each(|(t, task)| {
             let (m, r0) = (t / blocks, (t % blocks) * BLOCK_ROWS);
             let len = BLOCK_ROWS.min(rows - r0);
-            net.task(model, batch, (m, r0, len), (hi, lo, scale), task);
+            net.task(model, batch, (m, r0, len), (hi, lo, scale, loss), task);
         });
         let block_len = |blk: usize| BLOCK_ROWS.min(rows - blk * BLOCK_ROWS);
 
         // The loss: each member's elements summed in order, as the op sums them.
         let tasks = &self.tasks;
-        let member_sums = (0..b).map(|m| {
-            let mut member = 0.0f32;
-            for blk in 0..blocks {
-                for &e in &tasks[m * blocks + blk].terms[..block_len(blk) * n] {
-                    member += e;
-                }
+        let member_terms = |m: usize| {
+            (0..blocks).flat_map(move |blk| {
+                tasks[m * blocks + blk].terms[..block_len(blk) * n]
+                    .iter()
+                    .copied()
+            })
+        };
+        let total = match loss {
+            StepLoss::Nll(options) => {
+                let member_sums = (0..b).map(|m| member_terms(m).fold(0.0f32, |s, e| s + e));
+                nll_total(member_sums, rows * n, hi, lo, options)
             }
-            member
-        });
-        let total = nll_total(member_sums, rows * n, hi, lo, options);
+            StepLoss::L2 => {
+                // One sum over every member's elements in order, as `mse` sums its input.
+                let sum: f32 = (0..b).flat_map(member_terms).sum();
+                mse_value(sum, b * rows * n) * b as f32
+            }
+        };
         if !total.is_finite() {
             return None;
         }
 
-        // The weight and bias gradients: each member's block partials in block order.
+        // The weight and bias gradients: each member's block partials in block order (a
+        // recurrent layer's per step, the last step first).
         let layers = net.dims.len();
-        let (param_grads, bound_grads) = self.grads.split_at_mut(2 * layers);
+        let cell_params = if net.cell.is_some() { 2 } else { 0 };
+        let (param_grads, bound_grads) = self.grads.split_at_mut(2 * layers + cell_params);
         let tasks = &self.tasks;
         param_grads.par_iter_mut().enumerate().for_each(|(p, grad)| {
-            let ((ni, no), off) = (net.dims[p / 2], net.offsets[p / 2]);
-            let (at, width) = if p % 2 == 0 {
-                (off, ni * no)
-            } else {
-                (off + ni * no, no)
+            let cell = net.cell.as_ref().filter(|_| p < 2 || p >= 2 * layers);
+            let (at, width) = match cell {
+                Some(c) => {
+                    let g = c.gates;
+                    match p {
+                        0 => (0, c.pair * g),
+                        1 => (c.pair * g, g),
+                        q if q == 2 * layers => ((c.pair + 1) * g, c.hidden * g),
+                        _ => ((c.pair + 1 + c.hidden) * g, g),
+                    }
+                }
+                None => {
+                    let ((ni, no), off) = (net.dims[p / 2], net.offsets[p / 2]);
+                    if p % 2 == 0 {
+                        (off, ni * no)
+                    } else {
+                        (off + ni * no, no)
+                    }
+                }
             };
             for (m, acc) in grad.data_mut().chunks_exact_mut(width).enumerate() {
                 acc.fill(0.0);
-                for blk in 0..blocks {
-                    let part = &tasks[m * blocks + blk].partial[at..][..width];
-                    for (a, &v) in acc.iter_mut().zip(part) {
+                let mut add = |part: &[f32]| {
+                    for (a, &v) in acc.iter_mut().zip(&part[at..][..width]) {
                         *a += v;
+                    }
+                };
+                match cell {
+                    Some(c) => {
+                        for step in (0..c.steps).rev() {
+                            for blk in 0..blocks {
+                                let ct = tasks[m * blocks + blk].cell.as_ref().expect("a cell task");
+                                add(&ct.partial[step * c.span()..][..c.span()]);
+                            }
+                        }
+                    }
+                    None => {
+                        for blk in 0..blocks {
+                            add(&tasks[m * blocks + blk].partial);
+                        }
                     }
                 }
             }
         });
         // The log-variance bounds: every element's contribution in element order, then the
-        // penalty's gradient.
+        // penalty's gradient (none under L2: the bounds are not in its graph).
         let (d_max, d_min) = bound_grads.split_at_mut(1);
         let (d_max, d_min) = (d_max[0].data_mut(), d_min[0].data_mut());
         d_max.fill(0.0);
         d_min.fill(0.0);
-        for m in 0..b {
-            for blk in 0..blocks {
-                let task = &self.tasks[m * blocks + blk];
-                for (i, &[dh, dl]) in task.bounds[..block_len(blk) * n].iter().enumerate() {
-                    d_max[i % n] += dh;
-                    d_min[i % n] += dl;
+        if let StepLoss::Nll(options) = loss {
+            for m in 0..b {
+                for blk in 0..blocks {
+                    let task = &self.tasks[m * blocks + blk];
+                    for (i, &[dh, dl]) in task.bounds[..block_len(blk) * n].iter().enumerate() {
+                        d_max[i % n] += dh;
+                        d_min[i % n] += dl;
+                    }
                 }
             }
+            nll_penalty_grad(1.0, options, d_max, d_min);
         }
-        nll_penalty_grad(1.0, options, d_max, d_min);
         self.grads.iter().all(Tensor::all_finite).then_some(total)
     }
 }
 
 impl Net {
-    /// Member `m`'s rows `r0..r0 + len` of the minibatch: gather, forward, NLL, backward into
+    /// Member `m`'s rows `r0..r0 + len` of the minibatch: gather, forward, loss, backward into
     /// the task's partials.
     fn task(
         &self,
         model: &Penn,
         batch: &Minibatch<'_>,
         (m, r0, len): (usize, usize, usize),
-        (hi, lo, scale): (&[f32], &[f32], f32),
+        (hi, lo, scale, loss): (&[f32], &[f32], f32, StepLoss),
         t: &mut Task,
     ) {
         let (hist, n) = (self.history_dim, self.state_dim);
@@ -225,28 +383,46 @@ impl Net {
                 Activation::Identity
             }
         };
-        for l in 0..=last {
+        // The dense layers start after a recurrent first layer, whose last state feeds them.
+        let first = match (&self.cell, t.cell.as_mut()) {
+            (Some(c), Some(ct)) => {
+                self.cell_forward(model, c, m, (&t.x, len), ct);
+                1
+            }
+            _ => 0,
+        };
+        for l in first..=last {
             let (ni, no) = self.dims[l];
             let (w, b) = weights(l);
             let (before, rest) = t.acts.split_at_mut(l);
-            let input = if l == 0 { &t.x[..] } else { &before[l - 1][..] };
+            let input = layer_input(&t.x, before, t.cell.as_ref(), l, first);
             block_forward(&input[..len * ni], w, b, act(l), &mut rest[0][..len * no]);
         }
-        // The NLL per element; the output's gradient is (∂/∂μ, ∂/∂raw) per row, each added to
+        // The loss per element; the output's gradient is (∂/∂μ, ∂/∂raw) per row, each added to
         // zero as the tape's slices add into a zeroed accumulator.
         let out = &t.acts[last];
         for r in 0..len {
             for d in 0..n {
                 let (mu, raw, y) = (out[r * 2 * n + d], out[r * 2 * n + n + d], t.y[r * n + d]);
-                let (e, factors) = nll_element(mu, raw, y, hi[d], lo[d]);
-                let [dm, dr, dh, dl] = nll_element_grad(mu, y, factors, scale);
+                let (e, dm, dr, bounds) = match loss {
+                    StepLoss::Nll(_) => {
+                        let (e, factors) = nll_element(mu, raw, y, hi[d], lo[d]);
+                        let [dm, dr, dh, dl] = nll_element_grad(mu, y, factors, scale);
+                        (e, dm, dr, [dh, dl])
+                    }
+                    // The raw log-variance is not in the L2 graph: its gradient stays 0.
+                    StepLoss::L2 => ((mu - y) * (mu - y), scale * (mu - y), 0.0, [0.0; 2]),
+                };
                 t.terms[r * n + d] = e;
-                t.bounds[r * n + d] = [dh, dl];
+                t.bounds[r * n + d] = bounds;
                 t.grad[r * 2 * n + d] = 0.0 + dm;
-                t.grad[r * 2 * n + n + d] = 0.0 + dr;
+                t.grad[r * 2 * n + n + d] = match loss {
+                    StepLoss::Nll(_) => 0.0 + dr,
+                    StepLoss::L2 => dr,
+                };
             }
         }
-        for l in (0..=last).rev() {
+        for l in (first..=last).rev() {
             let (ni, no) = self.dims[l];
             let (w, _) = weights(l);
             block_mask(
@@ -255,12 +431,171 @@ impl Net {
                 act(l),
                 &mut t.masked[..len * no],
             );
-            let input = if l == 0 { &t.x[..] } else { &t.acts[l - 1][..] };
+            let input = layer_input(&t.x, &t.acts[..l], t.cell.as_ref(), l, first);
             let (pw, pb) = t.partial[self.offsets[l]..][..ni * no + no].split_at_mut(ni * no);
             block_weight_grad(&input[..len * ni], &t.masked[..len * no], pw, pb);
             if l > 0 {
                 block_input_grad(&t.masked[..len * no], w, no, false, &mut t.grad[..len * ni]);
             }
         }
+        if let (Some(c), Some(ct)) = (&self.cell, t.cell.as_mut()) {
+            let d = c.hidden;
+            self.cell_backward(model, c, m, (&t.grad[..len * d], len), ct);
+        }
+    }
+
+    /// Member `m`'s weights of the recurrent layer: (x-side W, b, h-side W, b).
+    fn cell_weights<'a>(&self, model: &'a Penn, c: &Cell, m: usize) -> [&'a [f32]; 4] {
+        let (wx, bx) = (&model.layers()[0].weight, &model.layers()[0].bias);
+        let r = model.recurrent.as_ref().expect("a recurrent layer");
+        let g = c.gates;
+        [
+            &wx.data()[m * c.pair * g..][..c.pair * g],
+            &bx.data()[m * g..][..g],
+            &r.weight.data()[m * c.hidden * g..][..c.hidden * g],
+            &r.bias.data()[m * g..][..g],
+        ]
+    }
+
+    /// The cell over the window's steps, oldest first, from zero state, as
+    /// `Penn::recurrent_layer` puts it on the tape: per step the x-side and h-side products
+    /// and the fused gates.
+    fn cell_forward(&self, model: &Penn, c: &Cell, m: usize, (x, len): (&[f32], usize), ct: &mut CellTask) {
+        let [wx, bx, wh, bh] = self.cell_weights(model, c, m);
+        let (hist, d, g, p) = (self.history_dim, c.hidden, c.gates, c.packed);
+        ct.hs[0][..len * d].fill(0.0);
+        if c.lstm {
+            ct.cs[0][..len * d].fill(0.0);
+        }
+        for step in 0..c.steps {
+            let xs = &mut ct.xs[step][..len * c.pair];
+            for (r, dst) in xs.chunks_exact_mut(c.pair).enumerate() {
+                dst.copy_from_slice(&x[r * hist + step * c.pair..][..c.pair]);
+            }
+            block_forward(xs, wx, bx, Activation::Identity, &mut ct.gx[step][..len * g]);
+            block_forward(
+                &ct.hs[step][..len * d],
+                wh,
+                bh,
+                Activation::Identity,
+                &mut ct.gh[step][..len * g],
+            );
+            let packed = &mut ct.packed[step][..len * p];
+            for (r, o) in packed.chunks_exact_mut(p).enumerate() {
+                let (xr, hr) = (&ct.gx[step][r * g..][..g], &ct.gh[step][r * g..][..g]);
+                if c.lstm {
+                    lstm_row(xr, hr, &ct.cs[step][r * d..][..d], o);
+                } else {
+                    gru_row(xr, hr, &ct.hs[step][r * d..][..d], o);
+                }
+            }
+            // The next step's states, as the tape slices them off the packed output.
+            for (r, o) in packed.chunks_exact(p).enumerate() {
+                ct.hs[step + 1][r * d..][..d].copy_from_slice(&o[..d]);
+                if c.lstm {
+                    ct.cs[step + 1][r * d..][..d].copy_from_slice(&o[d..2 * d]);
+                }
+            }
+        }
+    }
+
+    /// The cell's backward from the gradient `g_last` of its last state: per step, the last
+    /// first, the gates' backward, the two products' weight partials and the gradient reaching
+    /// the step's state, in the tape's order (for a GRU the gates' share of ∂h first, then the
+    /// h-side product's added; for an LSTM the product's alone, ∂c from the gates).
+    fn cell_backward(
+        &self,
+        model: &Penn,
+        c: &Cell,
+        m: usize,
+        (g_last, len): (&[f32], usize),
+        ct: &mut CellTask,
+    ) {
+        let [_, _, wh, _] = self.cell_weights(model, c, m);
+        let (d, g, p, span) = (c.hidden, c.gates, c.packed, c.span());
+        // The slices of the last step's packed output: h' gets the dense layers' gradient, an
+        // LSTM's c' none (its slice is not used).
+        for (o, &v) in ct.go_h[..len * d].iter_mut().zip(g_last) {
+            *o = 0.0 + v;
+        }
+        ct.go_c[..len * d].fill(0.0);
+        for step in (0..c.steps).rev() {
+            let packed = &ct.packed[step];
+            for r in 0..len {
+                let o = &packed[r * p..][..p];
+                if c.lstm {
+                    lstm_row_backward(
+                        o,
+                        (&ct.go_h[r * d..][..d], &ct.go_c[r * d..][..d]),
+                        &ct.cs[step][r * d..][..d],
+                        (&mut ct.dgx[r * g..][..g], &mut ct.dc[r * d..][..d]),
+                    );
+                } else {
+                    gru_row_backward(
+                        o,
+                        &ct.go_h[r * d..][..d],
+                        &ct.gh[step][r * g..][..g],
+                        &ct.hs[step][r * d..][..d],
+                        (
+                            &mut ct.dgx[r * g..][..g],
+                            &mut ct.dgh[r * g..][..g],
+                            &mut ct.dh[r * d..][..d],
+                        ),
+                    );
+                }
+            }
+            // Each product's gradient, accumulated into zero (an LSTM's gates give both sides
+            // the same gradient); the identity activation's mask copies it.
+            let dgh = if c.lstm { &ct.dgx } else { &ct.dgh };
+            for ((mx, mh), (&vx, &vh)) in ct.mx[..len * g]
+                .iter_mut()
+                .zip(&mut ct.mh[..len * g])
+                .zip(ct.dgx[..len * g].iter().zip(&dgh[..len * g]))
+            {
+                (*mx, *mh) = (0.0 + vx, 0.0 + vh);
+            }
+            let part = &mut ct.partial[step * span..][..span];
+            let (pwx, rest) = part.split_at_mut(c.pair * g);
+            let (pbx, rest) = rest.split_at_mut(g);
+            let (pwh, pbh) = rest.split_at_mut(d * g);
+            block_weight_grad(&ct.xs[step][..len * c.pair], &ct.mx[..len * g], pwx, pbx);
+            block_weight_grad(&ct.hs[step][..len * d], &ct.mh[..len * g], pwh, pbh);
+            if step == 0 {
+                break;
+            }
+            // The gradient of this step's state, the previous step's h' (and c'), as the
+            // previous step's slices receive it.
+            let dh = &mut ct.dh[..len * d];
+            if c.lstm {
+                block_input_grad(&ct.mh[..len * g], wh, g, false, dh);
+                for (o, &v) in ct.go_c[..len * d].iter_mut().zip(&ct.dc[..len * d]) {
+                    *o = 0.0 + (0.0 + v);
+                }
+            } else {
+                for v in dh.iter_mut() {
+                    *v += 0.0;
+                }
+                block_input_grad(&ct.mh[..len * g], wh, g, true, dh);
+            }
+            for (o, &v) in ct.go_h[..len * d].iter_mut().zip(&ct.dh[..len * d]) {
+                *o = 0.0 + v;
+            }
+        }
+    }
+}
+
+/// The input of dense layer `l`: the minibatch's rows, the last layer's output, or (for the
+/// first dense layer after a recurrent one) the cell's last state.
+fn layer_input<'a>(
+    x: &'a [f32],
+    before: &'a [Vec<f32>],
+    cell: Option<&'a CellTask>,
+    l: usize,
+    first: usize,
+) -> &'a [f32] {
+    match (l, cell) {
+        (0, _) => x,
+        (1, Some(ct)) if first == 1 => &ct.hs[ct.hs.len() - 1],
+        _ => &before[l - 1],
     }
 }

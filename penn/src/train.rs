@@ -4,7 +4,7 @@
 //! step (`fused.rs`) where the model allows it, else from the tape; the loop around them —
 //! shuffles, minibatches, normalization, Adam, the best epoch — is this one.
 
-use crate::fused::{FusedStep, Minibatch};
+use crate::fused::{FusedStep, Minibatch, StepLoss};
 use crate::model::ForwardInput;
 use crate::{Normalizer, Penn, PennError, TransitionDataset};
 use autodiff::{Adam, AdamConfig, GaussianNllOptions, Graph, Tensor, Var, bounded_log_variance};
@@ -304,9 +304,13 @@ fn run<F: FnMut(&EpochReport)>(
     let mut orders: Vec<Vec<usize>> = (0..b).map(|_| (0..train.len).collect()).collect();
     let mut g = Graph::<f32>::new();
     let steps = train.len.div_ceil(config.batch_size);
-    let mut fused = match (path, config.loss) {
-        (Step::Fused, Loss::GaussianNll) => FusedStep::new(model, config.batch_size),
-        _ => None,
+    let mut fused = match path {
+        Step::Fused => FusedStep::new(model, config.batch_size),
+        Step::Tape => None,
+    };
+    let step_loss = match config.loss {
+        Loss::GaussianNll => StepLoss::Nll(nll),
+        Loss::L2 => StepLoss::L2,
     };
 
     for epoch in 1..=config.epochs {
@@ -328,7 +332,7 @@ fn run<F: FnMut(&EpochReport)>(
                 };
                 // A step whose loss or gradients are not finite goes through the tape below,
                 // which names the op (and gives the same numbers).
-                if let Some(loss) = fast.run(model, &batch, nll) {
+                if let Some(loss) = fast.run(model, &batch, step_loss) {
                     let mut params = model.parameters_mut();
                     adam.step(&mut params, &fast.grads().iter().collect::<Vec<_>>());
                     loss_sum += loss as f64 / b as f64;
@@ -542,8 +546,8 @@ fn evaluate<R: Rng>(
 mod tests {
     use super::*;
     use crate::Episode;
-    use crate::PennConfig;
     use crate::model::tests::test_model;
+    use crate::{FirstLayer, PennConfig};
     use rand::RngExt;
 
     /// A random walk of `steps` states and actions (any smooth data trains).
@@ -567,31 +571,43 @@ mod tests {
     #[test]
     fn the_fused_step_trains_exactly_as_the_tape() {
         // Minibatches of 256 (two row blocks per member) with a short last one, and of 100 (one
-        // block): the same losses every epoch and the same weights, bit for bit.
+        // block); the dense, GRU and LSTM first layers; the NLL and L2; five members and one:
+        // the same losses every epoch and the same weights, bit for bit.
         let data = walk(1200, 1);
         let (train_idx, test_idx) = data.split(0.7, 2).unwrap();
-        for batch_size in [256, 100] {
-            let config = TrainConfig {
-                epochs: 2,
-                batch_size,
-                seed: 3,
-                ..TrainConfig::default()
-            };
-            let fit = |path: Step| {
-                let mut model = Penn::new(PennConfig::paper(), 4).unwrap();
-                let mut report =
-                    run(&mut model, &data, (&train_idx, &test_idx), &config, path, |_| {}).unwrap();
-                report.epochs.iter_mut().for_each(|e| e.train_seconds = 0.0);
-                let weights: Vec<u32> = model
-                    .tensors()
-                    .iter()
-                    .flat_map(|t| t.data().iter().map(|v| v.to_bits()))
-                    .collect();
-                (report, weights)
-            };
-            let (tape, fused) = (fit(Step::Tape), fit(Step::Fused));
-            assert_eq!(tape.0, fused.0, "batch {batch_size}: reports differ");
-            assert!(tape.1 == fused.1, "batch {batch_size}: weights differ");
+        for first_layer in [FirstLayer::Dense, FirstLayer::Gru, FirstLayer::Lstm] {
+            for (loss, members) in [(Loss::GaussianNll, 5), (Loss::L2, 1), (Loss::L2, 2)] {
+                for batch_size in [256, 100] {
+                    let config = TrainConfig {
+                        epochs: 2,
+                        batch_size,
+                        seed: 3,
+                        loss,
+                        ..TrainConfig::default()
+                    };
+                    let pc = PennConfig {
+                        members,
+                        first_layer,
+                        ..PennConfig::paper()
+                    };
+                    let fit = |path: Step| {
+                        let mut model = Penn::new(pc.clone(), 4).unwrap();
+                        let mut report =
+                            run(&mut model, &data, (&train_idx, &test_idx), &config, path, |_| {}).unwrap();
+                        report.epochs.iter_mut().for_each(|e| e.train_seconds = 0.0);
+                        let weights: Vec<u32> = model
+                            .tensors()
+                            .iter()
+                            .flat_map(|t| t.data().iter().map(|v| v.to_bits()))
+                            .collect();
+                        (report, weights)
+                    };
+                    let (tape, fused) = (fit(Step::Tape), fit(Step::Fused));
+                    let case = format!("{first_layer:?}, {loss:?}, B = {members}, batch {batch_size}");
+                    assert_eq!(tape.0, fused.0, "{case}: reports differ");
+                    assert!(tape.1 == fused.1, "{case}: weights differ");
+                }
+            }
         }
     }
 
@@ -621,7 +637,7 @@ mod tests {
                 rows,
             };
             let mut step = FusedStep::new(&model, 300).unwrap();
-            let loss = step.run(&model, &batch, options).unwrap();
+            let loss = step.run(&model, &batch, StepLoss::Nll(options)).unwrap();
 
             let mut g = Graph::<f64>::new();
             let pv = model.param_vars(&mut g, true);

@@ -108,8 +108,7 @@ impl<T: Float> Graph<T> {
         f: impl Fn(T) -> T + Sync,
         deriv: impl Fn(T, T) -> T + Send + Sync + 'static,
     ) -> Var {
-        // Element-wise, so fixed chunks in parallel give the bits of one pass (the recurrent
-        // cells' sigmoid and tanh are libm calls over every gate).
+        // Element-wise, so fixed chunks in parallel give the bits of one pass.
         let mut value = self.alloc_any(self.value(a).dims());
         let src = self.value(a).data();
         let apply = |(dst, src): (&mut [T], &[T])| {

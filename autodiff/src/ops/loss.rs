@@ -71,6 +71,20 @@ pub fn nll_element_grad<T: Float>(mu: T, y: T, [inv, s_hi, s_lo]: [T; 3], scale:
     ]
 }
 
+/// [`Graph::mse`]'s value from its sum of squared differences over `elements` terms (summed
+/// in element order): the sum divided by the count.
+#[inline]
+pub fn mse_value<T: Float>(sum: T, elements: usize) -> T {
+    sum / T::from_f64(elements as f64)
+}
+
+/// The factor of [`Graph::mse`]'s gradient, `g · 2/n` for the loss's gradient `g` over `elements`
+/// terms: ∂/∂a = factor · (a − b), ∂/∂b = −factor · (a − b).
+#[inline]
+pub fn mse_grad_scale<T: Float>(g: T, elements: usize) -> T {
+    g * T::from_f64(2.0 / elements as f64)
+}
+
 /// [`Graph::gaussian_nll`]'s value from each member's sum of [`nll_element`]s over its
 /// `elements` (N·D) terms: `Σ_b sum_b / (N·D) + c·(Σ max − Σ min)`, members in order.
 pub fn nll_total<T: Float>(
@@ -123,7 +137,7 @@ impl<T: Float> Backward<T> for MseBackward {
     fn backward(&self, ctx: &mut BackwardCtx<'_, T>) {
         // ∂/∂a mean((a−b)²) = 2(a−b)/n, ∂/∂b = −2(a−b)/n
         let (a, b) = (ctx.input(0), ctx.input(1));
-        let s = ctx.grad_output().item() * T::from_f64(2.0 / a.numel() as f64);
+        let s = mse_grad_scale(ctx.grad_output().item(), a.numel());
         for side in 0..2 {
             if ctx.wants_grad(side) {
                 let sign = if side == 0 { s } else { -s };
@@ -240,7 +254,7 @@ impl<T: Float> Graph<T> {
             .zip(self.value(b).data())
             .map(|(&x, &y)| (x - y) * (x - y))
             .sum();
-        let value = Tensor::scalar(s / T::from_f64(n as f64));
+        let value = Tensor::scalar(mse_value(s, n));
         self.push_op(value, &[a, b], MseBackward)
     }
 

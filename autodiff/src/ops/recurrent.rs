@@ -10,9 +10,12 @@
 //! in f32 and f64 (each quantity is the same sequence of IEEE operations; tests), and both are
 //! gradient-checked against finite differences. The fused op's output holds the new state and
 //! the gates its backward needs (`[h', r, z, n]`, `[h', c', i, f, g, o, tanh c']`, so they live
-//! in the graph's pooled memory), and the cell returns slices of it. The price is measured in
-//! `experiments bench` (`gru_train_epoch_s`, `lstm_train_epoch_s` beside
-//! `mlp_l2_train_epoch_s`, B = 1, 29 400 transitions).
+//! in the graph's pooled memory), and the cell returns slices of it. The per-row functions
+//! ([`gru_row`], [`lstm_row`] and their backwards) are public: penn's fused training step runs
+//! them on its own row blocks. In f32 the gates' sigmoid and tanh are [`Float::sigmoid`] and
+//! [`Float::tanh`], vectorizable polynomials. The price is measured in `experiments bench`
+//! (`gru_train_epoch_s`, `lstm_train_epoch_s` beside `mlp_l2_train_epoch_s`, B = 1, 29 400
+//! transitions).
 //!
 //! Shapes: `x` is `[B,N,I]` (or `[N,I]`, shared by the members), `h` and `c` are `[B,N,D]`,
 //! `w_x` is `[B,I,G·D]`, `w_h` is `[B,D,G·D]`, `b_x`, `b_h` are `[B,G·D]`, with G = 3 gates for
@@ -36,6 +39,141 @@ pub struct CellWeights {
     pub b_h: Var,
 }
 
+/// Gate blocks of a GRU cell's pre-activations (r, z, n), in units of the hidden width D.
+pub const GRU_GATES: usize = 3;
+/// Width of a fused GRU cell's packed output `[h', r, z, n]`, in units of D.
+pub const GRU_PACKED: usize = 4;
+/// Gate blocks of an LSTM cell's pre-activations (i, f, g, o), in units of D.
+pub const LSTM_GATES: usize = 4;
+/// Width of a fused LSTM cell's packed output `[h', c', i, f, g, o, tanh c']`, in units of D.
+pub const LSTM_PACKED: usize = 7;
+
+/// One row of the fused GRU step ([`Graph::gru_cell`] runs exactly this per row): from the
+/// row's x-side and h-side gate pre-activations `xr`, `hr` (`[3D]`) and its state `h` (`[D]`),
+/// the packed row `[h', r, z, n]` (`[4D]`) in `o`.
+pub fn gru_row<T: Float>(xr: &[T], hr: &[T], h: &[T], o: &mut [T]) {
+    let d = h.len();
+    // Gate blocks as slices of length D, so the loop has no bounds checks and vectorizes.
+    let (xr, xz, xn) = thirds(xr, d);
+    let (ar, az, an) = thirds(hr, d);
+    let (oh, rest) = o[..4 * d].split_at_mut(d);
+    let (or, rest) = rest.split_at_mut(d);
+    let (oz, on) = rest.split_at_mut(d);
+    for j in 0..d {
+        // The composed cell's operations, in its order.
+        let r = sigmoid(xr[j] + ar[j]);
+        let z = sigmoid(xz[j] + az[j]);
+        let n = (xn[j] + r * an[j]).tanh();
+        let hmn = h[j] - n;
+        (oh[j], or[j], oz[j], on[j]) = (n + z * hmn, r, z, n);
+    }
+}
+
+/// The three gate blocks of a GRU row, each `[D]`.
+#[inline(always)]
+fn thirds<T>(v: &[T], d: usize) -> (&[T], &[T], &[T]) {
+    (&v[..d], &v[d..2 * d], &v[2 * d..3 * d])
+}
+
+/// The backward of [`gru_row`]: from the packed row `o`, the gradient `go` of h' (`[D]`), the
+/// h-side pre-activations `hr` and the state `h`, the gradients of the x-side pre-activations
+/// (`[3D]`), of the h-side ones (`[3D]`) and of h (`[D]`), written (not added) to `grads`.
+pub fn gru_row_backward<T: Float>(
+    o: &[T],
+    go: &[T],
+    hr: &[T],
+    h: &[T],
+    (dx, dhh, dh): (&mut [T], &mut [T], &mut [T]),
+) {
+    let d = h.len();
+    let (_, or, oz) = thirds(o, d);
+    let on = &o[3 * d..4 * d];
+    let (go, an, dh) = (&go[..d], &hr[2 * d..3 * d], &mut dh[..d]);
+    let (dxr, rest) = dx[..3 * d].split_at_mut(d);
+    let (dxz, dxn) = rest.split_at_mut(d);
+    let (dhr, rest) = dhh[..3 * d].split_at_mut(d);
+    let (dhz, dhnn) = rest.split_at_mut(d);
+    for j in 0..d {
+        let (r, z, n) = (or[j], oz[j], on[j]);
+        let gj = go[j];
+        // The composed chain's backward, op by op (see `gru_cell_composed`).
+        let dhmn = gj * z;
+        let dn = gj + (-dhmn);
+        let dz = gj * (h[j] - n);
+        let dan = dn * (T::ONE - n * n);
+        let dr = dan * an[j];
+        let dhn = dan * r;
+        let daz = dz * (z * (T::ONE - z));
+        let dar = dr * (r * (T::ONE - r));
+        (dxr[j], dxz[j], dxn[j]) = (dar, daz, dan);
+        (dhr[j], dhz[j], dhnn[j]) = (dar, daz, dhn);
+        dh[j] = dhmn;
+    }
+}
+
+/// One row of the fused LSTM step ([`Graph::lstm_cell`] runs exactly this per row): from the
+/// row's x-side and h-side gate pre-activations `xr`, `hr` (`[4D]`) and its cell state `c`
+/// (`[D]`), the packed row `[h', c', i, f, g, o, tanh c']` (`[7D]`) in `o`.
+pub fn lstm_row<T: Float>(xr: &[T], hr: &[T], c: &[T], o: &mut [T]) {
+    let d = c.len();
+    let ([xi, xf, xg, xo], [hi, hf, hg, ho]) = (quarters(xr, d), quarters(hr, d));
+    let mut out = o[..7 * d].chunks_exact_mut(d);
+    let mut next = || out.next().expect("seven blocks");
+    let (oh, oc, oi, of, og, oo, otc) = (next(), next(), next(), next(), next(), next(), next());
+    for j in 0..d {
+        // The composed cell's operations, in its order.
+        let i = sigmoid(xi[j] + hi[j]);
+        let f = sigmoid(xf[j] + hf[j]);
+        let g = (xg[j] + hg[j]).tanh();
+        let o = sigmoid(xo[j] + ho[j]);
+        let c_next = f * c[j] + i * g;
+        let tc = c_next.tanh();
+        (oh[j], oc[j]) = (o * tc, c_next);
+        (oi[j], of[j], og[j], oo[j], otc[j]) = (i, f, g, o, tc);
+    }
+}
+
+/// The four gate blocks of an LSTM row, each `[D]`.
+#[inline(always)]
+fn quarters<T>(v: &[T], d: usize) -> [&[T]; 4] {
+    [&v[..d], &v[d..2 * d], &v[2 * d..3 * d], &v[3 * d..4 * d]]
+}
+
+/// The backward of [`lstm_row`]: from the packed row `o`, the gradients of h' and c' (`[D]`
+/// each) and the cell state `c`, the gradient of the gate pre-activations (`[4D]`, the same for
+/// either side) and of c (`[D]`), written (not added) to `grads`.
+pub fn lstm_row_backward<T: Float>(
+    o: &[T],
+    (go_h, go_c): (&[T], &[T]),
+    c: &[T],
+    (da, dc): (&mut [T], &mut [T]),
+) {
+    let d = c.len();
+    let [_, _, oi, of] = quarters(o, d);
+    let (og, oo, otc) = (&o[4 * d..5 * d], &o[5 * d..6 * d], &o[6 * d..7 * d]);
+    let (go_h, go_c, dc) = (&go_h[..d], &go_c[..d], &mut dc[..d]);
+    let mut grads = da[..4 * d].chunks_exact_mut(d);
+    let mut next = || grads.next().expect("four blocks");
+    let (dai, daf, dag, dao) = (next(), next(), next(), next());
+    for j in 0..d {
+        let (i, f, gg, og, tc) = (oi[j], of[j], og[j], oo[j], otc[j]);
+        // The composed chain's backward, op by op (see `lstm_cell_composed`): ∂h' and ∂c' as
+        // the slices of the output gathered them, tanh(c')'s share added to ∂c'.
+        let (dhn, dcn_in) = (go_h[j], go_c[j]);
+        let do_ = dhn * tc;
+        let dtc = dhn * og;
+        let dcn = dcn_in + dtc * (T::ONE - tc * tc);
+        let di = dcn * gg;
+        let dg = dcn * i;
+        let df = dcn * c[j];
+        dc[j] = dcn * f;
+        dai[j] = di * (i * (T::ONE - i));
+        daf[j] = df * (f * (T::ONE - f));
+        dag[j] = dg * (T::ONE - gg * gg);
+        dao[j] = do_ * (og * (T::ONE - og));
+    }
+}
+
 /// The fused GRU gates: inputs (x-side pre-activations, h-side pre-activations, h), output
 /// `[h', r, z, n]` along the last axis.
 struct GruBackward;
@@ -55,25 +193,17 @@ impl<T: Float> Backward<T> for GruBackward {
             ctx.scratch(rows * d),
         );
         for row in 0..rows {
-            let (o, go) = (&out.data()[row * 4 * d..][..4 * d], &g.data()[row * 4 * d..][..d]);
-            let (hr, hv) = (&gh.data()[row * 3 * d..][..3 * d], &h.data()[row * d..][..d]);
-            let (dx, dhh) = (&mut dgx[row * 3 * d..][..3 * d], &mut dgh[row * 3 * d..][..3 * d]);
-            for j in 0..d {
-                let (r, z, n) = (o[d + j], o[2 * d + j], o[3 * d + j]);
-                let gj = go[j];
-                // The composed chain's backward, op by op (see `gru_cell_composed`).
-                let dhmn = gj * z;
-                let dn = gj + (-dhmn);
-                let dz = gj * (hv[j] - n);
-                let dan = dn * (T::ONE - n * n);
-                let dr = dan * hr[2 * d + j];
-                let dhn = dan * r;
-                let daz = dz * (z * (T::ONE - z));
-                let dar = dr * (r * (T::ONE - r));
-                (dx[j], dx[d + j], dx[2 * d + j]) = (dar, daz, dan);
-                (dhh[j], dhh[d + j], dhh[2 * d + j]) = (dar, daz, dhn);
-                dh[row * d + j] = dhmn;
-            }
+            gru_row_backward(
+                &out.data()[row * GRU_PACKED * d..][..GRU_PACKED * d],
+                &g.data()[row * GRU_PACKED * d..][..d],
+                &gh.data()[row * 3 * d..][..3 * d],
+                &h.data()[row * d..][..d],
+                (
+                    &mut dgx[row * 3 * d..][..3 * d],
+                    &mut dgh[row * 3 * d..][..3 * d],
+                    &mut dh[row * d..][..d],
+                ),
+            );
         }
         for (i, buf) in [(0, dgx), (1, dgh), (2, dh)] {
             if ctx.wants_grad(i) {
@@ -102,35 +232,13 @@ impl<T: Float> Backward<T> for LstmBackward {
         let rows = c.numel() / d.max(1);
         let (mut da, mut dc) = (ctx.scratch(rows * 4 * d), ctx.scratch(rows * d));
         for row in 0..rows {
-            let (o, go) = (
-                &out.data()[row * 7 * d..][..7 * d],
-                &g.data()[row * 7 * d..][..2 * d],
+            let go = &g.data()[row * LSTM_PACKED * d..][..2 * d];
+            lstm_row_backward(
+                &out.data()[row * LSTM_PACKED * d..][..LSTM_PACKED * d],
+                (&go[..d], &go[d..]),
+                &c.data()[row * d..][..d],
+                (&mut da[row * 4 * d..][..4 * d], &mut dc[row * d..][..d]),
             );
-            let cv = &c.data()[row * d..][..d];
-            let dar = &mut da[row * 4 * d..][..4 * d];
-            for j in 0..d {
-                let (i, f, gg, og, tc) = (
-                    o[2 * d + j],
-                    o[3 * d + j],
-                    o[4 * d + j],
-                    o[5 * d + j],
-                    o[6 * d + j],
-                );
-                // The composed chain's backward, op by op (see `lstm_cell_composed`): ∂h' and
-                // ∂c' as the slices of the output gathered them, tanh(c')'s share added to ∂c'.
-                let (dhn, dcn_in) = (go[j], go[d + j]);
-                let do_ = dhn * tc;
-                let dtc = dhn * og;
-                let dcn = dcn_in + dtc * (T::ONE - tc * tc);
-                let di = dcn * gg;
-                let dg = dcn * i;
-                let df = dcn * cv[j];
-                dc[row * d + j] = dcn * f;
-                dar[j] = di * (i * (T::ONE - i));
-                dar[d + j] = df * (f * (T::ONE - f));
-                dar[2 * d + j] = dg * (T::ONE - gg * gg);
-                dar[3 * d + j] = do_ * (og * (T::ONE - og));
-            }
         }
         for (i, buf) in [(0, &da), (1, &da), (2, &dc)] {
             if ctx.wants_grad(i) {
@@ -185,7 +293,7 @@ impl<T: Float> Graph<T> {
         (gx, gh, state): (Var, Var, Var),
         gates: usize,
         width: usize,
-        mut row: impl FnMut(&[T], &[T], &[T], &mut [T]),
+        row: impl Fn(&[T], &[T], &[T], &mut [T]),
     ) -> Tensor<T> {
         let d = self.shape(state).last();
         let mut dims = self.shape(state).dims().to_vec();
@@ -215,17 +323,8 @@ impl<T: Float> Graph<T> {
     /// If the shapes do not line up (see the module docs).
     #[track_caller]
     pub fn gru_cell(&mut self, x: Var, h: Var, w: &CellWeights) -> Var {
-        let (d, gx, gh) = self.cell_inputs("gru_cell", 3, x, h, None, w);
-        let value = self.fused_rows((gx, gh, h), 3, 4, |xr, hr, hh, o| {
-            for j in 0..d {
-                // The composed cell's operations, in its order.
-                let r = sigmoid(xr[j] + hr[j]);
-                let z = sigmoid(xr[d + j] + hr[d + j]);
-                let n = (xr[2 * d + j] + r * hr[2 * d + j]).tanh();
-                let hmn = hh[j] - n;
-                (o[j], o[d + j], o[2 * d + j], o[3 * d + j]) = (n + z * hmn, r, z, n);
-            }
-        });
+        let (d, gx, gh) = self.cell_inputs("gru_cell", GRU_GATES, x, h, None, w);
+        let value = self.fused_rows((gx, gh, h), GRU_GATES, GRU_PACKED, gru_row);
         let packed = self.push_op(value, &[gx, gh, h], GruBackward);
         self.slice_last(packed, 0, d)
     }
@@ -273,27 +372,8 @@ impl<T: Float> Graph<T> {
     /// If the shapes do not line up (see the module docs).
     #[track_caller]
     pub fn lstm_cell(&mut self, x: Var, h: Var, c: Var, w: &CellWeights) -> (Var, Var) {
-        let (d, gx, gh) = self.cell_inputs("lstm_cell", 4, x, h, Some(c), w);
-        let value = self.fused_rows((gx, gh, c), 4, 7, |xr, hr, cc, o| {
-            for j in 0..d {
-                // The composed cell's operations, in its order.
-                let i = sigmoid(xr[j] + hr[j]);
-                let f = sigmoid(xr[d + j] + hr[d + j]);
-                let g = (xr[2 * d + j] + hr[2 * d + j]).tanh();
-                let og = sigmoid(xr[3 * d + j] + hr[3 * d + j]);
-                let c_next = f * cc[j] + i * g;
-                let tc = c_next.tanh();
-                o[j] = og * tc;
-                o[d + j] = c_next;
-                (
-                    o[2 * d + j],
-                    o[3 * d + j],
-                    o[4 * d + j],
-                    o[5 * d + j],
-                    o[6 * d + j],
-                ) = (i, f, g, og, tc);
-            }
-        });
+        let (d, gx, gh) = self.cell_inputs("lstm_cell", LSTM_GATES, x, h, Some(c), w);
+        let value = self.fused_rows((gx, gh, c), LSTM_GATES, LSTM_PACKED, lstm_row);
         let packed = self.push_op(value, &[gx, gh, c], LstmBackward);
         (self.slice_last(packed, 0, d), self.slice_last(packed, d, 2 * d))
     }

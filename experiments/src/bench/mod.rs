@@ -136,35 +136,44 @@ pub fn run(args: &BenchArgs) -> Result<()> {
     );
 
     // The appendix's deterministic models (B = 1, L2, H = 4) on its dataset's size: 70 minutes
-    // at 10 Hz, 7:3, so 29 400 training transitions per epoch.
-    let ablation_epoch = |first_layer: penn::FirstLayer| -> Result<Spread> {
+    // at 10 Hz, 7:3, so 29 400 training transitions per epoch. Their epochs take turns, so a
+    // change in the machine's speed meanwhile moves all three alike and leaves their ratios.
+    let layers = [
+        ("mlp_l2_train_epoch_s", penn::FirstLayer::Dense),
+        ("gru_train_epoch_s", penn::FirstLayer::Gru),
+        ("lstm_train_epoch_s", penn::FirstLayer::Lstm),
+    ];
+    let mut runs = Vec::new();
+    for (_, first_layer) in layers {
         let pc = PennConfig {
             members: 1,
             first_layer,
             ..PennConfig::paper()
         };
         let data = synthetic_transitions(29_400, &pc, 6)?;
-        let mut model = Penn::new(pc, 7)?;
+        let model = Penn::new(pc, 7)?;
         let config = TrainConfig {
             epochs: 1,
             train_fraction: 1.0 - 1.0 / data.len() as f64,
             loss: penn::Loss::L2,
             ..TrainConfig::default()
         };
-        let mut times = Vec::new();
-        for _ in 0..args.repeats.max(1) {
-            let report = penn::train(&mut model, &data, &config, |_| {})?;
+        runs.push((data, model, config, Vec::new()));
+    }
+    for _ in 0..args.repeats.max(1) {
+        for (data, model, config, times) in &mut runs {
+            let report = penn::train(model, data, config, |_| {})?;
             times.push(report.epochs[0].train_seconds);
         }
-        Ok(Spread::from(times))
-    };
+    }
+    // Each round's ratio to the MLP's epoch, their median.
+    for (key, i) in [("gru_mlp_ratio", 1), ("lstm_mlp_ratio", 2)] {
+        let ratios = runs[i].3.iter().zip(&runs[0].3).map(|(r, m)| r / m).collect();
+        out.insert(key.into(), json!(Spread::from(ratios).median()));
+    }
     let mut ablation = Vec::new();
-    for (key, layer) in [
-        ("mlp_l2_train_epoch_s", penn::FirstLayer::Dense),
-        ("gru_train_epoch_s", penn::FirstLayer::Gru),
-        ("lstm_train_epoch_s", penn::FirstLayer::Lstm),
-    ] {
-        let spread = ablation_epoch(layer)?;
+    for ((key, _), (.., times)) in layers.iter().zip(runs) {
+        let spread = Spread::from(times);
         spread.put(&mut out, key, 1.0);
         ablation.push(spread.median());
     }
@@ -265,9 +274,9 @@ pub fn run(args: &BenchArgs) -> Result<()> {
             out["train_epoch_pct_peak"].as_f64().unwrap_or(f64::NAN)
         );
         println!(
-            "ablation epochs     {mlp_l2_s:>9.3} s       MLP, GRU {gru_s:.3} s ({:.1}×), LSTM {lstm_s:.3} s ({:.1}×): B=1, L2, 29 400 transitions (target ≤ 3× the MLP)",
-            gru_s / mlp_l2_s,
-            lstm_s / mlp_l2_s
+            "ablation epochs     {mlp_l2_s:>9.3} s       MLP, GRU {gru_s:.3} s ({:.1}×), LSTM {lstm_s:.3} s ({:.1}×; medians of each round's ratio): B=1, L2, 29 400 transitions, in turns (target ≤ 3× the MLP)",
+            out["gru_mlp_ratio"].as_f64().unwrap_or(f64::NAN),
+            out["lstm_mlp_ratio"].as_f64().unwrap_or(f64::NAN)
         );
         println!(
             "MPPI explore step   {explore_ms:>9.1} ms      K=5000 T=10 B=5, JRD; {:.1} % of the FLOP roofline (target ≤ 120 ms)",

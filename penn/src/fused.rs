@@ -119,8 +119,8 @@ struct CellTask {
     gx: Vec<Vec<f32>>,
     gh: Vec<Vec<f32>>,
     packed: Vec<Vec<f32>>,
-    /// The states before each step and after the last, `[rows, D]` each (zero at 0); the cell
-    /// states for an LSTM.
+    /// The states before each step and after the last, `[rows, D]` each (zero at 0, where the
+    /// h side is its bias alone); the cell states for an LSTM.
     hs: Vec<Vec<f32>>,
     cs: Vec<Vec<f32>>,
     /// Backward: the gradients reaching h' and c', the gates' gradients, the state's.
@@ -316,7 +316,9 @@ impl FusedStep {
                 };
                 match cell {
                     Some(c) => {
-                        for step in (0..c.steps).rev() {
+                        // W_h has no share in the first step, which starts from the zero state.
+                        let first = usize::from(p == 2 * layers);
+                        for step in (first..c.steps).rev() {
                             for blk in 0..blocks {
                                 let ct = tasks[m * blocks + blk].cell.as_ref().expect("a cell task");
                                 add(&ct.partial[step * c.span()..][..c.span()]);
@@ -473,13 +475,13 @@ impl Net {
                 dst.copy_from_slice(&x[r * hist + step * c.pair..][..c.pair]);
             }
             block_forward(xs, wx, bx, Activation::Identity, &mut ct.gx[step][..len * g]);
-            block_forward(
-                &ct.hs[step][..len * d],
-                wh,
-                bh,
-                Activation::Identity,
-                &mut ct.gh[step][..len * g],
-            );
+            // From the zero state the h side is its bias alone (a product of no inputs).
+            let (h, w) = if step == 0 {
+                (&[][..], &[][..])
+            } else {
+                (&ct.hs[step][..len * d], wh)
+            };
+            block_forward(h, w, bh, Activation::Identity, &mut ct.gh[step][..len * g]);
             let packed = &mut ct.packed[step][..len * p];
             for (r, o) in packed.chunks_exact_mut(p).enumerate() {
                 let (xr, hr) = (&ct.gx[step][r * g..][..g], &ct.gh[step][r * g..][..g]);
@@ -559,10 +561,12 @@ impl Net {
             let (pbx, rest) = rest.split_at_mut(g);
             let (pwh, pbh) = rest.split_at_mut(d * g);
             block_weight_grad(&ct.xs[step][..len * c.pair], &ct.mx[..len * g], pwx, pbx);
-            block_weight_grad(&ct.hs[step][..len * d], &ct.mh[..len * g], pwh, pbh);
             if step == 0 {
+                // From the zero state: the bias's partial alone (W_h's slot stays unused).
+                block_weight_grad(&[], &ct.mh[..len * g], &mut [], pbh);
                 break;
             }
+            block_weight_grad(&ct.hs[step][..len * d], &ct.mh[..len * g], pwh, pbh);
             // The gradient of this step's state, the previous step's h' (and c'), as the
             // previous step's slices receive it.
             let dh = &mut ct.dh[..len * d];

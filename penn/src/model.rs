@@ -368,9 +368,7 @@ impl Penn {
     /// A recurrent first layer over the H pairs of the window, oldest first, from zero state:
     /// the last hidden state `[B, N, D]`.
     fn recurrent_layer<T: Float>(&self, g: &mut Graph<T>, p: &[Var], inputs: Var) -> Var {
-        let shape = g.shape(inputs);
-        let rows = shape.dim(shape.rank() - 2);
-        let (b, d, pair) = (self.config.members, self.config.hidden[0], self.config.pair_dim());
+        let pair = self.config.pair_dim();
         let base = 2 * self.layers.len();
         let w = CellWeights {
             w_x: p[0],
@@ -378,14 +376,24 @@ impl Penn {
             w_h: p[base],
             b_h: p[base + 1],
         };
-        let mut h = g.constant(Tensor::zeros(&[b, rows, d]));
-        let mut c = g.constant(Tensor::zeros(&[b, rows, d]));
-        for t in 0..self.config.history {
+        // The first step starts from the zero state (its h side is the bias alone).
+        let x = g.slice_last(inputs, 0, pair);
+        let (mut h, mut c) = match self.config.first_layer {
+            FirstLayer::Gru => (g.gru_cell_from_zero(x, &w), None),
+            FirstLayer::Lstm => {
+                let (h, c) = g.lstm_cell_from_zero(x, &w);
+                (h, Some(c))
+            }
+            FirstLayer::Dense => unreachable!("a dense first layer has no recurrent part"),
+        };
+        for t in 1..self.config.history {
             let x = g.slice_last(inputs, t * pair, (t + 1) * pair);
-            match self.config.first_layer {
-                FirstLayer::Gru => h = g.gru_cell(x, h, &w),
-                FirstLayer::Lstm => (h, c) = g.lstm_cell(x, h, c, &w),
-                FirstLayer::Dense => unreachable!("a dense first layer has no recurrent part"),
+            match c {
+                None => h = g.gru_cell(x, h, &w),
+                Some(cc) => {
+                    let (hn, cn) = g.lstm_cell(x, h, cc, &w);
+                    (h, c) = (hn, Some(cn));
+                }
             }
         }
         h

@@ -285,6 +285,37 @@ impl<T: Float> Graph<T> {
         (d, from_x, from_h)
     }
 
+    /// [`Graph::cell_inputs`] from the zero state: `x W_x + b_x`, and for h = 0 the h side's
+    /// bias alone, `b_h` over the rows (an ensemble linear layer of no inputs, so its gradient is
+    /// summed over the same row blocks and W_h gets none), with the zero state `[B,N,D]`.
+    #[track_caller]
+    fn zero_state_inputs(
+        &mut self,
+        cell: &str,
+        gates: usize,
+        x: Var,
+        w: &CellWeights,
+    ) -> (usize, Var, Var, Var) {
+        let (sw, sx) = (self.shape(w.w_h), self.shape(w.w_x));
+        let (b, d) = (sw.dim(0), sw.dim(1));
+        assert_eq!(
+            sw.last(),
+            gates * d,
+            "{cell}: w_h must be [B,D,{gates}D], got {sw}"
+        );
+        let rows = {
+            let s = self.shape(x);
+            s.dims()[s.rank().max(2) - 2]
+        };
+        assert!(sx.rank() == 3, "{cell}: w_x must be [B,I,{gates}D], got {sx}");
+        let zero = self.constant(Tensor::zeros(&[b, rows, d]));
+        let none = self.constant(Tensor::zeros(&[b, rows, 0]));
+        let no_weights = self.constant(Tensor::zeros(&[b, 0, gates * d]));
+        let from_x = self.ensemble_linear(x, w.w_x, w.b_x, Activation::Identity);
+        let from_h = self.ensemble_linear(none, no_weights, w.b_h, Activation::Identity);
+        (d, from_x, from_h, zero)
+    }
+
     /// A fused cell's packed output, `[B,N,width·D]` for the state `[B,N,D]`: `row(x-side,
     /// h-side, state, out)` fills each row from its `gates·D` pre-activations of either side and
     /// its state.
@@ -324,6 +355,22 @@ impl<T: Float> Graph<T> {
     #[track_caller]
     pub fn gru_cell(&mut self, x: Var, h: Var, w: &CellWeights) -> Var {
         let (d, gx, gh) = self.cell_inputs("gru_cell", GRU_GATES, x, h, None, w);
+        self.gru_gates(d, gx, gh, h)
+    }
+
+    /// [`Graph::gru_cell`] from the zero state h = 0 `[B,N,D]` (the first step of a window):
+    /// the h side's pre-activations are its bias alone, without the product of zeros.
+    ///
+    /// # Panics
+    /// If the shapes do not line up (see the module docs).
+    #[track_caller]
+    pub fn gru_cell_from_zero(&mut self, x: Var, w: &CellWeights) -> Var {
+        let (d, gx, gh, h) = self.zero_state_inputs("gru_cell", GRU_GATES, x, w);
+        self.gru_gates(d, gx, gh, h)
+    }
+
+    /// The fused GRU gates on the pre-activations: h' `[B,N,D]`.
+    fn gru_gates(&mut self, d: usize, gx: Var, gh: Var, h: Var) -> Var {
         let value = self.fused_rows((gx, gh, h), GRU_GATES, GRU_PACKED, gru_row);
         let packed = self.push_op(value, &[gx, gh, h], GruBackward);
         self.slice_last(packed, 0, d)
@@ -373,6 +420,22 @@ impl<T: Float> Graph<T> {
     #[track_caller]
     pub fn lstm_cell(&mut self, x: Var, h: Var, c: Var, w: &CellWeights) -> (Var, Var) {
         let (d, gx, gh) = self.cell_inputs("lstm_cell", LSTM_GATES, x, h, Some(c), w);
+        self.lstm_gates(d, gx, gh, c)
+    }
+
+    /// [`Graph::lstm_cell`] from the zero state h = c = 0 `[B,N,D]` (the first step of a
+    /// window): the h side's pre-activations are its bias alone, without the product of zeros.
+    ///
+    /// # Panics
+    /// If the shapes do not line up (see the module docs).
+    #[track_caller]
+    pub fn lstm_cell_from_zero(&mut self, x: Var, w: &CellWeights) -> (Var, Var) {
+        let (d, gx, gh, c) = self.zero_state_inputs("lstm_cell", LSTM_GATES, x, w);
+        self.lstm_gates(d, gx, gh, c)
+    }
+
+    /// The fused LSTM gates on the pre-activations: (h', c'), each `[B,N,D]`.
+    fn lstm_gates(&mut self, d: usize, gx: Var, gh: Var, c: Var) -> (Var, Var) {
         let value = self.fused_rows((gx, gh, c), LSTM_GATES, LSTM_PACKED, lstm_row);
         let packed = self.push_op(value, &[gx, gh, c], LstmBackward);
         (self.slice_last(packed, 0, d), self.slice_last(packed, d, 2 * d))
@@ -603,6 +666,54 @@ mod tests {
         for (lstm, shared) in [(false, false), (true, false), (false, true), (true, true)] {
             same::<f32>(lstm, shared);
             same::<f64>(lstm, shared);
+        }
+    }
+
+    /// The cells from the zero state give the cells' values from an explicit zero state, and
+    /// their gradients match finite differences (W_h gets none, b_h its share).
+    #[test]
+    fn cells_from_zero_are_the_cells_at_zero_state() {
+        let (b, n, i, d) = (2, 3, 2, 3);
+        for (lstm, shared) in [(false, false), (true, false), (false, true), (true, true)] {
+            let gates = if lstm { 4 } else { 3 };
+            let x = if shared {
+                uniform(&[n, i], -1.0, 1.0, 31)
+            } else {
+                uniform(&[b, n, i], -1.0, 1.0, 31)
+            };
+            let wx = uniform(&[b, i, gates * d], -0.7, 0.7, 33);
+            let bx = uniform(&[b, gates * d], -0.5, 0.5, 34);
+            let wh = uniform(&[b, d, gates * d], -0.7, 0.7, 35);
+            let bh = uniform(&[b, gates * d], -0.5, 0.5, 36);
+            let run = |g: &mut Graph<f64>, v: &[Var], from_zero: bool| {
+                let w = CellWeights {
+                    w_x: v[1],
+                    b_x: v[2],
+                    w_h: v[3],
+                    b_h: v[4],
+                };
+                let zero = g.constant(Tensor::zeros(&[b, n, d]));
+                match (lstm, from_zero) {
+                    (true, true) => {
+                        let (h, c) = g.lstm_cell_from_zero(v[0], &w);
+                        g.add(h, c)
+                    }
+                    (true, false) => {
+                        let (h, c) = g.lstm_cell(v[0], zero, zero, &w);
+                        g.add(h, c)
+                    }
+                    (false, true) => g.gru_cell_from_zero(v[0], &w),
+                    (false, false) => g.gru_cell(v[0], zero, &w),
+                }
+            };
+            let mut g = Graph::<f64>::untracked();
+            let v: Vec<Var> = [&x, &wx, &bx, &wh, &bh]
+                .iter()
+                .map(|t| g.constant((*t).clone()))
+                .collect();
+            let (a, z) = (run(&mut g, &v, true), run(&mut g, &v, false));
+            assert!(g.value(a).max_abs_diff(g.value(z)) < 1e-15, "lstm {lstm}");
+            check(|g, v| run(g, v, true), &[&x, &wx, &bx, &wh, &bh]);
         }
     }
 

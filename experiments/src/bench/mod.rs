@@ -1,13 +1,16 @@
 //! `experiments bench`: the performance figures the issues ask for, each measured in the same run
 //! as the machine's FMA peak (the roofline, measured before and after): every timed figure the
 //! median of its repetitions with the fastest beside it (`*_min`), and the CPU other processes
-//! used meanwhile (`load`).
+//! used meanwhile (`load`). A share of the peak (`*_pct_peak`, `*_pct_roofline`) is the median
+//! of each run's share of the peak measured by a short probe just before it
+//! ([`spread::Paired`]; their median `fma_peak_gflops_paired`): on a shared host the speed
+//! changes within a bench, and a run and its probe see the same machine.
 
 pub mod roofline;
 pub mod spread;
 
 use crate::bench::roofline::{PROBE_FMAS_PER_ITER, fma_peak_probe};
-use crate::bench::spread::{CpuCounters, Spread};
+use crate::bench::spread::{CpuCounters, Paired, Spread};
 use anyhow::Result;
 use penn::ISA;
 use penn::{Episode, InferenceEngine, Penn, PennConfig, TrainConfig, TransitionDataset, Uncertainty};
@@ -42,32 +45,53 @@ fn has_avx512_bf16() -> bool {
     false
 }
 
-/// Best (minimum) wall time of `f` over `repeats` runs, in seconds.
-fn best_of(repeats: usize, mut f: impl FnMut()) -> f64 {
-    (0..repeats.max(1))
-        .map(|_| {
-            let t = Instant::now();
-            f();
-            t.elapsed().as_secs_f64()
-        })
-        .fold(f64::INFINITY, f64::min)
+/// The f32 FMA peak on a fixed number of threads: every thread runs the register-resident probe.
+struct PeakProbe {
+    pool: rayon::ThreadPool,
+    threads: usize,
 }
 
-/// f32 FMA peak in GFLOP/s on `threads` threads: every thread runs the register-resident probe.
-fn fma_peak(threads: usize, repeats: usize) -> f64 {
-    const ITERS: u64 = 20_000_000;
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(threads)
-        .build()
-        .expect("thread pool");
-    let secs = pool.install(|| {
-        best_of(repeats, || {
-            (0..threads).into_par_iter().for_each(|t| {
-                black_box(fma_peak_probe(black_box(ITERS), t as f32));
-            });
-        })
-    });
-    (threads as f64 * ITERS as f64 * PROBE_FMAS_PER_ITER as f64 * 2.0) / secs / 1e9
+impl PeakProbe {
+    fn new(threads: usize) -> Self {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .expect("thread pool");
+        PeakProbe { pool, threads }
+    }
+
+    /// The rates [GFLOP/s] of the fastest and of the median of `repeats` runs of `iters` probe
+    /// iterations per thread.
+    fn measure(&self, repeats: usize, iters: u64) -> (f64, f64) {
+        let threads = self.threads;
+        let times = self.pool.install(|| {
+            Spread::of(repeats, || {
+                (0..threads).into_par_iter().for_each(|t| {
+                    black_box(fma_peak_probe(black_box(iters), t as f32));
+                });
+            })
+        });
+        let gflop = threads as f64 * iters as f64 * PROBE_FMAS_PER_ITER as f64 * 2.0 / 1e9;
+        (gflop / times.min(), gflop / times.median())
+    }
+
+    /// The peak before and after the bench: the fastest of `repeats` runs of ≈ 40 ms.
+    fn full(&self, repeats: usize) -> f64 {
+        self.measure(repeats, 20_000_000).0
+    }
+
+    /// The peak beside one timed run: the median of 3 runs of ≈ 4 ms, so that a core shared
+    /// with another guest at that moment lowers it as it lowers the run.
+    fn short(&self) -> f64 {
+        self.measure(3, 2_000_000).1
+    }
+}
+
+/// The wall time [s] of one call of `f`.
+fn timed(f: impl FnOnce()) -> f64 {
+    let t = Instant::now();
+    f();
+    t.elapsed().as_secs_f64()
 }
 
 // Long because the bench is a script: one measured section per figure of the report, in the
@@ -77,8 +101,16 @@ pub fn run(args: &BenchArgs) -> Result<()> {
     let cores = std::thread::available_parallelism().map_or(threads, |n| n.get());
     let before = CpuCounters::now();
     let mut out = Map::new();
-    let peak_1t = fma_peak(1, args.repeats);
-    let peak = fma_peak(threads, args.repeats);
+    let peak_1t = PeakProbe::new(1).full(args.repeats);
+    let probe = PeakProbe::new(threads);
+    let peak = probe.full(args.repeats);
+    // Every run whose share of the peak is reported is paired with a short probe just before it.
+    let mut paired_peaks = Vec::new();
+    let mut beside = || {
+        let p = probe.short();
+        paired_peaks.push(p);
+        p
+    };
     out.insert("threads".into(), json!(threads));
     out.insert("isa".into(), json!(ISA));
     out.insert("fma_peak_gflops_1t".into(), json!(peak_1t));
@@ -94,19 +126,22 @@ pub fn run(args: &BenchArgs) -> Result<()> {
         .collect();
     let mut ws = engine.workspace(k);
     engine.predict(&inputs, None, Uncertainty::Jrd, &mut ws);
-    let forward = Spread::of(args.repeats * 3, || {
-        black_box(
-            engine
-                .predict(&inputs, None, Uncertainty::Jrd, &mut ws)
-                .uncertainty[0],
-        );
+    let forward = Paired::of(args.repeats * 3, &mut beside, || {
+        timed(|| {
+            black_box(
+                engine
+                    .predict(&inputs, None, Uncertainty::Jrd, &mut ws)
+                    .uncertainty[0],
+            );
+        })
     });
-    let secs = forward.median();
+    let secs = forward.times.median();
     let flops = 2.0 * engine.members() as f64 * k as f64 * engine.mlp_macs() as f64;
     let gflops = flops / secs / 1e9;
-    forward.put(&mut out, "ensemble_forward_ms", 1e3);
+    let forward_pct = forward.pct_of_peak(flops / 1e9);
+    forward.times.put(&mut out, "ensemble_forward_ms", 1e3);
     out.insert("ensemble_forward_gflops".into(), json!(gflops));
-    out.insert("ensemble_forward_pct_peak".into(), json!(100.0 * gflops / peak));
+    out.insert("ensemble_forward_pct_peak".into(), json!(forward_pct));
 
     // One training epoch over 100 000 synthetic transitions, 256 per member.
     let data = synthetic_transitions(100_000, &PennConfig::paper(), 3)?;
@@ -117,14 +152,21 @@ pub fn run(args: &BenchArgs) -> Result<()> {
         train_fraction: 1.0 - 1.0 / data.len() as f64,
         ..TrainConfig::default()
     };
-    let mut epochs = Vec::new();
-    for _ in 0..args.repeats.max(1) {
-        let report = penn::train(&mut model, &data, &config, |_| {})?;
-        epochs.push(report.epochs[0].train_seconds);
+    let mut failed = None;
+    let epochs = Paired::of(args.repeats, &mut beside, || {
+        match penn::train(&mut model, &data, &config, |_| {}) {
+            Ok(report) => report.epochs[0].train_seconds,
+            Err(e) => {
+                failed = Some(e);
+                f64::NAN
+            }
+        }
+    });
+    if let Some(e) = failed {
+        return Err(e.into());
     }
-    let epochs = Spread::from(epochs);
-    let epoch_secs = epochs.median();
-    epochs.put(&mut out, "train_epoch_s", 1.0);
+    let epoch_secs = epochs.times.median();
+    epochs.times.put(&mut out, "train_epoch_s", 1.0);
     // An epoch's multiply-adds: each member's forward over every training transition, and the
     // backward's two products per layer (weights and inputs; none for the first layer's input).
     let first_layer = (engine.input_dim() * PennConfig::paper().hidden[0]) as f64;
@@ -132,7 +174,7 @@ pub fn run(args: &BenchArgs) -> Result<()> {
         engine.members() as f64 * (data.len() - 1) as f64 * (3.0 * engine.mlp_macs() as f64 - first_layer);
     out.insert(
         "train_epoch_pct_peak".into(),
-        json!(100.0 * 2.0 * train_macs / epoch_secs / 1e9 / peak),
+        json!(epochs.pct_of_peak(2.0 * train_macs / 1e9)),
     );
 
     // The appendix's deterministic models (B = 1, L2, H = 4) on its dataset's size: 70 minutes
@@ -180,30 +222,29 @@ pub fn run(args: &BenchArgs) -> Result<()> {
     let [mlp_l2_s, gru_s, lstm_s] = [ablation[0], ablation[1], ablation[2]];
 
     // MPPI exploration and SMPPI deployment steps with the paper's PENN.
-    let [(explore, explore_t), (deploy, deploy_t), (q2, q2_t)] = controllers(args.repeats);
-    for (name, spread, t) in [
+    let [(explore, explore_t), (deploy, deploy_t), (q2, q2_t)] = controllers(args.repeats, &mut beside);
+    for (name, paired, t) in [
         ("mppi_explore", &explore, explore_t),
         ("smppi_deploy", &deploy, deploy_t),
         ("smppi_q2", &q2, q2_t),
     ] {
-        out.insert(format!("{name}_breakdown_ms"), breakdown(spread.min() * 1e3, t));
-        spread.put(&mut out, &format!("{name}_step_ms"), 1e3);
+        out.insert(
+            format!("{name}_breakdown_ms"),
+            breakdown(paired.times.min() * 1e3, t),
+        );
+        paired.times.put(&mut out, &format!("{name}_step_ms"), 1e3);
     }
-    let (explore_ms, deploy_ms, q2_ms) = (explore.median() * 1e3, deploy.median() * 1e3, q2.median() * 1e3);
+    let (explore_ms, deploy_ms) = (explore.times.median() * 1e3, deploy.times.median() * 1e3);
     let macs = engine.members() as f64 * k as f64 * engine.mlp_macs() as f64;
-    let roofline = |ms: f64, horizon: f64| 100.0 * (2.0 * macs * horizon / (ms * 1e-3) / 1e9) / peak;
-    out.insert(
-        "mppi_explore_pct_roofline".into(),
-        json!(roofline(explore_ms, 10.0)),
-    );
-    out.insert(
-        "smppi_deploy_pct_roofline".into(),
-        json!(roofline(deploy_ms, 35.0)),
-    );
+    // A step's roofline: the network's work over T steps at the peak.
+    let gflop = |horizon: f64| 2.0 * macs * horizon / 1e9;
+    let (explore_pct, deploy_pct) = (explore.pct_of_peak(gflop(10.0)), deploy.pct_of_peak(gflop(35.0)));
+    out.insert("mppi_explore_pct_roofline".into(), json!(explore_pct));
+    out.insert("smppi_deploy_pct_roofline".into(), json!(deploy_pct));
     // Q2's controller needs one member per sample and step: its roofline is 1/B of the above.
     out.insert(
         "smppi_q2_pct_roofline".into(),
-        json!(roofline(q2_ms, 35.0) / engine.members() as f64),
+        json!(q2.pct_of_peak(gflop(35.0)) / engine.members() as f64),
     );
     // The network-only floors at the measured peak, for comparison.
     out.insert(
@@ -216,14 +257,12 @@ pub fn run(args: &BenchArgs) -> Result<()> {
     );
 
     // Q3: one SMPPI step of the terrain-aware PENN, built as `safe` builds it.
-    let (safe, patches, safe_macs) = safe_step(args.repeats)?;
-    safe.put(&mut out, "safe_step_ms", 1e3);
+    let (safe, patches, safe_macs) = safe_step(args.repeats, &mut beside)?;
+    safe.times.put(&mut out, "safe_step_ms", 1e3);
     patches.put(&mut out, "safe_patches_ms", 1e3);
-    let (safe_ms, patch_ms) = (safe.median() * 1e3, patches.median() * 1e3);
-    out.insert(
-        "safe_step_pct_roofline".into(),
-        json!(100.0 * (2.0 * safe_macs / (safe_ms * 1e-3) / 1e9) / peak),
-    );
+    let (safe_ms, patch_ms) = (safe.times.median() * 1e3, patches.median() * 1e3);
+    let safe_pct = safe.pct_of_peak(2.0 * safe_macs / 1e9);
+    out.insert("safe_step_pct_roofline".into(), json!(safe_pct));
     out.insert(
         "safe_step_floor_ms".into(),
         json!(2.0 * safe_macs / (peak * 1e9) * 1e3),
@@ -240,8 +279,10 @@ pub fn run(args: &BenchArgs) -> Result<()> {
     hull.put(&mut out, "hull_100k_s", 1.0);
     let hull_s = hull.median();
     // The peak again, and what else ran: a bench beside other work says so.
-    let peak_after = fma_peak(threads, args.repeats);
+    let peak_after = probe.full(args.repeats);
     out.insert("fma_peak_gflops_after".into(), json!(peak_after));
+    let paired_peak = Spread::from(paired_peaks.clone()).median();
+    out.insert("fma_peak_gflops_paired".into(), json!(paired_peak));
     let load = before
         .zip(CpuCounters::now())
         .map(|(a, b)| a.others_since(&b, cores));
@@ -260,17 +301,16 @@ pub fn run(args: &BenchArgs) -> Result<()> {
     } else {
         println!("machine: {threads} threads, kernels: {ISA}");
         println!(
-            "f32 FMA peak        {peak:>9.1} GFLOP/s (1 thread {peak_1t:.1}; {peak_after:.1} after the bench); other processes used {} core(s) meanwhile; times are medians of {} runs",
+            "f32 FMA peak        {peak:>9.1} GFLOP/s (1 thread {peak_1t:.1}; {peak_after:.1} after the bench; {paired_peak:.1} the median beside the runs); other processes used {} core(s) meanwhile; times are medians of {} runs, shares the medians of each run's share of the peak just before it",
             load.map_or("an unknown number of".to_string(), |l| format!("{l:.2}")),
             args.repeats.max(1)
         );
-        let pct = 100.0 * gflops / peak;
         println!(
-            "ensemble forward    {:>9.3} ms      B=5 K=5000 20-40-80-120-40-6, {gflops:.1} GFLOP/s = {pct:.1} % of peak (targets ≤ 12.5 ms, ≥ 75 %)",
+            "ensemble forward    {:>9.3} ms      B=5 K=5000 20-40-80-120-40-6, {gflops:.1} GFLOP/s, {forward_pct:.1} % of peak (targets ≤ 12.5 ms, ≥ 80 %)",
             secs * 1e3
         );
         println!(
-            "training epoch      {epoch_secs:>9.3} s       100 000 transitions, 256/member, {:.1} % of peak (target ≤ 1.0 s)",
+            "training epoch      {epoch_secs:>9.3} s       100 000 transitions, 256/member, {:.1} % of peak (target ≥ 60 %)",
             out["train_epoch_pct_peak"].as_f64().unwrap_or(f64::NAN)
         );
         println!(
@@ -279,12 +319,10 @@ pub fn run(args: &BenchArgs) -> Result<()> {
             out["lstm_mlp_ratio"].as_f64().unwrap_or(f64::NAN)
         );
         println!(
-            "MPPI explore step   {explore_ms:>9.1} ms      K=5000 T=10 B=5, JRD; {:.1} % of the FLOP roofline (target ≤ 120 ms)",
-            roofline(explore_ms, 10.0)
+            "MPPI explore step   {explore_ms:>9.1} ms      K=5000 T=10 B=5, JRD; {explore_pct:.1} % of the FLOP roofline (target ≥ 75 %)"
         );
         println!(
-            "SMPPI deploy step   {deploy_ms:>9.1} ms      K=5000 T=35 B=5, uncertainty sampling; {:.1} % of the FLOP roofline (target ≤ 420 ms)",
-            roofline(deploy_ms, 35.0)
+            "SMPPI deploy step   {deploy_ms:>9.1} ms      K=5000 T=35 B=5, uncertainty sampling; {deploy_pct:.1} % of the FLOP roofline (target ≥ 75 %)"
         );
         for name in ["mppi_explore", "smppi_deploy", "smppi_q2"] {
             let b = &out[&format!("{name}_breakdown_ms")];
@@ -300,8 +338,7 @@ pub fn run(args: &BenchArgs) -> Result<()> {
             );
         }
         println!(
-            "Q3 SMPPI step       {safe_ms:>9.1} ms      K=5000 T=35 B=5, encoder + patches + MLP + costs; {:.1} % of the FLOP roofline, patches {patch_ms:.1} ms (target ≤ 1000 ms)",
-            100.0 * (2.0 * safe_macs / (safe_ms * 1e-3) / 1e9) / peak
+            "Q3 SMPPI step       {safe_ms:>9.1} ms      K=5000 T=35 B=5, encoder + patches + MLP + costs; {safe_pct:.1} % of the FLOP roofline, patches {patch_ms:.1} ms (target ≥ 50 %)"
         );
         println!(
             "simulator, flat     {rtf_flat:>9.0} × real time, Defender slalom at 15 m/s, 1 thread (target ≥ 300×)"
@@ -349,30 +386,32 @@ fn breakdown(ms: f64, t: mppi::StepTimes) -> Value {
     Value::Object(m)
 }
 
-/// The times [s] of `repeats` bench steps of `c`, with where the fastest step's time went.
+/// The times [s] of `repeats` bench steps of `c`, each beside the peak `beside` measures just
+/// before it, with where the fastest step's time went.
 fn steps<D: mppi::Situated>(
     repeats: usize,
+    beside: &mut impl FnMut() -> f64,
     c: &mut crate::drive::Controller<D>,
     past: &[f32],
-) -> (Spread, mppi::StepTimes) {
-    let (mut times, mut best) = (Vec::new(), (f64::INFINITY, mppi::StepTimes::default()));
-    for _ in 0..repeats.max(1) {
-        let t = Instant::now();
-        black_box(c.step_for_bench(past, [10.0, 0.2, 0.05], [0.0; 3]));
-        let secs = t.elapsed().as_secs_f64();
-        times.push(secs);
+) -> (Paired, mppi::StepTimes) {
+    let mut best = (f64::INFINITY, mppi::StepTimes::default());
+    let paired = Paired::of(repeats, beside, || {
+        let secs = timed(|| {
+            black_box(c.step_for_bench(past, [10.0, 0.2, 0.05], [0.0; 3]));
+        });
         if secs < best.0 {
             best = (secs, c.times());
         }
-    }
-    (Spread::from(times), best.1)
+        secs
+    });
+    (paired, best.1)
 }
 
 /// The times, with the fastest step's breakdown, of one MPPI exploration step
 /// (K = 5000, T = 10, JRD, Table I's Σ), one SMPPI deployment step (K = 5000, T = 35,
 /// uncertainty sampling, Hybrid cost) and one Q2 SMPPI step (no uncertainty term) with the
 /// paper's PENN.
-fn controllers(repeats: usize) -> [(Spread, mppi::StepTimes); 3] {
+fn controllers(repeats: usize, beside: &mut impl FnMut() -> f64) -> [(Paired, mppi::StepTimes); 3] {
     use crate::config::ExperimentConfig;
     use crate::drive::{DeployTask, exploration_controller, smooth_controller_for};
     use mppi::*;
@@ -423,18 +462,18 @@ fn controllers(repeats: usize) -> [(Spread, mppi::StepTimes); 3] {
     )
     .expect("paper PENN");
     let mut deploy = smooth_controller_for(&cfg, &task, d, world.clone(), 2);
-    let e = steps(repeats, &mut explore, &past);
-    let d = steps(repeats, &mut deploy, &past);
+    let e = steps(repeats, beside, &mut explore, &past);
+    let d = steps(repeats, beside, &mut deploy, &past);
     // Q2's deployment controller (no uncertainty term: each sample's drawn member only).
     let mut q2 = crate::drive::deployment_controller(&cfg, &model, world, 3);
-    [e, d, steps(repeats, &mut q2, &past)]
+    [e, d, steps(repeats, beside, &mut q2, &past)]
 }
 
 /// One SMPPI step of Q3 at the paper's K = 5000, T = 35 (Hybrid, uncertainty sampling) on the
 /// off-road course, the controller and dynamics built by `safe`'s own builders; the time of
 /// the step's K × T patches alone (filled as the adapter fills them); and the step's
 /// multiply-adds (encoder + MLP, all members).
-fn safe_step(repeats: usize) -> Result<(Spread, Spread, f64)> {
+fn safe_step(repeats: usize, beside: &mut impl FnMut() -> f64) -> Result<(Paired, Spread, f64)> {
     use crate::config::ExperimentConfig;
     use crate::drive::smooth_controller_for;
     use crate::phases::safe::{self, ElevationPatches, terrain_config};
@@ -455,8 +494,10 @@ fn safe_step(repeats: usize) -> Result<(Spread, Spread, f64)> {
         .flat_map(|_| [8.0f32, 0.1, 0.02, 0.3, 8.3])
         .collect();
     let mut ctl = smooth_controller_for(&cfg, &safe::task(&cfg, &hybrid), d, world.clone(), 3);
-    let step = Spread::of(repeats, || {
-        black_box(ctl.step_for_bench(&past, [8.0, 0.1, 0.02], [world.spawn.x as f32 + 20.0, 0.0, 0.0]));
+    let step = Paired::of(repeats, beside, || {
+        timed(|| {
+            black_box(ctl.step_for_bench(&past, [8.0, 0.1, 0.02], [world.spawn.x as f32 + 20.0, 0.0, 0.0]));
+        })
     });
     let (k, t) = (cfg.safe.samples, cfg.controller.table.smppi_horizon);
     let source = ElevationPatches::new(world, &cfg.safe.encoder)?;

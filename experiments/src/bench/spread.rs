@@ -47,6 +47,51 @@ impl Spread {
     }
 }
 
+/// A figure's runs, each beside the FMA peak measured just before it (a short probe), so that a
+/// change in the machine's speed while the bench runs (a shared host's clock, another guest)
+/// moves a run and its peak together: its share of the peak is the median of each run's share.
+#[derive(Clone, Debug)]
+pub struct Paired {
+    /// The runs' wall times [s].
+    pub times: Spread,
+    /// The peak [GFLOP/s] measured before each run.
+    peaks: Vec<f64>,
+}
+
+impl Paired {
+    /// `runs` runs (at least one), each `run()` (returning its time [s]) right after `peak()`
+    /// (returning the peak [GFLOP/s]).
+    pub fn of(runs: usize, mut peak: impl FnMut() -> f64, mut run: impl FnMut() -> f64) -> Paired {
+        let (mut times, mut peaks) = (Vec::new(), Vec::new());
+        for _ in 0..runs.max(1) {
+            peaks.push(peak());
+            times.push(run());
+        }
+        Paired {
+            times: Spread::from(times),
+            peaks,
+        }
+    }
+
+    /// The median over the runs of `gflop` / time / the run's peak, in % (`gflop` the work of
+    /// one run in GFLOP).
+    pub fn pct_of_peak(&self, gflop: f64) -> f64 {
+        let shares: Vec<f64> = self
+            .times
+            .0
+            .iter()
+            .zip(&self.peaks)
+            .map(|(t, p)| 100.0 * gflop / t / p)
+            .collect();
+        median(&shares).expect("at least one finite share")
+    }
+
+    /// The median of the peaks measured beside the runs [GFLOP/s].
+    pub fn peak(&self) -> f64 {
+        median(&self.peaks).expect("at least one finite peak")
+    }
+}
+
 /// CPU time counters at one moment: the machine's busy and total jiffies (`/proc/stat`) and
 /// this process's own (`/proc/self/stat`, every thread), all in clock ticks.
 #[derive(Clone, Copy, Debug)]
@@ -112,6 +157,17 @@ mod tests {
         s.put(&mut out, "step_ms", 1e3);
         assert_eq!(out["step_ms"], json!(2500.0));
         assert_eq!(out["step_ms_min"], json!(1000.0));
+    }
+
+    #[test]
+    fn each_run_is_a_share_of_the_peak_measured_before_it() {
+        // Runs of 1, 2 and 4 s of 5 GFLOP with the peak at 10, 5 and 1 GFLOP/s: shares of 50,
+        // 50 and 125 % (median 50), where the median time over the median peak would say 40 %.
+        let (mut peaks, mut times) = ([10.0, 5.0, 1.0].into_iter(), [1.0, 2.0, 4.0].into_iter());
+        let p = Paired::of(3, || peaks.next().unwrap(), || times.next().unwrap());
+        assert_eq!(p.times.median(), 2.0);
+        assert_eq!(p.peak(), 5.0);
+        assert!((p.pct_of_peak(5.0) - 50.0).abs() < 1e-12);
     }
 
     #[test]

@@ -130,6 +130,13 @@ impl ElevationMap {
     /// # Panics
     /// If `out.len() != cells²`.
     pub fn patch(&self, x: f32, y: f32, yaw: f32, cells: usize, spacing: f32, out: &mut [f32]) {
+        self.patch_with(x, y, yaw, cells, spacing, out, true);
+    }
+
+    /// [`ElevationMap::patch`], with the vectorized row gather or (`simd` false, the reference
+    /// the tests compare it with) without.
+    #[allow(clippy::too_many_arguments)] // the patch's pose and size, and the switch
+    fn patch_with(&self, x: f32, y: f32, yaw: f32, cells: usize, spacing: f32, out: &mut [f32], simd: bool) {
         assert_eq!(
             out.len(),
             cells * cells,
@@ -162,39 +169,56 @@ impl ElevationMap {
                     let gy = gy0 + r * dry + q * dqy;
                     gx >= 0.0 && gy >= 0.0 && gx < (self.grid.nx - 2) as f32 && gy < (self.grid.ny - 2) as f32
                 });
-        let nx = self.grid.nx;
-        let h = self.heights.as_slice();
+        // The lookups index in 32 bits (vectorized below).
+        let inside = inside && self.heights.len() < i32::MAX as usize;
         for r in 0..cells {
             let (rx, ry) = (gx0 + r as f32 * drx, gy0 + r as f32 * dry);
             let row = &mut out[r * cells..][..cells];
             if inside {
-                for (q, v) in row.iter_mut().enumerate() {
-                    // Non-negative up to rounding (`as` saturates −0.0… to 0): truncation is
-                    // the floor.
-                    let gx = rx + q as f32 * dqx;
-                    let gy = ry + q as f32 * dqy;
-                    let (i, j) = (gx as usize, gy as usize);
-                    let (tx, ty) = (gx - i as f32, gy - j as f32);
-                    let k = j * nx + i;
-                    debug_assert!(k + nx + 1 < h.len());
-                    // SAFETY: `inside` bounds every node's (i, j) by (nx − 2, ny − 2) (see
-                    // above), so k + nx + 1 ≤ (ny − 2)·nx + nx − 1 < nx·ny = h.len().
-                    let (h00, h10, h01, h11) = unsafe {
-                        (
-                            *h.get_unchecked(k),
-                            *h.get_unchecked(k + 1),
-                            *h.get_unchecked(k + nx),
-                            *h.get_unchecked(k + nx + 1),
-                        )
-                    };
-                    *v = (1.0 - ty) * ((1.0 - tx) * h00 + tx * h10) + ty * ((1.0 - tx) * h01 + tx * h11)
-                        - centre;
-                }
+                self.row_inside((rx, ry, dqx, dqy), centre, row, simd);
             } else {
                 for (q, v) in row.iter_mut().enumerate() {
                     *v = self.height_at_grid(rx + q as f32 * dqx, ry + q as f32 * dqy) - centre;
                 }
             }
+        }
+    }
+
+    /// One row of a patch whose nodes all lie inside the map (with a cell of slack, and fewer
+    /// than 2³¹ heights): node q at grid coordinates (rx + q·dqx, ry + q·dqy), bilinear, minus
+    /// `centre`. With AVX2 (and `simd`) eight nodes at a time by gathers, each the same IEEE
+    /// operations as the scalar loop (no fused multiply-adds), so the values are its bits.
+    #[inline]
+    fn row_inside(&self, (rx, ry, dqx, dqy): (f32, f32, f32, f32), centre: f32, row: &mut [f32], simd: bool) {
+        let (nx, h) = (self.grid.nx, self.heights.as_slice());
+        let mut done = 0;
+        #[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
+        if simd {
+            // SAFETY: AVX2 is enabled for the whole build (the `cfg`); the caller's `inside`
+            // bounds every node's cell and its neighbours inside `h` (see `row_inside_avx2`).
+            done = unsafe { row_inside_avx2(h, nx, (rx, ry, dqx, dqy), centre, row) };
+        }
+        #[cfg(not(all(target_arch = "x86_64", target_feature = "avx2")))]
+        let _ = simd;
+        for (q, v) in row.iter_mut().enumerate().skip(done) {
+            // Non-negative up to rounding (`as` truncates −0.0… to 0): truncation is the floor.
+            let gx = rx + q as f32 * dqx;
+            let gy = ry + q as f32 * dqy;
+            let (i, j) = (gx as i32, gy as i32);
+            let (tx, ty) = (gx - i as f32, gy - j as f32);
+            let k = (j as u32 * nx as u32 + i as u32) as usize;
+            debug_assert!(k + nx + 1 < h.len());
+            // SAFETY: `inside` bounds every node's (i, j) by (nx − 2, ny − 2) (see `patch`), so
+            // k + nx + 1 ≤ (ny − 2)·nx + nx − 1 < nx·ny = h.len().
+            let (h00, h10, h01, h11) = unsafe {
+                (
+                    *h.get_unchecked(k),
+                    *h.get_unchecked(k + 1),
+                    *h.get_unchecked(k + nx),
+                    *h.get_unchecked(k + nx + 1),
+                )
+            };
+            *v = (1.0 - ty) * ((1.0 - tx) * h00 + tx * h10) + ty * ((1.0 - tx) * h01 + tx * h11) - centre;
         }
     }
 
@@ -212,9 +236,104 @@ impl ElevationMap {
     }
 }
 
+/// Eight nodes at a time of [`ElevationMap::row_inside`]'s row, by AVX2 gathers; returns how
+/// many nodes it filled (a multiple of 8; the scalar loop does the rest).
+///
+/// # Safety
+/// AVX2 must be available, and every node of the row must lie inside the map with a cell of
+/// slack (so its four lookups k, k + 1, k + nx, k + nx + 1 are below `h.len()` < 2³¹).
+#[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
+#[target_feature(enable = "avx2")]
+unsafe fn row_inside_avx2(
+    h: &[f32],
+    nx: usize,
+    (rx, ry, dqx, dqy): (f32, f32, f32, f32),
+    centre: f32,
+    row: &mut [f32],
+) -> usize {
+    use std::arch::x86_64::*;
+    let lanes = _mm256_setr_ps(0.0, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0);
+    let (vrx, vry, vdqx, vdqy) = (
+        _mm256_set1_ps(rx),
+        _mm256_set1_ps(ry),
+        _mm256_set1_ps(dqx),
+        _mm256_set1_ps(dqy),
+    );
+    let (one, vc, vnx) = (
+        _mm256_set1_ps(1.0),
+        _mm256_set1_ps(centre),
+        _mm256_set1_epi32(nx as i32),
+    );
+    let (right, down, diag) = (
+        _mm256_set1_epi32(1),
+        _mm256_set1_epi32(nx as i32),
+        _mm256_set1_epi32(nx as i32 + 1),
+    );
+    let full = row.len() / 8 * 8;
+    for (c, out) in row[..full].chunks_exact_mut(8).enumerate() {
+        // q as f32 for the eight nodes (exact: q < 2²⁴), then the scalar loop's operations.
+        let q = _mm256_add_ps(_mm256_set1_ps((c * 8) as f32), lanes);
+        let gx = _mm256_add_ps(vrx, _mm256_mul_ps(q, vdqx));
+        let gy = _mm256_add_ps(vry, _mm256_mul_ps(q, vdqy));
+        let (i, j) = (_mm256_cvttps_epi32(gx), _mm256_cvttps_epi32(gy));
+        let tx = _mm256_sub_ps(gx, _mm256_cvtepi32_ps(i));
+        let ty = _mm256_sub_ps(gy, _mm256_cvtepi32_ps(j));
+        let k = _mm256_add_epi32(_mm256_mullo_epi32(j, vnx), i);
+        let p = h.as_ptr();
+        // SAFETY: the caller guarantees every k + {0, 1, nx, nx + 1} indexes `h`.
+        let (h00, h10, h01, h11) = unsafe {
+            (
+                _mm256_i32gather_ps::<4>(p, k),
+                _mm256_i32gather_ps::<4>(p, _mm256_add_epi32(k, right)),
+                _mm256_i32gather_ps::<4>(p, _mm256_add_epi32(k, down)),
+                _mm256_i32gather_ps::<4>(p, _mm256_add_epi32(k, diag)),
+            )
+        };
+        let (mx, my) = (_mm256_sub_ps(one, tx), _mm256_sub_ps(one, ty));
+        let near = _mm256_add_ps(_mm256_mul_ps(mx, h00), _mm256_mul_ps(tx, h10));
+        let far = _mm256_add_ps(_mm256_mul_ps(mx, h01), _mm256_mul_ps(tx, h11));
+        let v = _mm256_add_ps(_mm256_mul_ps(my, near), _mm256_mul_ps(ty, far));
+        // SAFETY: `out` holds 8 f32.
+        unsafe { _mm256_storeu_ps(out.as_mut_ptr(), _mm256_sub_ps(v, vc)) };
+    }
+    full
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The vectorized row gather gives the scalar loop's bits, for rows of a multiple of 8
+    /// nodes and not, at headings all round, on a rough random map.
+    #[test]
+    fn the_vectorized_patch_is_the_scalar_patch_bit_for_bit() {
+        let (nx, ny) = (300, 200);
+        let map = ElevationMap {
+            grid: GridGeometry {
+                x0: -10.0,
+                y0: -5.0,
+                cell: 0.1,
+                nx,
+                ny,
+            },
+            heights: (0..nx * ny)
+                .map(|k| ((k * 7919 % 1000) as f32 * 0.001 - 0.5) * ((k % nx) as f32 * 0.05).sin())
+                .collect(),
+        };
+        for cells in [32, 13, 8, 1] {
+            let (mut fast, mut slow) = (vec![0.0; cells * cells], vec![0.0; cells * cells]);
+            for n in 0..200 {
+                let t = n as f32;
+                let (x, y, yaw) = (-5.0 + 0.1 * t, 0.05 * t - 2.0, 0.37 * t);
+                map.patch_with(x, y, yaw, cells, 0.1, &mut fast, true);
+                map.patch_with(x, y, yaw, cells, 0.1, &mut slow, false);
+                let same = fast.iter().zip(&slow).all(|(a, b)| a.to_bits() == b.to_bits());
+                assert!(same, "cells {cells}, pose {n}");
+                map.patch(x, y, yaw, cells, 0.1, &mut slow);
+                assert_eq!(fast, slow);
+            }
+        }
+    }
 
     /// The patch against the definition: node (r, q) is `height` at the rotated offset, minus
     /// the centre height — inside the map (the unchecked path) and across its edge.

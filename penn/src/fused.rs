@@ -546,16 +546,17 @@ impl Net {
                     );
                 }
             }
-            // Each product's gradient, accumulated into zero (an LSTM's gates give both sides
-            // the same gradient); the identity activation's mask copies it.
-            let dgh = if c.lstm { &ct.dgx } else { &ct.dgh };
-            for ((mx, mh), (&vx, &vh)) in ct.mx[..len * g]
-                .iter_mut()
-                .zip(&mut ct.mh[..len * g])
-                .zip(ct.dgx[..len * g].iter().zip(&dgh[..len * g]))
-            {
-                (*mx, *mh) = (0.0 + vx, 0.0 + vh);
+            // Each product's gradient, accumulated into zero; the identity activation's mask
+            // copies it. An LSTM's gates give both sides the same gradient: `mx` serves both.
+            for (m, &v) in ct.mx[..len * g].iter_mut().zip(&ct.dgx[..len * g]) {
+                *m = 0.0 + v;
             }
+            if !c.lstm {
+                for (m, &v) in ct.mh[..len * g].iter_mut().zip(&ct.dgh[..len * g]) {
+                    *m = 0.0 + v;
+                }
+            }
+            let mh = if c.lstm { &ct.mx } else { &ct.mh };
             let part = &mut ct.partial[step * span..][..span];
             let (pwx, rest) = part.split_at_mut(c.pair * g);
             let (pbx, rest) = rest.split_at_mut(g);
@@ -563,15 +564,15 @@ impl Net {
             block_weight_grad(&ct.xs[step][..len * c.pair], &ct.mx[..len * g], pwx, pbx);
             if step == 0 {
                 // From the zero state: the bias's partial alone (W_h's slot stays unused).
-                block_weight_grad(&[], &ct.mh[..len * g], &mut [], pbh);
+                block_weight_grad(&[], &mh[..len * g], &mut [], pbh);
                 break;
             }
-            block_weight_grad(&ct.hs[step][..len * d], &ct.mh[..len * g], pwh, pbh);
+            block_weight_grad(&ct.hs[step][..len * d], &mh[..len * g], pwh, pbh);
             // The gradient of this step's state, the previous step's h' (and c'), as the
             // previous step's slices receive it.
             let dh = &mut ct.dh[..len * d];
             if c.lstm {
-                block_input_grad(&ct.mh[..len * g], wh, g, false, dh);
+                block_input_grad(&mh[..len * g], wh, g, false, dh);
                 for (o, &v) in ct.go_c[..len * d].iter_mut().zip(&ct.dc[..len * d]) {
                     *o = 0.0 + (0.0 + v);
                 }
@@ -579,7 +580,7 @@ impl Net {
                 for v in dh.iter_mut() {
                     *v += 0.0;
                 }
-                block_input_grad(&ct.mh[..len * g], wh, g, true, dh);
+                block_input_grad(&mh[..len * g], wh, g, true, dh);
             }
             for (o, &v) in ct.go_h[..len * d].iter_mut().zip(&ct.dh[..len * d]) {
                 *o = 0.0 + v;

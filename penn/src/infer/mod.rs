@@ -613,24 +613,37 @@ struct TileOut<'a> {
 
 /// Row-major `[len, width]` into feature-major tile rows (zeros past `len`).
 fn transpose_into(src: &[f32], width: usize, len: usize, dst: &mut [[Row; NR]]) {
-    for (j, row) in dst.iter_mut().enumerate().take(width) {
-        for (r, v) in row.iter_mut().enumerate() {
-            for (l, x) in v.0.iter_mut().enumerate() {
-                let s = r * LANES + l;
-                *x = if s < len { src[s * width + j] } else { 0.0 };
-            }
-        }
-    }
+    rows_into(width, dst, |s| (s < len).then(|| &src[s * width..][..width]));
 }
 
 /// Rows `idx` of row-major `[·, width]` into feature-major tile rows (zeros past `idx.len()`).
 fn gather_into(src: &[f32], width: usize, idx: &[u32], dst: &mut [[Row; NR]]) {
-    for (j, row) in dst.iter_mut().enumerate().take(width) {
-        for (r, v) in row.iter_mut().enumerate() {
-            for (l, x) in v.0.iter_mut().enumerate() {
-                *x = idx
-                    .get(r * LANES + l)
-                    .map_or(0.0, |&i| src[i as usize * width + j]);
+    rows_into(width, dst, |s| idx.get(s).map(|&i| &src[i as usize * width..][..width]));
+}
+
+/// Sample rows `row(s)` (`None`: zeros) of `width` features into feature-major tile rows, in
+/// blocks of [`LANES`] features: each sample's block is one contiguous read, and the block's
+/// destination rows (`LANES × NR` vectors) stay in L1 while the tile's samples fill them. (Going
+/// feature by feature instead reads the samples at a stride of `width` floats, which for a
+/// 32×32 map patch is 4 KiB: every read lands in the same L1 set and misses.)
+#[inline(always)]
+fn rows_into<'a>(width: usize, dst: &mut [[Row; NR]], row: impl Fn(usize) -> Option<&'a [f32]>) {
+    let dst = &mut dst[..width];
+    for (b, block) in dst.chunks_mut(LANES).enumerate() {
+        let j0 = b * LANES;
+        for s in 0..TILE {
+            let (r, l) = (s / LANES, s % LANES);
+            match row(s) {
+                Some(x) => {
+                    for (d, &v) in block.iter_mut().zip(&x[j0..]) {
+                        d[r].0[l] = v;
+                    }
+                }
+                None => {
+                    for d in block.iter_mut() {
+                        d[r].0[l] = 0.0;
+                    }
+                }
             }
         }
     }

@@ -40,11 +40,13 @@ pub trait Float:
     fn from_f64(x: f64) -> Self;
     /// Conversion to `f64` (exact).
     fn to_f64(self) -> f64;
-    /// e^x.
+    /// e^x: libm's for f64; for f32 a branch-free polynomial (`exp_f32`, within 1 ulp; 0 below
+    /// −87, where libm's would be subnormal), which loops vectorize.
     fn exp(self) -> Self;
     /// Natural logarithm.
     fn ln(self) -> Self;
-    /// ln(1 + x), accurate near 0.
+    /// ln(1 + x), accurate near 0: libm's for f64; for f32 branch-free (`ln_1p_f32`, within
+    /// 1.5 ulp), which loops vectorize.
     fn ln_1p(self) -> Self;
     /// Square root.
     fn sqrt(self) -> Self;
@@ -80,7 +82,7 @@ macro_rules! impl_float {
             fn to_f64(self) -> f64 {
                 self as f64
             }
-            forward!($t: exp, ln, ln_1p, sqrt, abs; max, min);
+            forward!($t: ln, sqrt, abs; max, min);
             #[inline(always)]
             fn is_finite(self) -> bool {
                 <$t>::is_finite(self)
@@ -110,6 +112,14 @@ macro_rules! forward {
 
 impl_float! { f32;
     #[inline(always)]
+    fn exp(self) -> Self {
+        exp_f32(self)
+    }
+    #[inline(always)]
+    fn ln_1p(self) -> Self {
+        ln_1p_f32(self)
+    }
+    #[inline(always)]
     fn tanh(self) -> Self {
         tanh_f32(self)
     }
@@ -120,6 +130,14 @@ impl_float! { f32;
 }
 
 impl_float! { f64;
+    #[inline(always)]
+    fn exp(self) -> Self {
+        f64::exp(self)
+    }
+    #[inline(always)]
+    fn ln_1p(self) -> Self {
+        f64::ln_1p(self)
+    }
     #[inline(always)]
     fn tanh(self) -> Self {
         f64::tanh(self)
@@ -135,26 +153,86 @@ impl_float! { f64;
     }
 }
 
-/// e^x for x ≤ 88 in f32 without a libm call, so that loops over it vectorize: Cephes' `expf`
+/// e^x in f32 without a libm call, so that loops over it vectorize: Cephes' `expf`
 /// (S. L. Moshier), x = n·ln 2 + r with |r| ≤ ln 2 / 2 (ln 2 in two parts, n rounded to nearest
-/// by the 1.5·2²³ shift), e^r by its degree-7 polynomial, times 2ⁿ built in the exponent bits.
-/// Below −87 (where e^x < 1.7·10⁻³⁸, the smallest normal floats) it returns 0; above 88 it
-/// returns e^88; NaN stays NaN. Within 1 ulp of e^x elsewhere (test: 0.98 at worst).
+/// by the 1.5·2²³ shift), e^r by its degree-7 polynomial (Horner's steps as fused multiply-adds,
+/// correctly rounded on every CPU, so the values do not depend on the machine), times 2ⁿ built in
+/// the exponent bits as two exact factors 2^⌊n/2⌋·2^⌈n/2⌉ (so that n = 128, near the top of the
+/// range, does not overflow the exponent field). Below −87 (where e^x < 1.7·10⁻³⁸, the smallest
+/// normal floats) it returns 0; above ln(f32::MAX) ≈ 88.72 it returns +∞, as libm's; NaN stays
+/// NaN. Within 1 ulp of e^x elsewhere (test: 0.97 at worst, near −60).
 #[inline(always)]
 fn exp_f32(x: f32) -> f32 {
     const SHIFT: f32 = 12_582_912.0;
+    // The largest x whose e^x rounds to a finite f32 (ln of f32::MAX, rounded down).
+    const TOP: f32 = 88.722_83;
     // `clamp` keeps NaN (a clamp by max/min would not).
-    let c = x.clamp(-87.0, 88.0);
+    let c = x.clamp(-87.0, TOP);
     let t = c * std::f32::consts::LOG2_E + SHIFT;
     let n = t - SHIFT;
     let k = (t.to_bits() as i32).wrapping_sub(SHIFT.to_bits() as i32);
     let r = c - n * 0.693_359_4 - n * -2.121_944_4e-4;
-    let p = ((((1.987_569_2e-4 * r + 1.398_199_9e-3) * r + 8.333_452e-3) * r + 4.166_579_6e-2) * r
-        + 0.166_666_65)
-        * r
-        + 0.5;
-    let e = (p * (r * r) + r + 1.0) * f32::from_bits((k.wrapping_add(127) as u32) << 23);
-    if x < -87.0 { 0.0 } else { e }
+    let mut p = 1.987_569_2e-4f32;
+    for k in [1.398_199_9e-3, 8.333_452e-3, 4.166_579_6e-2, 0.166_666_65, 0.5] {
+        p = p.mul_add(r, k);
+    }
+    let (a, b) = (k >> 1, k - (k >> 1));
+    let pow2 = |e: i32| f32::from_bits((e.wrapping_add(127) as u32) << 23);
+    let e = (p * (r * r) + r + 1.0) * pow2(a) * pow2(b);
+    if x < -87.0 {
+        0.0
+    } else if x > TOP {
+        f32::INFINITY
+    } else {
+        e
+    }
+}
+
+/// ln(1 + x) in f32 without a libm call, so that loops over it vectorize: u = 1 + x rounded,
+/// ln u by Cephes' `logf` (S. L. Moshier: u = m·2ᵉ with m ∈ [√½, √2), ln m by its degree-9
+/// polynomial in m − 1 as fused multiply-adds, ln 2 in two parts), plus the first-order
+/// correction (x − (u − 1))/u for the rounding of 1 + x (for |x| so small that u = 1 it returns x
+/// itself). Within 1.5 ulp of ln(1 + x) (test: 1.44 at worst, near −9·10⁻⁸, on a grid from
+/// −1 + 2⁻²⁴ to 10³⁸); −1 gives −∞, below −1 or NaN gives NaN, +∞ gives +∞.
+#[inline(always)]
+pub fn ln_1p_f32(x: f32) -> f32 {
+    let u = 1.0 + x;
+    // u = m·2ᵉ, m ∈ [1, 2) from the bits (u is 0, normal or ∞ here: 1 + x ≥ 2⁻²⁴ when x > −1),
+    // then m ∈ [√½, √2) by moving a factor 2 into e.
+    let bits = u.to_bits();
+    let m = f32::from_bits((bits & 0x007f_ffff) | 0x3f80_0000);
+    let e = ((bits >> 23) & 0xff) as i32 - 127;
+    let high = m > std::f32::consts::SQRT_2;
+    let (m, e) = if high { (0.5 * m, e + 1) } else { (m, e) };
+    let (f, e) = (m - 1.0, e as f32);
+    let z = f * f;
+    let mut p = 7.037_683_6e-2f32;
+    for c in [
+        -1.151_461e-1,
+        1.167_699_9e-1,
+        -1.242_014_1e-1,
+        1.424_932_3e-1,
+        -1.666_805_8e-1,
+        2.000_071_5e-1,
+        -2.499_999_4e-1,
+        3.333_333e-1,
+    ] {
+        p = p.mul_add(f, c);
+    }
+    let y = e.mul_add(-2.121_944_4e-4, (f * z).mul_add(p, -0.5 * z));
+    let ln_u = e.mul_add(0.693_359_4, f + y);
+    let v = ln_u + (x - (u - 1.0)) / u;
+    if u == 1.0 {
+        x
+    } else if x == f32::INFINITY {
+        x
+    } else if x == -1.0 {
+        f32::NEG_INFINITY
+    } else if x < -1.0 || x.is_nan() {
+        f32::NAN
+    } else {
+        v
+    }
 }
 
 /// tanh x in f32 without a libm call, so that loops over it vectorize: Cephes' `tanhf`, an odd
@@ -233,6 +311,43 @@ mod tests {
         assert_eq!(exp_f32(0.0), 1.0);
         assert_eq!(exp_f32(-87.5), 0.0);
         assert!(exp_f32(f32::NAN).is_nan());
+    }
+
+    #[test]
+    fn the_f32_exponential_overflows_as_libm_does() {
+        let (e, at) = worst(grid(87.0, 88.722_83).filter(|&x| x > 0.0), exp_f32, f64::exp);
+        assert!(e <= 1.0, "exp: {e} ulp at {at}");
+        assert!(exp_f32(88.722_83).is_finite() && (88.722_83f64).exp() < f32::MAX as f64);
+        for x in [88.722_84f32, 89.0, 1e30, f32::INFINITY] {
+            assert_eq!(exp_f32(x), f32::INFINITY, "at {x}");
+            assert_eq!(x.exp(), f32::INFINITY, "libm at {x}");
+        }
+        assert_eq!(exp_f32(f32::NEG_INFINITY), 0.0);
+    }
+
+    #[test]
+    fn the_f32_ln_1p_is_within_one_and_a_half_ulp() {
+        let exact = |x: f64| x.ln_1p();
+        // Both signs from 10⁻³⁰ up to (but not including) 1 in magnitude, then positive x to 10³⁸.
+        let small = grid(1e-30, 0.999_999_94);
+        let large = grid(1.0, 1e38).filter(|&x| x > 0.0);
+        let (e, at) = worst(small.chain(large), ln_1p_f32, exact);
+        assert!(e <= 1.5, "ln_1p: {e} ulp at {at}");
+        // The closest value to −1, where 1 + x rounds to 2⁻²⁴ exactly.
+        let x = -1.0 + f32::EPSILON / 2.0;
+        assert!(ulps(ln_1p_f32(x), exact(x as f64)) <= 1.5);
+        assert_eq!(ln_1p_f32(0.0).to_bits(), 0.0f32.to_bits());
+        assert_eq!(ln_1p_f32(-0.0).to_bits(), (-0.0f32).to_bits());
+        assert_eq!(ln_1p_f32(1e-30), 1e-30);
+        assert_eq!(ln_1p_f32(-1.0), f32::NEG_INFINITY);
+        assert_eq!(ln_1p_f32(f32::INFINITY), f32::INFINITY);
+        for x in [-1.5f32, f32::NEG_INFINITY, f32::NAN] {
+            assert!(ln_1p_f32(x).is_nan(), "at {x}");
+        }
+        // The trait's f32 methods are these; f64's are libm's.
+        assert_eq!(Float::ln_1p(0.3f32), ln_1p_f32(0.3));
+        assert_eq!(Float::exp(-2.5f32), exp_f32(-2.5));
+        assert_eq!(Float::ln_1p(0.3f64), 0.3f64.ln_1p());
     }
 
     #[test]

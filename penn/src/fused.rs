@@ -105,6 +105,9 @@ struct Task {
     /// Per element: its loss term and its (∂/∂max, ∂/∂min) contributions.
     terms: Vec<f32>,
     bounds: Vec<[f32; 2]>,
+    /// The NLL's per-element inputs and output gradients, flat: μ, raw, max, min, ∂/∂μ, ∂/∂raw
+    /// (`[rows·n]` each).
+    elements: Vec<f32>,
     /// Per dense layer: the block's weight partial `[I, O]` then its bias partial `[O]`.
     partial: Vec<f32>,
     /// A recurrent first layer's memory.
@@ -207,6 +210,7 @@ impl FusedStep {
             masked: vec![0.0; rows * widest],
             terms: vec![0.0; rows * n],
             bounds: vec![[0.0; 2]; rows * n],
+            elements: vec![0.0; 6 * rows * n],
             partial: vec![0.0; partial_len],
             cell: cell.as_ref().map(|c| CellTask::new(c, rows)),
         };
@@ -355,6 +359,27 @@ impl FusedStep {
     }
 }
 
+/// [`nll_element`] and [`nll_element_grad`] of every element of one block, from flat inputs
+/// (μ, raw, y, max, min), into its terms, its bounds' contributions and the output gradients
+/// (∂/∂μ, ∂/∂raw).
+#[inline(never)]
+fn nll_elements(
+    [mu, raw, y, hi, lo]: [&[f32]; 5],
+    scale: f32,
+    (terms, bounds, dmu, draw): (&mut [f32], &mut [[f32; 2]], &mut [f32], &mut [f32]),
+) {
+    let inputs = mu.iter().zip(raw).zip(y).zip(hi.iter().zip(lo));
+    let outputs = terms
+        .iter_mut()
+        .zip(bounds.iter_mut())
+        .zip(dmu.iter_mut().zip(draw.iter_mut()));
+    for ((((&mu, &raw), &y), (&hi, &lo)), ((term, bounds), (dm, dr))) in inputs.zip(outputs) {
+        let (e, factors) = nll_element(mu, raw, y, hi, lo);
+        let [gm, gr, dh, dl] = nll_element_grad(mu, y, factors, scale);
+        (*term, *bounds, *dm, *dr) = (e, [dh, dl], gm, gr);
+    }
+}
+
 impl Net {
     /// Member `m`'s rows `r0..r0 + len` of the minibatch: gather, forward, loss, backward into
     /// the task's partials.
@@ -403,25 +428,47 @@ impl Net {
         // The loss per element; the output's gradient is (∂/∂μ, ∂/∂raw) per row, each added to
         // zero as the tape's slices add into a zeroed accumulator.
         let out = &t.acts[last];
-        for r in 0..len {
-            for d in 0..n {
-                let (mu, raw, y) = (out[r * 2 * n + d], out[r * 2 * n + n + d], t.y[r * n + d]);
-                let (e, dm, dr, bounds) = match loss {
-                    StepLoss::Nll(_) => {
-                        let (e, factors) = nll_element(mu, raw, y, hi[d], lo[d]);
-                        let [dm, dr, dh, dl] = nll_element_grad(mu, y, factors, scale);
-                        (e, dm, dr, [dh, dl])
+        match loss {
+            StepLoss::Nll(_) => {
+                // Each element's inputs laid out flat (r·n + d), so that the element loop, whose
+                // exponentials and logarithms are branch-free polynomials, vectorizes.
+                let e = &mut t.elements;
+                let (mu, rest) = e.split_at_mut(len * n);
+                let (raw, rest) = rest.split_at_mut(len * n);
+                let (bhi, rest) = rest.split_at_mut(len * n);
+                let (blo, rest) = rest.split_at_mut(len * n);
+                let (dmu, rest) = rest.split_at_mut(len * n);
+                let draw = &mut rest[..len * n];
+                for (r, o) in out[..len * 2 * n].chunks_exact(2 * n).enumerate() {
+                    mu[r * n..][..n].copy_from_slice(&o[..n]);
+                    raw[r * n..][..n].copy_from_slice(&o[n..]);
+                    bhi[r * n..][..n].copy_from_slice(&hi[..n]);
+                    blo[r * n..][..n].copy_from_slice(&lo[..n]);
+                }
+                let flat = [&*mu, raw, &t.y[..len * n], bhi, blo];
+                nll_elements(
+                    flat,
+                    scale,
+                    (&mut t.terms[..len * n], &mut t.bounds[..len * n], dmu, draw),
+                );
+                for (r, g) in t.grad[..len * 2 * n].chunks_exact_mut(2 * n).enumerate() {
+                    for d in 0..n {
+                        g[d] = 0.0 + dmu[r * n + d];
+                        g[n + d] = 0.0 + draw[r * n + d];
                     }
-                    // The raw log-variance is not in the L2 graph: its gradient stays 0.
-                    StepLoss::L2 => ((mu - y) * (mu - y), scale * (mu - y), 0.0, [0.0; 2]),
-                };
-                t.terms[r * n + d] = e;
-                t.bounds[r * n + d] = bounds;
-                t.grad[r * 2 * n + d] = 0.0 + dm;
-                t.grad[r * 2 * n + n + d] = match loss {
-                    StepLoss::Nll(_) => 0.0 + dr,
-                    StepLoss::L2 => dr,
-                };
+                }
+            }
+            StepLoss::L2 => {
+                for r in 0..len {
+                    for d in 0..n {
+                        let (mu, y) = (out[r * 2 * n + d], t.y[r * n + d]);
+                        t.terms[r * n + d] = (mu - y) * (mu - y);
+                        t.bounds[r * n + d] = [0.0; 2];
+                        t.grad[r * 2 * n + d] = 0.0 + scale * (mu - y);
+                        // The raw log-variance is not in the L2 graph: its gradient stays 0.
+                        t.grad[r * 2 * n + n + d] = 0.0;
+                    }
+                }
             }
         }
         for l in (first..=last).rev() {

@@ -21,7 +21,7 @@ pub fn bounded_log_variance<T: Float>(raw: T, max: T, min: T) -> T {
 
 /// softplus(z) and σ(z) from one exponential, e = e^{−|z|}:
 /// softplus = max(z, 0) + ln(1 + e), σ = 1/(1 + e) for z ≥ 0, e/(1 + e) otherwise.
-#[inline]
+#[inline(always)]
 fn softplus_and_sigmoid<T: Float>(z: T) -> (T, T) {
     let e = (-z.abs()).exp();
     let sp = z.max(T::ZERO) + e.ln_1p();
@@ -35,7 +35,7 @@ fn softplus_and_sigmoid<T: Float>(z: T) -> (T, T) {
 
 /// The bounded log-variance with the two sigmoids its derivatives need:
 /// (lv, σ(max − raw), σ(l₁ − min)).
-#[inline]
+#[inline(always)]
 fn bounded_with_slopes<T: Float>(raw: T, max: T, min: T) -> (T, T, T) {
     let (sp_hi, s_hi) = softplus_and_sigmoid(max - raw);
     let upper = max - sp_hi;
@@ -46,7 +46,7 @@ fn bounded_with_slopes<T: Float>(raw: T, max: T, min: T) -> (T, T, T) {
 /// One element of [`Graph::gaussian_nll`]'s sum, `(μ − y)² e^{−lv} + lv` with
 /// `lv = bounded_log_variance(raw, max, min)`, and the factors its gradient needs
 /// (e^{−lv}, σ(max − raw), σ(l₁ − min)). The op evaluates exactly this per element.
-#[inline]
+#[inline(always)]
 pub fn nll_element<T: Float>(mu: T, raw: T, y: T, max: T, min: T) -> (T, [T; 3]) {
     let (lv, s_hi, s_lo) = bounded_with_slopes(raw, max, min);
     let inv = (-lv).exp();
@@ -59,7 +59,7 @@ pub fn nll_element<T: Float>(mu: T, raw: T, y: T, max: T, min: T) -> (T, [T; 3])
 ///   ∂e/∂μ = 2(μ−y)e^{−lv}, ∂e/∂lv = 1 − (μ−y)²e^{−lv},
 ///   ∂lv/∂raw = σ(l₁−min)·σ(max−raw), ∂lv/∂max = σ(l₁−min)·(1−σ(max−raw)),
 ///   ∂lv/∂min = 1 − σ(l₁−min), with l₁ = max − softplus(max−raw).
-#[inline]
+#[inline(always)]
 pub fn nll_element_grad<T: Float>(mu: T, y: T, [inv, s_hi, s_lo]: [T; 3], scale: T) -> [T; 4] {
     let err = mu - y;
     let d_lv = scale * (T::ONE - err * err * inv);

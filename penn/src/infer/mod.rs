@@ -618,7 +618,9 @@ fn transpose_into(src: &[f32], width: usize, len: usize, dst: &mut [[Row; NR]]) 
 
 /// Rows `idx` of row-major `[·, width]` into feature-major tile rows (zeros past `idx.len()`).
 fn gather_into(src: &[f32], width: usize, idx: &[u32], dst: &mut [[Row; NR]]) {
-    rows_into(width, dst, |s| idx.get(s).map(|&i| &src[i as usize * width..][..width]));
+    rows_into(width, dst, |s| {
+        idx.get(s).map(|&i| &src[i as usize * width..][..width])
+    });
 }
 
 /// Sample rows `row(s)` (`None`: zeros) of `width` features into feature-major tile rows, in

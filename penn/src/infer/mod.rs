@@ -623,19 +623,34 @@ fn gather_into(src: &[f32], width: usize, idx: &[u32], dst: &mut [[Row; NR]]) {
     });
 }
 
-/// Sample rows `row(s)` (`None`: zeros) of `width` features into feature-major tile rows, in
-/// blocks of [`LANES`] features: each sample's block is one contiguous read, and the block's
-/// destination rows (`LANES × NR` vectors) stay in L1 while the tile's samples fill them. (Going
-/// feature by feature instead reads the samples at a stride of `width` floats, which for a
-/// 32×32 map patch is 4 KiB: every read lands in the same L1 set and misses.)
+/// Sample rows `row(s)` (`None`: zeros) of `width` features into feature-major tile rows. With
+/// AVX2, eight features of eight samples at a time: eight contiguous reads transposed in
+/// registers into eight lane halves. The remaining features (and every feature without AVX2) in
+/// blocks of [`LANES`]: each sample's block one contiguous read, the block's destination rows
+/// (`LANES × NR` vectors) kept in L1 while the tile's samples fill them. (Going feature by feature
+/// instead reads the samples at a stride of `width` floats, which for a 32×32 map patch is 4 KiB:
+/// every read lands in the same L1 set and misses.)
 #[inline(always)]
 fn rows_into<'a>(width: usize, dst: &mut [[Row; NR]], row: impl Fn(usize) -> Option<&'a [f32]>) {
     let dst = &mut dst[..width];
-    for (b, block) in dst.chunks_mut(LANES).enumerate() {
-        let j0 = b * LANES;
-        for s in 0..TILE {
+    let rows: [Option<&[f32]>; TILE] = std::array::from_fn(|s| row(s).map(|r| &r[..width]));
+    #[allow(unused_mut)] // without AVX2 every feature takes the blocks below
+    let mut done = 0;
+    #[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
+    {
+        done = width / 8 * 8;
+        for (c, eight) in rows.chunks_exact(8).enumerate() {
+            for (g, group) in dst[..done].chunks_exact_mut(8).enumerate() {
+                // SAFETY: AVX2 is enabled for the whole build (the `cfg`).
+                unsafe { transpose_8x8(eight, g * 8, group, c * 8) };
+            }
+        }
+    }
+    for (b, block) in dst[done..].chunks_mut(LANES).enumerate() {
+        let j0 = done + b * LANES;
+        for (s, x) in rows.iter().enumerate() {
             let (r, l) = (s / LANES, s % LANES);
-            match row(s) {
+            match x {
                 Some(x) => {
                     for (d, &v) in block.iter_mut().zip(&x[j0..]) {
                         d[r].0[l] = v;
@@ -651,6 +666,62 @@ fn rows_into<'a>(width: usize, dst: &mut [[Row; NR]], row: impl Fn(usize) -> Opt
     }
 }
 
+/// Features `j0..j0 + 8` of the eight sample rows `rows` (`None`: zeros) into lanes
+/// `s0..s0 + 8` (s0 a multiple of 8) of the eight feature rows `dst`: the 8×8 transpose by
+/// unpacks, shuffles and lane permutes, every value moved, none computed.
+///
+/// # Safety
+/// AVX2 must be available.
+#[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
+#[target_feature(enable = "avx2")]
+unsafe fn transpose_8x8(rows: &[Option<&[f32]>], j0: usize, dst: &mut [[Row; NR]], s0: usize) {
+    use std::arch::x86_64::*;
+    let zeros = [0.0f32; 8];
+    let load = |i: usize| {
+        let src: &[f32; 8] = rows[i].map_or(&zeros, |x| x[j0..j0 + 8].try_into().expect("eight"));
+        // SAFETY: `src` holds eight f32.
+        unsafe { _mm256_loadu_ps(src.as_ptr()) }
+    };
+    let r: [__m256; 8] = std::array::from_fn(load);
+    // t: pairs of rows interleaved; u: four rows' column k (low half) and k + 4 (high half).
+    let t = [
+        _mm256_unpacklo_ps(r[0], r[1]),
+        _mm256_unpackhi_ps(r[0], r[1]),
+        _mm256_unpacklo_ps(r[2], r[3]),
+        _mm256_unpackhi_ps(r[2], r[3]),
+        _mm256_unpacklo_ps(r[4], r[5]),
+        _mm256_unpackhi_ps(r[4], r[5]),
+        _mm256_unpacklo_ps(r[6], r[7]),
+        _mm256_unpackhi_ps(r[6], r[7]),
+    ];
+    let u = [
+        _mm256_shuffle_ps::<0x44>(t[0], t[2]),
+        _mm256_shuffle_ps::<0xEE>(t[0], t[2]),
+        _mm256_shuffle_ps::<0x44>(t[1], t[3]),
+        _mm256_shuffle_ps::<0xEE>(t[1], t[3]),
+        _mm256_shuffle_ps::<0x44>(t[4], t[6]),
+        _mm256_shuffle_ps::<0xEE>(t[4], t[6]),
+        _mm256_shuffle_ps::<0x44>(t[5], t[7]),
+        _mm256_shuffle_ps::<0xEE>(t[5], t[7]),
+    ];
+    let columns = [
+        _mm256_permute2f128_ps::<0x20>(u[0], u[4]),
+        _mm256_permute2f128_ps::<0x20>(u[1], u[5]),
+        _mm256_permute2f128_ps::<0x20>(u[2], u[6]),
+        _mm256_permute2f128_ps::<0x20>(u[3], u[7]),
+        _mm256_permute2f128_ps::<0x31>(u[0], u[4]),
+        _mm256_permute2f128_ps::<0x31>(u[1], u[5]),
+        _mm256_permute2f128_ps::<0x31>(u[2], u[6]),
+        _mm256_permute2f128_ps::<0x31>(u[3], u[7]),
+    ];
+    let (v, l) = (s0 / LANES, s0 % LANES);
+    for (d, col) in dst.iter_mut().zip(columns) {
+        let out: &mut [f32; 8] = (&mut d[v].0[l..l + 8]).try_into().expect("eight lanes");
+        // SAFETY: `out` holds eight f32.
+        unsafe { _mm256_storeu_ps(out.as_mut_ptr(), col) };
+    }
+}
+
 /// Seed of chunk `c`'s random stream for a call seeded `seed` (SplitMix64 of both).
 fn chunk_seed(seed: u64, c: usize) -> u64 {
     crate::seed::mix(seed, c as u64)
@@ -659,6 +730,42 @@ fn chunk_seed(seed: u64, c: usize) -> u64 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The tile rows hold every sample's features where the feature-by-feature loop puts them,
+    /// zeros past the samples, for widths with and without a remainder of 8 and of 16, whole and
+    /// partial tiles, and rows gathered out of order.
+    #[test]
+    fn tile_rows_hold_each_samples_features() {
+        for width in [1, 5, 8, 20, 23, 144, 1024] {
+            let src: Vec<f32> = (0..(TILE + 3) * width).map(|k| k as f32 * 0.5 - 7.0).collect();
+            let reversed: Vec<u32> = (0..TILE as u32 + 3).rev().collect();
+            for len in [TILE, TILE - 1, 9, 1] {
+                let mut got = vec![[Row::default(); NR]; width];
+                let mut gathered = vec![[Row::default(); NR]; width];
+                transpose_into(&src, width, len, &mut got);
+                gather_into(&src, width, &reversed[..len], &mut gathered);
+                for j in 0..width {
+                    for s in 0..TILE {
+                        let (r, l) = (s / LANES, s % LANES);
+                        let want = if s < len { src[s * width + j] } else { 0.0 };
+                        assert_eq!(
+                            got[j][r].0[l], want,
+                            "width {width}, len {len}, feature {j}, sample {s}"
+                        );
+                        let want = if s < len {
+                            src[reversed[s] as usize * width + j]
+                        } else {
+                            0.0
+                        };
+                        assert_eq!(
+                            gathered[j][r].0[l], want,
+                            "gathered: width {width}, len {len}, {j}, {s}"
+                        );
+                    }
+                }
+            }
+        }
+    }
     use crate::model::tests::test_model;
     use crate::{ForwardInput, PennConfig, uncertainty};
     use autodiff::{Graph, Tensor, bounded_log_variance};

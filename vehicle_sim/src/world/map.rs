@@ -264,10 +264,9 @@ unsafe fn row_inside_avx2(
         _mm256_set1_ps(centre),
         _mm256_set1_epi32(nx as i32),
     );
-    let (right, down, diag) = (
-        _mm256_set1_epi32(1),
-        _mm256_set1_epi32(nx as i32),
-        _mm256_set1_epi32(nx as i32 + 1),
+    let (down, order) = (
+        _mm_set1_epi32(nx as i32),
+        _mm256_setr_epi32(0, 1, 4, 5, 2, 3, 6, 7),
     );
     let full = row.len() / 8 * 8;
     for (c, out) in row[..full].chunks_exact_mut(8).enumerate() {
@@ -279,16 +278,26 @@ unsafe fn row_inside_avx2(
         let tx = _mm256_sub_ps(gx, _mm256_cvtepi32_ps(i));
         let ty = _mm256_sub_ps(gy, _mm256_cvtepi32_ps(j));
         let k = _mm256_add_epi32(_mm256_mullo_epi32(j, vnx), i);
-        let p = h.as_ptr();
-        // SAFETY: the caller guarantees every k + {0, 1, nx, nx + 1} indexes `h`.
-        let (h00, h10, h01, h11) = unsafe {
-            (
-                _mm256_i32gather_ps::<4>(p, k),
-                _mm256_i32gather_ps::<4>(p, _mm256_add_epi32(k, right)),
-                _mm256_i32gather_ps::<4>(p, _mm256_add_epi32(k, down)),
-                _mm256_i32gather_ps::<4>(p, _mm256_add_epi32(k, diag)),
-            )
-        };
+        // Each node's two neighbours along x are adjacent in memory: one 64-bit gather lane
+        // fetches both, four nodes per gather. Gathers take nodes (0, 1, 4, 5) and (2, 3, 6, 7),
+        // so that the even/odd split of each pair of gathers (within 128-bit halves) puts the
+        // nodes back in order.
+        let k = _mm256_permutevar8x32_epi32(k, order);
+        let (ka, kb) = (_mm256_castsi256_si128(k), _mm256_extracti128_si256::<1>(k));
+        let (ka1, kb1) = (_mm_add_epi32(ka, down), _mm_add_epi32(kb, down));
+        let p = h.as_ptr() as *const i64;
+        // SAFETY: the caller guarantees every k + {0, 1, nx, nx + 1} indexes `h`, so the eight
+        // bytes at k and at k + nx are inside it.
+        let [a0, b0, a1, b1] =
+            unsafe { [ka, kb, ka1, kb1].map(|idx| _mm256_castsi256_ps(_mm256_i32gather_epi64::<4>(p, idx))) };
+        let (h00, h10) = (
+            _mm256_shuffle_ps::<0x88>(a0, b0),
+            _mm256_shuffle_ps::<0xDD>(a0, b0),
+        );
+        let (h01, h11) = (
+            _mm256_shuffle_ps::<0x88>(a1, b1),
+            _mm256_shuffle_ps::<0xDD>(a1, b1),
+        );
         let (mx, my) = (_mm256_sub_ps(one, tx), _mm256_sub_ps(one, ty));
         let near = _mm256_add_ps(_mm256_mul_ps(mx, h00), _mm256_mul_ps(tx, h10));
         let far = _mm256_add_ps(_mm256_mul_ps(mx, h01), _mm256_mul_ps(tx, h11));

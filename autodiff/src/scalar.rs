@@ -222,9 +222,7 @@ pub fn ln_1p_f32(x: f32) -> f32 {
     let y = e.mul_add(-2.121_944_4e-4, (f * z).mul_add(p, -0.5 * z));
     let ln_u = e.mul_add(0.693_359_4, f + y);
     let v = ln_u + (x - (u - 1.0)) / u;
-    if u == 1.0 {
-        x
-    } else if x == f32::INFINITY {
+    if u == 1.0 || x == f32::INFINITY {
         x
     } else if x == -1.0 {
         f32::NEG_INFINITY

@@ -366,7 +366,8 @@ impl FusedStep {
 fn nll_elements(
     [mu, raw, y, hi, lo]: [&[f32]; 5],
     scale: f32,
-    (terms, bounds, dmu, draw): (&mut [f32], &mut [[f32; 2]], &mut [f32], &mut [f32]),
+    (terms, bounds): (&mut [f32], &mut [[f32; 2]]),
+    [dmu, draw]: [&mut [f32]; 2],
 ) {
     let inputs = mu.iter().zip(raw).zip(y).zip(hi.iter().zip(lo));
     let outputs = terms
@@ -449,7 +450,8 @@ impl Net {
                 nll_elements(
                     flat,
                     scale,
-                    (&mut t.terms[..len * n], &mut t.bounds[..len * n], dmu, draw),
+                    (&mut t.terms[..len * n], &mut t.bounds[..len * n]),
+                    [&mut *dmu, &mut *draw],
                 );
                 for (r, g) in t.grad[..len * 2 * n].chunks_exact_mut(2 * n).enumerate() {
                     for d in 0..n {

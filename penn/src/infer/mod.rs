@@ -624,8 +624,8 @@ fn gather_into(src: &[f32], width: usize, idx: &[u32], dst: &mut [[Row; NR]]) {
 }
 
 /// Sample rows `row(s)` (`None`: zeros) of `width` features into feature-major tile rows. With
-/// AVX2, eight features of eight samples at a time: eight contiguous reads transposed in
-/// registers into eight lane halves. The remaining features (and every feature without AVX2) in
+/// AVX2, eight samples at a time along their rows (eight read streams, which the hardware
+/// prefetcher follows), in 8 × 8 blocks transposed in registers. The remaining features (and every feature without AVX2) in
 /// blocks of [`LANES`]: each sample's block one contiguous read, the block's destination rows
 /// (`LANES × NR` vectors) kept in L1 while the tile's samples fill them. (Going feature by feature
 /// instead reads the samples at a stride of `width` floats, which for a 32×32 map patch is 4 KiB:
@@ -634,18 +634,20 @@ fn gather_into(src: &[f32], width: usize, idx: &[u32], dst: &mut [[Row; NR]]) {
 fn rows_into<'a>(width: usize, dst: &mut [[Row; NR]], row: impl Fn(usize) -> Option<&'a [f32]>) {
     let dst = &mut dst[..width];
     let rows: [Option<&[f32]>; TILE] = std::array::from_fn(|s| row(s).map(|r| &r[..width]));
-    #[allow(unused_mut)] // without AVX2 every feature takes the blocks below
-    let mut done = 0;
     #[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
-    {
-        done = width / 8 * 8;
+    let done = {
+        let done = width / 8 * 8;
         for (c, eight) in rows.chunks_exact(8).enumerate() {
             for (g, group) in dst[..done].chunks_exact_mut(8).enumerate() {
                 // SAFETY: AVX2 is enabled for the whole build (the `cfg`).
                 unsafe { transpose_8x8(eight, g * 8, group, c * 8) };
             }
         }
-    }
+        done
+    };
+    // Without AVX2 every feature takes the blocks below.
+    #[cfg(not(all(target_arch = "x86_64", target_feature = "avx2")))]
+    let done = 0;
     for (b, block) in dst[done..].chunks_mut(LANES).enumerate() {
         let j0 = done + b * LANES;
         for (s, x) in rows.iter().enumerate() {

@@ -191,15 +191,19 @@ impl ElevationMap {
     #[inline]
     fn row_inside(&self, (rx, ry, dqx, dqy): (f32, f32, f32, f32), centre: f32, row: &mut [f32], simd: bool) {
         let (nx, h) = (self.grid.nx, self.heights.as_slice());
-        let mut done = 0;
+        // SAFETY: AVX2 is enabled for the whole build (the `cfg`); the caller's `inside` bounds
+        // every node's cell and its neighbours inside `h` (see `row_inside_avx2`).
         #[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
-        if simd {
-            // SAFETY: AVX2 is enabled for the whole build (the `cfg`); the caller's `inside`
-            // bounds every node's cell and its neighbours inside `h` (see `row_inside_avx2`).
-            done = unsafe { row_inside_avx2(h, nx, (rx, ry, dqx, dqy), centre, row) };
-        }
+        let done = if simd {
+            unsafe { row_inside_avx2(h, nx, (rx, ry, dqx, dqy), centre, row) }
+        } else {
+            0
+        };
         #[cfg(not(all(target_arch = "x86_64", target_feature = "avx2")))]
-        let _ = simd;
+        let done = {
+            let _ = simd;
+            0
+        };
         for (q, v) in row.iter_mut().enumerate().skip(done) {
             // Non-negative up to rounding (`as` truncates −0.0… to 0): truncation is the floor.
             let gx = rx + q as f32 * dqx;

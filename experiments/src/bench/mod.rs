@@ -46,31 +46,41 @@ fn has_avx512_bf16() -> bool {
 }
 
 /// The f32 FMA peak on a fixed number of threads: every thread runs the register-resident probe.
+/// On as many threads as the global pool has, the probe runs on that pool's own threads: a pool
+/// of its own would share the cores with the global pool's workers, which keep spinning for a
+/// while after each parallel section of the bench (and halved a probe run just after one).
 struct PeakProbe {
-    pool: rayon::ThreadPool,
-    threads: usize,
+    /// A pool of its own (`None`: the global pool).
+    pool: Option<rayon::ThreadPool>,
 }
 
 impl PeakProbe {
     fn new(threads: usize) -> Self {
-        let pool = rayon::ThreadPoolBuilder::new()
-            .num_threads(threads)
-            .build()
-            .expect("thread pool");
-        PeakProbe { pool, threads }
+        let pool = (threads != rayon::current_num_threads()).then(|| {
+            rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .expect("thread pool")
+        });
+        PeakProbe { pool }
     }
 
     /// The rates [GFLOP/s] of the fastest and of the median of `repeats` runs of `iters` probe
     /// iterations per thread.
     fn measure(&self, repeats: usize, iters: u64) -> (f64, f64) {
-        let threads = self.threads;
-        let times = self.pool.install(|| {
-            Spread::of(repeats, || {
-                (0..threads).into_par_iter().for_each(|t| {
-                    black_box(fma_peak_probe(black_box(iters), t as f32));
-                });
-            })
-        });
+        let run = |ctx: rayon::BroadcastContext<'_>| {
+            black_box(fma_peak_probe(black_box(iters), ctx.index() as f32));
+        };
+        let (times, threads) = match &self.pool {
+            Some(pool) => (
+                Spread::of(repeats, || drop(pool.broadcast(run))),
+                pool.current_num_threads(),
+            ),
+            None => (
+                Spread::of(repeats, || drop(rayon::broadcast(run))),
+                rayon::current_num_threads(),
+            ),
+        };
         let gflop = threads as f64 * iters as f64 * PROBE_FMAS_PER_ITER as f64 * 2.0 / 1e9;
         (gflop / times.min(), gflop / times.median())
     }

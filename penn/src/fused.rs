@@ -359,6 +359,23 @@ impl FusedStep {
     }
 }
 
+/// How many rows ahead a task's gather prefetches.
+const PREFETCH_AHEAD: usize = 8;
+
+/// Hints the cache lines of `row` into L1 (a hint only: no value changes, and it cannot fault).
+#[inline(always)]
+fn prefetch(row: &[f32]) {
+    #[cfg(target_arch = "x86_64")]
+    for line in row.chunks(16) {
+        // SAFETY: a prefetch never faults, and the address is inside `row`.
+        unsafe {
+            std::arch::x86_64::_mm_prefetch::<{ std::arch::x86_64::_MM_HINT_T0 }>(line.as_ptr().cast());
+        }
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = row;
+}
+
 /// [`nll_element`] and [`nll_element_grad`] of every element of one block, from flat inputs
 /// (μ, raw, y, max, min), into its terms, its bounds' contributions and the output gradients
 /// (∂/∂μ, ∂/∂raw).
@@ -393,7 +410,13 @@ impl Net {
         t: &mut Task,
     ) {
         let (hist, n) = (self.history_dim, self.state_dim);
-        for (r, &i) in batch.orders[m][batch.lo + r0..][..len].iter().enumerate() {
+        let rows = &batch.orders[m][batch.lo + r0..][..len];
+        for (r, &i) in rows.iter().enumerate() {
+            // The rows are scattered over the split: ask for the one a few rows ahead now.
+            if let Some(&ahead) = rows.get(r + PREFETCH_AHEAD) {
+                prefetch(&batch.inputs[ahead * hist..][..hist]);
+                prefetch(&batch.targets[ahead * n..][..n]);
+            }
             t.x[r * hist..][..hist].copy_from_slice(&batch.inputs[i * hist..][..hist]);
             t.y[r * n..][..n].copy_from_slice(&batch.targets[i * n..][..n]);
         }

@@ -163,11 +163,34 @@ impl_float! { f64;
 /// NaN. Within 1 ulp of e^x elsewhere (test: 0.97 at worst, near −60).
 #[inline(always)]
 fn exp_f32(x: f32) -> f32 {
-    const SHIFT: f32 = 12_582_912.0;
     // The largest x whose e^x rounds to a finite f32 (ln of f32::MAX, rounded down).
     const TOP: f32 = 88.722_83;
     // `clamp` keeps NaN (a clamp by max/min would not).
     let c = x.clamp(-87.0, TOP);
+    let (m, k) = exp_parts(c);
+    let (a, b) = (k >> 1, k - (k >> 1));
+    let e = m * pow2(a) * pow2(b);
+    if x < -87.0 {
+        0.0
+    } else if x > TOP {
+        f32::INFINITY
+    } else {
+        e
+    }
+}
+
+/// [`exp_f32`] for c ∈ [−87, 88] (or NaN), where 2ⁿ is one normal float: the same bits, with
+/// fewer operations (no clamp, no overflow case, one scaling).
+#[inline(always)]
+fn exp_in_range(c: f32) -> f32 {
+    let (m, k) = exp_parts(c);
+    m * pow2(k)
+}
+
+/// [`exp_f32`]'s reduction and polynomial: e^c = m·2ᵏ.
+#[inline(always)]
+fn exp_parts(c: f32) -> (f32, i32) {
+    const SHIFT: f32 = 12_582_912.0;
     let t = c * std::f32::consts::LOG2_E + SHIFT;
     let n = t - SHIFT;
     let k = (t.to_bits() as i32).wrapping_sub(SHIFT.to_bits() as i32);
@@ -176,16 +199,13 @@ fn exp_f32(x: f32) -> f32 {
     for k in [1.398_199_9e-3, 8.333_452e-3, 4.166_579_6e-2, 0.166_666_65, 0.5] {
         p = p.mul_add(r, k);
     }
-    let (a, b) = (k >> 1, k - (k >> 1));
-    let pow2 = |e: i32| f32::from_bits((e.wrapping_add(127) as u32) << 23);
-    let e = (p * (r * r) + r + 1.0) * pow2(a) * pow2(b);
-    if x < -87.0 {
-        0.0
-    } else if x > TOP {
-        f32::INFINITY
-    } else {
-        e
-    }
+    (p * (r * r) + r + 1.0, k)
+}
+
+/// 2ᵉ for e ∈ [−126, 127], built in the exponent bits.
+#[inline(always)]
+fn pow2(e: i32) -> f32 {
+    f32::from_bits((e.wrapping_add(127) as u32) << 23)
 }
 
 /// ln(1 + x) in f32 without a libm call, so that loops over it vectorize: u = 1 + x rounded,
@@ -234,7 +254,8 @@ pub fn ln_1p_f32(x: f32) -> f32 {
 }
 
 /// tanh x in f32 without a libm call, so that loops over it vectorize: Cephes' `tanhf`, an odd
-/// degree-11 polynomial for |x| < 0.625, else ±(1 − 2 / (e^{2|x|} + 1)) with [`exp_f32`]. Within
+/// degree-11 polynomial for |x| < 0.625, else ±(1 − 2 / (e^{2|x|} + 1)) with [`exp_f32`]'s
+/// exponential. Within
 /// 1.5 ulp of tanh x (test: 1.29 at worst, near 0.627); NaN stays NaN, ±∞ gives ±1.
 #[inline(always)]
 pub fn tanh_f32(x: f32) -> f32 {
@@ -245,7 +266,10 @@ pub fn tanh_f32(x: f32) -> f32 {
         * x
         + x;
     let a = x.abs();
-    let large = (1.0 - 2.0 / (exp_f32(2.0 * a) + 1.0)).copysign(x);
+    // Above |x| = 10, 2 / (e^{2|x|} + 1) < 4.2·10⁻⁹ is below half an ulp of 1, so 1 − it is 1
+    // whatever e^{2|x|} is (∞ included): clamping there keeps the exponential in range.
+    let e = exp_in_range((2.0 * a).clamp(0.0, 20.0));
+    let large = (1.0 - 2.0 / (e + 1.0)).copysign(x);
     if a < 0.625 { small } else { large }
 }
 
@@ -255,7 +279,13 @@ pub fn tanh_f32(x: f32) -> f32 {
 /// NaN stays NaN.
 #[inline(always)]
 pub fn sigmoid_f32(x: f32) -> f32 {
-    let e = exp_f32(-x.abs());
+    // e^{−|x|} as exp_f32 gives it: 0 below −87, else in range (NaN kept by the clamp).
+    let m = -x.abs();
+    let e = if m < -87.0 {
+        0.0
+    } else {
+        exp_in_range(m.clamp(-87.0, 0.0))
+    };
     let (hi, lo) = (1.0 / (1.0 + e), e / (1.0 + e));
     if x >= 0.0 { hi } else { lo }
 }
@@ -346,6 +376,49 @@ mod tests {
         assert_eq!(Float::ln_1p(0.3f32), ln_1p_f32(0.3));
         assert_eq!(Float::exp(-2.5f32), exp_f32(-2.5));
         assert_eq!(Float::ln_1p(0.3f64), 0.3f64.ln_1p());
+    }
+
+    /// tanh and σ take the exponential in range, and give the bits of the formulas with the full
+    /// [`exp_f32`], at every 61st f32 of either sign (NaN, ±∞ and the clamps' edges included).
+    #[test]
+    fn tanh_and_sigmoid_give_the_bits_of_the_full_exponential() {
+        let tanh = |x: f32| {
+            let z = x * x;
+            let small = ((((-5.704_988_7e-3 * z + 2.063_909e-2) * z - 5.373_971_6e-2) * z + 0.133_314_42)
+                * z
+                - 0.333_332_8)
+                * z
+                * x
+                + x;
+            let a = x.abs();
+            let large = (1.0 - 2.0 / (exp_f32(2.0 * a) + 1.0)).copysign(x);
+            if a < 0.625 { small } else { large }
+        };
+        let sigmoid = |x: f32| {
+            let e = exp_f32(-x.abs());
+            let (hi, lo) = (1.0 / (1.0 + e), e / (1.0 + e));
+            if x >= 0.0 { hi } else { lo }
+        };
+        let specials = [
+            f32::NAN,
+            f32::INFINITY,
+            10.0,
+            10.000_001,
+            9.999_999,
+            43.5,
+            44.5,
+            87.0,
+            87.5,
+            89.0,
+        ];
+        let xs = (0..=f32::INFINITY.to_bits())
+            .step_by(61)
+            .map(f32::from_bits)
+            .chain(specials);
+        for x in xs.flat_map(|x| [x, -x]) {
+            assert_eq!(tanh_f32(x).to_bits(), tanh(x).to_bits(), "tanh at {x}");
+            assert_eq!(sigmoid_f32(x).to_bits(), sigmoid(x).to_bits(), "sigmoid at {x}");
+        }
     }
 
     #[test]

@@ -59,13 +59,16 @@ pub fn gru_row<T: Float>(xr: &[T], hr: &[T], h: &[T], o: &mut [T]) {
     let (oh, rest) = o[..4 * d].split_at_mut(d);
     let (or, rest) = rest.split_at_mut(d);
     let (oz, on) = rest.split_at_mut(d);
+    // The composed cell's operations, each element's in its order, in two passes: the gates r
+    // and z first, then n and h', which wait on r (see `lstm_row`).
     for j in 0..d {
-        // The composed cell's operations, in its order.
-        let r = sigmoid(xr[j] + ar[j]);
-        let z = sigmoid(xz[j] + az[j]);
-        let n = (xn[j] + r * an[j]).tanh();
+        or[j] = sigmoid(xr[j] + ar[j]);
+        oz[j] = sigmoid(xz[j] + az[j]);
+    }
+    for j in 0..d {
+        let n = (xn[j] + or[j] * an[j]).tanh();
         let hmn = h[j] - n;
-        (oh[j], or[j], oz[j], on[j]) = (n + z * hmn, r, z, n);
+        (oh[j], on[j]) = (n + oz[j] * hmn, n);
     }
 }
 
@@ -120,16 +123,19 @@ pub fn lstm_row<T: Float>(xr: &[T], hr: &[T], c: &[T], o: &mut [T]) {
     let mut out = o[..7 * d].chunks_exact_mut(d);
     let mut next = || out.next().expect("seven blocks");
     let (oh, oc, oi, of, og, oo, otc) = (next(), next(), next(), next(), next(), next(), next());
+    // The composed cell's operations, each element's in its order, in two passes: the gates
+    // first, then the state and its tanh, which wait on them. (In one pass each element's tanh(c')
+    // waits out its gates' latency; two passes give the cores independent work.)
     for j in 0..d {
-        // The composed cell's operations, in its order.
-        let i = sigmoid(xi[j] + hi[j]);
-        let f = sigmoid(xf[j] + hf[j]);
-        let g = (xg[j] + hg[j]).tanh();
-        let o = sigmoid(xo[j] + ho[j]);
-        let c_next = f * c[j] + i * g;
+        oi[j] = sigmoid(xi[j] + hi[j]);
+        of[j] = sigmoid(xf[j] + hf[j]);
+        og[j] = (xg[j] + hg[j]).tanh();
+        oo[j] = sigmoid(xo[j] + ho[j]);
+    }
+    for j in 0..d {
+        let c_next = of[j] * c[j] + oi[j] * og[j];
         let tc = c_next.tanh();
-        (oh[j], oc[j]) = (o * tc, c_next);
-        (oi[j], of[j], og[j], oo[j], otc[j]) = (i, f, g, o, tc);
+        (oh[j], oc[j], otc[j]) = (oo[j] * tc, c_next, tc);
     }
 }
 

@@ -425,6 +425,9 @@ impl ExperimentConfig {
     /// 240 trials + 12 × 9 further laps ≈ 58 min. Q3 ≈ 30 min (a trial with an uncertainty term
     /// ≈ 45 s at K = 300), Q4 ≈ 23 min (`docs/reference-run/q4-study/`), the speed study, the
     /// yardstick (1200 models) and the appendix ≈ 10 min. In all ≈ 3 h 45 min on 2 cores.
+    /// Measured (`docs/reference-run/study/`, a build after the speed work of the same machine
+    /// kind): 1 h 51 min — explore 57 min, deploy 32 min, Q3 11 min, Q4 6 min, the speed study
+    /// 4.5 min, the rest under a minute.
     ///
     /// The power this buys (REPORT "Power of the rate claims", `analysis::stats::
     /// detectable_difference`): 60 trials per method detect a lap-rate difference of +0.24 over
@@ -548,55 +551,18 @@ mod tests {
         assert_ne!(ExperimentConfig::quick().hash(), ExperimentConfig::paper().hash());
     }
 
-    /// Settings the committed `study` run predates (the paper's units: the authors' additive
-    /// sensor noise and the fixed state scale; the race track's 1.5 m margin), as JSON paths.
-    /// `docs/reference-run/README.md` says so; regenerating the study run empties this list.
-    const STUDY_PREDATES: &[&[&str]] = &[
-        &["explore", "noise"],
-        &["penn", "state_scale"],
-        &["deploy", "track", "margin"],
-        &["ablate", "track", "margin"],
-        &["controller", "table", "num_samples"],
-        &["safe"],
-        &["controller"],
-        &["wheeled"],
-        &["deploy", "showcase_laps"],
-        &["deploy", "last_model_laps"],
-        &["seeds"],
-        &["explore", "iterations"],
-        &["explore", "coverage_iterations"],
-        &["deploy", "every"],
-        &["deploy", "bin_iterations"],
-    ];
-
     /// `study` derives from `quick`: retuning `quick` must not change the configuration of the
-    /// committed reference run (it would no longer be what `all --preset study` produces), but
-    /// for the settings listed in [`STUDY_PREDATES`], which must differ (once the run is
-    /// regenerated the list goes).
+    /// committed reference run (it would no longer be what `all --preset study` produces).
     #[test]
     fn study_is_the_committed_reference_runs_configuration() {
         let file = concat!(
             env!("CARGO_MANIFEST_DIR"),
             "/../docs/reference-run/study/config.json"
         );
-        let mut committed: Value = serde_json::from_str(&std::fs::read_to_string(file).unwrap()).unwrap();
+        let committed: Value = serde_json::from_str(&std::fs::read_to_string(file).unwrap()).unwrap();
         // Through text, as the file was written (an f32 reads back as its shortest decimal).
         let text = serde_json::to_string(&ExperimentConfig::study()).unwrap();
-        let mut study: Value = serde_json::from_str(&text).unwrap();
-        for path in STUDY_PREDATES {
-            let (parents, last) = path.split_at(path.len() - 1);
-            let mut removed = [&mut committed, &mut study].map(|v| {
-                let parent = parents.iter().try_fold(&mut *v, |v, k| v.get_mut(*k));
-                parent
-                    .and_then(|p| p.as_object_mut())
-                    .and_then(|o| o.remove(last[0]))
-            });
-            let [old, new] = &mut removed;
-            assert_ne!(
-                old, new,
-                "{path:?} is the same in the committed study run: drop it from STUDY_PREDATES"
-            );
-        }
+        let study: Value = serde_json::from_str(&text).unwrap();
         assert_eq!(study, committed);
     }
 

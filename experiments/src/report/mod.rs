@@ -73,6 +73,23 @@ pub fn ordinal(k: usize) -> String {
     format!("{k}{suffix}")
 }
 
+/// The header's seeds: "seed 0" for one; for several, every one, and which phases pool them
+/// (the exploration and deployment cells; every other phase runs on the first).
+fn seeds_named(seeds: &[u64]) -> String {
+    match seeds {
+        [one] => format!("seed {one}"),
+        [rest @ .., last] => {
+            let rest: Vec<String> = rest.iter().map(u64::to_string).collect();
+            format!(
+                "seeds {} and {last} (exploration and deployment pooled over them; every other phase on seed {})",
+                rest.join(", "),
+                seeds[0]
+            )
+        }
+        [] => "no seed".to_string(),
+    }
+}
+
 /// Wall times of the invocations that wrote `timing*.json`.
 fn timings(store: &Store) -> Vec<(String, serde_json::Value)> {
     let mut out = Vec::new();
@@ -107,10 +124,10 @@ fn markdown(r: &Report, body: &str) -> String {
     let _ = writeln!(m, "# Reproduction report\n");
     let _ = writeln!(
         m,
-        "Preset `{}`, seed {}, config hash `{}` (the full configuration is in `config.json`). Vehicle `{}`; \
+        "Preset `{}`, {}, config hash `{}` (the full configuration is in `config.json`). Vehicle `{}`; \
          {} exploration iterations of {} s, K = {} (explore) / {} (deploy); every {} model deployed.\n",
         cfg.preset,
-        cfg.seed(),
+        seeds_named(&cfg.seeds),
         cfg.hash(),
         cfg.vehicle,
         cfg.explore.iterations,
@@ -205,7 +222,17 @@ fn markdown(r: &Report, body: &str) -> String {
 
 #[cfg(test)]
 mod tests {
-    use super::ordinal;
+    use super::{ordinal, seeds_named};
+
+    #[test]
+    fn the_header_names_every_seed() {
+        assert_eq!(seeds_named(&[0]), "seed 0");
+        assert_eq!(
+            seeds_named(&[3, 1]),
+            "seeds 3 and 1 (exploration and deployment pooled over them; every other phase on seed 3)"
+        );
+        assert!(seeds_named(&[0, 1, 2]).starts_with("seeds 0, 1 and 2 ("));
+    }
 
     #[test]
     fn ordinals_read_as_english() {

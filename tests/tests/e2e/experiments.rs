@@ -443,7 +443,10 @@ fn several_seeds_are_separate_cells_that_report_merges() {
     assert_eq!(summary["methods"][0]["trials"], 6);
     let report = std::fs::read_to_string(out.join("REPORT.md")).unwrap();
     assert!(report.contains("Per seed:"), "{report}");
-    assert!(report.contains(", seeds 0 and 1 ("), "the header names both seeds: {report}");
+    assert!(
+        report.contains(", seeds 0 and 1 ("),
+        "the header names both seeds: {report}"
+    );
     let claims = summary["claims"].as_array().unwrap();
     let claim = |start: &str| {
         claims

@@ -98,7 +98,7 @@ pub fn mixture_variance(mean: &[f32], logvar: &[f32], members: usize, n: usize) 
 }
 
 /// [`jrd`] for 16 samples at once in f32; `mu`, `lv` hold one lane vector per (member,
-/// component).
+/// component) and `var` their variances `lanes::exp(lv)` (the epilogue has them already).
 ///
 /// The overlap terms are formed relative to the diagonal ones, so nothing large cancels. With
 /// d_i = ln 𝔇_ii = −½ Σ_d (ln 2 + l_id) and l = ln v,
@@ -114,13 +114,11 @@ pub fn mixture_variance(mean: &[f32], logvar: &[f32], members: usize, n: usize) 
 /// members give exactly 0 (every difference is 0, the sum is B² exactly); members sharing a
 /// covariance give d_i = m and every term ≤ 1, so D ≥ 0 up to the rounding of the last ln.
 #[inline]
-pub(crate) fn jrd_lanes<V: Lanes>(mu: &[V], lv: &[V], members: usize, n: usize) -> V {
+pub(crate) fn jrd_lanes<V: Lanes>(mu: &[V], lv: &[V], var: &[V], members: usize, n: usize) -> V {
     let (zero, one, half) = (V::splat(0.0), V::splat(1.0), V::splat(0.5));
     let ln_two = lanes::ln(V::splat(2.0));
-    let mut var = [zero; 64];
-    for (v, &l) in var.iter_mut().zip(lv) {
-        *v = lanes::exp(l);
-    }
+    // ln 2 as the ln cosh below computes it, so that it cancels exactly at Δl = 0.
+    let ln_1p_one = lanes::ln_1p_unit(one);
     // d_i = −½ Σ_d (ln 2 + l_id), then relative to their maximum.
     let mut rel = [zero; 16];
     let mut max = V::splat(f32::NEG_INFINITY);
@@ -146,7 +144,7 @@ pub(crate) fn jrd_lanes<V: Lanes>(mu: &[V], lv: &[V], members: usize, n: usize) 
                 // ln cosh(a) = a + ln(1 + e^{−2a}) − ln 2 for a = |Δl|/2 ≥ 0; exactly 0 at a = 0.
                 let a = lv[i * n + d].sub(lv[j * n + d]).mul(half).abs();
                 let e = lanes::exp(zero.sub(a.add(a)));
-                let ln_cosh = a.add(lanes::ln(one.add(e))).sub(ln_two).max(zero);
+                let ln_cosh = a.add(lanes::ln_1p_unit(e)).sub(ln_1p_one).max(zero);
                 let phi = var[i * n + d].add(var[j * n + d]);
                 let delta = mu[i * n + d].sub(mu[j * n + d]);
                 q = q.add(ln_cosh).add(delta.mul(delta).div(phi));
@@ -196,12 +194,13 @@ pub(crate) fn sampling_variance_lanes<V: Lanes>(
     total
 }
 
-/// [`mixture_variance`] for 16 samples at once, each component's variance multiplied by
+/// [`mixture_variance`] for 16 samples at once from the members' means `mu` and variances
+/// `var` (`lanes::exp` of the log-variances), each component's variance multiplied by
 /// `weight[d]` (as [`sampling_variance_lanes`]).
 #[inline]
 pub(crate) fn mixture_variance_lanes<V: Lanes>(
     mu: &[V],
-    lv: &[V],
+    var: &[V],
     weight: &[f32],
     members: usize,
     n: usize,
@@ -218,7 +217,7 @@ pub(crate) fn mixture_variance_lanes<V: Lanes>(
         for m in 0..members {
             let i = m * n + d;
             let e = mu[i].sub(mean);
-            total = total.add(lanes::exp(lv[i]).mul_add(e, e).mul(w));
+            total = total.add(var[i].mul_add(e, e).mul(w));
         }
     }
     total
@@ -246,7 +245,8 @@ mod tests {
         };
         let mu: Vec<V> = (0..b * n).map(|i| gather(means, i)).collect();
         let lv: Vec<V> = (0..b * n).map(|i| gather(lvs, i)).collect();
-        jrd_lanes(&mu, &lv, b, n).to_array()
+        let var: Vec<V> = lv.iter().map(|&l| lanes::exp(l)).collect();
+        jrd_lanes(&mu, &lv, &var, b, n).to_array()
     }
 
     fn check_fast_jrd<V: Lanes>() {
@@ -379,7 +379,11 @@ mod tests {
                 (fast as f64 - slow).abs() <= 1e-4 * slow + 1e-9,
                 "sampling {fast} vs {slow}"
             );
-            let fast = mixture_variance_lanes(&splat(&m), &splat(&lv), &weight, 5, 3).to_array()[0];
+            let var: Vec<f32> = lv
+                .iter()
+                .map(|&l| lanes::exp(lanes::Portable::splat(l)).to_array()[0])
+                .collect();
+            let fast = mixture_variance_lanes(&splat(&m), &splat(&var), &weight, 5, 3).to_array()[0];
             let slow = mixture_variance(&scaled_m, &scaled_lv, 5, 3);
             assert!(
                 (fast as f64 - slow).abs() <= 1e-4 * slow + 1e-9,

@@ -15,12 +15,16 @@ use super::lanes::{LANES, Lanes};
 pub struct Row(pub [f32; LANES]);
 
 /// Outputs per register block: 8 with AVX-512 (8 × `NR` = 24 accumulators in the 32 zmm
-/// registers; blocks of 8 cover 40, 80 and 120 exactly). Otherwise a 16-lane vector is two ymm
-/// registers: 2 × `NR` = 4 vectors, 8 ymm accumulators, leave the 16 room for the inputs and the
-/// broadcast weight. The best of the shapes that fit, measured on a Zen 3 core with AVX2
-/// (`ensemble_forward_ms`, K = 5000: 8 × 3 spilled at 17.0 ms; 2 × 2 6.0, 6 × 1 6.2, 5 × 1 6.5,
-/// 4 × 1 6.5, 4 × 2 12.3, 3 × 3 27 ms). The shape does not change any result: every output is
-/// its bias plus the input rows' products summed in row order, whatever the block.
+/// registers; blocks of 8 cover 40, 80 and 120 exactly). Otherwise 2: a 16-lane vector is two
+/// ymm registers, so 2 × `NR` = 6 vectors are 12 ymm accumulators, and with the row's two
+/// broadcast weights and the input vector being used (its two halves) all 16 ymm registers
+/// are taken, none spilled (see [`block`]'s loop order). Measured on a Zen 3 core with AVX2
+/// (K = 5000): 2 × 3 runs the paired-peak share of `ensemble_forward_pct_peak` at 83.6 %
+/// against 81.6 % for 2 × 2 (4 alternating runs each; 2 × 2's 8 accumulators are exactly the
+/// FMA latency × throughput, with no slack), and earlier with `NR` = 2: 6 × 1 6.2 ms, 5 × 1 and
+/// 4 × 1 6.5, 4 × 2 12.3, 3 × 3 27 ms against 2 × 2's 6.0 (the last three spilled). The shape
+/// does not change any result: every output is its bias plus the input rows' products summed
+/// in row order, whatever the block.
 #[cfg(all(target_arch = "x86_64", target_feature = "avx512f"))]
 pub const MR: usize = 8;
 /// Outputs per register block (see the AVX-512 case).
@@ -28,6 +32,12 @@ pub const MR: usize = 8;
 pub const MR: usize = 2;
 
 /// `MR_ × NR` accumulators = bias + Σ_rows w·x over `rows`, zipped with one weight row each.
+///
+/// The loop order per row fits the register file: with AVX-512 the row's `NR` input vectors
+/// are loaded first and each output's weight is broadcast in turn (24 accumulators, 3 inputs
+/// and 1 weight of the 32 zmm); otherwise the `MR_` weights are broadcast first and each input
+/// vector is loaded in turn and used by every output (12, 2 and 2 of the 16 ymm). Either way
+/// each accumulator adds the rows in order.
 #[inline(always)]
 fn block<'a, V: Lanes, const MR_: usize, const NR: usize>(
     rows: impl Iterator<Item = &'a [Row; NR]>,
@@ -39,14 +49,21 @@ fn block<'a, V: Lanes, const MR_: usize, const NR: usize>(
         *a = [V::splat(b); NR];
     }
     for (x, w) in rows.zip(weights) {
-        let mut xv = [V::splat(0.0); NR];
-        for (v, r) in xv.iter_mut().zip(x) {
-            *v = V::load(&r.0);
-        }
-        for (a, &wr) in acc.iter_mut().zip(w) {
-            let wv = V::splat(wr);
-            for (ac, &xc) in a.iter_mut().zip(&xv) {
-                *ac = ac.mul_add(wv, xc);
+        if cfg!(all(target_arch = "x86_64", target_feature = "avx512f")) {
+            let xv: [V; NR] = std::array::from_fn(|c| V::load(&x[c].0));
+            for (a, &wr) in acc.iter_mut().zip(w) {
+                let wv = V::splat(wr);
+                for (ac, &xc) in a.iter_mut().zip(&xv) {
+                    *ac = ac.mul_add(wv, xc);
+                }
+            }
+        } else {
+            let wv: [V; MR_] = std::array::from_fn(|o| V::splat(w[o]));
+            for (c, r) in x.iter().enumerate() {
+                let xc = V::load(&r.0);
+                for (a, &wo) in acc.iter_mut().zip(&wv) {
+                    a[c] = a[c].mul_add(wo, xc);
+                }
             }
         }
     }

@@ -81,11 +81,38 @@ pub fn ln<V: Lanes>(x: V) -> V {
     p.mul(t).mul_add(e, V::splat(std::f32::consts::LN_2))
 }
 
+/// ln(1 + t) for t ∈ [0, 1] (the range of e^{−|z|}), relative error ≈ 1.1e-7 (absolute
+/// ≈ 8e-8): t·q(t) with q(t) = ln(1 + t)/t by its degree-9 polynomial, the interpolant at the
+/// ten Chebyshev nodes of [0, 1] (coefficients rounded to f32), in Horner's steps. No range
+/// reduction and no division: one product and nine fused multiply-adds, where [`ln`] of 1 + t
+/// takes a division and the exponent split. Exactly 0 at t = 0 and positive above; callers that
+/// need ln 2 to cancel exactly take it as `ln_1p_unit(1)`.
+#[inline(always)]
+pub fn ln_1p_unit<V: Lanes>(t: V) -> V {
+    const Q: [f32; 10] = [
+        1.0,
+        -0.499_998_93,
+        0.333_297_1,
+        -0.249_516_16,
+        0.196_632_74,
+        -0.152_696_67,
+        0.105_436_236,
+        -0.056_373_61,
+        0.019_542_527,
+        -0.003_176_057,
+    ];
+    let mut p = V::splat(Q[9]);
+    for &c in Q[..9].iter().rev() {
+        p = V::splat(c).mul_add(p, t);
+    }
+    p.mul(t)
+}
+
 /// softplus(z) = max(z, 0) + ln(1 + e^{−|z|}), never overflowing.
 #[inline(always)]
 pub fn softplus<V: Lanes>(z: V) -> V {
     let e = exp(V::splat(0.0).sub(z.abs()));
-    z.max(V::splat(0.0)).add(ln(e.add(V::splat(1.0))))
+    z.max(V::splat(0.0)).add(ln_1p_unit(e))
 }
 
 /// Inside `impl Lanes`: the lane-wise `fn f(self, o: Self) -> Self` methods, each as one
@@ -302,6 +329,18 @@ mod tests {
                     "ln({}) = {} vs {want}",
                     p[i],
                     l[i]
+                );
+            }
+            let t = V::splat(0.0)
+                .add(x.abs())
+                .mul(V::splat(1.0 / 86.0))
+                .min(V::splat(1.0));
+            let lp = ln_1p_unit(t).to_array();
+            for (&t, &got) in t.to_array().iter().zip(&lp) {
+                let want = (t as f64).ln_1p();
+                assert!(
+                    (got as f64 - want).abs() <= 1.5e-7 * want,
+                    "ln_1p_unit({t}) = {got} vs {want}"
                 );
             }
             let s = softplus(x).to_array();

@@ -28,12 +28,8 @@ use rand_distr::{Distribution, StandardNormal};
 use rayon::prelude::*;
 use std::sync::Mutex;
 
-/// Lane vectors per tile row: 3 with AVX-512, 2 otherwise (see `kernel::MR`).
-#[cfg(all(target_arch = "x86_64", target_feature = "avx512f"))]
+/// Lane vectors per tile row (see `kernel::MR` for the register block they make).
 pub const NR: usize = 3;
-/// Lane vectors per tile row (see the AVX-512 case).
-#[cfg(not(all(target_arch = "x86_64", target_feature = "avx512f")))]
-pub const NR: usize = 2;
 /// Samples per tile.
 pub const TILE: usize = NR * LANES;
 /// Samples per parallel chunk: fixed (a multiple of every tile size), so the chunks, and the
@@ -101,6 +97,20 @@ struct Scratch {
     patch: Vec<[Row; NR]>,
     conv1: Vec<[Row; NR]>,
     normals: Vec<f32>,
+    /// The epilogue's lane vectors, `B·n` each (kept here so no call zeroes them).
+    lanes: Box<EpilogueScratch>,
+}
+
+/// One lane vector per (member, component) of the 16 samples the epilogue is at.
+struct EpilogueScratch {
+    /// Standardized means.
+    mu: Vec<Vf>,
+    /// Bounded log-variances.
+    lv: Vec<Vf>,
+    /// Their variances, `exp(lv)`.
+    var: Vec<Vf>,
+    /// Standard-normal draws (uncertainty sampling).
+    eps: Vec<Vf>,
 }
 
 /// Buffers of [`InferenceEngine::predict`], sized for up to `capacity` samples.
@@ -154,9 +164,9 @@ impl InferenceEngine {
     /// `W'ᵢₒ = Wᵢₒ/sᵢ`, `b'ₒ = bₒ − Σᵢ Wᵢₒ mᵢ/sᵢ`.
     ///
     /// # Panics
-    /// If B exceeds 16 or B·n exceeds 64 (the epilogue keeps one lane vector per member and
-    /// dimension on the stack), or if the model's first layer is recurrent (the appendix's
-    /// ablation models run through the graph forward only).
+    /// If B exceeds 16 (the uncertainty epilogues keep one lane vector per member on the
+    /// stack), or if the model's first layer is recurrent (the appendix's ablation models run
+    /// through the graph forward only).
     pub fn new(model: &Penn) -> Self {
         let c = &model.config;
         assert!(
@@ -165,10 +175,9 @@ impl InferenceEngine {
             c.first_layer.name()
         );
         assert!(
-            c.members <= 16 && c.members * c.state_dim <= MAX_MEMBER_DIMS,
-            "fast inference supports B·n ≤ {MAX_MEMBER_DIMS}, got {}·{}",
-            c.members,
-            c.state_dim
+            c.members <= 16,
+            "fast inference supports B ≤ 16 members, got {}",
+            c.members
         );
         let (b, hist) = (c.members, c.history_dim());
         let norm = &model.normalizer;
@@ -295,6 +304,12 @@ impl InferenceEngine {
                     patch: rows(self.patch_len()),
                     conv1: rows(self.encoder.as_ref().map_or(0, |e| e.conv1.output_rows())),
                     normals: vec![0.0; TILE * b * n],
+                    lanes: Box::new(EpilogueScratch {
+                        mu: vec![Vf::splat(0.0); b * n],
+                        lv: vec![Vf::splat(0.0); b * n],
+                        var: vec![Vf::splat(0.0); b * n],
+                        eps: vec![Vf::splat(0.0); b * n],
+                    }),
                 })
             })
             .collect();
@@ -543,45 +558,61 @@ impl InferenceEngine {
 
     /// Bounds the log-variances, writes physical means and variances sample-major, computes the
     /// uncertainty, vectorized across the tile.
-    fn epilogue(&self, mode: Uncertainty, s: &Scratch, out: TileOut<'_>) {
+    fn epilogue(&self, mode: Uncertainty, s: &mut Scratch, out: TileOut<'_>) {
         let (b, n) = (self.members, self.state_dim);
         let len = out.uncertainty.len();
         // Standardized means and bounded log-variances as lane vectors, [B·n] per lane group.
-        let mut mu = [Vf::splat(0.0); MAX_MEMBER_DIMS];
-        let mut lv = [Vf::splat(0.0); MAX_MEMBER_DIMS];
-        let mut eps = [Vf::splat(0.0); MAX_MEMBER_DIMS];
+        let EpilogueScratch { mu, lv, var, eps } = &mut *s.lanes;
         for r in 0..NR {
             let lane0 = r * LANES;
             if lane0 >= len {
                 break;
             }
             let lanes = LANES.min(len - lane0);
+            // In passes over every (member, component): within a pass the vectors are
+            // independent, so the core overlaps their chains of exp and ln steps.
             for m in 0..b {
                 for d in 0..n {
                     let i = m * n + d;
                     mu[i] = Vf::load(&s.outs[m * 2 * n + d][r].0);
-                    let raw = Vf::load(&s.outs[m * 2 * n + n + d][r].0);
-                    let (hi, lo) = (Vf::splat(self.max_logvar[d]), Vf::splat(self.min_logvar[d]));
-                    let upper = hi.sub(lanes::softplus(hi.sub(raw)));
-                    lv[i] = lo.add(lanes::softplus(upper.sub(lo)));
-                    let (sd, m0) = (self.target_std[d], self.target_mean[d]);
-                    let phys_mean = mu[i].mul(Vf::splat(sd)).add(Vf::splat(m0)).to_array();
-                    let phys_var = lanes::exp(lv[i]).mul(Vf::splat(sd * sd)).to_array();
-                    for l in 0..lanes {
-                        let o = (lane0 + l) * b * n + i;
-                        out.mean[o] = phys_mean[l];
-                        out.variance[o] = phys_var[l];
-                    }
+                    lv[i] = Vf::load(&s.outs[m * 2 * n + n + d][r].0);
+                }
+            }
+            // l = lo + softplus(hi − softplus(hi − raw) − lo), in two passes.
+            for member in lv.chunks_exact_mut(n) {
+                for (l, &hi) in member.iter_mut().zip(&self.max_logvar) {
+                    let hi = Vf::splat(hi);
+                    *l = hi.sub(lanes::softplus(hi.sub(*l)));
+                }
+            }
+            for member in lv.chunks_exact_mut(n) {
+                for (l, &lo) in member.iter_mut().zip(&self.min_logvar) {
+                    let lo = Vf::splat(lo);
+                    *l = lo.add(lanes::softplus(l.sub(lo)));
+                }
+            }
+            for (v, &l) in var.iter_mut().zip(lv.iter()) {
+                *v = lanes::exp(l);
+            }
+            for (i, (&mu, &var)) in mu.iter().zip(var.iter()).enumerate() {
+                let d = i % n;
+                let (sd, m0) = (self.target_std[d], self.target_mean[d]);
+                let phys_mean = mu.mul(Vf::splat(sd)).add(Vf::splat(m0)).to_array();
+                let phys_var = var.mul(Vf::splat(sd * sd)).to_array();
+                for l in 0..lanes {
+                    let o = (lane0 + l) * b * n + i;
+                    out.mean[o] = phys_mean[l];
+                    out.variance[o] = phys_var[l];
                 }
             }
             let u = match mode {
                 Uncertainty::None => Vf::splat(0.0),
-                Uncertainty::Jrd => jrd_lanes::<Vf>(&mu[..b * n], &lv[..b * n], b, n),
+                Uncertainty::Jrd => jrd_lanes::<Vf>(mu, lv, var, b, n),
                 Uncertainty::MixtureVariance => {
-                    mixture_variance_lanes::<Vf>(&mu[..b * n], &lv[..b * n], &self.residual_weight, b, n)
+                    mixture_variance_lanes::<Vf>(mu, var, &self.residual_weight, b, n)
                 }
                 Uncertainty::Sampling { .. } => {
-                    for (i, e) in eps.iter_mut().enumerate().take(b * n) {
+                    for (i, e) in eps.iter_mut().enumerate() {
                         let mut a = [0.0; LANES];
                         for (l, v) in a.iter_mut().enumerate() {
                             *v = s.normals[(lane0 + l) * b * n + i];
@@ -589,7 +620,7 @@ impl InferenceEngine {
                         *e = Vf::load(&a);
                     }
                     let w = &self.residual_weight;
-                    sampling_variance_lanes::<Vf>(&mu[..b * n], &lv[..b * n], &eps[..b * n], w, b, n)
+                    sampling_variance_lanes::<Vf>(mu, lv, eps, w, b, n)
                 }
             }
             .to_array();
@@ -601,9 +632,6 @@ impl InferenceEngine {
 fn refs(v: &[autodiff::Tensor<f32>]) -> Vec<&[f32]> {
     v.iter().map(|t| t.data()).collect()
 }
-
-/// Largest B·n the epilogue handles on the stack (e.g. 16 members × 4 state dims).
-const MAX_MEMBER_DIMS: usize = 64;
 
 struct TileOut<'a> {
     mean: &'a mut [f32],

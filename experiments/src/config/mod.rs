@@ -367,10 +367,10 @@ impl ExperimentConfig {
     /// method along the five-scenario route after 2 trials per gate, Q4 with 10 iterations per
     /// domain and 3 laps of its oracle and last model.
     ///
-    /// Sized to stay within 30 minutes of `all` on 2 cores: on a 2-core Zen 3 (AVX2), a fresh
-    /// clone alone on the machine, it took 16 min 12 s (`docs/reference-run/quick/`), Q3 258 s
-    /// of it (its gates and the route's five scenarios), deploy 137 s (the last models' 2 laps
-    /// add one lap each: their trial is the first lap) and Q4 165 s; an earlier build took
+    /// Sized to stay within 30 minutes of `all` on 2 cores: on a 2-core Zen 3 (AVX2), alone on
+    /// the machine, it took 15 min 27 s (`docs/reference-run/quick/`), Q3 225 s of it (its
+    /// gates and the route's five scenarios), deploy 130 s (the last models' 2 laps add one lap
+    /// each: their trial is the first lap) and Q4 151 s; earlier builds took 16 min 12 s and
     /// 25 min 41 s, and 29 min 01 s beside a compiler. Q3's K is 300 so
     /// that the route fits: a trial with an uncertainty term costs ≈ 45 s at K = 300, ≈ 55 s at
     /// K = 400.

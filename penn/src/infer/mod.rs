@@ -927,6 +927,60 @@ mod tests {
         }
     }
 
+    /// A wide ensemble, B·n = 16 × 5 = 80 vectors per lane group (beyond what the epilogue once
+    /// held on the stack): means, variances, the JRD and the mixture variance as the f64 graph.
+    #[test]
+    fn a_wide_ensemble_equals_the_f64_graph_forward() {
+        let config = PennConfig {
+            members: 16,
+            state_dim: 5,
+            hidden: vec![24, 16],
+            fallback_scales: crate::PhysicalScales {
+                state: vec![10.0, 1.0, 0.5, 2.0, 3.0],
+                action: vec![4.0, 10.0],
+                state_rate: vec![3.0, 3.0, 1.0, 2.0, 2.0],
+            },
+            state_scale: vec![10.0, 5.0, 1.0, 2.0, 3.0],
+            ..PennConfig::paper()
+        };
+        let model = test_model(config, 5);
+        let engine = InferenceEngine::new(&model);
+        let (b, n) = (16, 5);
+        let k = TILE + 9;
+        let inputs = random_inputs(k, engine.input_dim(), 6);
+        let mut ws = engine.workspace(k);
+        let reference = reference(&model, &inputs, None);
+        let f64s = |x: &[f32]| x.iter().map(|&v| v as f64).collect::<Vec<f64>>();
+        let p = engine.predict(&inputs, None, Uncertainty::Jrd, &mut ws);
+        assert_close(p.mean, &reference.mean, "mean");
+        assert_close(p.variance, &reference.variance, "variance");
+        for s in 0..k {
+            let (m, l) = (
+                &reference.std_mean[s * b * n..][..b * n],
+                &reference.std_logvar[s * b * n..][..b * n],
+            );
+            let jrd = uncertainty::jrd(&f64s(m), &f64s(l), b, n);
+            assert!(
+                (p.uncertainty[s] as f64 - jrd).abs() < 1e-4 * jrd.abs().max(1.0),
+                "JRD of sample {s}: {} vs {jrd}",
+                p.uncertainty[s]
+            );
+        }
+        let p = engine.predict(&inputs, None, Uncertainty::MixtureVariance, &mut ws);
+        for s in 0..k {
+            let (m, l) = (
+                &reference.residual_mean[s * b * n..][..b * n],
+                &reference.residual_logvar[s * b * n..][..b * n],
+            );
+            let want = uncertainty::mixture_variance(m, l, b, n);
+            assert!(
+                (p.uncertainty[s] as f64 - want).abs() < 1e-4 * want.abs().max(1e-6),
+                "mixture variance of sample {s}: {} vs {want}",
+                p.uncertainty[s]
+            );
+        }
+    }
+
     #[test]
     fn fast_inference_with_map_encoder_equals_the_f64_graph_forward() {
         let mut config = PennConfig::paper_with_map();

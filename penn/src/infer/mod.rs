@@ -98,7 +98,7 @@ struct Scratch {
     conv1: Vec<[Row; NR]>,
     normals: Vec<f32>,
     /// The epilogue's lane vectors, `B·n` each (kept here so no call zeroes them).
-    lanes: Box<EpilogueScratch>,
+    lanes: EpilogueScratch,
 }
 
 /// One lane vector per (member, component) of the 16 samples the epilogue is at.
@@ -304,12 +304,12 @@ impl InferenceEngine {
                     patch: rows(self.patch_len()),
                     conv1: rows(self.encoder.as_ref().map_or(0, |e| e.conv1.output_rows())),
                     normals: vec![0.0; TILE * b * n],
-                    lanes: Box::new(EpilogueScratch {
+                    lanes: EpilogueScratch {
                         mu: vec![Vf::splat(0.0); b * n],
                         lv: vec![Vf::splat(0.0); b * n],
                         var: vec![Vf::splat(0.0); b * n],
                         eps: vec![Vf::splat(0.0); b * n],
-                    }),
+                    },
                 })
             })
             .collect();
@@ -562,7 +562,7 @@ impl InferenceEngine {
         let (b, n) = (self.members, self.state_dim);
         let len = out.uncertainty.len();
         // Standardized means and bounded log-variances as lane vectors, [B·n] per lane group.
-        let EpilogueScratch { mu, lv, var, eps } = &mut *s.lanes;
+        let EpilogueScratch { mu, lv, var, eps } = &mut s.lanes;
         for r in 0..NR {
             let lane0 = r * LANES;
             if lane0 >= len {
